@@ -1,0 +1,101 @@
+//! CAM strategies: each turns the model, stock and a tool into canon for one operation.
+//! One file per strategy; shared linking and arc fitting live in their own modules.
+//!
+//! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
+
+use crate::error::{Error, Result};
+use crate::geom::{Mesh, Stock};
+use crate::progress::Progress;
+use crate::tool::Tool;
+use crate::toolpath::Section;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+/// Heights shared by the operations of a job, absolute Z in work coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Heights {
+    /// Rapid travel between regions and at the start and end of an operation.
+    pub clearance_z: f64,
+    /// Rapid down to here above the material, then feed.
+    pub retract_z: f64,
+}
+
+/// Tolerances of the geometry an operation produces (mm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Tolerances {
+    /// Largest deviation of chords from the true curve or surface.
+    pub chordal: f64,
+    /// Largest deviation of fitted arcs from the polyline they replace.
+    pub arc_fit: f64,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Tolerances {
+            chordal: 0.01,
+            arc_fit: 0.01,
+        }
+    }
+}
+
+/// Everything a strategy may read: model and stock in work coordinates, the tool, the
+/// resolved feeds, heights and tolerances.
+pub struct CamContext<'a> {
+    /// The part, if the job has one, in work coordinates.
+    pub model: Option<&'a Mesh>,
+    pub stock: &'a Stock,
+    pub tool: &'a Tool,
+    /// Cutting feed (mm/min), from the operation or the tool.
+    pub feed: f64,
+    /// Plunge and ramp feed (mm/min).
+    pub plunge_feed: f64,
+    pub spindle_rpm: f64,
+    pub heights: Heights,
+    pub tolerances: Tolerances,
+    pub progress: &'a Progress,
+}
+
+/// What an operation produced and what it has to say about it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct OperationReport {
+    pub name: String,
+    pub kind: String,
+    pub tool: u32,
+    /// Feed moves in material or possibly in material (mm).
+    pub cutting_mm: f64,
+    pub rapid_mm: f64,
+    /// Feed moves known to be in air (mm).
+    pub air_mm: f64,
+    pub warnings: Vec<String>,
+    /// What could not be cut, and why.
+    pub uncut: Vec<String>,
+}
+
+/// The result of one operation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OperationOutput {
+    pub section: Section,
+    pub report: OperationReport,
+}
+
+/// A strategy: the context and the operation's own parameters (the job file's keys other
+/// than `kind`, `name`, `tool`, `feed`, `plunge_feed`, `spindle_rpm`, `coolant`).
+pub type Strategy = fn(&CamContext, &toml::Table) -> Result<OperationOutput>;
+
+/// The strategy for an operation kind, if swarf has it.
+pub fn strategy(kind: &str) -> Option<Strategy> {
+    let _ = kind;
+    None
+}
+
+/// Operation kinds swarf knows.
+pub fn known_kinds() -> Vec<&'static str> {
+    Vec::new()
+}
+
+/// Deserialises an operation's parameters, rejecting unknown keys and wrong types.
+pub fn params<T: DeserializeOwned>(table: &toml::Table) -> Result<T> {
+    toml::Value::Table(table.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| Error::invalid(e.message().trim().to_string()))
+}

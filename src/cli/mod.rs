@@ -1,0 +1,84 @@
+//! The `swarf` command: a thin layer over the library. Each subcommand lives in its own
+//! file; this one parses arguments, dispatches, and maps errors to exit codes
+//! (0 success, 1 bad input or failed check, 2 usage).
+
+mod info;
+mod run;
+
+use crate::error::Error;
+use crate::progress::Progress;
+use clap::{Parser, Subcommand};
+use std::io::IsTerminal;
+
+/// swarf: CAM and NC machine control — models to toolpaths to G-code to the machine.
+#[derive(Parser, Debug)]
+#[command(name = "swarf", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Print a mesh's measures and validity report.
+    Info(info::InfoArgs),
+    /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
+    Run(run::RunArgs),
+}
+
+/// Exit status of the command.
+pub type ExitCode = i32;
+
+/// Parses the command line and runs it; returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    let result = match cli.command {
+        Command::Info(a) => info::run(a),
+        Command::Run(a) => run::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            report_error(&e);
+            1
+        }
+    }
+}
+
+/// Prints an error as one readable paragraph on stderr.
+pub fn report_error(e: &Error) {
+    eprintln!("swarf: error: {e}");
+}
+
+/// A progress handle that draws a bar on stderr when stdout is a terminal, and nothing
+/// otherwise. The bar is cleared when the returned guard is dropped.
+pub fn progress_bar(label: &str) -> (Progress, Option<indicatif::ProgressBar>) {
+    if !std::io::stdout().is_terminal() {
+        return (Progress::none(), None);
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg:>12} [{bar:40}] {percent:>3}% {elapsed_precise} ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(label.to_string());
+    let b = bar.clone();
+    let p = Progress::with_listener(move |done, total| {
+        if b.length() != Some(total) {
+            b.set_length(total);
+        }
+        b.set_position(done);
+    });
+    (p, Some(bar))
+}

@@ -1,0 +1,52 @@
+//! `swarf run JOB.toml`: load, check and run a job.
+
+use crate::job::Job;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Arguments of `swarf run`.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The job file (TOML).
+    pub job: PathBuf,
+    /// Write the job report (per operation: lengths, warnings, what was not cut) as JSON.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+pub fn run(a: RunArgs) -> crate::Result<i32> {
+    let job = Job::load(&a.job)?;
+    let (progress, bar) = super::progress_bar("operations");
+    progress.start(job.operations.len() as u64);
+    let out = job.run(&progress)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let lengths = out.toolpath.lengths(None);
+    println!(
+        "{}: {} operations, {} moves, feed {:.1} mm, rapid {:.1} mm",
+        job.name,
+        out.reports.len(),
+        out.toolpath.len(),
+        lengths.feed,
+        lengths.rapid
+    );
+    for r in &out.reports {
+        println!(
+            "  {} ({}, T{}): cutting {:.1} mm, air {:.1} mm",
+            r.name, r.kind, r.tool, r.cutting_mm, r.air_mm
+        );
+        for w in &r.warnings {
+            println!("    warning: {w}");
+        }
+        for u in &r.uncut {
+            println!("    not cut: {u}");
+        }
+    }
+    if let Some(p) = &a.report {
+        let v = serde_json::json!({ "job": job.name, "operations": out.reports });
+        std::fs::write(p, serde_json::to_string_pretty(&v).expect("json"))
+            .map_err(|e| crate::Error::io(p, &e))?;
+    }
+    Ok(0)
+}

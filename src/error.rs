@@ -1,0 +1,215 @@
+//! The one error type of swarf: what went wrong, where (file, line, column or byte offset)
+//! and what the user can do about it.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// What class of failure an [`Error`] is; the command line maps it to an exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// Reading or writing a file or device failed.
+    Io,
+    /// The input is malformed (syntax, truncated data, wrong type).
+    Parse,
+    /// The input is well formed but not acceptable (out of range, inconsistent, missing).
+    Invalid,
+    /// A feature or combination that swarf does not support.
+    Unsupported,
+    /// The user cancelled the work.
+    Cancelled,
+    /// A controller or serial link misbehaved.
+    Device,
+}
+
+/// Where in an input an error was found. Every field is optional.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Location {
+    pub file: Option<PathBuf>,
+    /// 1-based line.
+    pub line: Option<usize>,
+    /// 1-based column.
+    pub column: Option<usize>,
+    /// Byte offset from the start of the file (for binary formats).
+    pub byte: Option<u64>,
+}
+
+impl Location {
+    /// True when nothing is known about the location.
+    pub fn is_empty(&self) -> bool {
+        self.file.is_none() && self.line.is_none() && self.column.is_none() && self.byte.is_none()
+    }
+}
+
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut parts: Vec<String> = Vec::new();
+        if let Some(file) = &self.file {
+            parts.push(file.display().to_string());
+        }
+        if let Some(line) = self.line {
+            parts.push(format!("line {line}"));
+        }
+        if let Some(col) = self.column {
+            parts.push(format!("column {col}"));
+        }
+        if let Some(byte) = self.byte {
+            parts.push(format!("byte {byte}"));
+        }
+        write!(f, "{}", parts.join(", "))
+    }
+}
+
+/// An error with its location and an optional hint on how to fix it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Error {
+    pub kind: ErrorKind,
+    pub location: Location,
+    pub message: String,
+    pub hint: Option<String>,
+}
+
+/// Result with swarf's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// A new error of `kind` with `message` and no location.
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
+        Error {
+            kind,
+            location: Location::default(),
+            message: message.into(),
+            hint: None,
+        }
+    }
+    /// Malformed input.
+    pub fn parse(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Parse, message)
+    }
+    /// Well-formed but unacceptable input.
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Invalid, message)
+    }
+    /// Unsupported feature.
+    pub fn unsupported(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Unsupported, message)
+    }
+    /// Device or link failure.
+    pub fn device(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Device, message)
+    }
+    /// The work was cancelled.
+    pub fn cancelled() -> Self {
+        Self::new(ErrorKind::Cancelled, "cancelled")
+    }
+    /// An I/O failure on `path`.
+    pub fn io(path: &Path, err: &std::io::Error) -> Self {
+        Self::new(ErrorKind::Io, format!("{err}")).in_file(path)
+    }
+    /// Sets the file, unless one is already set (the innermost file wins).
+    pub fn in_file(mut self, path: impl AsRef<Path>) -> Self {
+        if self.location.file.is_none() {
+            self.location.file = Some(path.as_ref().to_path_buf());
+        }
+        self
+    }
+    /// Sets the 1-based line.
+    pub fn at_line(mut self, line: usize) -> Self {
+        self.location.line = Some(line);
+        self
+    }
+    /// Sets the 1-based line and column.
+    pub fn at(mut self, line: usize, column: usize) -> Self {
+        self.location.line = Some(line);
+        self.location.column = Some(column);
+        self
+    }
+    /// Sets the byte offset.
+    pub fn at_byte(mut self, byte: u64) -> Self {
+        self.location.byte = Some(byte);
+        self
+    }
+    /// Sets the location from a byte range into `text` (converted to line and column).
+    pub fn at_span(self, text: &str, offset: usize) -> Self {
+        let (line, column) = line_column(text, offset);
+        self.at(line, column)
+    }
+    /// Adds a hint saying what to do.
+    pub fn hint(mut self, hint: impl Into<String>) -> Self {
+        self.hint = Some(hint.into());
+        self
+    }
+    /// Prefixes the message with context ("while loading the tool library: …").
+    pub fn context(mut self, context: impl fmt::Display) -> Self {
+        self.message = format!("{context}: {}", self.message);
+        self
+    }
+}
+
+/// 1-based line and column (in characters) of byte `offset` in `text`.
+pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text.as_bytes()[..offset];
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |p| p + 1);
+    let column = String::from_utf8_lossy(&before[line_start..])
+        .chars()
+        .count()
+        + 1;
+    (line, column)
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if !self.location.is_empty() {
+            write!(f, "{}: ", self.location)?;
+        }
+        write!(f, "{}", self.message)?;
+        if let Some(hint) = &self.hint {
+            write!(f, ". {hint}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Converts a TOML deserialisation error into an [`Error`] with line and column.
+pub fn from_toml(err: toml::de::Error, text: &str, path: Option<&Path>) -> Error {
+    let mut e = Error::parse(err.message().trim().to_string());
+    if let Some(span) = err.span() {
+        e = e.at_span(text, span.start);
+    }
+    if let Some(p) = path {
+        e = e.in_file(p);
+    }
+    e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_column_counts_from_one() {
+        let t = "ab\ncde\nf";
+        assert_eq!(line_column(t, 0), (1, 1));
+        assert_eq!(line_column(t, 4), (2, 2));
+        assert_eq!(line_column(t, 7), (3, 1));
+        assert_eq!(line_column(t, 100), (3, 2));
+    }
+
+    #[test]
+    fn display_names_file_line_and_hint() {
+        let e = Error::parse("unknown key `foo`")
+            .in_file("job.toml")
+            .at(3, 5)
+            .hint("remove it");
+        assert_eq!(
+            e.to_string(),
+            "job.toml, line 3, column 5: unknown key `foo`. remove it"
+        );
+    }
+}

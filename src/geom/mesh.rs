@@ -1,0 +1,391 @@
+//! Indexed triangle meshes: storage, vertex welding and the basic measures (bounds, area,
+//! signed volume, normals, plane equations).
+
+use super::aabb::Aabb3;
+use glam::{DMat4, DVec3};
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// An indexed triangle mesh in millimetres. Triangles are counter-clockwise seen from
+/// outside (right-hand rule gives the outward normal).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    pub vertices: Vec<DVec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Mesh {
+    /// A mesh from raw parts; indices are not checked here (see [`Mesh::check_indices`]).
+    pub fn new(vertices: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Self {
+        Mesh {
+            vertices,
+            triangles,
+        }
+    }
+
+    /// Welds a triangle soup (three corners per triangle) into an indexed mesh.
+    pub fn from_soup(corners: &[[DVec3; 3]], weld_tolerance: f64) -> Self {
+        let mut b = MeshBuilder::with_capacity(weld_tolerance, corners.len());
+        for t in corners {
+            b.add_triangle(t[0], t[1], t[2]);
+        }
+        b.finish()
+    }
+
+    /// Errors if a triangle indexes a vertex that does not exist.
+    pub fn check_indices(&self) -> crate::Result<()> {
+        let n = self.vertices.len() as u64;
+        for (i, t) in self.triangles.iter().enumerate() {
+            if t.iter().any(|&v| v as u64 >= n) {
+                return Err(crate::Error::invalid(format!(
+                    "triangle {i} refers to vertex {} but the mesh has {n} vertices",
+                    t.iter().max().unwrap()
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The three corners of triangle `i`.
+    #[inline]
+    pub fn corners(&self, i: usize) -> [DVec3; 3] {
+        let t = self.triangles[i];
+        [
+            self.vertices[t[0] as usize],
+            self.vertices[t[1] as usize],
+            self.vertices[t[2] as usize],
+        ]
+    }
+
+    /// Iterates over the corners of every triangle.
+    pub fn triangle_corners(&self) -> impl Iterator<Item = [DVec3; 3]> + '_ {
+        (0..self.triangles.len()).map(|i| self.corners(i))
+    }
+
+    /// Bounding box of the vertices used by triangles (all vertices if there are none).
+    pub fn bounds(&self) -> Aabb3 {
+        Aabb3::from_points(self.vertices.iter().copied())
+    }
+
+    /// Total surface area (mm²).
+    pub fn area(&self) -> f64 {
+        self.triangle_corners()
+            .map(|[a, b, c]| 0.5 * (b - a).cross(c - a).length())
+            .sum()
+    }
+
+    /// Signed volume (mm³) by the divergence theorem; positive for a closed mesh with
+    /// outward normals. Accumulated relative to the bounding-box centre for accuracy.
+    pub fn volume(&self) -> f64 {
+        let o = self.bounds().center();
+        self.triangle_corners()
+            .map(|[a, b, c]| (a - o).dot((b - o).cross(c - o)) / 6.0)
+            .sum()
+    }
+
+    /// Unit normal of triangle `i` (zero for a degenerate triangle).
+    pub fn face_normal(&self, i: usize) -> DVec3 {
+        let [a, b, c] = self.corners(i);
+        (b - a).cross(c - a).normalize_or_zero()
+    }
+
+    /// Unit normals of all triangles.
+    pub fn face_normals(&self) -> Vec<DVec3> {
+        (0..self.triangles.len())
+            .map(|i| self.face_normal(i))
+            .collect()
+    }
+
+    /// Plane of triangle `i` as (unit normal n, offset d) with n·p = d on the plane.
+    pub fn face_plane(&self, i: usize) -> (DVec3, f64) {
+        let n = self.face_normal(i);
+        (n, n.dot(self.vertices[self.triangles[i][0] as usize]))
+    }
+
+    /// Applies an affine transform to every vertex; a mirroring transform also flips the
+    /// triangle winding so that normals stay outward.
+    pub fn transform(&mut self, m: &DMat4) {
+        for v in &mut self.vertices {
+            *v = m.transform_point3(*v);
+        }
+        if m.determinant() < 0.0 {
+            for t in &mut self.triangles {
+                t.swap(1, 2);
+            }
+        }
+    }
+
+    /// Scales every vertex about the origin.
+    pub fn scale(&mut self, s: f64) {
+        for v in &mut self.vertices {
+            *v *= s;
+        }
+    }
+
+    /// Appends another mesh.
+    pub fn append(&mut self, other: &Mesh) {
+        let base = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
+    }
+
+    /// Bytes of memory held by the vertex and triangle arrays.
+    pub fn memory_bytes(&self) -> usize {
+        self.vertices.capacity() * std::mem::size_of::<DVec3>()
+            + self.triangles.capacity() * std::mem::size_of::<[u32; 3]>()
+    }
+}
+
+/// A small, fast hasher for integer keys (FxHash's multiply-rotate).
+#[derive(Default, Clone, Copy)]
+pub struct FxHasher(u64);
+
+impl Hasher for FxHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    #[inline]
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_i64(&mut self, i: i64) {
+        self.write_u64(i as u64);
+    }
+    #[inline]
+    fn write_u32(&mut self, i: u32) {
+        self.write_u64(i as u64);
+    }
+}
+
+/// `HashMap` with [`FxHasher`].
+pub type FxHashMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
+
+/// Builds a mesh from triangles given by their corners, welding corners that lie within
+/// the tolerance of an existing vertex. Cells of four tolerances are hashed; a corner
+/// looks in its own cell and in the neighbours it is within tolerance of, so every pair
+/// closer than the tolerance is welded (the first vertex seen wins).
+pub struct MeshBuilder {
+    tolerance: f64,
+    inv_cell: f64,
+    cells: FxHashMap<[i64; 3], u32>,
+    /// Next vertex in the same cell (u32::MAX ends the chain).
+    chain: Vec<u32>,
+    mesh: Mesh,
+}
+
+impl MeshBuilder {
+    /// A builder welding within `tolerance` mm (0 welds only identical points).
+    pub fn new(tolerance: f64) -> Self {
+        Self::with_capacity(tolerance, 0)
+    }
+
+    /// A builder with room for `triangles` triangles.
+    pub fn with_capacity(tolerance: f64, triangles: usize) -> Self {
+        let tolerance = tolerance.max(0.0);
+        let cell = if tolerance > 0.0 {
+            4.0 * tolerance
+        } else {
+            1e-9
+        };
+        let verts = triangles / 2 + 16;
+        let mut cells = FxHashMap::default();
+        cells.reserve(verts);
+        MeshBuilder {
+            tolerance,
+            inv_cell: 1.0 / cell,
+            cells,
+            chain: Vec::with_capacity(verts),
+            mesh: Mesh {
+                vertices: Vec::with_capacity(verts),
+                triangles: Vec::with_capacity(triangles),
+            },
+        }
+    }
+
+    fn find_in_cell(&self, key: [i64; 3], p: DVec3) -> Option<u32> {
+        let mut i = *self.cells.get(&key)?;
+        let tol2 = self.tolerance * self.tolerance;
+        while i != u32::MAX {
+            if self.mesh.vertices[i as usize].distance_squared(p) <= tol2 {
+                return Some(i);
+            }
+            i = self.chain[i as usize];
+        }
+        None
+    }
+
+    /// The index of the vertex at `p`, adding it if no vertex is within tolerance.
+    pub fn vertex(&mut self, p: DVec3) -> u32 {
+        let q = p * self.inv_cell;
+        let key = [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64];
+        if let Some(i) = self.find_in_cell(key, p) {
+            return i;
+        }
+        if self.tolerance > 0.0 {
+            // Cells are four tolerances wide, so a point within tolerance of p lies in p's
+            // cell or across the nearer boundary on each axis where that boundary is close.
+            let frac = q - DVec3::new(key[0] as f64, key[1] as f64, key[2] as f64);
+            let mut step = [0i64; 3];
+            for a in 0..3 {
+                let f = frac[a];
+                if f * 4.0 <= 1.0 {
+                    step[a] = -1;
+                } else if (1.0 - f) * 4.0 <= 1.0 {
+                    step[a] = 1;
+                }
+            }
+            for mask in 1u8..8 {
+                if (0..3).any(|a| mask & (1 << a) != 0 && step[a] == 0) {
+                    continue;
+                }
+                let mut k = key;
+                for a in 0..3 {
+                    if mask & (1 << a) != 0 {
+                        k[a] += step[a];
+                    }
+                }
+                if let Some(i) = self.find_in_cell(k, p) {
+                    return i;
+                }
+            }
+        }
+        let idx = self.mesh.vertices.len() as u32;
+        self.mesh.vertices.push(p);
+        let head = self.cells.entry(key).or_insert(u32::MAX);
+        self.chain.push(*head);
+        *head = idx;
+        idx
+    }
+
+    /// Adds a triangle by its corners.
+    pub fn add_triangle(&mut self, a: DVec3, b: DVec3, c: DVec3) {
+        let t = [self.vertex(a), self.vertex(b), self.vertex(c)];
+        self.mesh.triangles.push(t);
+    }
+
+    /// Number of triangles added so far.
+    pub fn triangle_count(&self) -> usize {
+        self.mesh.triangles.len()
+    }
+
+    /// The welded mesh.
+    pub fn finish(mut self) -> Mesh {
+        self.mesh.vertices.shrink_to_fit();
+        self.mesh
+    }
+}
+
+/// An axis-aligned box from `min` to `max` as a closed, outward-facing mesh (12 triangles).
+pub fn box_mesh(min: DVec3, max: DVec3) -> Mesh {
+    let c = |i: usize| {
+        DVec3::new(
+            if i & 1 != 0 { max.x } else { min.x },
+            if i & 2 != 0 { max.y } else { min.y },
+            if i & 4 != 0 { max.z } else { min.z },
+        )
+    };
+    let vertices = (0..8).map(c).collect();
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let mut triangles = Vec::new();
+    for q in quads {
+        triangles.push([q[0], q[1], q[2]]);
+        triangles.push([q[0], q[2], q[3]]);
+    }
+    Mesh {
+        vertices,
+        triangles,
+    }
+}
+
+/// A closed UV sphere of `radius` about `center` with `segments` around and `segments/2`
+/// rings (outward normals, vertices exactly on the sphere).
+pub fn sphere_mesh(center: DVec3, radius: f64, segments: usize) -> Mesh {
+    let seg = segments.max(3);
+    let rings = (seg / 2).max(2);
+    let mut vertices = vec![center + DVec3::new(0.0, 0.0, -radius)];
+    for r in 1..rings {
+        let phi = std::f64::consts::PI * r as f64 / rings as f64 - std::f64::consts::FRAC_PI_2;
+        for s in 0..seg {
+            let th = std::f64::consts::TAU * s as f64 / seg as f64;
+            vertices.push(
+                center + radius * DVec3::new(phi.cos() * th.cos(), phi.cos() * th.sin(), phi.sin()),
+            );
+        }
+    }
+    vertices.push(center + DVec3::new(0.0, 0.0, radius));
+    let top = (vertices.len() - 1) as u32;
+    let ring = |r: usize, s: usize| (1 + (r - 1) * seg + s % seg) as u32;
+    let mut triangles = Vec::new();
+    for s in 0..seg {
+        triangles.push([0, ring(1, s + 1), ring(1, s)]);
+        triangles.push([top, ring(rings - 1, s), ring(rings - 1, s + 1)]);
+    }
+    for r in 1..rings - 1 {
+        for s in 0..seg {
+            triangles.push([ring(r, s), ring(r, s + 1), ring(r + 1, s + 1)]);
+            triangles.push([ring(r, s), ring(r + 1, s + 1), ring(r + 1, s)]);
+        }
+    }
+    Mesh {
+        vertices,
+        triangles,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_box_measures() {
+        let m = box_mesh(DVec3::ZERO, DVec3::new(2.0, 3.0, 4.0));
+        assert!((m.volume() - 24.0).abs() < 1e-12);
+        assert!((m.area() - 52.0).abs() < 1e-12);
+        assert_eq!(m.bounds().max, DVec3::new(2.0, 3.0, 4.0));
+    }
+
+    #[test]
+    fn sphere_volume_approaches_analytic() {
+        let m = sphere_mesh(DVec3::new(1.0, 2.0, 3.0), 10.0, 128);
+        let exact = 4.0 / 3.0 * std::f64::consts::PI * 1000.0;
+        assert!(m.volume() < exact && m.volume() > exact * 0.995);
+    }
+
+    #[test]
+    fn welding_merges_close_points_across_cell_boundaries() {
+        let mut b = MeshBuilder::new(1e-3);
+        // 4e-3 cells: these straddle the boundary at 0.004 yet are 4e-4 apart.
+        let i = b.vertex(DVec3::new(0.0038, 0.0, 0.0));
+        let j = b.vertex(DVec3::new(0.0042, 0.0, 0.0));
+        let k = b.vertex(DVec3::new(0.0060, 0.0, 0.0));
+        assert_eq!(i, j);
+        assert_ne!(i, k);
+    }
+
+    #[test]
+    fn mirroring_keeps_volume_positive() {
+        let mut m = box_mesh(DVec3::ZERO, DVec3::ONE);
+        m.transform(&DMat4::from_scale(DVec3::new(-1.0, 1.0, 1.0)));
+        assert!((m.volume() - 1.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,63 @@
+//! Geometry: f64 vectors and transforms (glam), bounding boxes, triangle meshes with their
+//! loaders and validity report, and rigid setup transforms.
+//!
+//! `geom` knows nothing of tools, toolpaths or G-code, and does no I/O beyond its loaders.
+
+pub mod aabb;
+pub mod mesh;
+pub mod obj;
+pub mod stl;
+pub mod stock;
+pub mod transform;
+pub mod validate;
+
+pub use aabb::{Aabb2, Aabb3};
+pub use glam::{DMat4, DVec2, DVec3};
+pub use mesh::{Mesh, MeshBuilder};
+pub use stock::Stock;
+pub use transform::Transform;
+
+/// Lengths closer than this (mm) are treated as equal by exact-geometry predicates.
+pub const EPS: f64 = 1e-9;
+
+/// Default distance (mm) within which loaders weld vertices into one.
+pub const DEFAULT_WELD_TOLERANCE: f64 = 1e-5;
+
+/// Loads a mesh from an STL (binary or ASCII, detected from the content) or OBJ file,
+/// welding vertices within [`DEFAULT_WELD_TOLERANCE`], and scales it by `scale` (25.4 for
+/// a model drawn in inches).
+pub fn load_mesh(path: &std::path::Path, scale: f64) -> crate::Result<Mesh> {
+    let bytes = std::fs::read(path).map_err(|e| crate::Error::io(path, &e))?;
+    let mut mesh = load_mesh_bytes(&bytes, path)?;
+    if scale != 1.0 {
+        mesh.scale(scale);
+    }
+    Ok(mesh)
+}
+
+/// Loads a mesh from bytes; `path` names the source in errors and its extension is used
+/// only to tell OBJ from STL when the content is ambiguous.
+pub fn load_mesh_bytes(bytes: &[u8], path: &std::path::Path) -> crate::Result<Mesh> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let result = if bytes.is_empty() {
+        Err(crate::Error::parse("the file is empty").hint("export the model again as STL or OBJ"))
+    } else if stl::looks_like_binary(bytes) {
+        stl::parse_binary(bytes, DEFAULT_WELD_TOLERANCE)
+    } else if stl::looks_like_ascii(bytes) {
+        stl::parse_ascii(bytes, DEFAULT_WELD_TOLERANCE)
+    } else if ext == "obj" || obj::looks_like_obj(bytes) {
+        obj::parse(bytes, DEFAULT_WELD_TOLERANCE)
+    } else if ext == "stl" {
+        stl::parse_binary(bytes, DEFAULT_WELD_TOLERANCE)
+    } else {
+        Err(
+            crate::Error::parse("the file is neither STL (binary or ASCII) nor OBJ")
+                .hint("swarf reads .stl and .obj meshes"),
+        )
+    };
+    result.map_err(|e| e.in_file(path))
+}

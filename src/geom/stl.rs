@@ -1,0 +1,209 @@
+//! STL loading: binary and ASCII, told apart by the content rather than the header (many
+//! exporters write "solid" at the start of binary files). Sizes are checked before any
+//! allocation, so a header that lies about its triangle count costs nothing.
+
+use super::mesh::{Mesh, MeshBuilder};
+use crate::error::{Error, Result};
+use glam::DVec3;
+
+const HEADER: usize = 80;
+const RECORD: usize = 50;
+
+/// True when the size matches a binary STL's declared triangle count, or the file cannot
+/// be ASCII (it is not "solid" followed by text).
+pub fn looks_like_binary(bytes: &[u8]) -> bool {
+    if bytes.len() < HEADER + 4 {
+        return false;
+    }
+    let n = u32::from_le_bytes(bytes[HEADER..HEADER + 4].try_into().unwrap()) as u64;
+    if HEADER as u64 + 4 + n * RECORD as u64 == bytes.len() as u64 {
+        return true;
+    }
+    !looks_like_ascii(bytes) && !super::obj::looks_like_obj(bytes)
+}
+
+/// True when the file starts with `solid` and the first kilobyte is text.
+pub fn looks_like_ascii(bytes: &[u8]) -> bool {
+    let head = &bytes[..bytes.len().min(1024)];
+    let trimmed = head
+        .iter()
+        .position(|b| !b.is_ascii_whitespace())
+        .map_or(&head[..0], |p| &head[p..]);
+    trimmed.len() >= 5
+        && trimmed[..5].eq_ignore_ascii_case(b"solid")
+        && head
+            .iter()
+            .all(|&b| b == b'\t' || b == b'\n' || b == b'\r' || (0x20..0x7f).contains(&b))
+}
+
+fn finite(p: DVec3, what: impl Fn() -> Error) -> Result<DVec3> {
+    if p.is_finite() {
+        Ok(p)
+    } else {
+        Err(what())
+    }
+}
+
+/// Parses a binary STL.
+pub fn parse_binary(bytes: &[u8], weld_tolerance: f64) -> Result<Mesh> {
+    if bytes.len() < HEADER + 4 {
+        return Err(Error::parse(format!(
+            "a binary STL has an 84-byte header but the file holds only {} bytes",
+            bytes.len()
+        ))
+        .at_byte(0)
+        .hint("the file is truncated or not an STL"));
+    }
+    let declared = u32::from_le_bytes(bytes[HEADER..HEADER + 4].try_into().unwrap()) as u64;
+    let available = (bytes.len() - HEADER - 4) as u64 / RECORD as u64;
+    if declared > available {
+        return Err(Error::parse(format!(
+            "the header declares {declared} triangles but the file holds only {available} ({} bytes)",
+            bytes.len()
+        ))
+        .at_byte(HEADER as u64)
+        .hint("the file is truncated: export it again"));
+    }
+    let n = declared as usize;
+    let mut b = MeshBuilder::with_capacity(weld_tolerance, n);
+    let f = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap()) as f64;
+    for i in 0..n {
+        let base = HEADER + 4 + i * RECORD;
+        let mut c = [DVec3::ZERO; 3];
+        for (k, corner) in c.iter_mut().enumerate() {
+            let o = base + 12 + k * 12;
+            *corner = finite(DVec3::new(f(o), f(o + 4), f(o + 8)), || {
+                Error::parse(format!("triangle {i} has a NaN or infinite coordinate"))
+                    .at_byte(o as u64)
+            })?;
+        }
+        b.add_triangle(c[0], c[1], c[2]);
+    }
+    Ok(b.finish())
+}
+
+/// Parses an ASCII STL (`solid … facet normal … outer loop … vertex x y z ×3 … endloop
+/// endfacet … endsolid`); several solids in one file are merged.
+pub fn parse_ascii(bytes: &[u8], weld_tolerance: f64) -> Result<Mesh> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        Error::parse("an ASCII STL must be text, but the file holds bytes that are not UTF-8")
+            .at_byte(e.valid_up_to() as u64)
+    })?;
+    let mut b = MeshBuilder::with_capacity(weld_tolerance, bytes.len() / 200);
+    #[derive(PartialEq, Clone, Copy, Debug)]
+    enum State {
+        Outside,
+        InSolid,
+        InFacet,
+        InLoop,
+        AfterLoop,
+    }
+    let mut state = State::Outside;
+    let mut corners: Vec<DVec3> = Vec::with_capacity(3);
+    let mut last_line = 0;
+    for (ln, line) in text.lines().enumerate() {
+        let line_no = ln + 1;
+        last_line = line_no;
+        let mut words = line.split_whitespace();
+        let Some(kw) = words.next() else { continue };
+        let err = |m: String| Err(Error::parse(m).at_line(line_no));
+        match (state, kw.to_ascii_lowercase().as_str()) {
+            (State::Outside, "solid") => state = State::InSolid,
+            (State::InSolid, "endsolid") => state = State::Outside,
+            (State::InSolid, "facet") => state = State::InFacet,
+            (State::InFacet, "outer") => {
+                corners.clear();
+                state = State::InLoop
+            }
+            (State::InLoop, "vertex") => {
+                let mut v = [0.0; 3];
+                for (k, slot) in v.iter_mut().enumerate() {
+                    let Some(w) = words.next() else {
+                        return err(format!("`vertex` needs three coordinates, found {k}"));
+                    };
+                    *slot = match w.parse::<f64>() {
+                        Ok(x) if x.is_finite() => x,
+                        Ok(_) => return err(format!("coordinate `{w}` is not finite")),
+                        Err(_) => return err(format!("`{w}` is not a number")),
+                    };
+                }
+                if corners.len() == 3 {
+                    return err("a facet has more than three vertices".into());
+                }
+                corners.push(DVec3::from_array(v));
+            }
+            (State::InLoop, "endloop") => {
+                if corners.len() != 3 {
+                    return err(format!(
+                        "a facet needs three vertices, this one has {}",
+                        corners.len()
+                    ));
+                }
+                b.add_triangle(corners[0], corners[1], corners[2]);
+                state = State::AfterLoop
+            }
+            (State::AfterLoop, "endfacet") => state = State::InSolid,
+            (s, k) => {
+                let expected = match s {
+                    State::Outside => "`solid`",
+                    State::InSolid => "`facet` or `endsolid`",
+                    State::InFacet => "`outer loop`",
+                    State::InLoop => "`vertex` or `endloop`",
+                    State::AfterLoop => "`endfacet`",
+                };
+                return err(format!("expected {expected}, found `{k}`"))
+                    .map_err(|e: Error| e.hint("the ASCII STL is malformed or truncated"));
+            }
+        }
+    }
+    if state != State::Outside && !(state == State::InSolid && b.triangle_count() > 0) {
+        return Err(
+            Error::parse(format!("the file ends inside a {state:?} block"))
+                .at_line(last_line)
+                .hint("the ASCII STL is truncated: export it again"),
+        );
+    }
+    if b.triangle_count() == 0 {
+        return Err(Error::parse("the ASCII STL holds no facets"));
+    }
+    Ok(b.finish())
+}
+
+/// Writes a mesh as binary STL.
+pub fn write_binary(mesh: &Mesh, out: &mut impl std::io::Write) -> std::io::Result<()> {
+    let mut header = [0u8; HEADER];
+    let tag = b"swarf binary STL";
+    header[..tag.len()].copy_from_slice(tag);
+    out.write_all(&header)?;
+    out.write_all(&(mesh.triangles.len() as u32).to_le_bytes())?;
+    let mut rec = [0u8; RECORD];
+    for i in 0..mesh.triangles.len() {
+        let n = mesh.face_normal(i);
+        let c = mesh.corners(i);
+        let vals = [n, c[0], c[1], c[2]];
+        for (k, v) in vals.iter().enumerate() {
+            for a in 0..3 {
+                let o = k * 12 + a * 4;
+                rec[o..o + 4].copy_from_slice(&(v[a] as f32).to_le_bytes());
+            }
+        }
+        out.write_all(&rec)?;
+    }
+    Ok(())
+}
+
+/// Writes a mesh as ASCII STL.
+pub fn write_ascii(mesh: &Mesh, name: &str, out: &mut impl std::io::Write) -> std::io::Result<()> {
+    writeln!(out, "solid {name}")?;
+    for i in 0..mesh.triangles.len() {
+        let n = mesh.face_normal(i);
+        writeln!(out, "  facet normal {} {} {}", n.x, n.y, n.z)?;
+        writeln!(out, "    outer loop")?;
+        for c in mesh.corners(i) {
+            writeln!(out, "      vertex {} {} {}", c.x, c.y, c.z)?;
+        }
+        writeln!(out, "    endloop")?;
+        writeln!(out, "  endfacet")?;
+    }
+    writeln!(out, "endsolid {name}")
+}

@@ -1,0 +1,293 @@
+//! The mesh validity report, in the spirit of a B-rep check: watertightness, non-manifold
+//! and boundary edges, orientation, degenerate and duplicate triangles, shells, Euler
+//! characteristic and genus.
+
+use super::mesh::Mesh;
+use serde::Serialize;
+
+/// What [`report`] finds in a mesh. `warnings` says in words what is wrong, if anything.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeshReport {
+    pub triangles: usize,
+    pub vertices: usize,
+    /// `[[xmin,ymin,zmin],[xmax,ymax,zmax]]`.
+    pub bbox: [[f64; 3]; 2],
+    pub volume_mm3: f64,
+    pub area_mm2: f64,
+    /// Every edge shared by exactly two triangles with opposite directions.
+    pub watertight: bool,
+    pub edges: usize,
+    /// Edges of only one triangle.
+    pub boundary_edges: usize,
+    /// Closed chains of boundary edges (holes in the surface).
+    pub boundary_loops: usize,
+    /// Edges of three or more triangles.
+    pub non_manifold_edges: usize,
+    /// Edges whose two triangles run the same way along them (flipped neighbours).
+    pub inconsistent_edges: usize,
+    pub degenerate_triangles: usize,
+    pub duplicate_triangles: usize,
+    /// Edge-connected pieces.
+    pub shells: usize,
+    /// V − E + F over the whole mesh.
+    pub euler_characteristic: i64,
+    /// Sum of the genera of the closed shells ((2 − χ) / 2 each).
+    pub genus: i64,
+    /// Per shell: triangles, Euler characteristic, genus (None for an open shell).
+    pub shell_details: Vec<ShellReport>,
+    pub warnings: Vec<String>,
+}
+
+/// One edge-connected piece of a mesh.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShellReport {
+    pub triangles: usize,
+    pub euler_characteristic: i64,
+    pub closed: bool,
+    pub genus: Option<i64>,
+    pub volume_mm3: f64,
+}
+
+struct UnionFind(Vec<u32>);
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        UnionFind((0..n as u32).collect())
+    }
+    fn find(&mut self, mut i: u32) -> u32 {
+        while self.0[i as usize] != i {
+            let p = self.0[i as usize];
+            self.0[i as usize] = self.0[p as usize];
+            i = p;
+        }
+        i
+    }
+    fn union(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            self.0[ra.max(rb) as usize] = ra.min(rb);
+        }
+    }
+}
+
+/// Analyses `mesh`. Triangles with a repeated vertex index are counted as degenerate and
+/// left out of the topology; zero-area triangles with distinct indices are counted as
+/// degenerate but kept (they still join their neighbours).
+pub fn report(mesh: &Mesh) -> MeshReport {
+    let nt = mesh.triangles.len();
+    let bounds = mesh.bounds();
+    let diag = bounds.size().length().max(1e-9);
+    let area_eps = 1e-14 * diag * diag;
+
+    let mut degenerate = 0;
+    let mut valid = vec![true; nt];
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            degenerate += 1;
+            valid[i] = false;
+        } else {
+            let [a, b, c] = mesh.corners(i);
+            if (b - a).cross(c - a).length() * 0.5 <= area_eps {
+                degenerate += 1;
+            }
+        }
+    }
+
+    let mut sorted: Vec<[u32; 3]> = mesh
+        .triangles
+        .iter()
+        .zip(&valid)
+        .filter(|(_, &v)| v)
+        .map(|(t, _)| {
+            let mut s = *t;
+            s.sort_unstable();
+            s
+        })
+        .collect();
+    sorted.sort_unstable();
+    let duplicates = sorted.windows(2).filter(|w| w[0] == w[1]).count();
+
+    // Directed edges as (undirected key, triangle, forward?).
+    let mut edges: Vec<(u64, u32, bool)> = Vec::with_capacity(3 * nt);
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        if !valid[i] {
+            continue;
+        }
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+            edges.push((key, i as u32, a < b));
+        }
+    }
+    edges.sort_unstable_by_key(|e| (e.0, e.1));
+
+    let mut tri_sets = UnionFind::new(nt);
+    let mut vert_sets = UnionFind::new(mesh.vertices.len());
+    let mut boundary = 0;
+    let mut non_manifold = 0;
+    let mut inconsistent = 0;
+    let mut unique_edges = 0;
+    let mut edge_owner: Vec<u32> = Vec::new(); // a triangle of each unique edge
+    let mut boundary_vertices: Vec<u32> = Vec::new();
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i + 1;
+        while j < edges.len() && edges[j].0 == edges[i].0 {
+            j += 1;
+        }
+        unique_edges += 1;
+        edge_owner.push(edges[i].1);
+        for e in &edges[i + 1..j] {
+            tri_sets.union(edges[i].1, e.1);
+        }
+        match j - i {
+            1 => {
+                boundary += 1;
+                let (a, b) = ((edges[i].0 >> 32) as u32, edges[i].0 as u32);
+                vert_sets.union(a, b);
+                boundary_vertices.push(a);
+            }
+            2 => {
+                if edges[i].2 == edges[i + 1].2 {
+                    inconsistent += 1;
+                }
+            }
+            _ => non_manifold += 1,
+        }
+        i = j;
+    }
+    let mut loop_roots: Vec<u32> = boundary_vertices
+        .iter()
+        .map(|&v| vert_sets.find(v))
+        .collect();
+    loop_roots.sort_unstable();
+    loop_roots.dedup();
+
+    // Shells: count V, E, F per edge-connected component.
+    let mut shell_of_tri = vec![u32::MAX; nt];
+    let mut shell_ids: Vec<u32> = Vec::new();
+    for t in 0..nt {
+        if valid[t] {
+            let r = tri_sets.find(t as u32);
+            shell_of_tri[t] = r;
+            shell_ids.push(r);
+        }
+    }
+    shell_ids.sort_unstable();
+    shell_ids.dedup();
+    let index_of = |r: u32| shell_ids.binary_search(&r).unwrap();
+    let ns = shell_ids.len();
+    let mut f = vec![0i64; ns];
+    let mut e = vec![0i64; ns];
+    let mut v = vec![0i64; ns];
+    let mut open = vec![false; ns];
+    let mut vol = vec![0.0f64; ns];
+    let o = bounds.center();
+    for t in 0..nt {
+        if valid[t] {
+            let s = index_of(shell_of_tri[t]);
+            f[s] += 1;
+            let [a, b, c] = mesh.corners(t);
+            vol[s] += (a - o).dot((b - o).cross(c - o)) / 6.0;
+        }
+    }
+    for &t in &edge_owner {
+        e[index_of(shell_of_tri[t as usize])] += 1;
+    }
+    let mut vertex_shell = vec![u32::MAX; mesh.vertices.len()];
+    for t in 0..nt {
+        if valid[t] {
+            for &vi in &mesh.triangles[t] {
+                vertex_shell[vi as usize] = shell_of_tri[t];
+            }
+        }
+    }
+    for &s in &vertex_shell {
+        if s != u32::MAX {
+            v[index_of(s)] += 1;
+        }
+    }
+    for &bv in &boundary_vertices {
+        if vertex_shell[bv as usize] != u32::MAX {
+            open[index_of(vertex_shell[bv as usize])] = true;
+        }
+    }
+    let used_vertices = vertex_shell.iter().filter(|&&s| s != u32::MAX).count();
+    let mut shell_details = Vec::with_capacity(ns);
+    let mut genus = 0;
+    for s in 0..ns {
+        let chi = v[s] - e[s] + f[s];
+        let closed = !open[s];
+        let g = if closed { Some((2 - chi) / 2) } else { None };
+        if let Some(g) = g {
+            genus += g;
+        }
+        shell_details.push(ShellReport {
+            triangles: f[s] as usize,
+            euler_characteristic: chi,
+            closed,
+            genus: g,
+            volume_mm3: vol[s],
+        });
+    }
+    let chi = used_vertices as i64 - unique_edges as i64 + f.iter().sum::<i64>();
+    let watertight = boundary == 0 && non_manifold == 0 && inconsistent == 0 && nt > 0;
+
+    let volume = mesh.volume();
+    let mut warnings = Vec::new();
+    if nt == 0 {
+        warnings.push("the mesh has no triangles".to_string());
+    }
+    if boundary > 0 {
+        warnings.push(format!(
+            "the mesh is open: {boundary} boundary edges in {} loops; slices may not close",
+            loop_roots.len()
+        ));
+    }
+    if non_manifold > 0 {
+        warnings.push(format!(
+            "{non_manifold} edges are shared by more than two triangles (non-manifold)"
+        ));
+    }
+    if inconsistent > 0 {
+        warnings.push(format!(
+            "{inconsistent} edges join triangles of opposite orientation (flipped normals)"
+        ));
+    }
+    if degenerate > 0 {
+        warnings.push(format!("{degenerate} triangles are degenerate (zero area)"));
+    }
+    if duplicates > 0 {
+        warnings.push(format!("{duplicates} triangles are duplicates of others"));
+    }
+    if watertight && volume < 0.0 {
+        warnings.push("the volume is negative: the triangles face inwards".to_string());
+    }
+    if mesh.vertices.len() > used_vertices {
+        warnings.push(format!(
+            "{} vertices are not used by any triangle",
+            mesh.vertices.len() - used_vertices
+        ));
+    }
+
+    MeshReport {
+        triangles: nt,
+        vertices: mesh.vertices.len(),
+        bbox: bounds.to_array(),
+        volume_mm3: volume,
+        area_mm2: mesh.area(),
+        watertight,
+        edges: unique_edges,
+        boundary_edges: boundary,
+        boundary_loops: loop_roots.len(),
+        non_manifold_edges: non_manifold,
+        inconsistent_edges: inconsistent,
+        degenerate_triangles: degenerate,
+        duplicate_triangles: duplicates,
+        shells: ns,
+        euler_characteristic: chi,
+        genus,
+        shell_details,
+        warnings,
+    }
+}

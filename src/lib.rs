@@ -1,0 +1,18 @@
+//! swarf: a CAM and NC machine-control workstation.
+//!
+//! The pipeline is one straight line: a model file becomes a [`geom::Mesh`]; CAM
+//! strategies turn it into the canonical toolpath ([`toolpath::Toolpath`]); posts write it
+//! as G-code; the G-code interpreter reads any program back into canon; the simulator and
+//! the sender consume canon and G-code. See `ARCHITECTURE.md`.
+
+pub mod cam;
+pub mod cli;
+pub mod error;
+pub mod geom;
+pub mod job;
+pub mod machine;
+pub mod progress;
+pub mod tool;
+pub mod toolpath;
+
+pub use error::{Error, ErrorKind, Result};

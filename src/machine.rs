@@ -1,0 +1,226 @@
+//! Machine definitions (`machines/*.toml`): travel envelope, rates, acceleration, spindle,
+//! tool changer, controller kind, serial settings and default post.
+//!
+//! The shipped machines are compiled into the binary, so `--machine grbl-3018` works from
+//! any directory; a path to a TOML file works too.
+
+use crate::error::{from_toml, Error, Result};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The controller family a machine runs; decides protocol and G-code dialect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    Grbl,
+    GrblHal,
+    FluidNc,
+    LinuxCnc,
+    Mach3,
+    Fanuc,
+    Haas,
+    Marlin,
+    Smoothieware,
+}
+
+/// Per-axis limits of motion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisLimits {
+    /// Machine coordinates (mm) of the two ends of travel.
+    pub min: f64,
+    pub max: f64,
+    /// Maximum rate (mm/min), used for rapids.
+    pub max_rate: f64,
+    /// Acceleration (mm/s²).
+    pub acceleration: f64,
+}
+
+/// Spindle limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpindleLimits {
+    pub min_rpm: f64,
+    pub max_rpm: f64,
+    /// Time to reach speed after M3/M4 (s).
+    #[serde(default)]
+    pub spin_up_s: f64,
+}
+
+/// Tool changer, if any.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolChanger {
+    /// Pockets in the magazine.
+    pub pockets: u32,
+    /// Time of one change (s).
+    pub change_time_s: f64,
+}
+
+/// Serial link settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SerialSettings {
+    pub baud: u32,
+    /// Controller receive buffer (bytes), a default until the controller reports its own.
+    pub rx_buffer: usize,
+    /// Planner blocks, likewise.
+    pub planner_blocks: usize,
+    /// Longest line the controller accepts (characters).
+    pub max_line_length: usize,
+}
+
+/// A machine definition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Machine {
+    /// Short identifier (file stem), e.g. `grbl-3018`.
+    #[serde(default)]
+    pub id: String,
+    pub name: String,
+    pub controller: ControllerKind,
+    /// Name of the post used unless another is asked for.
+    pub default_post: String,
+    /// Where machine zero is, in words ("back right top after homing").
+    #[serde(default)]
+    pub machine_zero: String,
+    pub x: AxisLimits,
+    pub y: AxisLimits,
+    pub z: AxisLimits,
+    /// Maximum cutting feed (mm/min).
+    pub max_feed: f64,
+    /// Junction deviation (mm) of the controller's cornering model.
+    pub junction_deviation: f64,
+    pub spindle: SpindleLimits,
+    /// Manual tool changes when absent.
+    pub tool_changer: Option<ToolChanger>,
+    pub serial: Option<SerialSettings>,
+}
+
+/// The machines shipped with swarf: (id, file text).
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("grbl-3018", include_str!("../machines/grbl-3018.toml")),
+    (
+        "grblhal-router-800",
+        include_str!("../machines/grblhal-router-800.toml"),
+    ),
+    (
+        "linuxcnc-knee-mill",
+        include_str!("../machines/linuxcnc-knee-mill.toml"),
+    ),
+    ("fanuc-vmc", include_str!("../machines/fanuc-vmc.toml")),
+];
+
+impl Machine {
+    /// Parses a machine file; `path` names it in errors.
+    pub fn parse(text: &str, id: &str, path: Option<&Path>) -> Result<Machine> {
+        let mut m: Machine = toml::from_str(text).map_err(|e| from_toml(e, text, path))?;
+        if m.id.is_empty() {
+            m.id = id.to_string();
+        }
+        m.validate().map_err(|e| match path {
+            Some(p) => e.in_file(p),
+            None => e,
+        })?;
+        Ok(m)
+    }
+
+    /// A shipped machine by id, or a machine file by path.
+    pub fn load(name_or_path: &str) -> Result<Machine> {
+        if let Some((id, text)) = BUILTIN.iter().find(|(id, _)| *id == name_or_path) {
+            return Machine::parse(text, id, Some(Path::new(&format!("machines/{id}.toml"))));
+        }
+        let path = Path::new(name_or_path);
+        if path.exists() {
+            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, &e))?;
+            let id = path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("machine");
+            return Machine::parse(&text, id, Some(path));
+        }
+        Err(
+            Error::invalid(format!("no machine named `{name_or_path}`")).hint(format!(
+                "use one of {} or the path of a machine TOML file",
+                BUILTIN
+                    .iter()
+                    .map(|(id, _)| *id)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        )
+    }
+
+    /// Checks that limits are consistent.
+    pub fn validate(&self) -> Result<()> {
+        for (axis, a) in [("x", &self.x), ("y", &self.y), ("z", &self.z)] {
+            if !(a.min.is_finite() && a.max.is_finite() && a.min < a.max) {
+                return Err(Error::invalid(format!(
+                    "axis {axis}: min ({}) must be below max ({})",
+                    a.min, a.max
+                )));
+            }
+            if !(a.max_rate > 0.0 && a.acceleration > 0.0) {
+                return Err(Error::invalid(format!(
+                    "axis {axis}: max_rate and acceleration must be positive"
+                )));
+            }
+        }
+        if !(self.max_feed > 0.0) {
+            return Err(Error::invalid("max_feed must be positive"));
+        }
+        if !(self.junction_deviation >= 0.0) {
+            return Err(Error::invalid("junction_deviation must not be negative"));
+        }
+        if !(self.spindle.min_rpm >= 0.0 && self.spindle.max_rpm >= self.spindle.min_rpm) {
+            return Err(Error::invalid("spindle: need 0 <= min_rpm <= max_rpm"));
+        }
+        Ok(())
+    }
+
+    /// Travel envelope in machine coordinates: (min corner, max corner).
+    pub fn envelope(&self) -> (DVec3, DVec3) {
+        (
+            DVec3::new(self.x.min, self.y.min, self.z.min),
+            DVec3::new(self.x.max, self.y.max, self.z.max),
+        )
+    }
+
+    /// Per-axis maximum rates (mm/min).
+    pub fn max_rates(&self) -> DVec3 {
+        DVec3::new(self.x.max_rate, self.y.max_rate, self.z.max_rate)
+    }
+
+    /// Per-axis accelerations (mm/s²).
+    pub fn accelerations(&self) -> DVec3 {
+        DVec3::new(
+            self.x.acceleration,
+            self.y.acceleration,
+            self.z.acceleration,
+        )
+    }
+
+    /// The slowest axis's rapid rate, a safe figure for naive time estimates.
+    pub fn rapid_rate(&self) -> f64 {
+        self.x.max_rate.min(self.y.max_rate).min(self.z.max_rate)
+    }
+
+    /// True when the machine changes tools by itself.
+    pub fn has_tool_changer(&self) -> bool {
+        self.tool_changer.is_some()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_builtin_machine_loads() {
+        for (id, _) in BUILTIN {
+            let m = Machine::load(id).unwrap();
+            assert_eq!(&m.id, id);
+        }
+    }
+}

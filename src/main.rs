@@ -1,0 +1,5 @@
+//! The `swarf` binary.
+
+fn main() {
+    std::process::exit(swarf::cli::main());
+}
