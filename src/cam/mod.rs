@@ -3,6 +3,10 @@
 //!
 //! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
 
+pub mod drill;
+pub mod face;
+pub mod linking;
+
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
 use crate::progress::Progress;
@@ -84,13 +88,16 @@ pub type Strategy = fn(&CamContext, &toml::Table) -> Result<OperationOutput>;
 
 /// The strategy for an operation kind, if swarf has it.
 pub fn strategy(kind: &str) -> Option<Strategy> {
-    let _ = kind;
-    None
+    match kind {
+        "face" => Some(face::face),
+        "drill" => Some(drill::drill),
+        _ => None,
+    }
 }
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    Vec::new()
+    vec!["face", "drill"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.
