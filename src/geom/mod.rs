@@ -6,6 +6,8 @@
 pub mod aabb;
 pub mod mesh;
 pub mod obj;
+pub mod region;
+pub mod slice;
 pub mod stl;
 pub mod stock;
 pub mod transform;
@@ -14,6 +16,7 @@ pub mod validate;
 pub use aabb::{Aabb2, Aabb3};
 pub use glam::{DMat4, DVec2, DVec3};
 pub use mesh::{Mesh, MeshBuilder};
+pub use region::{Contour, Face, Region, Segment, Vertex};
 pub use stock::Stock;
 pub use transform::Transform;
 
