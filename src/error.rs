@@ -59,13 +59,32 @@ impl fmt::Display for Location {
     }
 }
 
-/// An error with its location and an optional hint on how to fix it.
+/// The contents of an [`Error`]; its fields are read through the error itself
+/// (`err.message`, `err.location.line`).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Error {
+pub struct ErrorData {
     pub kind: ErrorKind,
     pub location: Location,
     pub message: String,
     pub hint: Option<String>,
+}
+
+/// An error with its location and an optional hint on how to fix it. Boxed, so that
+/// `Result`s stay small on the happy path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Error(Box<ErrorData>);
+
+impl std::ops::Deref for Error {
+    type Target = ErrorData;
+    fn deref(&self) -> &ErrorData {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Error {
+    fn deref_mut(&mut self) -> &mut ErrorData {
+        &mut self.0
+    }
 }
 
 /// Result with swarf's [`Error`].
@@ -74,12 +93,12 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// A new error of `kind` with `message` and no location.
     pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
-        Error {
+        Error(Box::new(ErrorData {
             kind,
             location: Location::default(),
             message: message.into(),
             hint: None,
-        }
+        }))
     }
     /// Malformed input.
     pub fn parse(message: impl Into<String>) -> Self {
@@ -178,7 +197,19 @@ impl std::error::Error for Error {}
 
 /// Converts a TOML deserialisation error into an [`Error`] with line and column.
 pub fn from_toml(err: toml::de::Error, text: &str, path: Option<&Path>) -> Error {
-    let mut e = Error::parse(err.message().trim().to_string());
+    let mut message = err.message().trim().to_string();
+    if let Some(span) = err.span() {
+        // Name the key whose value is wrong: the `key =` before the span on its line.
+        let start = span.start.min(text.len());
+        let line_start = text[..start].rfind('\n').map_or(0, |p| p + 1);
+        if let Some((key, _)) = text[line_start..start].split_once('=') {
+            let key = key.trim();
+            if !key.is_empty() && !message.contains(&format!("`{key}`")) {
+                message = format!("`{key}`: {message}");
+            }
+        }
+    }
+    let mut e = Error::parse(message);
     if let Some(span) = err.span() {
         e = e.at_span(text, span.start);
     }

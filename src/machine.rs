@@ -167,10 +167,10 @@ impl Machine {
                 )));
             }
         }
-        if !(self.max_feed > 0.0) {
+        if self.max_feed.is_nan() || self.max_feed <= 0.0 {
             return Err(Error::invalid("max_feed must be positive"));
         }
-        if !(self.junction_deviation >= 0.0) {
+        if self.junction_deviation.is_nan() || self.junction_deviation < 0.0 {
             return Err(Error::invalid("junction_deviation must not be negative"));
         }
         if !(self.spindle.min_rpm >= 0.0 && self.spindle.max_rpm >= self.spindle.min_rpm) {

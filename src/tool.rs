@@ -184,38 +184,35 @@ impl Cutter {
                 self.stick_out, self.flute_length
             ));
         }
+        let r = self.radius();
         match self.shape {
-            CutterShape::BullNose { corner_radius } => {
-                if !(corner_radius > 0.0 && corner_radius <= self.radius()) {
-                    return bad(format!(
-                        "corner_radius must be in (0, {}] for a {} mm bull-nose, not {corner_radius}",
-                        self.radius(),
-                        self.diameter
-                    ));
-                }
+            CutterShape::BullNose { corner_radius }
+                if !(corner_radius > 0.0 && corner_radius <= r) =>
+            {
+                return bad(format!(
+                    "corner_radius must be in (0, {r}] for a {} mm bull-nose, not {corner_radius}",
+                    self.diameter
+                ));
             }
-            CutterShape::VBit {
-                included_angle,
-                tip_diameter,
-            } => {
-                if !(included_angle > 0.0 && included_angle < 180.0) {
-                    return bad(format!(
-                        "included angle must be between 0 and 180 degrees, not {included_angle}"
-                    ));
-                }
-                if !(0.0..self.diameter).contains(&tip_diameter) {
-                    return bad(format!(
-                        "tip_diameter must be in [0, {}), not {tip_diameter}",
-                        self.diameter
-                    ));
-                }
+            CutterShape::VBit { included_angle, .. }
+                if !(included_angle > 0.0 && included_angle < 180.0) =>
+            {
+                return bad(format!(
+                    "included angle must be between 0 and 180 degrees, not {included_angle}"
+                ));
             }
-            CutterShape::Drill { point_angle } => {
-                if !(point_angle > 0.0 && point_angle < 180.0) {
-                    return bad(format!(
-                        "point angle must be between 0 and 180 degrees, not {point_angle}"
-                    ));
-                }
+            CutterShape::VBit { tip_diameter, .. }
+                if !(0.0..self.diameter).contains(&tip_diameter) =>
+            {
+                return bad(format!(
+                    "tip_diameter must be in [0, {}), not {tip_diameter}",
+                    self.diameter
+                ));
+            }
+            CutterShape::Drill { point_angle } if !(point_angle > 0.0 && point_angle < 180.0) => {
+                return bad(format!(
+                    "point angle must be between 0 and 180 degrees, not {point_angle}"
+                ));
             }
             _ => {}
         }

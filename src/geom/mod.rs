@@ -27,8 +27,22 @@ pub const DEFAULT_WELD_TOLERANCE: f64 = 1e-5;
 /// welding vertices within [`DEFAULT_WELD_TOLERANCE`], and scales it by `scale` (25.4 for
 /// a model drawn in inches).
 pub fn load_mesh(path: &std::path::Path, scale: f64) -> crate::Result<Mesh> {
-    let bytes = std::fs::read(path).map_err(|e| crate::Error::io(path, &e))?;
-    let mut mesh = load_mesh_bytes(&bytes, path)?;
+    use std::io::{Read, Seek};
+    let io = |e: std::io::Error| crate::Error::io(path, &e);
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let mut head = Vec::with_capacity(1024);
+    (&mut file).take(1024).read_to_end(&mut head).map_err(io)?;
+    let mut mesh = if len > 1024 && stl::looks_like_binary_header(&head, len) {
+        // Large binary STL: stream it instead of holding the file in memory.
+        file.rewind().map_err(io)?;
+        let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+        stl::read_binary(&mut reader, len, DEFAULT_WELD_TOLERANCE).map_err(|e| e.in_file(path))?
+    } else {
+        let mut bytes = head;
+        file.read_to_end(&mut bytes).map_err(io)?;
+        load_mesh_bytes(&bytes, path)?
+    };
     if scale != 1.0 {
         mesh.scale(scale);
     }

@@ -12,14 +12,19 @@ const RECORD: usize = 50;
 /// True when the size matches a binary STL's declared triangle count, or the file cannot
 /// be ASCII (it is not "solid" followed by text).
 pub fn looks_like_binary(bytes: &[u8]) -> bool {
-    if bytes.len() < HEADER + 4 {
+    looks_like_binary_header(bytes, bytes.len() as u64)
+}
+
+/// [`looks_like_binary`] from the first bytes of a file of `len` bytes.
+pub fn looks_like_binary_header(head: &[u8], len: u64) -> bool {
+    if head.len() < HEADER + 4 {
         return false;
     }
-    let n = u32::from_le_bytes(bytes[HEADER..HEADER + 4].try_into().unwrap()) as u64;
-    if HEADER as u64 + 4 + n * RECORD as u64 == bytes.len() as u64 {
+    let n = u32::from_le_bytes(head[HEADER..HEADER + 4].try_into().unwrap()) as u64;
+    if HEADER as u64 + 4 + n * RECORD as u64 == len {
         return true;
     }
-    !looks_like_ascii(bytes) && !super::obj::looks_like_obj(bytes)
+    !looks_like_ascii(head) && !super::obj::looks_like_obj(head)
 }
 
 /// True when the file starts with `solid` and the first kilobyte is text.
@@ -44,40 +49,68 @@ fn finite(p: DVec3, what: impl Fn() -> Error) -> Result<DVec3> {
     }
 }
 
-/// Parses a binary STL.
+/// Parses a binary STL held in memory.
 pub fn parse_binary(bytes: &[u8], weld_tolerance: f64) -> Result<Mesh> {
-    if bytes.len() < HEADER + 4 {
+    read_binary(
+        &mut std::io::Cursor::new(bytes),
+        bytes.len() as u64,
+        weld_tolerance,
+    )
+}
+
+/// Reads a binary STL of `len` bytes from `reader`, record by record, so that memory is the
+/// welded mesh only. The declared triangle count is checked against `len` before anything
+/// is allocated.
+pub fn read_binary(reader: &mut impl std::io::Read, len: u64, weld_tolerance: f64) -> Result<Mesh> {
+    let io_err =
+        |e: std::io::Error, at: u64| Error::parse(format!("reading failed: {e}")).at_byte(at);
+    if len < (HEADER + 4) as u64 {
         return Err(Error::parse(format!(
-            "a binary STL has an 84-byte header but the file holds only {} bytes",
-            bytes.len()
+            "a binary STL has an 84-byte header but the file holds only {len} bytes"
         ))
         .at_byte(0)
         .hint("the file is truncated or not an STL"));
     }
-    let declared = u32::from_le_bytes(bytes[HEADER..HEADER + 4].try_into().unwrap()) as u64;
-    let available = (bytes.len() - HEADER - 4) as u64 / RECORD as u64;
+    let mut head = [0u8; HEADER + 4];
+    reader.read_exact(&mut head).map_err(|e| io_err(e, 0))?;
+    let declared = u32::from_le_bytes(head[HEADER..].try_into().unwrap()) as u64;
+    let available = (len - HEADER as u64 - 4) / RECORD as u64;
     if declared > available {
         return Err(Error::parse(format!(
-            "the header declares {declared} triangles but the file holds only {available} ({} bytes)",
-            bytes.len()
+            "the header declares {declared} triangles but the file holds only {available} ({len} bytes)"
         ))
         .at_byte(HEADER as u64)
         .hint("the file is truncated: export it again"));
     }
     let n = declared as usize;
     let mut b = MeshBuilder::with_capacity(weld_tolerance, n);
-    let f = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap()) as f64;
-    for i in 0..n {
-        let base = HEADER + 4 + i * RECORD;
-        let mut c = [DVec3::ZERO; 3];
-        for (k, corner) in c.iter_mut().enumerate() {
-            let o = base + 12 + k * 12;
-            *corner = finite(DVec3::new(f(o), f(o + 4), f(o + 8)), || {
-                Error::parse(format!("triangle {i} has a NaN or infinite coordinate"))
-                    .at_byte(o as u64)
-            })?;
+    const CHUNK: usize = 4096;
+    let mut buf = vec![0u8; CHUNK * RECORD];
+    let mut done = 0usize;
+    while done < n {
+        let count = (n - done).min(CHUNK);
+        let bytes = &mut buf[..count * RECORD];
+        let chunk_start = (HEADER + 4 + done * RECORD) as u64;
+        reader
+            .read_exact(bytes)
+            .map_err(|e| io_err(e, chunk_start))?;
+        let f = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap()) as f64;
+        for r in 0..count {
+            let base = r * RECORD;
+            let mut c = [DVec3::ZERO; 3];
+            for (k, corner) in c.iter_mut().enumerate() {
+                let o = base + 12 + k * 12;
+                *corner = finite(DVec3::new(f(o), f(o + 4), f(o + 8)), || {
+                    Error::parse(format!(
+                        "triangle {} has a NaN or infinite coordinate",
+                        done + r
+                    ))
+                    .at_byte(chunk_start + o as u64)
+                })?;
+            }
+            b.add_triangle(c[0], c[1], c[2]);
         }
-        b.add_triangle(c[0], c[1], c[2]);
+        done += count;
     }
     Ok(b.finish())
 }
