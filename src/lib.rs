@@ -12,6 +12,7 @@ pub mod geom;
 pub mod job;
 pub mod machine;
 pub mod progress;
+pub mod sim;
 pub mod tool;
 pub mod toolpath;
 
