@@ -143,7 +143,7 @@ impl<'a> SliceIndex<'a> {
     fn candidates(&self, z: f64) -> &[u32] {
         let buckets = self.bucket_start.len() - 1;
         let k = (z - self.z0) / self.dz;
-        if !(k >= 0.0) || k > buckets as f64 + 1.0 {
+        if k.is_nan() || k < 0.0 || k > buckets as f64 + 1.0 {
             return &[];
         }
         let k = (k.floor() as usize).min(buckets - 1);
