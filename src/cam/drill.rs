@@ -115,8 +115,8 @@ pub fn find_holes(mesh: &Mesh, d_min: f64, d_max: f64, tolerance: f64) -> (Vec<H
         }
     }
     let mut groups: HashMap<usize, Vec<usize>> = HashMap::new();
-    for t in 0..n {
-        if vertical[t] {
+    for (t, &v) in vertical.iter().enumerate() {
+        if v {
             let r = find(&mut parent, t);
             groups.entry(r).or_default().push(t);
         }
@@ -259,7 +259,9 @@ pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
                 return Err(Error::invalid("give `depth` or `bottom`, not both"));
             }
             (None, None) => {
-                return Err(Error::invalid("drilling given points needs `depth` or `bottom`"))
+                return Err(Error::invalid(
+                    "drilling given points needs `depth` or `bottom`",
+                ))
             }
             _ => return Err(Error::invalid("the hole bottom must be below its top")),
         };
@@ -318,7 +320,9 @@ pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     );
     for (name, v) in [("peck", peck), ("chip_break_retract", back)] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!("`{name}` must be positive, not {v}")));
+            return Err(Error::invalid(format!(
+                "`{name}` must be positive, not {v}"
+            )));
         }
     }
     if !(dwell.is_finite() && dwell >= 0.0) {

@@ -77,13 +77,21 @@ pub fn face(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
     let stepover = p.stepover.unwrap_or(ctx.tool.cutting.stepover);
     let overhang = p.overhang.unwrap_or(r + 1.0);
-    for (name, v) in [("depth", p.depth), ("stepdown", stepdown), ("stepover", stepover)] {
+    for (name, v) in [
+        ("depth", p.depth),
+        ("stepdown", stepdown),
+        ("stepover", stepover),
+    ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!("`{name}` must be positive, not {v}")));
+            return Err(Error::invalid(format!(
+                "`{name}` must be positive, not {v}"
+            )));
         }
     }
     if !(overhang.is_finite() && overhang >= 0.0) {
-        return Err(Error::invalid(format!("`overhang` must be >= 0, not {overhang}")));
+        return Err(Error::invalid(format!(
+            "`overhang` must be >= 0, not {overhang}"
+        )));
     }
     if stepover > 2.0 * r {
         return Err(Error::invalid(format!(
@@ -162,7 +170,9 @@ fn zigzag(area: Aabb2, r: f64, stepover: f64, overhang: f64, along_y: bool) -> P
         vec![0.5 * (lo.y + hi.y)]
     } else {
         let n = ((y1 - y0) / stepover - 1e-9).ceil().max(1.0) as usize;
-        (0..=n).map(|i| y0 + (y1 - y0) * i as f64 / n as f64).collect()
+        (0..=n)
+            .map(|i| y0 + (y1 - y0) * i as f64 / n as f64)
+            .collect()
     };
     let mut pts: Vec<DVec2> = Vec::new();
     pts.push(DVec2::new(x0.min(lo.x - out), rows[0]));

@@ -79,7 +79,10 @@ impl Seg {
         let m = self.point_at(from, t);
         match *self {
             Seg::Line(p) => (Seg::Line(m), Seg::Line(p)),
-            Seg::Arc { to, center, dir } => (Seg::Arc { to: m, center, dir }, Seg::Arc { to, center, dir }),
+            Seg::Arc { to, center, dir } => (
+                Seg::Arc { to: m, center, dir },
+                Seg::Arc { to, center, dir },
+            ),
         }
     }
     /// The same geometry run backwards, ending at `from`.
@@ -254,7 +257,10 @@ impl Pass {
             .iter()
             .enumerate()
             .map(|(i, s)| (i, s.to().truncate().distance_squared(p)))
-            .fold((usize::MAX, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+            .fold(
+                (usize::MAX, f64::INFINITY),
+                |a, b| if b.1 < a.1 { b } else { a },
+            );
         if best == usize::MAX || best + 1 == self.segs.len() {
             return self.clone();
         }
@@ -562,7 +568,11 @@ impl Linker {
             Entry::Ramp { angle, max_length } => {
                 let depth = top - start.z;
                 self.approach(start.truncate().extend(top), top, cleared);
-                self.feed_to(start.truncate().extend(top), self.params.plunge_feed, Class::Air);
+                self.feed_to(
+                    start.truncate().extend(top),
+                    self.params.plunge_feed,
+                    Class::Air,
+                );
                 if depth > SAME {
                     let slope = angle.to_radians().tan().max(1e-3);
                     self.ramp(pass, top, slope, max_length);
@@ -686,17 +696,23 @@ impl Linker {
 /// steps no larger than `step`, the last exactly at `bottom`. Empty when `bottom >= top`.
 pub fn levels(top: f64, bottom: f64, step: f64) -> Vec<f64> {
     let depth = top - bottom;
-    if !(depth > 1e-9) || !(step > 0.0) {
+    if depth.is_nan() || step.is_nan() || depth <= 1e-9 || step <= 0.0 {
         return Vec::new();
     }
     let n = (depth / step - 1e-9).ceil().max(1.0) as usize;
     (1..=n)
-        .map(|i| if i == n { bottom } else { top - depth * i as f64 / n as f64 })
+        .map(|i| {
+            if i == n {
+                bottom
+            } else {
+                top - depth * i as f64 / n as f64
+            }
+        })
         .collect()
 }
 
 /// Visiting order for `points` starting from `start` (open path, not returning): nearest
-/// neighbour, then 2-opt until no reversal shortens the route.
+/// neighbour, then 2-opt and or-opt (moving one point) until neither shortens the route.
 pub fn order_points(points: &[DVec2], start: DVec2) -> Vec<usize> {
     let n = points.len();
     let mut left: Vec<usize> = (0..n).collect();
@@ -712,8 +728,65 @@ pub fn order_points(points: &[DVec2], start: DVec2) -> Vec<usize> {
         cur = points[i];
         order.push(i);
     }
-    two_opt(&mut order, points, start);
+    // Alternate 2-opt and or-opt (moving one point elsewhere) until neither helps.
+    for _ in 0..20 {
+        two_opt(&mut order, points, start);
+        if !or_opt(&mut order, points, start) {
+            break;
+        }
+    }
     order
+}
+
+/// Moves single points to a better place in the route; true when something improved.
+fn or_opt(order: &mut Vec<usize>, pts: &[DVec2], start: DVec2) -> bool {
+    let n = order.len();
+    if n < 3 {
+        return false;
+    }
+    let mut any = false;
+    for _ in 0..n {
+        let mut improved = false;
+        for i in 0..n {
+            let at = |o: &[usize], k: usize| if k == 0 { start } else { pts[o[k - 1]] };
+            // Route as positions 0 (start), 1..=n (points).
+            let k = i + 1;
+            let p = at(order, k);
+            let prev = at(order, k - 1);
+            let gain = if k < n {
+                let next = at(order, k + 1);
+                prev.distance(p) + p.distance(next) - prev.distance(next)
+            } else {
+                prev.distance(p)
+            };
+            let q = order.remove(i);
+            // Insert after position j of the shortened route (0..=n-1).
+            let mut best = (gain - 1e-9, usize::MAX);
+            for j in 0..n {
+                let a = at(order, j);
+                let cost = if j + 1 < n {
+                    let b = at(order, j + 1);
+                    a.distance(p) + p.distance(b) - a.distance(b)
+                } else {
+                    a.distance(p)
+                };
+                if cost < best.0 {
+                    best = (cost, j);
+                }
+            }
+            if best.1 == usize::MAX {
+                order.insert(i, q);
+            } else {
+                order.insert(best.1, q);
+                improved = true;
+                any = true;
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    any
 }
 
 /// Route length of `order` from `start`.
@@ -855,7 +928,11 @@ mod tests {
         assert!((got.rapid - r.rapid_mm).abs() < 1e-9);
         assert!((got.feed - (r.cutting_mm + r.air_mm)).abs() < 1e-9);
         // Two laps of 40 mm, plunges of 2 mm each in material.
-        assert!((r.cutting_mm - (80.0 + 4.0)).abs() < 1e-9, "{}", r.cutting_mm);
+        assert!(
+            (r.cutting_mm - (80.0 + 4.0)).abs() < 1e-9,
+            "{}",
+            r.cutting_mm
+        );
         // Feed from 1 mm above the material each time.
         assert!((r.air_mm - 2.0).abs() < 1e-9);
         assert!(tp.bounds(None).max.z <= 20.0 + 1e-12);
@@ -893,7 +970,12 @@ mod tests {
         let start = DVec3::new(12.0, 10.0, -6.0);
         let center = DVec2::new(10.0, 10.0);
         let pass = Pass::polyline(&[start, DVec3::new(20.0, 10.0, -6.0)]);
-        l.cut(&pass, Entry::Helix { center, angle: 3.0 }, 0.0, &AlwaysRetract);
+        l.cut(
+            &pass,
+            Entry::Helix { center, angle: 3.0 },
+            0.0,
+            &AlwaysRetract,
+        );
         let mut r = OperationReport::default();
         let moves = l.finish(&mut r);
         let tp = toolpath(moves.clone());
