@@ -4,6 +4,7 @@
 
 mod info;
 mod run;
+mod slice;
 
 use crate::error::Error;
 use crate::progress::Progress;
@@ -25,6 +26,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
     Run(run::RunArgs),
+    /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
+    Slice(slice::SliceArgs),
 }
 
 /// Exit status of the command.
@@ -43,6 +46,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
+        Command::Slice(a) => slice::run(a),
     };
     match result {
         Ok(code) => code,

@@ -4,6 +4,7 @@
 //! `geom` knows nothing of tools, toolpaths or G-code, and does no I/O beyond its loaders.
 
 pub mod aabb;
+pub mod extrude;
 pub mod mesh;
 pub mod obj;
 pub mod region;
@@ -11,6 +12,7 @@ pub mod slice;
 pub mod stl;
 pub mod stock;
 pub mod transform;
+pub mod triangulate;
 pub mod validate;
 
 pub use aabb::{Aabb2, Aabb3};

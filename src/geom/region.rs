@@ -337,7 +337,7 @@ impl Contour {
     }
     /// Total length of the loop.
     pub fn perimeter(&self) -> f64 {
-        self.segments().map(|s| s.length()).sum()
+        self.segments().fold(0.0, |a, s| a + s.length())
     }
     /// The loop traversed the other way (arcs keep their shape).
     pub fn reversed(&self) -> Contour {
@@ -628,11 +628,11 @@ impl Region {
     }
     /// Area (outers minus holes).
     pub fn area(&self) -> f64 {
-        self.loops.iter().map(|c| c.signed_area()).sum()
+        self.loops.iter().fold(0.0, |a, c| a + c.signed_area())
     }
     /// Total length of all loops.
     pub fn perimeter(&self) -> f64 {
-        self.loops.iter().map(|c| c.perimeter()).sum()
+        self.loops.iter().fold(0.0, |a, c| a + c.perimeter())
     }
     /// Whether `p` lies inside the region (boundary points may go either way).
     pub fn contains(&self, p: DVec2) -> bool {
