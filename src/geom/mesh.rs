@@ -174,16 +174,34 @@ impl Hasher for FxHasher {
 pub type FxHashMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
 
 /// Builds a mesh from triangles given by their corners, welding corners that lie within
-/// the tolerance of an existing vertex. Cells of four tolerances are hashed; a corner
-/// looks in its own cell and in the neighbours it is within tolerance of, so every pair
-/// closer than the tolerance is welded (the first vertex seen wins).
+/// the tolerance of an existing vertex. Space is cut into cubic cells four tolerances
+/// wide; a corner looks in its own cell and across each cell boundary it is within
+/// tolerance of, so every pair closer than the tolerance is welded (the first vertex seen
+/// wins). The cell table is open-addressed and holds only vertex indices (4 bytes a slot):
+/// a cell's key is recomputed from its first vertex, and the other vertices of a cell
+/// hang off it in `chain`.
 pub struct MeshBuilder {
     tolerance: f64,
     inv_cell: f64,
-    cells: FxHashMap<[i64; 3], u32>,
-    /// Next vertex in the same cell (u32::MAX ends the chain).
+    /// Slots hold the first vertex of a cell, or `EMPTY`; the length is a power of two.
+    slots: Vec<u32>,
+    occupied: usize,
+    /// Next vertex in the same cell (`EMPTY` ends the chain).
     chain: Vec<u32>,
     mesh: Mesh,
+}
+
+const EMPTY: u32 = u32::MAX;
+
+#[inline]
+fn cell_hash(k: [i64; 3]) -> u64 {
+    let mut h = FxHasher::default();
+    h.write_i64(k[0]);
+    h.write_i64(k[1]);
+    h.write_i64(k[2]);
+    // Mix the high bits down: slots are picked by the low bits.
+    let x = h.finish();
+    x ^ (x >> 29) ^ (x >> 47)
 }
 
 impl MeshBuilder {
@@ -200,13 +218,13 @@ impl MeshBuilder {
         } else {
             1e-9
         };
-        let verts = triangles / 2 + 16;
-        let mut cells = FxHashMap::default();
-        cells.reserve(verts);
+        // A closed mesh has about half as many vertices as triangles; open grids a few more.
+        let verts = triangles / 2 + triangles / 32 + 16;
         MeshBuilder {
             tolerance,
             inv_cell: 1.0 / cell,
-            cells,
+            slots: vec![EMPTY; (verts * 2).next_power_of_two()],
+            occupied: 0,
             chain: Vec::with_capacity(verts),
             mesh: Mesh {
                 vertices: Vec::with_capacity(verts),
@@ -215,10 +233,29 @@ impl MeshBuilder {
         }
     }
 
+    #[inline]
+    fn cell_of(&self, p: DVec3) -> [i64; 3] {
+        let q = p * self.inv_cell;
+        [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
+    }
+
+    /// The slot of cell `key`: the one holding it, or the empty one where it would go.
+    fn slot(&self, key: [i64; 3]) -> usize {
+        let mask = self.slots.len() - 1;
+        let mut i = cell_hash(key) as usize & mask;
+        loop {
+            let v = self.slots[i];
+            if v == EMPTY || self.cell_of(self.mesh.vertices[v as usize]) == key {
+                return i;
+            }
+            i = (i + 1) & mask;
+        }
+    }
+
     fn find_in_cell(&self, key: [i64; 3], p: DVec3) -> Option<u32> {
-        let mut i = *self.cells.get(&key)?;
+        let mut i = self.slots[self.slot(key)];
         let tol2 = self.tolerance * self.tolerance;
-        while i != u32::MAX {
+        while i != EMPTY {
             if self.mesh.vertices[i as usize].distance_squared(p) <= tol2 {
                 return Some(i);
             }
@@ -227,16 +264,29 @@ impl MeshBuilder {
         None
     }
 
+    fn grow_table(&mut self) {
+        let mut slots = vec![EMPTY; self.slots.len() * 2];
+        let mask = slots.len() - 1;
+        for &head in self.slots.iter().filter(|&&v| v != EMPTY) {
+            let mut i = cell_hash(self.cell_of(self.mesh.vertices[head as usize])) as usize & mask;
+            while slots[i] != EMPTY {
+                i = (i + 1) & mask;
+            }
+            slots[i] = head;
+        }
+        self.slots = slots;
+    }
+
     /// The index of the vertex at `p`, adding it if no vertex is within tolerance.
     pub fn vertex(&mut self, p: DVec3) -> u32 {
-        let q = p * self.inv_cell;
-        let key = [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64];
+        let key = self.cell_of(p);
         if let Some(i) = self.find_in_cell(key, p) {
             return i;
         }
         if self.tolerance > 0.0 {
-            // Cells are four tolerances wide, so a point within tolerance of p lies in p's
-            // cell or across the nearer boundary on each axis where that boundary is close.
+            // A point within tolerance of p lies in p's cell or across the nearer boundary
+            // on each axis where that boundary is within a quarter cell.
+            let q = p * self.inv_cell;
             let frac = q - DVec3::new(key[0] as f64, key[1] as f64, key[2] as f64);
             let mut step = [0i64; 3];
             for a in 0..3 {
@@ -263,10 +313,16 @@ impl MeshBuilder {
             }
         }
         let idx = self.mesh.vertices.len() as u32;
+        let s = self.slot(key);
         self.mesh.vertices.push(p);
-        let head = self.cells.entry(key).or_insert(u32::MAX);
-        self.chain.push(*head);
-        *head = idx;
+        self.chain.push(self.slots[s]);
+        if self.slots[s] == EMPTY {
+            self.occupied += 1;
+        }
+        self.slots[s] = idx;
+        if self.occupied * 2 > self.slots.len() {
+            self.grow_table();
+        }
         idx
     }
 
@@ -380,6 +436,34 @@ mod tests {
         let k = b.vertex(DVec3::new(0.0060, 0.0, 0.0));
         assert_eq!(i, j);
         assert_ne!(i, k);
+    }
+
+    #[test]
+    fn welding_matches_brute_force_on_separated_clusters() {
+        // Clusters 1 mm apart, each a centre plus jittered copies within 0.4 × tolerance.
+        let tol = 1e-3;
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut points = Vec::new();
+        for i in 0..2000 {
+            let c = DVec3::new((i % 13) as f64, ((i / 13) % 11) as f64, (i / 143) as f64)
+                + DVec3::splat(0.37);
+            for _ in 0..3 {
+                points.push(c + DVec3::new(rnd(), rnd(), rnd()) * 0.4 * tol);
+            }
+        }
+        let mut b = MeshBuilder::new(tol);
+        let ids: Vec<u32> = points.iter().map(|&p| b.vertex(p)).collect();
+        let m = b.finish();
+        assert_eq!(m.vertices.len(), 2000);
+        for (k, &id) in ids.iter().enumerate() {
+            assert_eq!(id as usize, k / 3, "point {k}");
+        }
     }
 
     #[test]
