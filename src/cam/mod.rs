@@ -3,6 +3,8 @@
 //!
 //! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
 
+pub mod dropcutter;
+
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
 use crate::progress::Progress;

@@ -4,6 +4,8 @@
 //! `geom` knows nothing of tools, toolpaths or G-code, and does no I/O beyond its loaders.
 
 pub mod aabb;
+pub mod bvh;
+pub mod generate;
 pub mod mesh;
 pub mod obj;
 pub mod stl;

@@ -1,0 +1,575 @@
+//! The drop-cutter: for a cutter whose axis stands at (x, y), the lowest tool-tip z at
+//! which it touches a mesh without cutting into it.
+//!
+//! The cutter is the solid of revolution of its profile ([`Cutter::height_at`], the one
+//! the simulator uses) with a cylinder above. A point of the mesh at radial distance
+//! `r ≤ R` from the axis holds the tip at least `p.z − h(r)` high, so the answer is the
+//! largest `p.z − h(r)` over the mesh under the disk. Per triangle it is found exactly:
+//!
+//! - **vertex**: `v.z − h(r)`;
+//! - **facet**: the cutter's support point along the facet normal, where it lies inside
+//!   the triangle (closed form for every shape);
+//! - **edge**: along an edge's XY line at distance `d` from the axis, with `u` the
+//!   position along it, `f(u) = z(u) − h(√(d² + u²))` is unimodal on the rising side;
+//!   its maximum is at a segment end, at the rim, at a kink of the profile, or at the
+//!   root of `f′`: closed form for flat, ball and cone, a bracketed one-dimensional solve
+//!   (Illinois regula falsi on a monotone function) for the bull-nose torus.
+//!
+//! Queries go through a [`Bvh`]: a node whose highest point, lowered by the profile at
+//! its nearest XY distance, cannot beat the best height found so far is skipped, and the
+//! most promising nodes are visited first. Batches run in parallel with rayon; each point
+//! is independent, so results do not depend on the number of threads.
+
+use crate::error::{Error, Result};
+use crate::geom::bvh::{Bvh, NodeBounds, Visitor};
+use crate::geom::{DVec2, DVec3, Mesh};
+use crate::tool::{Cutter, CutterShape};
+use rayon::prelude::*;
+
+/// The shape of a cutter's end as the drop-cutter uses it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Profile {
+    /// A flat disk of radius `rf` rounded by a torus of tube radius `rc`
+    /// (`rc = 0`: flat end mill; `rf = 0`: ball; otherwise bull-nose), `R = rf + rc`.
+    Torus { rf: f64, rc: f64 },
+    /// A flat tip of radius `rt` and a cone rising `slope` mm per mm of radius up to
+    /// `R`, where it is `rim` high (V-bits and drills).
+    Cone { rt: f64, slope: f64, rim: f64 },
+}
+
+/// What part of a triangle the cutter rests on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ContactKind {
+    /// Nothing under the cutter.
+    None,
+    Vertex,
+    Facet,
+    Edge,
+}
+
+/// The result of one drop: the tip height, and where the cutter touches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Tool-tip z; `-∞` when nothing is under the cutter.
+    pub z: f64,
+    /// The touching point of the mesh.
+    pub point: DVec3,
+    pub kind: ContactKind,
+    /// Index of the touched triangle.
+    pub triangle: u32,
+}
+
+impl Contact {
+    /// No contact yet.
+    pub const NONE: Contact = Contact {
+        z: f64::NEG_INFINITY,
+        point: DVec3::ZERO,
+        kind: ContactKind::None,
+        triangle: u32::MAX,
+    };
+    /// True when the cutter touched something.
+    pub fn is_some(&self) -> bool {
+        self.kind != ContactKind::None
+    }
+    #[inline]
+    fn offer(&mut self, z: f64, point: DVec3, kind: ContactKind, triangle: u32) {
+        if z > self.z {
+            *self = Contact {
+                z,
+                point,
+                kind,
+                triangle,
+            };
+        }
+    }
+}
+
+/// A cutter prepared for dropping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DropCutter {
+    /// Cutting radius.
+    pub radius: f64,
+    pub profile: Profile,
+}
+
+/// Largest bracketing iterations of the bull-nose edge solve.
+const SOLVE_ITERATIONS: usize = 100;
+
+impl DropCutter {
+    /// The drop-cutter form of `cutter`.
+    pub fn new(cutter: &Cutter) -> Result<DropCutter> {
+        cutter.validate()?;
+        let r = cutter.radius();
+        let profile = match cutter.shape {
+            CutterShape::Flat => Profile::Torus { rf: r, rc: 0.0 },
+            CutterShape::Ball => Profile::Torus { rf: 0.0, rc: r },
+            CutterShape::BullNose { corner_radius } => Profile::Torus {
+                rf: r - corner_radius,
+                rc: corner_radius,
+            },
+            CutterShape::VBit { tip_diameter, .. } => {
+                let rt = tip_diameter * 0.5;
+                let slope = 1.0 / cutter.half_angle().expect("cone").tan();
+                Profile::Cone {
+                    rt,
+                    slope,
+                    rim: (r - rt) * slope,
+                }
+            }
+            CutterShape::Drill { .. } => {
+                let slope = 1.0 / cutter.half_angle().expect("cone").tan();
+                Profile::Cone {
+                    rt: 0.0,
+                    slope,
+                    rim: r * slope,
+                }
+            }
+        };
+        Ok(DropCutter { radius: r, profile })
+    }
+
+    /// The cutter that leaves `stock` mm on the surface, and the height to add to its tip
+    /// z. Exact for flat, ball and bull-nose (the cutter grown by a sphere of `stock` is a
+    /// torus cutter again); for cones the tip is only lifted by `stock` and the third
+    /// value is `false`.
+    pub fn with_stock(&self, stock: f64) -> (DropCutter, f64, bool) {
+        if stock == 0.0 {
+            return (*self, 0.0, true);
+        }
+        match self.profile {
+            Profile::Torus { rf, rc } => (
+                DropCutter {
+                    radius: self.radius + stock,
+                    profile: Profile::Torus { rf, rc: rc + stock },
+                },
+                stock,
+                true,
+            ),
+            Profile::Cone { .. } => (*self, stock, false),
+        }
+    }
+
+    /// Height of the cutting surface above the tip at radial distance `r` (clamped to the
+    /// radius); the same values as [`Cutter::height_at`].
+    #[inline]
+    pub fn height(&self, r: f64) -> f64 {
+        let r = r.min(self.radius);
+        match self.profile {
+            Profile::Torus { rf, rc } => {
+                if r <= rf {
+                    0.0
+                } else {
+                    let q = r - rf;
+                    rc - (rc * rc - q * q).max(0.0).sqrt()
+                }
+            }
+            Profile::Cone { rt, slope, .. } => {
+                if r <= rt {
+                    0.0
+                } else {
+                    (r - rt) * slope
+                }
+            }
+        }
+    }
+
+    /// Raises `best` to the cutter's contact with triangle `tri` (corners `p`) for the
+    /// axis at `c`, if that is higher.
+    #[inline]
+    pub fn triangle(&self, c: DVec2, p: &[DVec3; 3], tri: u32, best: &mut Contact) {
+        let r = self.radius;
+        // Cheap bound: the highest corner lowered by the profile at the box distance.
+        let mn = p[0].min(p[1]).min(p[2]);
+        let mx = p[0].max(p[1]).max(p[2]);
+        let dx = (mn.x - c.x).max(c.x - mx.x).max(0.0);
+        let dy = (mn.y - c.y).max(c.y - mx.y).max(0.0);
+        let d2 = dx * dx + dy * dy;
+        if d2 > r * r {
+            return;
+        }
+        if mx.z - self.height(d2.sqrt()) <= best.z {
+            return;
+        }
+        for v in p {
+            self.vertex(c, *v, tri, best);
+        }
+        self.facet(c, p, tri, best);
+        self.edge(c, p[0], p[1], tri, best);
+        self.edge(c, p[1], p[2], tri, best);
+        self.edge(c, p[2], p[0], tri, best);
+    }
+
+    #[inline]
+    fn vertex(&self, c: DVec2, v: DVec3, tri: u32, best: &mut Contact) {
+        let d2 = (v.x - c.x) * (v.x - c.x) + (v.y - c.y) * (v.y - c.y);
+        if d2 <= self.radius * self.radius {
+            best.offer(v.z - self.height(d2.sqrt()), v, ContactKind::Vertex, tri);
+        }
+    }
+
+    fn facet(&self, c: DVec2, p: &[DVec3; 3], tri: u32, best: &mut Contact) {
+        let mut n = (p[1] - p[0]).cross(p[2] - p[0]);
+        let len = n.length();
+        if len <= 0.0 {
+            return;
+        }
+        n /= len;
+        if n.z < 0.0 {
+            n = -n;
+        }
+        if n.z <= 1e-12 {
+            return; // vertical: edges and vertices hold the cutter
+        }
+        let nxy = DVec2::new(n.x, n.y);
+        let hs = nxy.length();
+        let u = if hs > 0.0 { nxy / hs } else { DVec2::ZERO };
+        let (cc, off_z) = match self.profile {
+            Profile::Torus { rf, rc } => (c - rf * u - rc * nxy, rc * (1.0 - n.z)),
+            Profile::Cone { rt, slope, rim } => {
+                if hs <= slope * n.z {
+                    (c - rt * u, 0.0)
+                } else {
+                    (c - self.radius * u, rim)
+                }
+            }
+        };
+        if !inside_xy(cc, p) {
+            return;
+        }
+        let t = (n.dot(p[0]) - nxy.dot(cc)) / n.z - off_z;
+        let z_cc = t + off_z;
+        best.offer(t, DVec3::new(cc.x, cc.y, z_cc), ContactKind::Facet, tri);
+    }
+
+    fn edge(&self, c: DVec2, p0: DVec3, p1: DVec3, tri: u32, best: &mut Contact) {
+        let e = DVec2::new(p1.x - p0.x, p1.y - p0.y);
+        let l2 = e.length_squared();
+        if l2 <= 0.0 {
+            return; // vertical edge: its top vertex holds the cutter
+        }
+        let len = l2.sqrt();
+        let dir = e / len;
+        let w0 = c - DVec2::new(p0.x, p0.y);
+        let s0 = w0.dot(dir);
+        let d = w0.perp_dot(dir).abs();
+        let r = self.radius;
+        if d > r {
+            return;
+        }
+        let w = (r * r - d * d).max(0.0).sqrt();
+        let lo = (-s0).max(-w);
+        let hi = (len - s0).min(w);
+        if lo > hi {
+            return;
+        }
+        let m = (p1.z - p0.z) / len;
+        let f = |u: f64| {
+            let z = p0.z + m * (s0 + u);
+            (z - self.height((d * d + u * u).sqrt()), z)
+        };
+        let try_u = |u: f64, best: &mut Contact| {
+            let u = u.clamp(lo, hi);
+            let (t, z) = f(u);
+            if t > best.z {
+                let q = DVec2::new(p0.x, p0.y) + (s0 + u) * dir;
+                best.offer(t, DVec3::new(q.x, q.y, z), ContactKind::Edge, tri);
+            }
+        };
+        try_u(lo, best);
+        try_u(hi, best);
+        try_u(0.0, best);
+        if m == 0.0 {
+            return;
+        }
+        let sgn = m.signum();
+        let am = m.abs();
+        match self.profile {
+            Profile::Torus { rf, rc } => {
+                if rc == 0.0 {
+                    return; // flat: f is linear, the ends hold the maximum
+                }
+                if rf == 0.0 {
+                    // Ball: f = z − R + √(w² − u²); f′ = 0 at u = m w / √(1 + m²).
+                    try_u(m * w / (1.0 + m * m).sqrt(), best);
+                    return;
+                }
+                // Bull-nose: G(v) = |m|√(rc² − q²) − q v / r with r = √(d² + v²),
+                // q = r − rf has the sign of f′ on the rising side and decreases from ≥ 0
+                // at the torus' inner edge to < 0 at the rim.
+                let g = |v: f64| {
+                    let rr = (d * d + v * v).sqrt();
+                    let q = (rr - rf).max(0.0);
+                    am * (rc * rc - q * q).max(0.0).sqrt() - q * v / rr.max(1e-300)
+                };
+                let mut a = (rf * rf - d * d).max(0.0).sqrt().min(w);
+                let mut b = w;
+                let (mut ga, mut gb) = (g(a), g(b));
+                if ga <= 0.0 {
+                    try_u(sgn * a, best);
+                    return;
+                }
+                if gb >= 0.0 {
+                    try_u(sgn * b, best);
+                    return;
+                }
+                let mut side = 0i8;
+                for _ in 0..SOLVE_ITERATIONS {
+                    if b - a <= 1e-13 * r {
+                        break;
+                    }
+                    let mut x = (a * gb - b * ga) / (gb - ga);
+                    if !(x > a && x < b) {
+                        x = 0.5 * (a + b);
+                    }
+                    let gx = g(x);
+                    if gx > 0.0 {
+                        a = x;
+                        ga = gx;
+                        if side == 1 {
+                            gb *= 0.5;
+                        }
+                        side = 1;
+                    } else if gx < 0.0 {
+                        b = x;
+                        gb = gx;
+                        if side == -1 {
+                            ga *= 0.5;
+                        }
+                        side = -1;
+                    } else {
+                        a = x;
+                        b = x;
+                    }
+                }
+                try_u(sgn * 0.5 * (a + b), best);
+            }
+            Profile::Cone { rt, slope, .. } => {
+                if d < rt {
+                    let k = (rt * rt - d * d).sqrt();
+                    try_u(k, best);
+                    try_u(-k, best);
+                }
+                // f′ = m − (v / r) · slope in the cone: root at v = d k / √(1 − k²).
+                let k = am / slope;
+                if k < 1.0 {
+                    let v = d * k / (1.0 - k * k).sqrt();
+                    try_u(sgn * v, best);
+                }
+            }
+        }
+    }
+}
+
+/// True when `q` lies in the closed XY projection of the triangle.
+#[inline]
+fn inside_xy(q: DVec2, p: &[DVec3; 3]) -> bool {
+    let a = DVec2::new(p[0].x, p[0].y);
+    let b = DVec2::new(p[1].x, p[1].y);
+    let c = DVec2::new(p[2].x, p[2].y);
+    let d1 = (b - a).perp_dot(q - a);
+    let d2 = (c - b).perp_dot(q - b);
+    let d3 = (a - c).perp_dot(q - c);
+    (d1 >= 0.0 && d2 >= 0.0 && d3 >= 0.0) || (d1 <= 0.0 && d2 <= 0.0 && d3 <= 0.0)
+}
+
+/// A mesh, its index and a cutter: drops at any (x, y).
+#[derive(Debug, Clone, Copy)]
+pub struct DropSurface<'a> {
+    pub mesh: &'a Mesh,
+    pub bvh: &'a Bvh,
+    pub cutter: DropCutter,
+}
+
+struct DropVisitor<'a> {
+    s: &'a DropSurface<'a>,
+    c: DVec2,
+    best: Contact,
+}
+
+impl Visitor for DropVisitor<'_> {
+    #[inline]
+    fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+        let d = b.distance_xy(self.c);
+        if d > self.s.cutter.radius {
+            return None;
+        }
+        let bound = b.zmax - self.s.cutter.height(d);
+        (bound > self.best.z).then_some(bound)
+    }
+    #[inline]
+    fn triangle(&mut self, t: u32) -> bool {
+        let p = self.s.mesh.corners(t as usize);
+        self.s.cutter.triangle(self.c, &p, t, &mut self.best);
+        false
+    }
+}
+
+struct AboveVisitor<'a> {
+    s: &'a DropSurface<'a>,
+    c: DVec2,
+    z: f64,
+    found: bool,
+}
+
+impl Visitor for AboveVisitor<'_> {
+    #[inline]
+    fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+        let d = b.distance_xy(self.c);
+        if d > self.s.cutter.radius {
+            return None;
+        }
+        let bound = b.zmax - self.s.cutter.height(d);
+        (bound > self.z).then_some(bound)
+    }
+    #[inline]
+    fn triangle(&mut self, t: u32) -> bool {
+        let p = self.s.mesh.corners(t as usize);
+        let mut best = Contact {
+            z: self.z,
+            ..Contact::NONE
+        };
+        self.s.cutter.triangle(self.c, &p, t, &mut best);
+        self.found = best.is_some();
+        self.found
+    }
+}
+
+impl<'a> DropSurface<'a> {
+    /// A drop surface over `mesh` indexed by `bvh` (built from the same mesh).
+    pub fn new(mesh: &'a Mesh, bvh: &'a Bvh, cutter: DropCutter) -> Result<Self> {
+        if bvh.triangle_count() != mesh.triangles.len() {
+            return Err(Error::invalid(
+                "the triangle index was built for another mesh",
+            ));
+        }
+        mesh.check_indices()?;
+        Ok(DropSurface { mesh, bvh, cutter })
+    }
+
+    /// The contact of the cutter with its axis at `c`.
+    pub fn drop(&self, c: DVec2) -> Contact {
+        let mut v = DropVisitor {
+            s: self,
+            c,
+            best: Contact::NONE,
+        };
+        self.bvh.traverse(&mut v);
+        v.best
+    }
+
+    /// True when the cutter with its tip at `z` and axis at `c` would cut into the mesh
+    /// (its drop height is above `z`). Stops at the first triangle that proves it.
+    pub fn cuts_at(&self, c: DVec2, z: f64) -> bool {
+        let mut v = AboveVisitor {
+            s: self,
+            c,
+            z,
+            found: false,
+        };
+        self.bvh.traverse(&mut v);
+        v.found
+    }
+
+    /// The same as [`DropSurface::drop`], testing every triangle of the mesh.
+    pub fn drop_brute_force(&self, c: DVec2) -> Contact {
+        let mut best = Contact::NONE;
+        for i in 0..self.mesh.triangles.len() {
+            self.cutter
+                .triangle(c, &self.mesh.corners(i), i as u32, &mut best);
+        }
+        best
+    }
+
+    /// Drops at every point, in parallel; the result is in the order of `points`.
+    pub fn drop_many(&self, points: &[DVec2]) -> Vec<Contact> {
+        points
+            .par_iter()
+            .with_min_len(64)
+            .map(|&c| self.drop(c))
+            .collect()
+    }
+}
+
+/// Grid positions `min + i·step` while not beyond `max` (a relative 1e-9 of a step is
+/// allowed for rounding, so 0..10 by 0.1 includes 10).
+pub fn grid_axis(min: f64, max: f64, step: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    if !(step > 0.0) || !(max >= min) {
+        return out;
+    }
+    let n = ((max - min) / step + 1e-9).floor() as usize;
+    for i in 0..=n {
+        out.push(min + i as f64 * step);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn heights_match_the_tool_profile() {
+        for c in [
+            Cutter::flat(6.0),
+            Cutter::ball(6.0),
+            Cutter::bull(6.0, 1.0),
+            Cutter::vbit(6.0, 90.0),
+            Cutter::drill(5.0, 118.0),
+            Cutter::new(
+                CutterShape::VBit {
+                    included_angle: 60.0,
+                    tip_diameter: 1.0,
+                },
+                8.0,
+            ),
+        ] {
+            let d = DropCutter::new(&c).unwrap();
+            for i in 0..=100 {
+                let r = c.radius() * i as f64 / 100.0;
+                let want = c.height_at(r).unwrap();
+                assert!((d.height(r) - want).abs() < 1e-12, "{c:?} at {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn ball_on_a_horizontal_edge_is_a_circle() {
+        // Edge along X at y = 0, z = 1; ball R = 3 with its axis 2 mm off the edge:
+        // the sphere meets the vertical plane in a circle of radius √5, so the tip is at
+        // 1 + √5 − 3.
+        let d = DropCutter::new(&Cutter::ball(6.0)).unwrap();
+        let p = [
+            DVec3::new(-10.0, 0.0, 1.0),
+            DVec3::new(10.0, 0.0, 1.0),
+            DVec3::new(0.0, -10.0, -20.0),
+        ];
+        let mut best = Contact::NONE;
+        d.triangle(DVec2::new(0.0, 2.0), &p, 0, &mut best);
+        assert_eq!(best.kind, ContactKind::Edge);
+        assert!((best.z - (1.0 + 5f64.sqrt() - 3.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn facet_contact_of_a_ball_on_a_slope() {
+        // Plane z = x/2 under a ball of R = 3 at x = 0: tip = R/cos θ − R.
+        let d = DropCutter::new(&Cutter::ball(6.0)).unwrap();
+        let p = [
+            DVec3::new(-50.0, -50.0, -25.0),
+            DVec3::new(50.0, -50.0, 25.0),
+            DVec3::new(0.0, 50.0, 0.0),
+        ];
+        let mut best = Contact::NONE;
+        d.triangle(DVec2::ZERO, &p, 0, &mut best);
+        assert_eq!(best.kind, ContactKind::Facet);
+        let cos = 1.0 / (1.0f64 + 0.25).sqrt();
+        assert!((best.z - (3.0 / cos - 3.0)).abs() < 1e-12, "{best:?}");
+    }
+
+    #[test]
+    fn grid_axis_includes_the_end() {
+        assert_eq!(grid_axis(0.0, 1.0, 0.1).len(), 11);
+        assert_eq!(grid_axis(0.0, 1.05, 0.1).len(), 11);
+        assert!(grid_axis(1.0, 0.0, 0.1).is_empty());
+    }
+}

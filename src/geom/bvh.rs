@@ -1,0 +1,427 @@
+//! A bounding-volume hierarchy over a mesh's triangles, for queries from above: which
+//! triangles lie under a disk (a cutter seen along Z), and how high can they reach.
+//!
+//! Triangles are ordered along a Morton (Z-order) curve of their XY centroids and split at
+//! the middle of each range, so the tree's shape depends only on the mesh. Nodes hold the
+//! XY box and the Z range of their triangles in `f32`, rounded outwards, so a node's box
+//! always contains its triangles and pruning on it is exact. The build runs in parallel
+//! (rayon) and gives the same tree for any number of threads.
+//!
+//! Memory: 32 bytes per node plus 4 per triangle; with leaves of up to [`LEAF_SIZE`]
+//! triangles that is about 20 bytes per triangle, less than the mesh itself.
+
+use super::{DVec2, DVec3, Mesh};
+use rayon::prelude::*;
+
+/// Most triangles in a leaf.
+pub const LEAF_SIZE: usize = 4;
+
+/// Below this many triangles a subtree is built on the current thread.
+const PARALLEL_CUTOFF: usize = 8192;
+
+/// The bounds of a node as a query sees them (exact outward roundings of the `f32` store).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NodeBounds {
+    pub min: DVec2,
+    pub max: DVec2,
+    pub zmin: f64,
+    pub zmax: f64,
+}
+
+impl NodeBounds {
+    /// Distance in XY from `p` to the box (0 inside).
+    #[inline]
+    pub fn distance_xy(&self, p: DVec2) -> f64 {
+        let dx = (self.min.x - p.x).max(p.x - self.max.x).max(0.0);
+        let dy = (self.min.y - p.y).max(p.y - self.max.y).max(0.0);
+        (dx * dx + dy * dy).sqrt()
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C)]
+struct Node {
+    min: [f32; 2],
+    max: [f32; 2],
+    zmin: f32,
+    zmax: f32,
+    /// Leaf: offset of the first triangle in `order`. Inner: index of the right child
+    /// (the left child follows its parent).
+    first: u32,
+    /// Triangles in a leaf; 0 for an inner node.
+    count: u32,
+}
+
+impl Node {
+    #[inline]
+    fn bounds(&self) -> NodeBounds {
+        NodeBounds {
+            min: DVec2::new(self.min[0] as f64, self.min[1] as f64),
+            max: DVec2::new(self.max[0] as f64, self.max[1] as f64),
+            zmin: self.zmin as f64,
+            zmax: self.zmax as f64,
+        }
+    }
+}
+
+/// What a traversal does at each node and triangle.
+pub trait Visitor {
+    /// `None` to skip the node and everything under it, or a priority: among the children
+    /// of a node, the one with the higher priority is visited first.
+    fn node(&mut self, bounds: &NodeBounds) -> Option<f64>;
+    /// Called for each triangle in a visited leaf; return `true` to stop the traversal.
+    fn triangle(&mut self, index: u32) -> bool;
+}
+
+/// The triangle index of a mesh (see the module documentation).
+#[derive(Debug, Clone, Default)]
+pub struct Bvh {
+    nodes: Vec<Node>,
+    order: Vec<u32>,
+}
+
+/// Largest `f32` not above `x`.
+#[inline]
+fn f32_down(x: f64) -> f32 {
+    let f = x as f32;
+    if (f as f64) > x {
+        f.next_down()
+    } else {
+        f
+    }
+}
+
+/// Smallest `f32` not below `x`.
+#[inline]
+fn f32_up(x: f64) -> f32 {
+    let f = x as f32;
+    if (f as f64) < x {
+        f.next_up()
+    } else {
+        f
+    }
+}
+
+/// Spreads the low 16 bits of `v` to the even bits.
+#[inline]
+fn spread(v: u32) -> u32 {
+    let mut x = v & 0xffff;
+    x = (x | (x << 8)) & 0x00ff_00ff;
+    x = (x | (x << 4)) & 0x0f0f_0f0f;
+    x = (x | (x << 2)) & 0x3333_3333;
+    x = (x | (x << 1)) & 0x5555_5555;
+    x
+}
+
+/// Number of nodes of a subtree over `n` triangles.
+fn node_count(n: usize) -> usize {
+    if n <= LEAF_SIZE {
+        1
+    } else {
+        1 + node_count(n / 2) + node_count(n - n / 2)
+    }
+}
+
+/// Per-triangle box used while building: xy min/max, z min/max.
+#[derive(Clone, Copy)]
+struct TriBox {
+    min: [f64; 3],
+    max: [f64; 3],
+}
+
+impl TriBox {
+    const EMPTY: TriBox = TriBox {
+        min: [f64::INFINITY; 3],
+        max: [f64::NEG_INFINITY; 3],
+    };
+    fn union(&self, o: &TriBox) -> TriBox {
+        let mut b = *self;
+        for a in 0..3 {
+            b.min[a] = b.min[a].min(o.min[a]);
+            b.max[a] = b.max[a].max(o.max[a]);
+        }
+        b
+    }
+    fn node(&self, first: u32, count: u32) -> Node {
+        Node {
+            min: [f32_down(self.min[0]), f32_down(self.min[1])],
+            max: [f32_up(self.max[0]), f32_up(self.max[1])],
+            zmin: f32_down(self.min[2]),
+            zmax: f32_up(self.max[2]),
+            first,
+            count,
+        }
+    }
+}
+
+fn tri_box(c: [DVec3; 3]) -> TriBox {
+    let mn = c[0].min(c[1]).min(c[2]);
+    let mx = c[0].max(c[1]).max(c[2]);
+    TriBox {
+        min: mn.to_array(),
+        max: mx.to_array(),
+    }
+}
+
+/// Builds the subtree over `order[..]` (whose global offset is `offset`) into `nodes`
+/// (exactly `node_count(order.len())` long, the subtree root at `nodes[0]`, whose global
+/// index is `base`). Returns the subtree's box.
+fn build_range(
+    boxes: &[TriBox],
+    order: &[u32],
+    offset: usize,
+    nodes: &mut [Node],
+    base: usize,
+) -> TriBox {
+    let n = order.len();
+    if n <= LEAF_SIZE {
+        let b = order
+            .iter()
+            .fold(TriBox::EMPTY, |acc, &t| acc.union(&boxes[t as usize]));
+        nodes[0] = b.node(offset as u32, n as u32);
+        return b;
+    }
+    let half = n / 2;
+    let left_count = node_count(half);
+    let (root, rest) = nodes.split_at_mut(1);
+    let (left_nodes, right_nodes) = rest.split_at_mut(left_count);
+    let (lo, hi) = order.split_at(half);
+    let right_index = base + 1 + left_count;
+    let (bl, br) = if n >= PARALLEL_CUTOFF {
+        rayon::join(
+            || build_range(boxes, lo, offset, left_nodes, base + 1),
+            || build_range(boxes, hi, offset + half, right_nodes, right_index),
+        )
+    } else {
+        (
+            build_range(boxes, lo, offset, left_nodes, base + 1),
+            build_range(boxes, hi, offset + half, right_nodes, right_index),
+        )
+    };
+    let b = bl.union(&br);
+    root[0] = b.node(right_index as u32, 0);
+    b
+}
+
+impl Bvh {
+    /// Builds the index of `mesh`'s triangles (in parallel).
+    pub fn build(mesh: &Mesh) -> Bvh {
+        let n = mesh.triangles.len();
+        if n == 0 {
+            return Bvh::default();
+        }
+        let boxes: Vec<TriBox> = (0..n)
+            .into_par_iter()
+            .map(|i| tri_box(mesh.corners(i)))
+            .collect();
+        let all = boxes
+            .par_iter()
+            .cloned()
+            .reduce(|| TriBox::EMPTY, |a, b| a.union(&b));
+        let span = DVec2::new(
+            (all.max[0] - all.min[0]).max(1e-300),
+            (all.max[1] - all.min[1]).max(1e-300),
+        );
+        let scale = 65535.0;
+        let mut keyed: Vec<(u32, u32)> = boxes
+            .par_iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let cx = 0.5 * (b.min[0] + b.max[0]);
+                let cy = 0.5 * (b.min[1] + b.max[1]);
+                let qx = (((cx - all.min[0]) / span.x) * scale).clamp(0.0, scale) as u32;
+                let qy = (((cy - all.min[1]) / span.y) * scale).clamp(0.0, scale) as u32;
+                (spread(qx) | (spread(qy) << 1), i as u32)
+            })
+            .collect();
+        keyed.par_sort_unstable();
+        let order: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
+        let mut nodes = vec![Node::default(); node_count(n)];
+        build_range(&boxes, &order, 0, &mut nodes, 0);
+        Bvh { nodes, order }
+    }
+
+    /// Number of triangles indexed.
+    pub fn triangle_count(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Number of nodes.
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Bytes of memory held by the index.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+            + self.order.capacity() * std::mem::size_of::<u32>()
+    }
+
+    /// Bounds of everything indexed (`None` for an empty index).
+    pub fn bounds(&self) -> Option<NodeBounds> {
+        self.nodes.first().map(Node::bounds)
+    }
+
+    /// Walks the tree depth first, as the visitor directs.
+    pub fn traverse<V: Visitor>(&self, v: &mut V) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack: [u32; 64] = [0; 64];
+        let mut top = 0usize;
+        let root = &self.nodes[0];
+        if v.node(&root.bounds()).is_none() {
+            return;
+        }
+        stack[0] = 0;
+        top += 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if node.count > 0 {
+                let s = node.first as usize;
+                for &t in &self.order[s..s + node.count as usize] {
+                    if v.triangle(t) {
+                        return;
+                    }
+                }
+                continue;
+            }
+            let li = stack[top] + 1;
+            let ri = node.first;
+            let pl = v.node(&self.nodes[li as usize].bounds());
+            let pr = v.node(&self.nodes[ri as usize].bounds());
+            match (pl, pr) {
+                (Some(a), Some(b)) => {
+                    // Push the lower priority first so the higher one is popped first.
+                    let (first, second) = if a >= b { (ri, li) } else { (li, ri) };
+                    stack[top] = first;
+                    stack[top + 1] = second;
+                    top += 2;
+                }
+                (Some(_), None) => {
+                    stack[top] = li;
+                    top += 1;
+                }
+                (None, Some(_)) => {
+                    stack[top] = ri;
+                    top += 1;
+                }
+                (None, None) => {}
+            }
+        }
+    }
+
+    /// Calls `f` for every triangle whose XY box comes within `radius` of `center`
+    /// (a superset: boxes, not triangles, are tested).
+    pub fn for_each_near(&self, center: DVec2, radius: f64, mut f: impl FnMut(u32)) {
+        struct Near<'a, F> {
+            c: DVec2,
+            r: f64,
+            f: &'a mut F,
+        }
+        impl<F: FnMut(u32)> Visitor for Near<'_, F> {
+            fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+                (b.distance_xy(self.c) <= self.r).then_some(0.0)
+            }
+            fn triangle(&mut self, t: u32) -> bool {
+                (self.f)(t);
+                false
+            }
+        }
+        self.traverse(&mut Near {
+            c: center,
+            r: radius,
+            f: &mut f,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::mesh::sphere_mesh;
+
+    #[test]
+    fn f32_rounding_is_outward() {
+        for x in [0.1f64, -0.1, 1.0 / 3.0, -7.77777777, 12345.678901, 0.0] {
+            assert!((f32_down(x) as f64) <= x);
+            assert!((f32_up(x) as f64) >= x);
+        }
+    }
+
+    #[test]
+    fn every_triangle_is_in_one_leaf_inside_its_box() {
+        let m = sphere_mesh(DVec3::new(1.0, -2.0, 3.0), 10.0, 96);
+        let bvh = Bvh::build(&m);
+        assert_eq!(bvh.node_count(), node_count(m.triangles.len()));
+        let mut seen = vec![0u32; m.triangles.len()];
+        for node in &bvh.nodes {
+            if node.count == 0 {
+                continue;
+            }
+            let b = node.bounds();
+            for &t in &bvh.order[node.first as usize..(node.first + node.count) as usize] {
+                seen[t as usize] += 1;
+                for p in m.corners(t as usize) {
+                    assert!(p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y);
+                    assert!(p.z >= b.zmin && p.z <= b.zmax);
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s == 1));
+    }
+
+    #[test]
+    fn near_query_finds_what_brute_force_finds() {
+        let m = sphere_mesh(DVec3::ZERO, 10.0, 64);
+        let bvh = Bvh::build(&m);
+        for (cx, cy, r) in [
+            (0.0, 0.0, 1.0),
+            (5.0, -3.0, 2.5),
+            (12.0, 0.0, 1.0),
+            (30.0, 0.0, 1.0),
+        ] {
+            let c = DVec2::new(cx, cy);
+            let mut got = Vec::new();
+            bvh.for_each_near(c, r, |t| got.push(t));
+            got.sort();
+            let want: Vec<u32> = (0..m.triangles.len() as u32)
+                .filter(|&t| {
+                    let b = tri_box(m.corners(t as usize));
+                    let nb = NodeBounds {
+                        min: DVec2::new(b.min[0], b.min[1]),
+                        max: DVec2::new(b.max[0], b.max[1]),
+                        zmin: b.min[2],
+                        zmax: b.max[2],
+                    };
+                    nb.distance_xy(c) <= r
+                })
+                .collect();
+            // The query may return more (whole leaves), never fewer; and far fewer than all.
+            for w in &want {
+                assert!(got.binary_search(w).is_ok());
+            }
+            assert!(got.len() <= 4 * want.len() + 8 && got.len() < m.triangles.len() / 4);
+        }
+    }
+
+    #[test]
+    fn build_is_deterministic() {
+        let m = sphere_mesh(DVec3::ZERO, 10.0, 256);
+        let a = Bvh::build(&m);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let b = pool.install(|| Bvh::build(&m));
+        assert_eq!(a.order, b.order);
+        assert_eq!(a.nodes.len(), b.nodes.len());
+        for (x, y) in a.nodes.iter().zip(&b.nodes) {
+            assert_eq!(
+                (x.first, x.count, x.zmax.to_bits()),
+                (y.first, y.count, y.zmax.to_bits())
+            );
+        }
+    }
+}

@@ -1,0 +1,381 @@
+//! 3D finishing: drop-cutter exactness against closed forms and brute force, the
+//! `surface` grid, raster and waterline passes.
+
+use swarf::cam::dropcutter::{Contact, ContactKind, DropCutter, DropSurface};
+use swarf::geom::bvh::Bvh;
+use swarf::geom::generate::{example_hemisphere, terrain, terrain_height};
+use swarf::geom::{DVec2, DVec3, Mesh};
+use swarf::tool::{Cutter, CutterShape};
+
+/// A small deterministic generator (xorshift64*), so the random checks are repeatable.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
+    }
+}
+
+fn cutters() -> Vec<Cutter> {
+    vec![
+        Cutter::flat(6.0),
+        Cutter::ball(6.0),
+        Cutter::bull(6.0, 1.0),
+        Cutter::bull(8.0, 2.5),
+        Cutter::vbit(6.0, 90.0),
+        Cutter::vbit(10.0, 60.0),
+        Cutter::new(
+            CutterShape::VBit {
+                included_angle: 120.0,
+                tip_diameter: 1.5,
+            },
+            6.0,
+        ),
+        Cutter::drill(5.0, 118.0),
+    ]
+}
+
+/// Distance of the dome's flattest facet from the sphere's centre, subtracted from the
+/// radius: the mesh contains the ball of radius `r - sag` and lies inside the ball of `r`.
+fn dome_sag(m: &Mesh, c: DVec3, r: f64) -> f64 {
+    let mut min_d = f64::INFINITY;
+    for i in 0..m.triangles.len() {
+        let p = m.corners(i);
+        if p.iter()
+            .all(|v| v.z > c.z - 1e-9 && (v.distance(c) - r).abs() < 1e-9)
+        {
+            let (n, d) = m.face_plane(i);
+            min_d = min_d.min(d - n.dot(c));
+        }
+    }
+    r - min_d
+}
+
+/// Closed-form tip height over the example hemisphere (sphere radius `rs`) for a ball or
+/// flat cutter of radius `rt` at distance `d` from the axis (inside the base).
+fn closed_form(ball: bool, rt: f64, rs: f64, d: f64) -> f64 {
+    let base = 5.0;
+    let dome = if ball {
+        if d < rs + rt {
+            5.0 + ((rs + rt).powi(2) - d * d).sqrt() - rt
+        } else {
+            f64::NEG_INFINITY
+        }
+    } else if d <= rt {
+        5.0 + rs
+    } else if d - rt < rs {
+        5.0 + (rs * rs - (d - rt).powi(2)).sqrt()
+    } else {
+        f64::NEG_INFINITY
+    };
+    dome.max(base)
+}
+
+#[test]
+fn hemisphere_heights_match_the_sphere_within_tessellation() {
+    let m = example_hemisphere(256);
+    let bvh = Bvh::build(&m);
+    let c = DVec3::new(0.0, 0.0, 5.0);
+    let sag = dome_sag(&m, c, 20.0);
+    // 256 segments, 64 rings: the flattest facet is 3.0 µm inside the sphere.
+    assert!(sag > 0.0 && sag < 3.1e-3, "sag {sag}");
+    for (ball, d) in [(true, 6.0), (false, 6.0), (true, 3.0), (false, 10.0)] {
+        let cutter = if ball {
+            Cutter::ball(d)
+        } else {
+            Cutter::flat(d)
+        };
+        let s = DropSurface::new(&m, &bvh, DropCutter::new(&cutter).unwrap()).unwrap();
+        let rt = d / 2.0;
+        let mut worst: f64 = 0.0;
+        let mut worst_upper: f64 = 0.0;
+        let lim = 30.0 - rt - 0.01;
+        let mut y = -lim;
+        while y <= lim {
+            let mut x = -lim;
+            while x <= lim {
+                let z = s.drop(DVec2::new(x, y)).z;
+                let r = x.hypot(y);
+                let hi = closed_form(ball, rt, 20.0, r);
+                let lo = closed_form(ball, rt, 20.0 - sag, r);
+                assert!(
+                    z <= hi + 1e-9 && z >= lo - 1e-9,
+                    "ball {ball} d {d} at ({x},{y}): {z} not in [{lo}, {hi}]"
+                );
+                worst = worst.max(hi - z);
+                if hi > 15.0 {
+                    worst_upper = worst_upper.max(hi - z);
+                }
+                x += 0.37;
+            }
+            y += 0.41;
+        }
+        // Near the equator a vertical error of the surface is magnified by its slope;
+        // on the upper half of the dome it stays within a few sags.
+        eprintln!("ball {ball} D{d}: sag {sag:.6}, worst {worst:.6}, above z=15 {worst_upper:.6}");
+        assert!(worst < 0.3, "worst {worst}");
+        assert!(worst_upper < 4.0 * sag, "upper worst {worst_upper}");
+        for (x, y) in [(0.0, 0.0), (5.0, 3.0), (-8.0, 9.0)] {
+            let z = s.drop(DVec2::new(x, y)).z;
+            let exact = closed_form(ball, rt, 20.0, f64::hypot(x, y));
+            assert!(
+                (exact - z).abs() <= 1.01 * sag + 1e-9,
+                "({x},{y}): {z} vs {exact}"
+            );
+        }
+    }
+}
+
+/// A soup of random triangles in [0, 20]² × [0, 10], some steep, some vertical, some tiny.
+fn random_soup(rng: &mut Rng, n: usize) -> Mesh {
+    let mut corners = Vec::new();
+    for i in 0..n {
+        let a = DVec3::new(
+            rng.range(0.0, 20.0),
+            rng.range(0.0, 20.0),
+            rng.range(0.0, 10.0),
+        );
+        let size = if i % 5 == 0 { 0.2 } else { 6.0 };
+        let mut b = a + DVec3::new(
+            rng.range(-size, size),
+            rng.range(-size, size),
+            rng.range(-3.0, 3.0),
+        );
+        let c = a + DVec3::new(
+            rng.range(-size, size),
+            rng.range(-size, size),
+            rng.range(-3.0, 3.0),
+        );
+        if i % 7 == 0 {
+            b = DVec3::new(a.x, a.y, a.z + 2.0); // vertical triangle
+        }
+        corners.push([a, b, c]);
+    }
+    Mesh::from_soup(&corners, 0.0)
+}
+
+/// Height the cutter's surface imposes from a point of the mesh.
+fn lift(c: &Cutter, axis: DVec2, p: DVec3) -> Option<f64> {
+    let r = DVec2::new(p.x, p.y).distance(axis);
+    c.height_at(r).map(|h| p.z - h)
+}
+
+/// Checks a contact independently of the drop-cutter's algebra: its point lies on its
+/// triangle and within the radius and gives exactly the height; no sampled point of any
+/// triangle under the cutter demands a higher tip.
+fn check_contact(m: &Mesh, cutter: &Cutter, axis: DVec2, got: &Contact, samples: usize) {
+    if got.is_some() {
+        let p = m.corners(got.triangle as usize);
+        let (n, d) = m.face_plane(got.triangle as usize);
+        assert!((n.dot(got.point) - d).abs() < 1e-9, "contact off the plane");
+        let h = lift(cutter, axis, got.point).expect("contact within the radius");
+        assert!((h - got.z).abs() < 1e-9, "contact height {h} vs {}", got.z);
+        // Inside the triangle: barycentric coordinates in 3D.
+        let (e0, e1, q) = (p[1] - p[0], p[2] - p[0], got.point - p[0]);
+        let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+        let (d20, d21) = (q.dot(e0), q.dot(e1));
+        let den = d00 * d11 - d01 * d01;
+        let v = (d11 * d20 - d01 * d21) / den;
+        let w = (d00 * d21 - d01 * d20) / den;
+        assert!(
+            v >= -1e-9 && w >= -1e-9 && v + w <= 1.0 + 1e-9,
+            "contact outside"
+        );
+    }
+    // Dense samples on every triangle; the best few are then refined by a pattern search
+    // in barycentric coordinates, so the sampled maximum closes in on the true one.
+    let point = |p: &[DVec3; 3], u: f64, v: f64| p[0] + u * (p[1] - p[0]) + v * (p[2] - p[0]);
+    let eval = |p: &[DVec3; 3], u: f64, v: f64| {
+        let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
+        let (u, v) = if u + v > 1.0 {
+            (u / (u + v), v / (u + v))
+        } else {
+            (u, v)
+        };
+        lift(cutter, axis, point(p, u, v)).unwrap_or(f64::NEG_INFINITY)
+    };
+    let mut top = f64::NEG_INFINITY;
+    let mut seeds: Vec<(f64, usize, f64, f64)> = Vec::new();
+    for i in 0..m.triangles.len() {
+        let p = m.corners(i);
+        let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
+        for a in 0..=samples {
+            for b in 0..=samples - a {
+                let (u, v) = (a as f64 / samples as f64, b as f64 / samples as f64);
+                let h = eval(&p, u, v);
+                if h > best.0 {
+                    best = (h, u, v);
+                }
+            }
+        }
+        for k in 0..3 {
+            let n = 20 * samples;
+            for j in 0..=n {
+                let t = j as f64 / n as f64;
+                let (u, v) = match k {
+                    0 => (t, 0.0),
+                    1 => (1.0 - t, t),
+                    _ => (0.0, 1.0 - t),
+                };
+                let h = eval(&p, u, v);
+                if h > best.0 {
+                    best = (h, u, v);
+                }
+            }
+        }
+        if best.0.is_finite() {
+            seeds.push((best.0, i, best.1, best.2));
+        }
+    }
+    seeds.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for &(h0, i, mut u, mut v) in seeds.iter().take(6) {
+        let p = m.corners(i);
+        let mut h = h0;
+        let mut step = 1.0 / samples as f64;
+        while step > 1e-9 {
+            let mut moved = false;
+            for (du, dv) in [
+                (1.0, 0.0),
+                (-1.0, 0.0),
+                (0.0, 1.0),
+                (0.0, -1.0),
+                (1.0, -1.0),
+                (-1.0, 1.0),
+                (1.0, 1.0),
+                (-1.0, -1.0),
+            ] {
+                let hn = eval(&p, u + du * step, v + dv * step);
+                if hn > h {
+                    h = hn;
+                    u += du * step;
+                    v += dv * step;
+                    moved = true;
+                    break;
+                }
+            }
+            if !moved {
+                step *= 0.5;
+            }
+        }
+        top = top.max(h);
+    }
+    assert!(
+        top <= got.z + 1e-9,
+        "a sampled point needs {top}, got {}",
+        got.z
+    );
+    if top.is_finite() {
+        assert!(
+            got.z - top < 1e-6,
+            "refined samples reach {top}, drop says {}",
+            got.z
+        );
+    }
+}
+
+#[test]
+fn random_cross_check_against_brute_force_and_sampling() {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let soup = random_soup(&mut rng, 120);
+    let hemi = example_hemisphere(48);
+    let terr = terrain(24, 20.0, terrain_height);
+    for (mi, m) in [&soup, &hemi, &terr].into_iter().enumerate() {
+        let bvh = Bvh::build(m);
+        let b = m.bounds();
+        for cutter in cutters() {
+            let s = DropSurface::new(m, &bvh, DropCutter::new(&cutter).unwrap()).unwrap();
+            for k in 0..400 {
+                let axis = DVec2::new(
+                    rng.range(b.min.x - 3.0, b.max.x + 3.0),
+                    rng.range(b.min.y - 3.0, b.max.y + 3.0),
+                );
+                let fast = s.drop(axis);
+                let slow = s.drop_brute_force(axis);
+                assert_eq!(fast.is_some(), slow.is_some());
+                if fast.is_some() {
+                    assert!(
+                        (fast.z - slow.z).abs() <= 1e-9,
+                        "mesh {mi} {cutter:?} at {axis}: {} vs {}",
+                        fast.z,
+                        slow.z
+                    );
+                }
+                if mi == 0 && k % 20 == 0 {
+                    check_contact(m, &cutter, axis, &fast, 24);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_contact_kind_occurs_and_checks_out() {
+    let mut rng = Rng(7);
+    let m = random_soup(&mut rng, 60);
+    let bvh = Bvh::build(&m);
+    for cutter in cutters() {
+        let s = DropSurface::new(&m, &bvh, DropCutter::new(&cutter).unwrap()).unwrap();
+        let mut kinds = std::collections::HashSet::new();
+        for _ in 0..300 {
+            let axis = DVec2::new(rng.range(2.0, 18.0), rng.range(2.0, 18.0));
+            let c = s.drop(axis);
+            kinds.insert(c.kind);
+        }
+        assert!(kinds.contains(&ContactKind::Facet), "{cutter:?}: {kinds:?}");
+        assert!(
+            kinds.contains(&ContactKind::Edge) || kinds.contains(&ContactKind::Vertex),
+            "{cutter:?}: {kinds:?}"
+        );
+        for _ in 0..3 {
+            let axis = DVec2::new(rng.range(2.0, 18.0), rng.range(2.0, 18.0));
+            check_contact(&m, &cutter, axis, &s.drop(axis), 16);
+        }
+    }
+}
+
+#[test]
+fn batches_are_identical_for_any_thread_count() {
+    let m = terrain(64, 30.0, terrain_height);
+    let bvh = Bvh::build(&m);
+    let s = DropSurface::new(&m, &bvh, DropCutter::new(&Cutter::bull(6.0, 1.0)).unwrap()).unwrap();
+    let pts: Vec<DVec2> = (0..2000)
+        .map(|i| DVec2::new((i % 50) as f64 * 0.6, (i / 50) as f64 * 0.7))
+        .collect();
+    let many = s.drop_many(&pts);
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| s.drop_many(&pts));
+    let three = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(|| s.drop_many(&pts));
+    for i in 0..pts.len() {
+        assert_eq!(many[i].z.to_bits(), one[i].z.to_bits());
+        assert_eq!(many[i].z.to_bits(), three[i].z.to_bits());
+        assert_eq!(many[i].z, s.drop(pts[i]).z);
+    }
+}
+
+#[test]
+fn stock_to_leave_grows_the_cutter_exactly() {
+    // A 3 mm-radius ball leaving 1 mm is a 4 mm-radius ball lifted by 1 mm: 1 mm above the
+    // dome's top and 1 mm above the base.
+    let m = example_hemisphere(128);
+    let bvh = Bvh::build(&m);
+    let base = DropCutter::new(&Cutter::ball(6.0)).unwrap();
+    let (grown, lift, exact) = base.with_stock(1.0);
+    assert!(exact);
+    let s = DropSurface::new(&m, &bvh, grown).unwrap();
+    let z = s.drop(DVec2::ZERO).z + lift;
+    assert!((z - (25.0 + 1.0)).abs() < 1e-9, "{z}");
+    let z = s.drop(DVec2::new(25.0, 0.0)).z + lift;
+    assert!((z - 6.0).abs() < 1e-9, "{z}");
+}
