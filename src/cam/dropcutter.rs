@@ -494,7 +494,7 @@ impl<'a> DropSurface<'a> {
 /// allowed for rounding, so 0..10 by 0.1 includes 10).
 pub fn grid_axis(min: f64, max: f64, step: f64) -> Vec<f64> {
     let mut out = Vec::new();
-    if !(step > 0.0) || !(max >= min) {
+    if step.is_nan() || step <= 0.0 || max.is_nan() || min.is_nan() || max < min {
         return out;
     }
     let n = ((max - min) / step + 1e-9).floor() as usize;
