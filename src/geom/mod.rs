@@ -5,6 +5,7 @@
 
 pub mod aabb;
 pub mod bvh;
+pub mod extrude;
 pub mod generate;
 pub mod mesh;
 pub mod obj;
@@ -13,6 +14,7 @@ pub mod slice;
 pub mod stl;
 pub mod stock;
 pub mod transform;
+pub mod triangulate;
 pub mod validate;
 
 pub use aabb::{Aabb2, Aabb3};
