@@ -4,7 +4,9 @@
 //! `geom` knows nothing of tools, toolpaths or G-code, and does no I/O beyond its loaders.
 
 pub mod aabb;
+pub mod bvh;
 pub mod extrude;
+pub mod generate;
 pub mod mesh;
 pub mod obj;
 pub mod region;
