@@ -4,6 +4,7 @@
 //! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
 
 pub mod drill;
+pub mod dropcutter;
 pub mod face;
 pub mod linking;
 
