@@ -8,6 +8,7 @@
 pub mod cam;
 pub mod cli;
 pub mod error;
+pub mod gcode;
 pub mod geom;
 pub mod job;
 pub mod machine;

@@ -1,0 +1,1755 @@
+//! The modal RS274/NGC interpreter: one block at a time, following the modal groups and
+//! the order of execution of RS274/NGC (comment, feed mode, F, S, T, M6, spindle,
+//! coolant, dwell, plane, units, length offset, work offset, distance modes, retract
+//! mode, G10/G28/G30/G92, motion, stop). A block is checked completely before anything
+//! changes: a rejected line leaves the state as it was, as a controller does.
+
+use super::lex::{parse_line, Block, LexRules};
+use super::{Diagnostic, Dialect, GrblError, Options};
+use crate::toolpath::{
+    expand_cycle, ArcDir, ArcGeometry, Coolant, CycleKind, DrillCycle, Move, Plane, SpindleDir,
+};
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+/// The active motion mode (modal group 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Motion {
+    /// G0.
+    Rapid,
+    /// G1.
+    Linear,
+    /// G2.
+    CwArc,
+    /// G3.
+    CcwArc,
+    /// G38.2 … G38.5; the code times ten (382 …).
+    Probe(u16),
+    /// G73, G81 … G89; the code times ten (730, 810 …).
+    Cycle(u16),
+    /// G80: no motion mode.
+    None,
+}
+
+/// Length units (G20/G21).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Units {
+    Mm,
+    Inch,
+}
+
+impl Units {
+    /// Millimetres per unit.
+    pub fn scale(self) -> f64 {
+        match self {
+            Units::Mm => 1.0,
+            Units::Inch => 25.4,
+        }
+    }
+}
+
+/// Distance mode (G90/G91, or G90.1/G91.1 for arc centres).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Distance {
+    Absolute,
+    Incremental,
+}
+
+/// Feed rate mode (G93/G94/G95).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FeedMode {
+    /// G94: units per minute.
+    PerMinute,
+    /// G93: the F word is 1/minutes for this block.
+    InverseTime,
+    /// G95: units per spindle revolution.
+    PerRevolution,
+}
+
+/// Canned-cycle retract mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RetractMode {
+    /// G98: back to the level the tool was at.
+    Initial,
+    /// G99: back to the R plane.
+    RPlane,
+}
+
+/// The modal state of the interpreter: everything a sender needs to rebuild on resume.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// Tool tip in canon (mm, the program's starting work frame).
+    pub position: DVec3,
+    pub motion: Motion,
+    pub plane: Plane,
+    pub units: Units,
+    pub distance: Distance,
+    /// G90.1/G91.1 (IJK absolute or incremental).
+    pub arc_distance: Distance,
+    pub feed_mode: FeedMode,
+    /// Feed (mm/min, or mm/rev in G95) once set.
+    pub feed: Option<f64>,
+    /// Active work offset: 0 = G54 … 5 = G59, 6…8 = G59.1…G59.3.
+    pub work_offset: usize,
+    /// Machine coordinates of each work offset's zero.
+    pub work_offsets: [DVec3; 9],
+    /// G92 offset and whether it applies.
+    pub g92: DVec3,
+    pub g92_active: bool,
+    /// Tool length offset in force (mm along Z).
+    pub tool_length: f64,
+    /// Tool in the spindle (after M6) and the tool selected by the last T word.
+    pub tool: Option<u32>,
+    pub selected_tool: Option<u32>,
+    pub spindle: Option<SpindleDir>,
+    pub spindle_rpm: f64,
+    pub mist: bool,
+    pub flood: bool,
+    pub retract: RetractMode,
+    /// Sticky canned-cycle words as written (mm; seconds for P).
+    pub cycle_r: Option<f64>,
+    pub cycle_z: Option<f64>,
+    pub cycle_q: Option<f64>,
+    pub cycle_p: Option<f64>,
+    /// G28 and G30 positions (machine coordinates).
+    pub home: [DVec3; 2],
+    /// M2/M30 was read.
+    pub ended: bool,
+}
+
+impl State {
+    fn new(o: &Options) -> State {
+        State {
+            position: o.start,
+            motion: if o.dialect == Dialect::LinuxCnc {
+                Motion::None
+            } else {
+                Motion::Rapid
+            },
+            plane: Plane::XY,
+            units: Units::Mm,
+            distance: Distance::Absolute,
+            arc_distance: Distance::Incremental,
+            feed_mode: FeedMode::PerMinute,
+            feed: None,
+            work_offset: 0,
+            work_offsets: o.work_offsets,
+            g92: DVec3::ZERO,
+            g92_active: false,
+            tool_length: 0.0,
+            tool: None,
+            selected_tool: None,
+            spindle: None,
+            spindle_rpm: 0.0,
+            mist: false,
+            flood: false,
+            retract: RetractMode::Initial,
+            cycle_r: None,
+            cycle_z: None,
+            cycle_q: None,
+            cycle_p: None,
+            home: [DVec3::ZERO; 2],
+            ended: false,
+        }
+    }
+
+    /// The coolant state as canon.
+    pub fn coolant(&self) -> Coolant {
+        match (self.mist, self.flood) {
+            (false, false) => Coolant::Off,
+            (true, false) => Coolant::Mist,
+            (false, true) => Coolant::Flood,
+            (true, true) => Coolant::MistAndFlood,
+        }
+    }
+
+    /// G-code words that put a fresh controller into this modal state (units, distance
+    /// modes, plane, feed mode, work offset, feed, spindle, coolant), e.g. for a sender
+    /// resuming a job in the middle. Positions are not included.
+    pub fn restore_block(&self) -> String {
+        let mut s = String::new();
+        s.push_str(match self.units {
+            Units::Mm => "G21",
+            Units::Inch => "G20",
+        });
+        s.push_str(match self.plane {
+            Plane::XY => " G17",
+            Plane::XZ => " G18",
+            Plane::YZ => " G19",
+        });
+        s.push_str(match self.distance {
+            Distance::Absolute => " G90",
+            Distance::Incremental => " G91",
+        });
+        s.push_str(match self.feed_mode {
+            FeedMode::PerMinute => " G94",
+            FeedMode::InverseTime => " G93",
+            FeedMode::PerRevolution => " G95",
+        });
+        s.push_str(match self.work_offset {
+            0 => " G54",
+            1 => " G55",
+            2 => " G56",
+            3 => " G57",
+            4 => " G58",
+            5 => " G59",
+            6 => " G59.1",
+            7 => " G59.2",
+            _ => " G59.3",
+        });
+        if let Some(f) = self.feed {
+            s.push_str(&format!(" F{}", trim(f / self.units.scale())));
+        }
+        if let Some(t) = self.tool {
+            s.push_str(&format!(" T{t}"));
+        }
+        s.push_str(&format!(" S{}", trim(self.spindle_rpm)));
+        s.push_str(match self.spindle {
+            Some(SpindleDir::Cw) => " M3",
+            Some(SpindleDir::Ccw) => " M4",
+            None => " M5",
+        });
+        s.push_str(match self.coolant() {
+            Coolant::Off => " M9",
+            Coolant::Mist => " M7",
+            Coolant::Flood => " M8",
+            Coolant::MistAndFlood => " M7 M8",
+        });
+        s
+    }
+
+    /// Offset from the program's work coordinates of the moment to canon (without the
+    /// tool length offset, which moves the tip, not the frame).
+    fn shift(&self, base: DVec3) -> DVec3 {
+        let g92 = if self.g92_active {
+            self.g92
+        } else {
+            DVec3::ZERO
+        };
+        self.work_offsets[self.work_offset] + g92 - base
+    }
+}
+
+fn trim(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
+// Modal groups of G codes (index into `Gathered::g`).
+const G_NONMODAL: usize = 0;
+const G_MOTION: usize = 1;
+const G_PLANE: usize = 2;
+const G_DISTANCE: usize = 3;
+const G_ARC_DISTANCE: usize = 4;
+const G_FEED_MODE: usize = 5;
+const G_UNITS: usize = 6;
+const G_CUTTER: usize = 7;
+const G_LENGTH: usize = 8;
+const G_RETRACT: usize = 9;
+const G_WCS: usize = 10;
+const G_PATH: usize = 11;
+const G_SPINDLE_MODE: usize = 12;
+const G_GROUPS: usize = 13;
+
+// M groups.
+const M_STOP: usize = 0;
+const M_TOOL: usize = 1;
+const M_SPINDLE: usize = 2;
+const M_COOLANT: usize = 3;
+const M_OVERRIDE: usize = 4;
+const M_GROUPS: usize = 5;
+
+fn g_group(code: u16) -> Option<usize> {
+    Some(match code {
+        0 | 10 | 20 | 30 | 382..=385 | 800 | 730 | 810 | 820 | 830 | 850 | 860 | 890 => G_MOTION,
+        40 | 100 | 280 | 281 | 300 | 301 | 530 | 920..=923 => G_NONMODAL,
+        170 | 180 | 190 => G_PLANE,
+        900 | 910 => G_DISTANCE,
+        901 | 911 => G_ARC_DISTANCE,
+        930 | 940 | 950 => G_FEED_MODE,
+        200 | 210 => G_UNITS,
+        400 | 410 | 420 => G_CUTTER,
+        430 | 431 | 490 => G_LENGTH,
+        980 | 990 => G_RETRACT,
+        540 | 550 | 560 | 570 | 580 | 590 | 591 | 592 | 593 => G_WCS,
+        610 | 611 | 640 => G_PATH,
+        960 | 970 => G_SPINDLE_MODE,
+        _ => return None,
+    })
+}
+
+fn m_group(code: u16) -> Option<usize> {
+    Some(match code {
+        0 | 1 | 2 | 30 | 60 => M_STOP,
+        6 => M_TOOL,
+        3..=5 => M_SPINDLE,
+        7..=9 => M_COOLANT,
+        48 | 49 => M_OVERRIDE,
+        _ => return None,
+    })
+}
+
+/// What each dialect accepts beyond the common core.
+#[derive(Debug, Clone, Copy)]
+struct Rules {
+    grbl: bool,
+    cycles: bool,
+    m6: bool,
+    mist: bool,
+    g43_h: bool,
+    g59_x: bool,
+    g90_1: bool,
+    arc_turns: bool,
+    percent: bool,
+    /// Axis words without a decimal point count in 1/1000 mm (1/10000 in).
+    fanuc_integers: bool,
+    /// `G4 P`: 0 seconds, 1 milliseconds, 2 ms without decimal point (Haas).
+    dwell_p: u8,
+    /// `G4 S` (seconds) and `G4 X` (seconds, Fanuc) accepted.
+    dwell_s: bool,
+    dwell_x: bool,
+    unknown_m_warn: bool,
+    cycle_repeat_k: bool,
+}
+
+impl Rules {
+    fn of(d: Dialect) -> Rules {
+        let base = Rules {
+            grbl: false,
+            cycles: true,
+            m6: true,
+            mist: true,
+            g43_h: true,
+            g59_x: true,
+            g90_1: true,
+            arc_turns: true,
+            percent: true,
+            fanuc_integers: false,
+            dwell_p: 0,
+            dwell_s: false,
+            dwell_x: false,
+            unknown_m_warn: false,
+            cycle_repeat_k: false,
+        };
+        let grbl = Rules {
+            grbl: true,
+            cycles: false,
+            m6: false,
+            mist: false,
+            g43_h: false,
+            g59_x: false,
+            g90_1: false,
+            arc_turns: false,
+            percent: false,
+            ..base
+        };
+        match d {
+            Dialect::Generic | Dialect::LinuxCnc | Dialect::Mach3 => base,
+            Dialect::Grbl => grbl,
+            Dialect::GrblHal => Rules {
+                cycles: true,
+                m6: true,
+                mist: true,
+                g43_h: true,
+                ..grbl
+            },
+            Dialect::FluidNc => Rules {
+                m6: true,
+                mist: true,
+                ..grbl
+            },
+            Dialect::Fanuc => Rules {
+                fanuc_integers: true,
+                dwell_p: 1,
+                dwell_x: true,
+                arc_turns: false,
+                g90_1: false,
+                cycle_repeat_k: true,
+                ..base
+            },
+            Dialect::Haas => Rules {
+                dwell_p: 2,
+                dwell_x: true,
+                arc_turns: false,
+                g90_1: false,
+                cycle_repeat_k: true,
+                ..base
+            },
+            Dialect::Marlin | Dialect::Smoothieware => Rules {
+                cycles: false,
+                m6: false,
+                g43_h: false,
+                g59_x: d == Dialect::Marlin,
+                percent: false,
+                arc_turns: false,
+                dwell_p: 1,
+                dwell_s: true,
+                unknown_m_warn: d == Dialect::Marlin,
+                ..base
+            },
+        }
+    }
+    fn g_supported(&self, code: u16) -> bool {
+        if self.grbl {
+            let core = matches!(
+                code,
+                0 | 10
+                    | 20
+                    | 30
+                    | 40
+                    | 100
+                    | 170
+                    | 180
+                    | 190
+                    | 200
+                    | 210
+                    | 280
+                    | 281
+                    | 300
+                    | 301
+                    | 382
+                    ..=385
+                        | 400
+                        | 431
+                        | 490
+                        | 530
+                        | 540
+                        | 550
+                        | 560
+                        | 570
+                        | 580
+                        | 590
+                        | 610
+                        | 800
+                        | 900
+                        | 910
+                        | 911
+                        | 920
+                        | 921
+                        | 930
+                        | 940
+            );
+            let extra = matches!(code, 730 | 810 | 820 | 830 | 850 | 860 | 890 | 980 | 990)
+                && self.cycles
+                || code == 430 && self.g43_h;
+            return core || extra;
+        }
+        if !self.cycles && matches!(code, 730 | 810..=890 | 980 | 990) {
+            return false;
+        }
+        if !self.g90_1 && code == 901 {
+            return false;
+        }
+        if !self.g59_x && matches!(code, 591..=593) {
+            return false;
+        }
+        if !self.g43_h && code == 430 {
+            return false;
+        }
+        !matches!(code, 410 | 420 | 950 | 960)
+    }
+}
+
+/// One value word of a block with its column and whether it had a decimal point.
+#[derive(Debug, Clone, Copy)]
+struct Val {
+    v: f64,
+    col: u32,
+    point: bool,
+}
+
+/// A block sorted into modal groups and value words.
+struct Gathered {
+    g: [Option<(u16, u32)>; G_GROUPS],
+    m: [Option<(u16, u32)>; M_GROUPS],
+    /// A second coolant M code (M7 with M8).
+    m_coolant2: Option<u16>,
+    /// Value words by letter (A = 0).
+    vals: [Option<Val>; 26],
+    motion_code_col: Option<u32>,
+}
+
+impl Gathered {
+    fn val(&self, l: u8) -> Option<Val> {
+        self.vals[(l - b'A') as usize]
+    }
+    /// Takes a word out of the block (it counts as used).
+    fn take(&mut self, l: u8) -> Option<Val> {
+        self.vals[(l - b'A') as usize].take()
+    }
+    fn has_axes(&self) -> bool {
+        self.vals[(b'X' - b'A') as usize].is_some()
+            || self.vals[(b'Y' - b'A') as usize].is_some()
+            || self.vals[(b'Z' - b'A') as usize].is_some()
+    }
+    fn first_axis_col(&self) -> u32 {
+        [b'X', b'Y', b'Z']
+            .iter()
+            .filter_map(|l| self.val(*l).map(|v| v.col))
+            .min()
+            .unwrap_or(1)
+    }
+}
+
+/// The streaming interpreter. See the [module documentation](super).
+#[derive(Debug, Clone)]
+pub struct Interpreter {
+    options: Options,
+    rules: Rules,
+    lex: LexRules,
+    state: State,
+    block: Block,
+    warnings: Vec<Diagnostic>,
+    warned_rotary: bool,
+    warned_probe: bool,
+    warned_after_end: bool,
+}
+
+type R<T> = Result<T, Diagnostic>;
+
+impl Interpreter {
+    /// A fresh interpreter (modal state as after power-on).
+    pub fn new(options: Options) -> Self {
+        let rules = Rules::of(options.dialect);
+        let lex = LexRules {
+            strict_comments: !rules.grbl,
+            semicolon_comments: !matches!(options.dialect, Dialect::Fanuc | Dialect::Haas),
+        };
+        Interpreter {
+            state: State::new(&options),
+            options,
+            rules,
+            lex,
+            block: Block::default(),
+            warnings: Vec::new(),
+            warned_rotary: false,
+            warned_probe: false,
+            warned_after_end: false,
+        }
+    }
+
+    /// The options it was made with.
+    pub fn options(&self) -> &Options {
+        &self.options
+    }
+
+    /// The modal state after the last accepted line.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Replaces the modal state (a sender resuming after a reconnect).
+    pub fn set_state(&mut self, state: State) {
+        self.state = state;
+    }
+
+    /// Machine coordinates of canon point `p` (with the frame's origin).
+    pub fn machine_of(&self, p: DVec3) -> DVec3 {
+        p + self.options.work_offsets[0]
+    }
+
+    /// Warnings of accepted lines since the last call.
+    pub fn take_warnings(&mut self) -> Vec<Diagnostic> {
+        std::mem::take(&mut self.warnings)
+    }
+
+    /// Interprets one line and returns its canon; an error rejects the whole line.
+    pub fn line(&mut self, line_number: u32, text: &str) -> R<Vec<Move>> {
+        let mut out = Vec::new();
+        self.line_into(line_number, text, &mut out)?;
+        Ok(out)
+    }
+
+    /// Interprets one line, appending its canon to `out` (nothing is appended when the
+    /// line is rejected). The allocation-free form of [`Interpreter::line`].
+    pub fn line_into(&mut self, line_number: u32, text: &str, out: &mut Vec<Move>) -> R<()> {
+        let mut block = std::mem::take(&mut self.block);
+        let len = out.len();
+        let r = self.run_line(line_number, text, &mut block, out);
+        self.block = block;
+        match r {
+            Ok(()) => Ok(()),
+            Err(mut d) => {
+                out.truncate(len);
+                if !self.rules.grbl {
+                    d.code = None;
+                }
+                Err(d)
+            }
+        }
+    }
+
+    fn run_line(&mut self, ln: u32, text: &str, block: &mut Block, out: &mut Vec<Move>) -> R<()> {
+        let text = text.strip_suffix('\r').unwrap_or(text);
+        parse_line(text, ln, self.lex, block)?;
+        if block.system {
+            return Err(Diagnostic::error(
+                ln,
+                1,
+                "`$` lines are controller system commands, not G-code",
+            )
+            .with_code(GrblError::InvalidStatement));
+        }
+        if let Some(max) = self.options.dialect.max_line_chars() {
+            if block.code_chars as usize > max {
+                return Err(Diagnostic::error(
+                    ln,
+                    max as u32 + 1,
+                    format!(
+                        "line too long for the controller: {} characters (blanks and comments \
+                         not counted), at most {max} are kept",
+                        block.code_chars
+                    ),
+                )
+                .with_code(GrblError::LineOverflow));
+            }
+        }
+        if block.percent {
+            if !self.rules.percent {
+                return Err(Diagnostic::error(
+                    ln,
+                    1,
+                    "`%` program delimiters are not accepted by this controller",
+                )
+                .with_code(GrblError::ExpectedCommandLetter));
+            }
+            return Ok(());
+        }
+        if block.block_delete && self.options.block_delete {
+            return Ok(());
+        }
+        if self.options.comments {
+            for &(s, e, _) in &block.comments {
+                let c = text[s..e].trim();
+                if !c.is_empty() {
+                    out.push(Move::Comment(c.to_string()));
+                }
+            }
+        }
+        if block.is_empty() {
+            return Ok(());
+        }
+        if self.state.ended && !self.rules.grbl && !self.warned_after_end {
+            self.warned_after_end = true;
+            self.warnings.push(Diagnostic::warning(
+                ln,
+                1,
+                "code after the program end (M2/M30)",
+            ));
+        }
+        let mut g = self.gather(ln, block)?;
+        let mut s = self.state.clone();
+        self.execute(ln, &mut g, &mut s, out)?;
+        // Words nobody used.
+        for (i, v) in g.vals.iter().enumerate() {
+            if let Some(v) = v {
+                let l = (b'A' + i as u8) as char;
+                let msg = format!("`{l}` is not used by any command in this block");
+                if self.rules.grbl {
+                    return Err(Diagnostic::error(ln, v.col, msg).with_code(GrblError::UnusedWords));
+                }
+                self.warnings.push(Diagnostic::warning(ln, v.col, msg));
+            }
+        }
+        self.state = s;
+        Ok(())
+    }
+
+    fn gather(&mut self, ln: u32, block: &Block) -> R<Gathered> {
+        let mut g = Gathered {
+            g: [None; G_GROUPS],
+            m: [None; M_GROUPS],
+            m_coolant2: None,
+            vals: [None; 26],
+            motion_code_col: None,
+        };
+        let grbl = self.rules.grbl;
+        for w in &block.words {
+            let col = w.column;
+            match w.letter {
+                b'G' | b'M' => {
+                    let code10 = (w.value * 10.0).round();
+                    let letter = w.letter as char;
+                    let bad = || {
+                        Diagnostic::error(
+                            ln,
+                            col,
+                            format!("unknown code {letter}{}", trim(w.value)),
+                        )
+                        .with_code(GrblError::UnsupportedCommand)
+                    };
+                    if w.value < 0.0 || (w.value * 10.0 - code10).abs() > 1e-6 || code10 > 9999.0 {
+                        return Err(bad());
+                    }
+                    let code10 = code10 as u16;
+                    if w.letter == b'G' {
+                        let grp = g_group(code10).ok_or_else(bad)?;
+                        if !self.rules.g_supported(code10) {
+                            return Err(Diagnostic::error(
+                                ln,
+                                col,
+                                format!(
+                                    "G{} is not supported by {:?}",
+                                    trim(w.value),
+                                    self.options.dialect
+                                ),
+                            )
+                            .with_code(GrblError::UnsupportedCommand));
+                        }
+                        if let Some((other, _)) = g.g[grp] {
+                            return Err(Diagnostic::error(
+                                ln,
+                                col,
+                                format!(
+                                    "G{} and G{} are in the same modal group; one block may \
+                                     hold only one of them",
+                                    trim(other as f64 / 10.0),
+                                    trim(w.value)
+                                ),
+                            )
+                            .with_code(GrblError::ModalGroupViolation));
+                        }
+                        if grp == G_MOTION && code10 != 800 {
+                            g.motion_code_col = Some(col);
+                        }
+                        g.g[grp] = Some((code10, col));
+                    } else {
+                        if !code10.is_multiple_of(10) {
+                            return Err(bad());
+                        }
+                        let code = code10 / 10;
+                        let grp = match m_group(code) {
+                            Some(grp) => grp,
+                            None if self.rules.unknown_m_warn => {
+                                self.warnings.push(Diagnostic::warning(
+                                    ln,
+                                    col,
+                                    format!("M{code} ignored"),
+                                ));
+                                continue;
+                            }
+                            None => return Err(bad()),
+                        };
+                        let unsupported = (code == 6 && !self.rules.m6)
+                            || (code == 7 && !self.rules.mist)
+                            || (grbl && matches!(code, 48 | 49 | 60));
+                        if unsupported {
+                            return Err(Diagnostic::error(
+                                ln,
+                                col,
+                                format!("M{code} is not supported by {:?}", self.options.dialect),
+                            )
+                            .with_code(GrblError::UnsupportedCommand));
+                        }
+                        if let Some((other, _)) = g.m[grp] {
+                            if grp == M_COOLANT
+                                && !grbl
+                                && g.m_coolant2.is_none()
+                                && matches!((other, code), (7, 8) | (8, 7))
+                            {
+                                g.m_coolant2 = Some(code);
+                                continue;
+                            }
+                            return Err(Diagnostic::error(
+                                ln,
+                                col,
+                                format!(
+                                    "M{other} and M{code} are in the same modal group; one \
+                                     block may hold only one of them"
+                                ),
+                            )
+                            .with_code(GrblError::ModalGroupViolation));
+                        }
+                        g.m[grp] = Some((code, col));
+                    }
+                }
+                b'N' => {
+                    if grbl && (w.value < 0.0 || w.value > 9_999_999.0) {
+                        return Err(Diagnostic::error(
+                            ln,
+                            col,
+                            "line number out of range (1 to 9999999)",
+                        )
+                        .with_code(GrblError::InvalidLineNumber));
+                    }
+                }
+                b'O' => {
+                    if grbl {
+                        return Err(Diagnostic::error(ln, col, "O words are not supported")
+                            .with_code(GrblError::UnsupportedCommand));
+                    }
+                }
+                l => {
+                    let known = matches!(
+                        l,
+                        b'F' | b'I'
+                            | b'J'
+                            | b'K'
+                            | b'L'
+                            | b'P'
+                            | b'Q'
+                            | b'R'
+                            | b'S'
+                            | b'T'
+                            | b'X'
+                            | b'Y'
+                            | b'Z'
+                            | b'H'
+                            | b'D'
+                            | b'A'
+                            | b'B'
+                            | b'C'
+                            | b'E'
+                    );
+                    if !known || (grbl && matches!(l, b'H' | b'D' | b'A' | b'B' | b'C' | b'E')) {
+                        return Err(Diagnostic::error(
+                            ln,
+                            col,
+                            format!("`{}` words are not supported", l as char),
+                        )
+                        .with_code(GrblError::UnsupportedCommand));
+                    }
+                    if grbl && w.value < 0.0 && matches!(l, b'F' | b'P' | b'S' | b'T' | b'L') {
+                        return Err(Diagnostic::error(
+                            ln,
+                            col,
+                            format!("`{}` must not be negative", l as char),
+                        )
+                        .with_code(GrblError::NegativeValue));
+                    }
+                    let slot = &mut g.vals[(l - b'A') as usize];
+                    if slot.is_some() {
+                        return Err(Diagnostic::error(
+                            ln,
+                            col,
+                            format!("`{}` appears twice in the block", l as char),
+                        )
+                        .with_code(GrblError::WordRepeated));
+                    }
+                    *slot = Some(Val {
+                        v: w.value,
+                        col,
+                        point: w.has_point,
+                    });
+                }
+            }
+        }
+        // Rotary and extruder words are read and ignored outside Grbl.
+        for l in [b'A', b'B', b'C', b'E'] {
+            if let Some(v) = g.take(l) {
+                if !self.warned_rotary {
+                    self.warned_rotary = true;
+                    self.warnings.push(Diagnostic::warning(
+                        ln,
+                        v.col,
+                        format!(
+                            "`{}` (rotary or extruder axis) is ignored: canon has X, Y and Z",
+                            l as char
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(g)
+    }
+
+    /// A length word in mm.
+    fn len(&self, s: &State, v: Val) -> f64 {
+        let mut x = v.v;
+        if self.rules.fanuc_integers && !v.point {
+            x *= match s.units {
+                Units::Mm => 0.001,
+                Units::Inch => 0.0001,
+            };
+        }
+        x * s.units.scale()
+    }
+
+    /// A dwell word in seconds.
+    fn seconds(&self, letter: u8, v: Val) -> f64 {
+        match letter {
+            b'P' => match self.rules.dwell_p {
+                1 => v.v / 1000.0,
+                2 if !v.point => v.v / 1000.0,
+                _ => v.v,
+            },
+            _ => v.v,
+        }
+    }
+
+    /// Target of an ordinary motion (absolute or incremental, or machine coordinates with
+    /// G53) in canon.
+    fn target(&self, s: &State, g: &mut Gathered, g53: bool) -> DVec3 {
+        let base = self.options.work_offsets[0];
+        let shift = s.shift(base);
+        let mut p = s.position;
+        for (i, l) in [b'X', b'Y', b'Z'].into_iter().enumerate() {
+            if let Some(v) = g.take(l) {
+                let x = self.len(s, v);
+                p[i] = if g53 {
+                    x - base[i] - if i == 2 { s.tool_length } else { 0.0 }
+                } else if s.distance == Distance::Incremental {
+                    s.position[i] + x
+                } else {
+                    x + shift[i]
+                };
+            }
+        }
+        p
+    }
+
+    fn execute(&mut self, ln: u32, g: &mut Gathered, s: &mut State, out: &mut Vec<Move>) -> R<()> {
+        let rules = self.rules;
+        let groups = g.g;
+        let gcode = |grp: usize| groups[grp].map(|(c, _)| c);
+        // Units first: every number of the block is read in them.
+        if let Some(u) = gcode(G_UNITS) {
+            s.units = if u == 200 { Units::Inch } else { Units::Mm };
+        }
+        // Feed rate mode and F.
+        if let Some(c) = gcode(G_FEED_MODE) {
+            s.feed_mode = match c {
+                930 => FeedMode::InverseTime,
+                940 => FeedMode::PerMinute,
+                _ => FeedMode::PerRevolution,
+            };
+        }
+        let nonmodal = g.g[G_NONMODAL];
+        let dwell = match nonmodal {
+            Some((40, col)) => Some(self.dwell(ln, col, g)?),
+            _ => None,
+        };
+        let mut inverse_f = None;
+        if let Some(f) = g.take(b'F') {
+            if f.v < 0.0 {
+                return Err(Diagnostic::error(ln, f.col, "negative feed")
+                    .with_code(GrblError::NegativeValue));
+            }
+            match s.feed_mode {
+                FeedMode::InverseTime => inverse_f = Some(f.v),
+                _ => s.feed = Some(f.v * s.units.scale()),
+            }
+        } else if s.feed_mode == FeedMode::InverseTime && g.g[G_FEED_MODE].is_some() {
+            // G93 clears the feed until the next F.
+            s.feed = None;
+        }
+        // S.
+        let mut speed_changed = false;
+        if let Some(v) = g.take(b'S') {
+            if v.v < 0.0 {
+                return Err(Diagnostic::error(ln, v.col, "negative spindle speed")
+                    .with_code(GrblError::NegativeValue));
+            }
+            speed_changed = v.v != s.spindle_rpm;
+            s.spindle_rpm = v.v;
+        }
+        // T.
+        if let Some(t) = g.take(b'T') {
+            if t.v.fract() != 0.0 || t.v < 0.0 {
+                return Err(
+                    Diagnostic::error(ln, t.col, "a tool number is a whole number")
+                        .with_code(GrblError::CommandValueNotInteger),
+                );
+            }
+            if rules.grbl && t.v > 255.0 {
+                return Err(Diagnostic::error(ln, t.col, "tool number above 255")
+                    .with_code(GrblError::MaxValueExceeded));
+            }
+            s.selected_tool = Some(t.v as u32);
+        }
+        // M6.
+        if let Some((_, col)) = g.m[M_TOOL] {
+            let t = s.selected_tool.ok_or_else(|| {
+                Diagnostic::error(ln, col, "M6 without a tool selected by a T word")
+            })?;
+            s.tool = Some(t);
+            out.push(Move::ToolChange { number: t });
+        }
+        // Spindle.
+        let old_dir = s.spindle;
+        if let Some((c, _)) = g.m[M_SPINDLE] {
+            s.spindle = match c {
+                3 => Some(SpindleDir::Cw),
+                4 => Some(SpindleDir::Ccw),
+                _ => None,
+            };
+        }
+        if s.spindle != old_dir || (speed_changed && s.spindle.is_some()) {
+            out.push(Move::Spindle {
+                rpm: if s.spindle.is_some() {
+                    s.spindle_rpm
+                } else {
+                    0.0
+                },
+                dir: s.spindle,
+            });
+        }
+        // Coolant.
+        let old_coolant = s.coolant();
+        for c in g.m[M_COOLANT]
+            .map(|(c, _)| c)
+            .into_iter()
+            .chain(g.m_coolant2)
+        {
+            match c {
+                7 => s.mist = true,
+                8 => s.flood = true,
+                _ => {
+                    s.mist = false;
+                    s.flood = false;
+                }
+            }
+        }
+        if s.coolant() != old_coolant {
+            out.push(Move::Coolant(s.coolant()));
+        }
+        if let Some(d) = dwell {
+            out.push(Move::Dwell { seconds: d });
+        }
+        // Plane, cutter compensation, length offset, work offset, modes.
+        if let Some(c) = gcode(G_PLANE) {
+            s.plane = match c {
+                170 => Plane::XY,
+                180 => Plane::XZ,
+                _ => Plane::YZ,
+            };
+        }
+        if let Some((c, col)) = g.g[G_LENGTH] {
+            let old = s.tool_length;
+            s.tool_length = match c {
+                490 => 0.0,
+                431 => {
+                    if rules.grbl && (g.val(b'X').is_some() || g.val(b'Y').is_some()) {
+                        return Err(
+                            Diagnostic::error(ln, col, "G43.1 applies to the Z axis only")
+                                .with_code(GrblError::G43DynamicAxisError),
+                        );
+                    }
+                    match g.take(b'Z') {
+                        Some(z) => self.len(s, z),
+                        None => {
+                            return Err(Diagnostic::error(ln, col, "G43.1 needs a Z word")
+                                .with_code(GrblError::NoAxisWords))
+                        }
+                    }
+                }
+                _ => {
+                    let h = match g.take(b'H') {
+                        Some(h) => Some(h.v as u32),
+                        None => s.tool,
+                    };
+                    h.and_then(|h| {
+                        self.options
+                            .tool_lengths
+                            .iter()
+                            .find(|(t, _)| *t == h)
+                            .map(|(_, l)| *l)
+                    })
+                    .unwrap_or(0.0)
+                }
+            };
+            s.position.z -= s.tool_length - old;
+        }
+        if let Some(c) = gcode(G_WCS) {
+            s.work_offset = match c {
+                540..=590 => ((c - 540) / 10) as usize,
+                c => (c - 591) as usize + 6,
+            };
+        }
+        if let Some(c) = gcode(G_DISTANCE) {
+            s.distance = if c == 900 {
+                Distance::Absolute
+            } else {
+                Distance::Incremental
+            };
+        }
+        if let Some(c) = gcode(G_ARC_DISTANCE) {
+            s.arc_distance = if c == 901 {
+                Distance::Absolute
+            } else {
+                Distance::Incremental
+            };
+        }
+        if let Some(c) = gcode(G_RETRACT) {
+            s.retract = if c == 980 {
+                RetractMode::Initial
+            } else {
+                RetractMode::RPlane
+            };
+        }
+        if let Some((c, col)) = g.g[G_SPINDLE_MODE] {
+            if c == 960 {
+                return Err(Diagnostic::error(
+                    ln,
+                    col,
+                    "constant surface speed (G96) is not supported",
+                ));
+            }
+        }
+        g.take(b'D');
+        // Axis-word ownership.
+        let axis_nonmodal = matches!(nonmodal, Some((100 | 280 | 300 | 920, _)));
+        if axis_nonmodal && g.motion_code_col.is_some() {
+            return Err(Diagnostic::error(
+                ln,
+                g.motion_code_col.unwrap_or(1),
+                "two commands in this block both use the axis words",
+            )
+            .with_code(GrblError::AxisCommandConflict));
+        }
+        if let Some((c, _)) = g.g[G_MOTION] {
+            s.motion = match c {
+                0 => Motion::Rapid,
+                10 => Motion::Linear,
+                20 => Motion::CwArc,
+                30 => Motion::CcwArc,
+                800 => Motion::None,
+                382..=385 => Motion::Probe(c),
+                c => Motion::Cycle(c),
+            };
+            if !matches!(s.motion, Motion::Cycle(_)) {
+                s.cycle_r = None;
+                s.cycle_z = None;
+                s.cycle_q = None;
+                s.cycle_p = None;
+            }
+        }
+        // Non-modal commands.
+        match nonmodal {
+            Some((100, col)) => self.g10(ln, col, g, s)?,
+            Some((c @ (280 | 300), _)) => {
+                let k = usize::from(c == 300);
+                let base = self.options.work_offsets[0];
+                if g.has_axes() {
+                    let present = [b'X', b'Y', b'Z'].map(|l| g.val(l).is_some());
+                    let mid = self.target(s, g, false);
+                    out.push(Move::Rapid { to: mid });
+                    s.position = mid;
+                    let mut home = mid;
+                    for i in 0..3 {
+                        if present[i] {
+                            home[i] = s.home[k][i] - base[i];
+                        }
+                    }
+                    home.z -= if present[2] { s.tool_length } else { 0.0 };
+                    out.push(Move::Rapid { to: home });
+                    s.position = home;
+                } else {
+                    let mut home = s.home[k] - base;
+                    home.z -= s.tool_length;
+                    out.push(Move::Rapid { to: home });
+                    s.position = home;
+                }
+            }
+            Some((c @ (281 | 301), _)) => {
+                let k = usize::from(c == 301);
+                s.home[k] = s.position + self.options.work_offsets[0];
+                s.home[k].z += s.tool_length;
+            }
+            Some((920, col)) => {
+                if !g.has_axes() {
+                    return Err(Diagnostic::error(ln, col, "G92 needs axis words")
+                        .with_code(GrblError::NoAxisWords));
+                }
+                let base = self.options.work_offsets[0];
+                let machine = s.position + base;
+                let offs = s.work_offsets[s.work_offset];
+                if !s.g92_active {
+                    s.g92 = DVec3::ZERO;
+                }
+                for (i, l) in [b'X', b'Y', b'Z'].into_iter().enumerate() {
+                    if let Some(v) = g.take(l) {
+                        s.g92[i] = machine[i] - offs[i] - self.len(s, v);
+                    }
+                }
+                s.g92_active = true;
+            }
+            Some((921, _)) => {
+                s.g92 = DVec3::ZERO;
+                s.g92_active = false;
+            }
+            Some((922, _)) => s.g92_active = false,
+            Some((923, _)) => s.g92_active = true,
+            _ => {}
+        }
+        // Motion.
+        let g53 = matches!(nonmodal, Some((530, _)));
+        if rules.grbl && !axis_nonmodal && (g.motion_code_col.is_some() || g.has_axes()) {
+            // Grbl checks the feed of any block that names a feed motion, axes or not.
+            let col = g.motion_code_col.unwrap_or_else(|| g.first_axis_col());
+            let feed_missing = match s.feed_mode {
+                FeedMode::InverseTime => inverse_f.is_none(),
+                _ => !s.feed.is_some_and(|f| f > 0.0),
+            };
+            if !matches!(s.motion, Motion::Rapid | Motion::None) && feed_missing {
+                return Err(
+                    Diagnostic::error(ln, col, "feed move without a feed (no F word yet)")
+                        .with_code(GrblError::UndefinedFeedRate),
+                );
+            }
+            if matches!(s.motion, Motion::CwArc | Motion::CcwArc) && !g.has_axes() {
+                return Err(Diagnostic::error(ln, col, "arc without axis words")
+                    .with_code(GrblError::NoAxisWords));
+            }
+        }
+        if g.has_axes() && !axis_nonmodal {
+            self.motion(ln, g, s, g53, inverse_f, out)?;
+        }
+        // Stops.
+        if let Some((c, _)) = g.m[M_STOP] {
+            match c {
+                0 | 60 => out.push(Move::Stop { optional: false }),
+                1 => out.push(Move::Stop { optional: true }),
+                _ => {
+                    if s.spindle.is_some() {
+                        s.spindle = None;
+                        out.push(Move::Spindle {
+                            rpm: 0.0,
+                            dir: None,
+                        });
+                    }
+                    if s.coolant() != Coolant::Off {
+                        s.mist = false;
+                        s.flood = false;
+                        out.push(Move::Coolant(Coolant::Off));
+                    }
+                    s.work_offset = 0;
+                    s.plane = Plane::XY;
+                    s.distance = Distance::Absolute;
+                    s.feed_mode = FeedMode::PerMinute;
+                    s.motion = Motion::Linear;
+                    s.ended = true;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The dwell time of a G4 block (seconds), taking its word out of the block.
+    fn dwell(&self, ln: u32, col: u32, g: &mut Gathered) -> R<f64> {
+        let rules = self.rules;
+        let w = if let Some(p) = g.take(b'P') {
+            Some((b'P', p))
+        } else if rules.dwell_s && g.val(b'S').is_some() {
+            g.take(b'S').map(|v| (b'S', v))
+        } else if rules.dwell_x && g.val(b'X').is_some() {
+            g.take(b'X').map(|v| (b'X', v))
+        } else {
+            None
+        };
+        let secs = match w {
+            Some((l, v)) => self.seconds(l, v),
+            None => {
+                return Err(
+                    Diagnostic::error(ln, col, "G4 needs a P word (the dwell time)")
+                        .with_code(GrblError::ValueWordMissing),
+                )
+            }
+        };
+        if secs < 0.0 {
+            return Err(
+                Diagnostic::error(ln, col, "negative dwell").with_code(GrblError::NegativeValue)
+            );
+        }
+        Ok(secs)
+    }
+
+    fn g10(&self, ln: u32, col: u32, g: &mut Gathered, s: &mut State) -> R<()> {
+        let l = g.take(b'L').ok_or_else(|| {
+            Diagnostic::error(ln, col, "G10 needs an L word (L2 or L20)")
+                .with_code(GrblError::ValueWordMissing)
+        })?;
+        let p = g.take(b'P').ok_or_else(|| {
+            Diagnostic::error(ln, col, "G10 needs a P word (the work offset, 1 = G54)")
+                .with_code(GrblError::ValueWordMissing)
+        })?;
+        if l.v.fract() != 0.0 || p.v.fract() != 0.0 {
+            return Err(
+                Diagnostic::error(ln, col, "G10 L and P must be whole numbers")
+                    .with_code(GrblError::CommandValueNotInteger),
+            );
+        }
+        if l.v != 2.0 && l.v != 20.0 {
+            return Err(Diagnostic::error(
+                ln,
+                l.col,
+                format!("G10 L{} is not supported (L2 or L20)", l.v),
+            )
+            .with_code(GrblError::UnsupportedCommand));
+        }
+        let max = if self.rules.g59_x { 9.0 } else { 6.0 };
+        if p.v < 0.0 || p.v > max {
+            return Err(Diagnostic::error(
+                ln,
+                p.col,
+                format!("G10 P{} names no work offset (P0 … P{max})", p.v),
+            )
+            .with_code(GrblError::UnsupportedCoordSys));
+        }
+        if !g.has_axes() {
+            return Err(Diagnostic::error(ln, col, "G10 needs axis words")
+                .with_code(GrblError::NoAxisWords));
+        }
+        g.take(b'R');
+        let idx = if p.v == 0.0 {
+            s.work_offset
+        } else {
+            p.v as usize - 1
+        };
+        let machine = s.position + self.options.work_offsets[0];
+        let g92 = if s.g92_active { s.g92 } else { DVec3::ZERO };
+        for (i, a) in [b'X', b'Y', b'Z'].into_iter().enumerate() {
+            if let Some(v) = g.take(a) {
+                let x = self.len(s, v);
+                s.work_offsets[idx][i] = if l.v == 2.0 {
+                    x
+                } else {
+                    machine[i] - g92[i] - x
+                };
+            }
+        }
+        Ok(())
+    }
+
+    fn feed_for(
+        &self,
+        ln: u32,
+        col: u32,
+        s: &State,
+        inverse_f: Option<f64>,
+        length: f64,
+    ) -> R<f64> {
+        let missing = |what: &str| {
+            Diagnostic::error(ln, col, format!("feed move without {what}"))
+                .with_code(GrblError::UndefinedFeedRate)
+        };
+        match s.feed_mode {
+            FeedMode::InverseTime => {
+                let f =
+                    inverse_f.ok_or_else(|| missing("an F word (G93 needs F on every move)"))?;
+                if f <= 0.0 {
+                    return Err(missing("a positive inverse-time F"));
+                }
+                Ok(length * f)
+            }
+            FeedMode::PerRevolution => {
+                let f = s.feed.ok_or_else(|| missing("a feed (no F word yet)"))?;
+                Ok(f * s.spindle_rpm)
+            }
+            FeedMode::PerMinute => match s.feed {
+                Some(f) if f > 0.0 => Ok(f),
+                _ => Err(missing("a feed (no F word yet)")),
+            },
+        }
+    }
+
+    fn motion(
+        &mut self,
+        ln: u32,
+        g: &mut Gathered,
+        s: &mut State,
+        g53: bool,
+        inverse_f: Option<f64>,
+        out: &mut Vec<Move>,
+    ) -> R<()> {
+        let col = g.motion_code_col.unwrap_or_else(|| g.first_axis_col());
+        if g53 && !matches!(s.motion, Motion::Rapid | Motion::Linear) {
+            return Err(Diagnostic::error(
+                ln,
+                col,
+                "G53 needs G0 or G1 (machine coordinates for straight moves only)",
+            )
+            .with_code(GrblError::G53InvalidMotionMode));
+        }
+        match s.motion {
+            Motion::None => Err(Diagnostic::error(
+                ln,
+                g.first_axis_col(),
+                "axis words with no motion mode (G80 is active); add G0 or G1",
+            )
+            .with_code(GrblError::AxisWordsExist)),
+            Motion::Rapid => {
+                let to = self.target(s, g, g53);
+                out.push(Move::Rapid { to });
+                s.position = to;
+                Ok(())
+            }
+            Motion::Linear => {
+                let to = self.target(s, g, g53);
+                let feed = self.feed_for(ln, col, s, inverse_f, s.position.distance(to))?;
+                out.push(Move::Linear { to, feed });
+                s.position = to;
+                Ok(())
+            }
+            Motion::Probe(_) => {
+                let to = self.target(s, g, false);
+                if to == s.position {
+                    return Err(
+                        Diagnostic::error(ln, col, "probe target is the current position")
+                            .with_code(GrblError::InvalidTarget),
+                    );
+                }
+                let feed = self.feed_for(ln, col, s, inverse_f, s.position.distance(to))?;
+                if !self.warned_probe {
+                    self.warned_probe = true;
+                    self.warnings.push(Diagnostic::warning(
+                        ln,
+                        col,
+                        "probing (G38) is read as a feed move to the probe target",
+                    ));
+                }
+                out.push(Move::Linear { to, feed });
+                s.position = to;
+                Ok(())
+            }
+            Motion::CwArc | Motion::CcwArc => self.arc(ln, col, g, s, inverse_f, out),
+            Motion::Cycle(c) => self.cycle(ln, col, c, g, s, out),
+        }
+    }
+
+    fn arc(
+        &mut self,
+        ln: u32,
+        col: u32,
+        g: &mut Gathered,
+        s: &mut State,
+        inverse_f: Option<f64>,
+        out: &mut Vec<Move>,
+    ) -> R<()> {
+        let dir = if s.motion == Motion::CwArc {
+            ArcDir::Cw
+        } else {
+            ArcDir::Ccw
+        };
+        let plane = s.plane;
+        // In-plane axis letters (u, v) and their centre-offset letters.
+        let (axes, offs) = match plane {
+            Plane::XY => ([b'X', b'Y'], [b'I', b'J']),
+            Plane::XZ => ([b'Z', b'X'], [b'K', b'I']),
+            Plane::YZ => ([b'Y', b'Z'], [b'J', b'K']),
+        };
+        if g.val(axes[0]).is_none() && g.val(axes[1]).is_none() {
+            return Err(Diagnostic::error(
+                ln,
+                col,
+                format!(
+                    "arc without an end point in its plane ({} or {} word)",
+                    axes[0] as char, axes[1] as char
+                ),
+            )
+            .with_code(GrblError::NoAxisWordsInPlane));
+        }
+        let start = s.position;
+        let to = self.target(s, g, false);
+        let (su, sw) = plane.split(start);
+        let (eu, _) = plane.split(to);
+        let turns = if let Some(p) = g.val(b'P') {
+            if !self.rules.arc_turns {
+                None
+            } else {
+                g.take(b'P');
+                if p.v < 1.0 || p.v.fract() != 0.0 {
+                    return Err(Diagnostic::error(
+                        ln,
+                        p.col,
+                        "arc P (number of turns) must be a whole number of at least 1",
+                    ));
+                }
+                Some(p.v as u32 - 1)
+            }
+        } else {
+            None
+        };
+        let center_uv: DVec2;
+        if let Some(r) = g.take(b'R') {
+            if offs.iter().any(|l| g.val(*l).is_some()) {
+                return Err(Diagnostic::error(
+                    ln,
+                    r.col,
+                    "arc with both R and I/J/K: give one or the other",
+                )
+                .with_code(GrblError::UnusedWords));
+            }
+            let r_mm = self.len(s, r);
+            let chord = eu - su;
+            let d = chord.length();
+            if d < 1e-9 {
+                return Err(Diagnostic::error(
+                    ln,
+                    r.col,
+                    "R arc ending where it starts: a full circle needs I/J/K",
+                )
+                .with_code(GrblError::InvalidTarget));
+            }
+            let mut h2 = r_mm * r_mm - d * d / 4.0;
+            if h2 < 0.0 {
+                let short = d / 2.0 - r_mm.abs();
+                if self.rules.grbl || short > self.options.arc_tolerance.max(1e-3 * r_mm.abs()) {
+                    return Err(Diagnostic::error(
+                        ln,
+                        r.col,
+                        format!(
+                            "arc radius {:.4} mm is too small for its end point {:.4} mm away \
+                             (the radius must be at least half the distance; short by {:.4} mm)",
+                            r_mm.abs(),
+                            d,
+                            short
+                        ),
+                    )
+                    .with_code(GrblError::ArcRadiusError));
+                }
+                h2 = 0.0;
+            }
+            // Offset from the chord's midpoint, to the right of the chord for a short
+            // clockwise arc (R > 0), to the left for counter-clockwise; R < 0 flips it.
+            let h = h2.sqrt() / d;
+            let mut side = if dir == ArcDir::Cw { -1.0 } else { 1.0 };
+            if r_mm < 0.0 {
+                side = -side;
+            }
+            let perp = DVec2::new(-chord.y, chord.x);
+            center_uv = su + chord * 0.5 + perp * (h * side);
+        } else {
+            let ou = g.take(offs[0]);
+            let ov = g.take(offs[1]);
+            if ou.is_none() && ov.is_none() {
+                return Err(Diagnostic::error(
+                    ln,
+                    col,
+                    format!(
+                        "arc without a centre: give {} and/or {} (or R)",
+                        offs[0] as char, offs[1] as char
+                    ),
+                )
+                .with_code(GrblError::NoOffsetsInPlane));
+            }
+            let ou = ou.map_or(0.0, |v| self.len(s, v));
+            let ov = ov.map_or(0.0, |v| self.len(s, v));
+            center_uv = if s.arc_distance == Distance::Incremental {
+                su + DVec2::new(ou, ov)
+            } else {
+                let (sh, _) = plane.split(s.shift(self.options.work_offsets[0]));
+                DVec2::new(ou, ov) + sh
+            };
+            let r0 = su.distance(center_uv);
+            let r1 = eu.distance(center_uv);
+            let delta = (r1 - r0).abs();
+            let tol = self.options.arc_tolerance;
+            let bad = if self.rules.grbl {
+                delta > 0.005 && (delta > 0.5 || delta > 0.001 * r0)
+            } else {
+                delta > tol && delta > 0.001 * r0
+            };
+            if r0 < 1e-9 || bad {
+                return Err(Diagnostic::error(
+                    ln,
+                    col,
+                    format!(
+                        "arc radius at the end ({r1:.4} mm) differs from the radius at the start \
+                         ({r0:.4} mm) by {delta:.4} mm"
+                    ),
+                )
+                .with_code(GrblError::InvalidTarget));
+            }
+        }
+        // The other-plane offset word (e.g. K in G17) is allowed and ignored.
+        for l in [b'I', b'J', b'K'] {
+            g.take(l);
+        }
+        let center = plane.join(center_uv, sw);
+        let extra_turns = turns.unwrap_or(0);
+        let geo = ArcGeometry::new(start, to, center, plane, dir, extra_turns);
+        let feed = self.feed_for(ln, col, s, inverse_f, geo.length())?;
+        out.push(Move::Arc {
+            to,
+            center,
+            plane,
+            dir,
+            extra_turns,
+            feed,
+        });
+        s.position = to;
+        Ok(())
+    }
+
+    fn cycle(
+        &mut self,
+        ln: u32,
+        col: u32,
+        code: u16,
+        g: &mut Gathered,
+        s: &mut State,
+        out: &mut Vec<Move>,
+    ) -> R<()> {
+        if s.plane != Plane::XY {
+            return Err(Diagnostic::error(
+                ln,
+                col,
+                "canned cycles are supported in the XY plane (G17) only",
+            ));
+        }
+        if s.feed_mode == FeedMode::InverseTime {
+            return Err(Diagnostic::error(
+                ln,
+                col,
+                "canned cycles cannot run in inverse-time feed mode (G93)",
+            )
+            .with_code(GrblError::UnsupportedCommand));
+        }
+        let feed = match s.feed {
+            Some(f) if f > 0.0 => f,
+            _ => {
+                return Err(Diagnostic::error(ln, col, "drilling cycle without a feed")
+                    .with_code(GrblError::UndefinedFeedRate))
+            }
+        };
+        if let Some(z) = g.take(b'Z') {
+            s.cycle_z = Some(self.len(s, z));
+        }
+        if let Some(r) = g.take(b'R') {
+            s.cycle_r = Some(self.len(s, r));
+        }
+        if let Some(q) = g.take(b'Q') {
+            let q = self.len(s, q);
+            if q <= 0.0 {
+                return Err(Diagnostic::error(ln, col, "peck depth Q must be positive"));
+            }
+            s.cycle_q = Some(q);
+        }
+        if let Some(p) = g.val(b'P') {
+            g.take(b'P');
+            s.cycle_p = Some(self.seconds(b'P', p));
+        }
+        let repeat_letter = if self.rules.cycle_repeat_k {
+            b'K'
+        } else {
+            b'L'
+        };
+        let repeats = match g.take(repeat_letter) {
+            Some(l) if l.v >= 1.0 && l.v.fract() == 0.0 => l.v as u32,
+            Some(l) => {
+                return Err(Diagnostic::error(
+                    ln,
+                    l.col,
+                    "the repeat count must be a whole number of at least 1",
+                ))
+            }
+            None => 1,
+        };
+        let (Some(zw), Some(rw)) = (s.cycle_z, s.cycle_r) else {
+            return Err(Diagnostic::error(
+                ln,
+                col,
+                "drilling cycle needs Z (bottom) and R (retract plane)",
+            )
+            .with_code(GrblError::ValueWordMissing));
+        };
+        let kind = match code {
+            810 | 850 | 860 => CycleKind::Simple,
+            820 | 890 => CycleKind::Dwell {
+                seconds: s.cycle_p.unwrap_or(0.0),
+            },
+            830 | 730 => {
+                let peck = s.cycle_q.ok_or_else(|| {
+                    Diagnostic::error(ln, col, "peck cycle needs Q (the peck depth)")
+                        .with_code(GrblError::ValueWordMissing)
+                })?;
+                if code == 830 {
+                    CycleKind::Peck { peck }
+                } else {
+                    CycleKind::ChipBreak {
+                        peck,
+                        retract: self.options.g73_retract,
+                    }
+                }
+            }
+            _ => unreachable!("only supported cycles reach here"),
+        };
+        let shift = s.shift(self.options.work_offsets[0]);
+        let xv = g.take(b'X').map(|v| self.len(s, v));
+        let yv = g.take(b'Y').map(|v| self.len(s, v));
+        for _ in 0..repeats {
+            let z0 = s.position.z;
+            let (x, y, r, bottom) = if s.distance == Distance::Incremental {
+                let r = z0 + rw;
+                (
+                    s.position.x + xv.unwrap_or(0.0),
+                    s.position.y + yv.unwrap_or(0.0),
+                    r,
+                    r + zw,
+                )
+            } else {
+                (
+                    xv.map_or(s.position.x, |v| v + shift.x),
+                    yv.map_or(s.position.y, |v| v + shift.y),
+                    rw + shift.z,
+                    zw + shift.z,
+                )
+            };
+            if bottom > r {
+                return Err(Diagnostic::error(
+                    ln,
+                    col,
+                    format!("cycle bottom Z ({bottom:.4} mm) is above its R plane ({r:.4} mm)"),
+                ));
+            }
+            let clear = z0.max(r);
+            let end_z = match s.retract {
+                RetractMode::Initial => clear,
+                RetractMode::RPlane => r,
+            };
+            let c = DrillCycle {
+                kind,
+                at: DVec2::new(x, y),
+                clear_z: clear,
+                retract_z: r,
+                bottom_z: bottom,
+                end_z,
+                feed,
+            };
+            match code {
+                730 | 810 | 820 | 830 => out.push(Move::Cycle(c)),
+                _ => {
+                    // Boring cycles: feed out (G85, G89) or spindle stop and rapid out (G86).
+                    let moves = expand_cycle(&c, s.position);
+                    let n = moves.len();
+                    for m in moves.into_iter().take(n - 1) {
+                        out.push(m);
+                    }
+                    if code == 860 {
+                        out.push(Move::Spindle {
+                            rpm: 0.0,
+                            dir: None,
+                        });
+                        out.push(Move::Rapid {
+                            to: DVec3::new(x, y, end_z),
+                        });
+                        if let Some(dir) = s.spindle {
+                            out.push(Move::Spindle {
+                                rpm: s.spindle_rpm,
+                                dir: Some(dir),
+                            });
+                        }
+                    } else {
+                        out.push(Move::Linear {
+                            to: DVec3::new(x, y, r),
+                            feed,
+                        });
+                        if end_z != r {
+                            out.push(Move::Rapid {
+                                to: DVec3::new(x, y, end_z),
+                            });
+                        }
+                    }
+                }
+            }
+            s.position = DVec3::new(x, y, end_z);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,344 @@
+//! Lexer and parser of one G-code line into a [`Block`] of words, keeping the column of
+//! every word.
+//!
+//! Accepts programs as CAM systems and people write them: numbers in every legal form
+//! (`1`, `-1.`, `+.5`, `0001.2500`), parenthesised comments anywhere in the line and a
+//! semicolon comment to its end, block delete `/`, N and O words, `%` lines, lower case,
+//! and spaces or tabs anywhere inside a word (`G 0 1 X 1 0 . 5`) as LinuxCNC and Grbl
+//! allow. Parameters and expressions (`#1`, `[1+2]`) are rejected with their column.
+//!
+//! The parser does not allocate once its [`Block`] has grown to the longest line: the
+//! caller keeps one block and passes it to every [`parse_line`] call.
+
+use super::{Diagnostic, GrblError};
+
+/// One word: a letter and its number.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Word {
+    /// Upper-case ASCII letter.
+    pub letter: u8,
+    pub value: f64,
+    /// 1-based column (in characters) of the letter.
+    pub column: u32,
+    /// The number was written with a decimal point (matters to Fanuc-style controls,
+    /// where `X10` means 10 least input increments and `P1000` a dwell in milliseconds).
+    pub has_point: bool,
+}
+
+/// One parsed line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Block {
+    /// The words in the order written (N and O words included).
+    pub words: Vec<Word>,
+    /// Byte ranges of the comments' texts (without their delimiters) in the line, with
+    /// the 1-based column of the opening delimiter.
+    pub comments: Vec<(usize, usize, u32)>,
+    /// The line started with `/` (block delete).
+    pub block_delete: bool,
+    /// The line is a `%` program delimiter (nothing else but comments on it).
+    pub percent: bool,
+    /// The line starts with `$`: a controller system command, not G-code.
+    pub system: bool,
+    /// Characters that are neither blanks nor comments (what Grbl keeps in its line buffer).
+    pub code_chars: u32,
+}
+
+impl Block {
+    /// Empties the block for reuse.
+    pub fn clear(&mut self) {
+        self.words.clear();
+        self.comments.clear();
+        self.block_delete = false;
+        self.percent = false;
+        self.system = false;
+        self.code_chars = 0;
+    }
+    /// True when the line holds no words.
+    pub fn is_empty(&self) -> bool {
+        self.words.is_empty()
+    }
+    /// The first word with `letter`.
+    pub fn get(&self, letter: u8) -> Option<&Word> {
+        self.words.iter().find(|w| w.letter == letter)
+    }
+}
+
+/// How strictly comments are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LexRules {
+    /// A `(` comment left open at the end of the line is an error (LinuxCNC); Grbl simply
+    /// ends it at the end of the line.
+    pub strict_comments: bool,
+    /// `;` starts a comment (everything but Fanuc-family controls).
+    pub semicolon_comments: bool,
+}
+
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+#[inline]
+fn is_blank(b: u8) -> bool {
+    b == b' ' || b == b'\t' || b == b'\r' || b == b'\n'
+}
+
+/// 1-based character column of byte `i` of `line`.
+fn column_of(line: &str, i: usize, ascii: bool) -> u32 {
+    if ascii {
+        (i + 1) as u32
+    } else {
+        (line[..i].chars().count() + 1) as u32
+    }
+}
+
+/// Parses `line` (without its line ending) into `block`. `line_no` only labels errors.
+pub fn parse_line(
+    line: &str,
+    line_no: u32,
+    rules: LexRules,
+    block: &mut Block,
+) -> Result<(), Diagnostic> {
+    block.clear();
+    let b = line.as_bytes();
+    let ascii = line.is_ascii();
+    let err = |i: usize, msg: String, code: GrblError| {
+        Diagnostic::error(line_no, column_of(line, i, ascii), msg).with_code(code)
+    };
+    let mut i = 0;
+    let n = b.len();
+    // Leading blanks, then block delete / percent / system command.
+    while i < n && is_blank(b[i]) {
+        i += 1;
+    }
+    if i < n && b[i] == b'/' {
+        block.block_delete = true;
+        i += 1;
+    } else if i < n && b[i] == b'%' {
+        block.percent = true;
+        block.code_chars = 1;
+        i += 1;
+    } else if i < n && b[i] == b'$' {
+        block.system = true;
+        return Ok(());
+    }
+    while i < n {
+        let c = b[i];
+        if is_blank(c) {
+            i += 1;
+            continue;
+        }
+        if c == b'(' {
+            let start = i;
+            let mut j = i + 1;
+            while j < n && b[j] != b')' {
+                if b[j] == b'(' && rules.strict_comments {
+                    return Err(err(
+                        j,
+                        "a comment inside a comment: `(` before the first `)`".into(),
+                        GrblError::ExpectedCommandLetter,
+                    ));
+                }
+                j += 1;
+            }
+            if j >= n && rules.strict_comments {
+                return Err(err(
+                    start,
+                    "comment is not closed: `(` without `)` on this line".into(),
+                    GrblError::ExpectedCommandLetter,
+                ));
+            }
+            block
+                .comments
+                .push((start + 1, j.min(n), column_of(line, start, ascii)));
+            i = j + 1;
+            continue;
+        }
+        if c == b';' && rules.semicolon_comments {
+            block.comments.push((i + 1, n, column_of(line, i, ascii)));
+            break;
+        }
+        if block.percent {
+            return Err(err(
+                i,
+                "a `%` line may hold nothing but comments".into(),
+                GrblError::ExpectedCommandLetter,
+            ));
+        }
+        let letter = c.to_ascii_uppercase();
+        if !letter.is_ascii_uppercase() {
+            let what = match c {
+                b'#' => "parameters (`#`) are not supported".to_string(),
+                b'[' => "expressions (`[...]`) are not supported".to_string(),
+                b'0'..=b'9' | b'.' | b'-' | b'+' => {
+                    format!("number `{}` without a letter before it", c as char)
+                }
+                _ => format!(
+                    "unexpected character `{}`",
+                    line[i..].chars().next().unwrap_or('?')
+                ),
+            };
+            return Err(err(i, what, GrblError::ExpectedCommandLetter));
+        }
+        let word_at = i;
+        block.code_chars += 1;
+        i += 1;
+        // The number: blanks allowed anywhere inside it.
+        let mut neg = false;
+        let mut seen_sign = false;
+        let mut mant: u64 = 0;
+        let mut digits = 0u32;
+        let mut frac = 0u32;
+        let mut point = false;
+        let mut overflow = false;
+        let num_start = i;
+        while i < n {
+            let d = b[i];
+            if is_blank(d) {
+                i += 1;
+                continue;
+            }
+            match d {
+                b'-' | b'+' if !seen_sign && digits == 0 && !point => {
+                    seen_sign = true;
+                    neg = d == b'-';
+                }
+                b'.' if !point => point = true,
+                b'0'..=b'9' => {
+                    if digits < 19 {
+                        mant = mant * 10 + (d - b'0') as u64;
+                        if point {
+                            frac += 1;
+                        }
+                    } else {
+                        overflow = true;
+                    }
+                    digits += 1;
+                }
+                _ => break,
+            }
+            block.code_chars += 1;
+            i += 1;
+        }
+        if digits == 0 {
+            return Err(err(
+                word_at,
+                format!("`{}` has no number after it", letter as char),
+                GrblError::BadNumberFormat,
+            ));
+        }
+        let mut value = if !overflow && (frac as usize) < POW10.len() {
+            mant as f64 / POW10[frac as usize]
+        } else {
+            let s: String = line[num_start..i]
+                .bytes()
+                .filter(|c| !is_blank(*c) && *c != b'+' && *c != b'-')
+                .map(|c| c as char)
+                .collect();
+            s.parse::<f64>().map_err(|_| {
+                err(
+                    word_at,
+                    format!("bad number after `{}`", letter as char),
+                    GrblError::BadNumberFormat,
+                )
+            })?
+        };
+        if neg {
+            value = -value;
+        }
+        block.words.push(Word {
+            letter,
+            value,
+            column: column_of(line, word_at, ascii),
+            has_point: point,
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Block {
+        let mut b = Block::default();
+        parse_line(
+            s,
+            1,
+            LexRules {
+                strict_comments: true,
+                semicolon_comments: true,
+            },
+            &mut b,
+        )
+        .unwrap();
+        b
+    }
+
+    #[test]
+    fn numbers_in_every_form() {
+        let b = parse("g1x1y-1.z+.5 i0001.2500 j-.0 k10.");
+        let v: Vec<(char, f64)> = b
+            .words
+            .iter()
+            .map(|w| (w.letter as char, w.value))
+            .collect();
+        assert_eq!(
+            v,
+            vec![
+                ('G', 1.0),
+                ('X', 1.0),
+                ('Y', -1.0),
+                ('Z', 0.5),
+                ('I', 1.25),
+                ('J', -0.0),
+                ('K', 10.0)
+            ]
+        );
+        assert!(!b.words[1].has_point && b.words[2].has_point);
+        assert_eq!(b.words[4].column, 14);
+    }
+
+    #[test]
+    fn spaces_inside_words_and_comments_mid_line() {
+        let b = parse("G 0 1 (move) X 1 0 . 5 ; rest");
+        assert_eq!(b.words.len(), 2);
+        assert_eq!(b.words[1].value, 10.5);
+        assert_eq!(b.words[1].column, 14);
+        assert_eq!(b.comments.len(), 2);
+        let line = "G 0 1 (move) X 1 0 . 5 ; rest";
+        assert_eq!(&line[b.comments[0].0..b.comments[0].1], "move");
+        assert_eq!(&line[b.comments[1].0..b.comments[1].1], " rest");
+        assert_eq!(b.code_chars, 8);
+    }
+
+    #[test]
+    fn delete_percent_system() {
+        assert!(parse("/G0 X1").block_delete);
+        assert!(parse("%").percent);
+        assert!(parse("$H").system);
+        assert!(parse("  ").is_empty());
+    }
+
+    #[test]
+    fn errors_have_columns() {
+        let mut b = Block::default();
+        let r = LexRules {
+            strict_comments: true,
+            semicolon_comments: true,
+        };
+        let e = parse_line("G1 X", 3, r, &mut b).unwrap_err();
+        assert_eq!((e.line, e.column), (3, 4));
+        let e = parse_line("G1 #1=2", 3, r, &mut b).unwrap_err();
+        assert_eq!(e.column, 4);
+        let e = parse_line("G1 (open", 3, r, &mut b).unwrap_err();
+        assert_eq!(e.column, 4);
+        assert!(parse_line("G1 (open", 3, LexRules::default(), &mut b).is_ok());
+    }
+
+    #[test]
+    fn long_numbers_fall_back_exactly() {
+        let b = parse("X12345678901234567890.5");
+        assert_eq!(b.words[0].value, 12345678901234567890.5);
+    }
+}

@@ -1,0 +1,313 @@
+//! G-code in: a lexer/parser that keeps the line and column of every word, a modal
+//! RS274/NGC interpreter that turns any program (ours or another CAM's) into canon, and a
+//! lint against a machine.
+//!
+//! # Streaming
+//! [`Interpreter`] works one line at a time and keeps only the modal state, so memory does
+//! not grow with the program:
+//!
+//! ```
+//! use swarf::gcode::{Dialect, Interpreter, Options};
+//! let mut interp = Interpreter::new(Options::new(Dialect::Grbl));
+//! let mut moves = Vec::new();
+//! interp.line_into(1, "G21 G90 G1 X10 F600", &mut moves).unwrap();
+//! assert_eq!(interp.state().position.x, 10.0);
+//! // Grbl rejects a line exactly as Grbl would, with its error number, and the
+//! // state is left as it was.
+//! let e = interp.line(2, "G2 X20 I3").unwrap_err();
+//! assert_eq!(e.code, Some(33));
+//! ```
+//!
+//! [`Interpreter::line`] returns the canon of one line or the [`Diagnostic`] that rejected
+//! it (a rejected line changes nothing); warnings of accepted lines are collected and
+//! taken with [`Interpreter::take_warnings`]. [`Interpreter::state`] exposes the modal
+//! state (position, units, distance mode, plane, work offset, tool, spindle, coolant,
+//! feed) so a sender can rebuild it on resume ([`State::restore_block`]).
+//!
+//! # Whole programs
+//! [`interpret`] reads a whole text into a [`Toolpath`] (one section per tool, with
+//! `source_lines` filled) plus every diagnostic with line and column.
+//!
+//! # Canon frame
+//! Canon is in millimetres, absolute, in the work coordinates of the frame active when
+//! the program starts (G54, whose origin is `Options::work_offsets[0]` in machine
+//! coordinates): machine = canon + that origin. Programs that switch to G55…, set G92 or
+//! change offsets with G10 move canon exactly as the machine moves.
+
+mod interp;
+pub mod lex;
+
+pub use interp::{Distance, FeedMode, Interpreter, Motion, RetractMode, State, Units};
+pub use lex::{parse_line, Block, LexRules, Word};
+
+use crate::error::{Error, ErrorKind};
+use crate::machine::ControllerKind;
+use crate::toolpath::{Move, Section, Toolpath};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Which controller's G-code the interpreter accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Dialect {
+    /// Everything the interpreter knows, leniently (unknown words are warnings).
+    #[default]
+    Generic,
+    /// Grbl 1.1: exactly what Grbl accepts, rejections carry Grbl's error number.
+    Grbl,
+    /// grblHAL: Grbl plus M6, canned cycles, 256-character lines.
+    GrblHal,
+    /// FluidNC: Grbl plus M6, 256-character lines.
+    FluidNc,
+    LinuxCnc,
+    Mach3,
+    /// Fanuc 0i-class: `X10` without a decimal point is 10 µm, dwell `P` in ms.
+    Fanuc,
+    /// Haas (Fanuc-like); dwell `P` without a decimal point in ms.
+    Haas,
+    /// Marlin (CNC/laser builds): dwell `P` in ms, `S` in seconds; `;` comments.
+    Marlin,
+    /// Smoothieware: dwell `P` in ms, `S` in seconds.
+    Smoothieware,
+}
+
+impl Dialect {
+    /// The dialect of a controller family.
+    pub fn of(kind: ControllerKind) -> Dialect {
+        match kind {
+            ControllerKind::Grbl => Dialect::Grbl,
+            ControllerKind::GrblHal => Dialect::GrblHal,
+            ControllerKind::FluidNc => Dialect::FluidNc,
+            ControllerKind::LinuxCnc => Dialect::LinuxCnc,
+            ControllerKind::Mach3 => Dialect::Mach3,
+            ControllerKind::Fanuc => Dialect::Fanuc,
+            ControllerKind::Haas => Dialect::Haas,
+            ControllerKind::Marlin => Dialect::Marlin,
+            ControllerKind::Smoothieware => Dialect::Smoothieware,
+        }
+    }
+    /// Grbl-family controllers answer `error:N` with Grbl's numbers.
+    pub fn is_grbl(self) -> bool {
+        matches!(self, Dialect::Grbl | Dialect::GrblHal | Dialect::FluidNc)
+    }
+    /// Longest line the controller keeps (characters other than blanks and comments for
+    /// the Grbl family), if it has a hard limit.
+    pub fn max_line_chars(self) -> Option<usize> {
+        match self {
+            Dialect::Grbl => Some(79),
+            Dialect::GrblHal | Dialect::FluidNc => Some(255),
+            Dialect::Marlin => Some(95),
+            _ => None,
+        }
+    }
+}
+
+/// Grbl 1.1's error numbers (`error:N`), used on rejected lines in the Grbl dialects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u16)]
+pub enum GrblError {
+    ExpectedCommandLetter = 1,
+    BadNumberFormat = 2,
+    InvalidStatement = 3,
+    NegativeValue = 4,
+    LineOverflow = 11,
+    UnsupportedCommand = 20,
+    ModalGroupViolation = 21,
+    UndefinedFeedRate = 22,
+    CommandValueNotInteger = 23,
+    AxisCommandConflict = 24,
+    WordRepeated = 25,
+    NoAxisWords = 26,
+    InvalidLineNumber = 27,
+    ValueWordMissing = 28,
+    UnsupportedCoordSys = 29,
+    G53InvalidMotionMode = 30,
+    AxisWordsExist = 31,
+    NoAxisWordsInPlane = 32,
+    InvalidTarget = 33,
+    ArcRadiusError = 34,
+    NoOffsetsInPlane = 35,
+    UnusedWords = 36,
+    G43DynamicAxisError = 37,
+    MaxValueExceeded = 38,
+}
+
+/// How bad a finding is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    Error,
+    Warning,
+}
+
+/// A finding about one line: where, what, and for the Grbl dialects Grbl's error number.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostic {
+    pub severity: Severity,
+    /// 1-based line (as given by the caller).
+    pub line: u32,
+    /// 1-based column of the offending word (1 when the whole line is meant).
+    pub column: u32,
+    pub message: String,
+    /// Controller error number (Grbl's `error:N` in the Grbl dialects).
+    pub code: Option<u16>,
+}
+
+impl Diagnostic {
+    /// An error at `line`, `column`.
+    pub fn error(line: u32, column: u32, message: impl Into<String>) -> Self {
+        Diagnostic {
+            severity: Severity::Error,
+            line,
+            column,
+            message: message.into(),
+            code: None,
+        }
+    }
+    /// A warning at `line`, `column`.
+    pub fn warning(line: u32, column: u32, message: impl Into<String>) -> Self {
+        Diagnostic {
+            severity: Severity::Warning,
+            ..Self::error(line, column, message)
+        }
+    }
+    /// Attaches Grbl's error number.
+    pub fn with_code(mut self, code: GrblError) -> Self {
+        self.code = Some(code as u16);
+        self
+    }
+    /// True for errors.
+    pub fn is_error(&self) -> bool {
+        self.severity == Severity::Error
+    }
+    /// As a crate [`Error`] naming `file`.
+    pub fn to_error(&self, file: Option<&Path>) -> Error {
+        let mut e = Error::new(ErrorKind::Parse, self.message.clone())
+            .at(self.line as usize, self.column as usize);
+        if let Some(f) = file {
+            e = e.in_file(f);
+        }
+        e
+    }
+}
+
+impl std::fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let sev = match self.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        write!(f, "line {}, column {}: {sev}", self.line, self.column)?;
+        if let Some(c) = self.code {
+            write!(f, " (error:{c})")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+/// Settings of the interpreter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    pub dialect: Dialect,
+    /// Largest allowed difference (mm) between an arc's start and end radius (IJK arcs);
+    /// also allowed: 0.1 % of the radius. Grbl's own rule (0.005 mm and 0.1 %) is the
+    /// default.
+    pub arc_tolerance: f64,
+    /// Where the tool is (canon) before the first line.
+    pub start: DVec3,
+    /// Machine coordinates of the work zero of G54…G59, G59.1…G59.3 (as the controller
+    /// holds them). Index 0 (G54) is the canon frame.
+    pub work_offsets: [DVec3; 9],
+    /// Tool lengths (mm) for G43 H, by tool number; unknown tools have length 0.
+    pub tool_lengths: Vec<(u32, f64)>,
+    /// Skip lines starting with `/` (the block-delete switch is on).
+    pub block_delete: bool,
+    /// How far G73 backs off after each peck (mm); the controller's parameter.
+    pub g73_retract: f64,
+    /// Carry comments into canon as [`Move::Comment`].
+    pub comments: bool,
+}
+
+impl Options {
+    /// Defaults for `dialect`.
+    pub fn new(dialect: Dialect) -> Self {
+        Options {
+            dialect,
+            arc_tolerance: 0.005,
+            start: DVec3::ZERO,
+            work_offsets: [DVec3::ZERO; 9],
+            tool_lengths: Vec::new(),
+            block_delete: false,
+            g73_retract: 0.25,
+            comments: true,
+        }
+    }
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self::new(Dialect::Generic)
+    }
+}
+
+/// A whole program read back into canon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interpreted {
+    /// The canon: one section per tool (a new one at each tool change), with the G-code
+    /// line of every move in `source_lines`.
+    pub toolpath: Toolpath,
+    /// Every error (rejected line) and warning, in line order.
+    pub diagnostics: Vec<Diagnostic>,
+    /// Number of lines read.
+    pub lines: usize,
+    /// The modal state after the last line.
+    pub state: State,
+}
+
+impl Interpreted {
+    /// The errors only.
+    pub fn errors(&self) -> impl Iterator<Item = &Diagnostic> {
+        self.diagnostics.iter().filter(|d| d.is_error())
+    }
+}
+
+/// Interprets a whole program. Rejected lines are reported and skipped (the state stays
+/// as it was before them); the rest of the program is still read.
+pub fn interpret(text: &str, options: &Options) -> crate::Result<Interpreted> {
+    let mut interp = Interpreter::new(options.clone());
+    let mut tp = Toolpath::new("program");
+    let mut section = Section::new("program");
+    let mut diagnostics = Vec::new();
+    let mut moves = Vec::new();
+    let mut lines = 0;
+    for (i, line) in text.lines().enumerate() {
+        lines = i + 1;
+        let n = (i + 1) as u32;
+        moves.clear();
+        if let Err(d) = interp.line_into(n, line, &mut moves) {
+            diagnostics.push(d);
+        }
+        diagnostics.append(&mut interp.take_warnings());
+        for m in moves.drain(..) {
+            if let Move::ToolChange { number } = m {
+                if !section.moves.is_empty() {
+                    tp.sections.push(std::mem::take(&mut section));
+                }
+                section.name = format!("T{number}");
+                section.tool = Some(number);
+            }
+            section.moves.push(m);
+            section.source_lines.push(n);
+        }
+    }
+    if !section.moves.is_empty() || tp.sections.is_empty() {
+        tp.sections.push(section);
+    }
+    Ok(Interpreted {
+        toolpath: tp,
+        diagnostics,
+        lines,
+        state: interp.state().clone(),
+    })
+}
