@@ -1,0 +1,420 @@
+//! Known-answer tests of the material-removal simulation, verification and outputs.
+
+use glam::{DVec2, DVec3};
+use std::f64::consts::PI;
+use swarf::geom::mesh::box_mesh;
+use swarf::geom::{Aabb3, Mesh, Stock};
+use swarf::progress::Progress;
+use swarf::sim::verify::{verify, VerifyConfig};
+use swarf::sim::{EventKind, SimConfig, SimTools, Simulation};
+use swarf::tool::Cutter;
+use swarf::toolpath::{ArcDir, CycleKind, DrillCycle, Move, Plane, Section, Toolpath};
+
+fn program(moves: Vec<Move>) -> Toolpath {
+    let mut s = Section::new("test");
+    s.source_lines = (0..moves.len() as u32).map(|i| 10 * (i + 1)).collect();
+    s.moves = moves;
+    Toolpath {
+        name: "test".into(),
+        sections: vec![s],
+    }
+}
+
+fn block(x: f64, y: f64, z0: f64) -> Stock {
+    Stock::Box(Aabb3::new(DVec3::new(0.0, 0.0, z0), DVec3::new(x, y, 0.0)))
+}
+
+fn cfg(res: f64) -> SimConfig {
+    SimConfig {
+        resolution: res,
+        start: Some(DVec3::new(0.0, 0.0, 10.0)),
+        ..Default::default()
+    }
+}
+
+fn simulate(tp: &Toolpath, tool: Cutter, stock: &Stock, res: f64) -> Simulation {
+    let mut sim = Simulation::new(tp, &SimTools::one(tool), stock, &cfg(res)).unwrap();
+    sim.run(&Progress::none()).unwrap();
+    sim
+}
+
+fn p(x: f64, y: f64, z: f64) -> DVec3 {
+    DVec3::new(x, y, z)
+}
+
+fn lin(x: f64, y: f64, z: f64) -> Move {
+    Move::Linear {
+        to: p(x, y, z),
+        feed: 600.0,
+    }
+}
+
+fn rapid(x: f64, y: f64, z: f64) -> Move {
+    Move::Rapid { to: p(x, y, z) }
+}
+
+#[test]
+fn slot_volume_is_width_depth_length_plus_end_discs() {
+    let res = 0.1;
+    let tp = program(vec![
+        rapid(20.0, 20.0, 5.0),
+        // A shallow ramp in, so the flat end mill does not plunge.
+        lin(20.0, 20.0, 0.5),
+        lin(80.0, 20.0, -2.0),
+        lin(20.0, 20.0, -2.0),
+        rapid(20.0, 20.0, 5.0),
+    ]);
+    let stock = block(100.0, 40.0, -10.0);
+    let sim = simulate(&tp, Cutter::flat(6.0), &stock, res);
+    let expect = 6.0 * 2.0 * 60.0 + PI * 9.0 * 2.0;
+    let removed = sim.removed_volume();
+    // Cell-centre sampling: at most half a cell along the outline, times the depth.
+    let bound = (2.0 * 60.0 + 2.0 * PI * 3.0) * res * 0.5 * 2.0;
+    assert!(
+        (removed - expect).abs() < bound,
+        "{removed} vs {expect} ± {bound}"
+    );
+    assert!((removed - expect).abs() / expect < 0.01);
+    // The stock lost exactly what the records say.
+    let lost = sim.initial_volume() - sim.stock().volume();
+    assert!(
+        (lost - removed).abs() < 1e-3 * expect,
+        "{lost} vs {removed}"
+    );
+    assert!(sim.events().is_empty(), "{:?}", sim.events());
+}
+
+#[test]
+fn ball_raster_leaves_the_scallop_height() {
+    let (r, s) = (3.0, 1.0);
+    let res = 0.05;
+    let mut moves = vec![rapid(5.0, 10.025, 5.0)];
+    for k in 0..9 {
+        let y = 10.025 + k as f64 * s;
+        let (x0, x1) = if k % 2 == 0 { (5.0, 35.0) } else { (35.0, 5.0) };
+        moves.push(lin(x0, y, -1.0));
+        moves.push(lin(x1, y, -1.0));
+    }
+    let tp = program(moves);
+    let stock = block(40.0, 30.0, -5.0);
+    let sim = simulate(&tp, Cutter::ball(2.0 * r), &stock, res);
+    let g = sim.grid();
+    let cell = |x: f64, y: f64| {
+        let i = ((x - g.origin.x) / res) as usize;
+        let j = ((y - g.origin.y) / res) as usize;
+        sim.stock().top(i, j).unwrap()
+    };
+    let expect = r - (r * r - s * s / 4.0).sqrt();
+    for k in 2..6 {
+        let y = 10.025 + k as f64 * s;
+        let floor = cell(20.0, y);
+        let cusp = cell(20.0, y + 0.5 * s);
+        assert!((floor + 1.0).abs() < 1e-4, "floor {floor}");
+        let h = cusp - floor;
+        assert!((h - expect).abs() < 0.1 * expect, "scallop {h} vs {expect}");
+    }
+}
+
+#[test]
+fn drilled_hole_volume() {
+    let c = DrillCycle {
+        kind: CycleKind::Peck { peck: 3.0 },
+        at: DVec2::new(10.0, 10.0),
+        clear_z: 10.0,
+        retract_z: 2.0,
+        bottom_z: -8.0,
+        end_z: 10.0,
+        feed: 100.0,
+    };
+    let tp = program(vec![rapid(10.0, 10.0, 10.0), Move::Cycle(c)]);
+    let stock = block(20.0, 20.0, -15.0);
+    let drill = Cutter::drill(5.0, 118.0);
+    let sim = simulate(&tp, drill, &stock, 0.05);
+    let r: f64 = 2.5;
+    let cone = r / 59f64.to_radians().tan();
+    let expect = PI * r * r * (8.0 - cone) + PI * r * r * cone / 3.0;
+    let removed = sim.removed_volume();
+    assert!(
+        (removed - expect).abs() / expect < 0.01,
+        "{removed} vs {expect}"
+    );
+    assert!(
+        sim.events().is_empty(),
+        "a drill may plunge: {:?}",
+        sim.events()
+    );
+}
+
+#[test]
+fn arc_pocket_volume_with_helical_entry() {
+    let c = p(25.0, 25.0, 0.0);
+    let arc = |x: f64, z: f64, turns: u32| Move::Arc {
+        to: p(x, 25.0, z),
+        center: c,
+        plane: Plane::XY,
+        dir: ArcDir::Ccw,
+        extra_turns: turns,
+        feed: 400.0,
+    };
+    let tp = program(vec![
+        rapid(28.0, 25.0, 2.0),
+        lin(28.0, 25.0, 0.0),
+        arc(28.0, -3.0, 1), // two helical turns down to -3
+        arc(28.0, -3.0, 0), // a level circle at the bottom
+        lin(31.0, 25.0, -3.0),
+        arc(31.0, -3.0, 0),
+        rapid(31.0, 25.0, 5.0),
+    ]);
+    let stock = block(50.0, 50.0, -10.0);
+    let res = 0.1;
+    let sim = simulate(&tp, Cutter::flat(6.0), &stock, res);
+    let expect = PI * 81.0 * 3.0;
+    let removed = sim.removed_volume();
+    let bound = 2.0 * PI * 9.0 * res * 0.5 * 3.0;
+    assert!((removed - expect).abs() < bound, "{removed} vs {expect}");
+    assert!(sim.events().is_empty(), "{:?}", sim.events());
+    // The true arc, not chords: the wall sits at radius 9 all round.
+    let g = sim.grid();
+    for deg in [10.0f64, 55.0, 130.0, 200.0, 290.0] {
+        for (rad, cut) in [(8.8, true), (9.2, false)] {
+            let q = DVec2::new(25.0, 25.0) + DVec2::from_angle(deg.to_radians()) * rad;
+            let i = ((q.x - g.origin.x) / res) as usize;
+            let j = ((q.y - g.origin.y) / res) as usize;
+            let top = sim.stock().top(i, j).unwrap();
+            assert_eq!(top < -2.9, cut, "at {deg}° r {rad}: {top}");
+        }
+    }
+}
+
+#[test]
+fn rapid_through_stock_is_flagged_at_its_line() {
+    let tp = program(vec![
+        rapid(-5.0, 10.0, 5.0),
+        rapid(-5.0, 10.0, -1.0),
+        rapid(45.0, 10.0, -1.0), // line 30: through the block
+        rapid(45.0, 10.0, 5.0),
+    ]);
+    let stock = block(40.0, 20.0, -5.0);
+    let sim = simulate(&tp, Cutter::flat(4.0), &stock, 0.2);
+    let ev = sim.events();
+    let rc: Vec<_> = ev
+        .iter()
+        .filter(|e| e.kind == EventKind::RapidCollision)
+        .collect();
+    assert_eq!(rc.len(), 1, "{ev:?}");
+    assert_eq!(rc[0].at.line, Some(30));
+    let expect = 40.0 * 4.0 * 1.0;
+    assert!((rc[0].volume_mm3 - expect).abs() / expect < 0.05);
+}
+
+#[test]
+fn plunge_shank_and_holder_contact_are_reported() {
+    let mut flat = Cutter::flat(6.0);
+    flat.flute_length = 5.0;
+    flat.stick_out = 20.0;
+    flat.holder = Some((30.0, 40.0));
+    let tp = program(vec![
+        rapid(20.0, 20.0, 5.0),
+        lin(20.0, 20.0, -8.0), // line 20: a straight plunge, 3 mm over the flutes
+        lin(40.0, 20.0, -8.0), // line 30: shank rubbing along the slot
+        lin(40.0, 20.0, -25.0), // line 40: holder into the top
+        rapid(40.0, 20.0, 50.0),
+    ]);
+    let stock = block(60.0, 40.0, -30.0);
+    let sim = simulate(&tp, flat, &stock, 0.2);
+    let ev = sim.events();
+    let lines = |k: EventKind| -> Vec<u32> {
+        ev.iter()
+            .filter(|e| e.kind == k)
+            .filter_map(|e| e.at.line)
+            .collect()
+    };
+    assert_eq!(lines(EventKind::Plunge), vec![20, 40]);
+    assert!(lines(EventKind::ShankContact).contains(&30), "{ev:?}");
+    assert_eq!(lines(EventKind::HolderContact), vec![40]);
+}
+
+/// A 60 × 40 × 10 block with a 20 × 20 × 5 pocket, as a union of boxes.
+fn pocket_part() -> Mesh {
+    let mut m = box_mesh(p(0.0, 0.0, -10.0), p(60.0, 40.0, -5.0));
+    for (a, b) in [
+        (p(0.0, 0.0, -5.0), p(20.0, 40.0, 0.0)),
+        (p(40.0, 0.0, -5.0), p(60.0, 40.0, 0.0)),
+        (p(20.0, 0.0, -5.0), p(40.0, 10.0, 0.0)),
+        (p(20.0, 30.0, -5.0), p(40.0, 40.0, 0.0)),
+    ] {
+        m.append(&box_mesh(a, b));
+    }
+    m
+}
+
+fn pocket_program(deep_pass: Option<usize>) -> Toolpath {
+    let mut moves = vec![rapid(23.0, 13.0, 5.0), lin(23.0, 13.0, 0.0)];
+    // Ramp in along the first pass.
+    moves.push(lin(37.0, 13.0, -5.0));
+    moves.push(lin(23.0, 13.0, -5.0));
+    for k in 0..8 {
+        let y = 13.0 + 2.0 * k as f64;
+        let z = if Some(k) == deep_pass { -5.5 } else { -5.0 };
+        moves.push(lin(23.0, y, -5.0));
+        moves.push(lin(23.0, y, z));
+        moves.push(lin(37.0, y, z));
+        moves.push(lin(37.0, y, -5.0));
+        moves.push(lin(23.0, y, -5.0));
+    }
+    // A contour along the walls takes the cusps between passes.
+    for (x, y) in [
+        (23.0, 13.0),
+        (37.0, 13.0),
+        (37.0, 27.0),
+        (23.0, 27.0),
+        (23.0, 13.0),
+    ] {
+        moves.push(lin(x, y, -5.0));
+    }
+    moves.push(rapid(23.0, 13.0, 5.0));
+    program(moves)
+}
+
+#[test]
+fn pocket_cut_half_a_millimetre_too_deep_is_a_gouge_at_its_line() {
+    let stock = block(60.0, 40.0, -10.0);
+    let part = pocket_part();
+    let good = simulate(&pocket_program(None), Cutter::flat(6.0), &stock, 0.1);
+    let v = verify(&good, &part, &VerifyConfig::default());
+    assert_eq!(v.gouge_count, 0, "{:?}", v.gouges);
+    // A round tool leaves the four square corners of the pocket, 5 mm tall.
+    assert_eq!(v.leftover_count, 4, "{:?}", v.leftovers);
+    assert!((v.max_leftover_mm - 5.0).abs() < 1e-3);
+
+    let tp = pocket_program(Some(3));
+    let bad = simulate(&tp, Cutter::flat(6.0), &stock, 0.1);
+    let v = verify(&bad, &part, &VerifyConfig::default());
+    assert_eq!(v.gouge_count, 1, "{:?}", v.gouges);
+    let g = &v.gouges[0];
+    assert!((g.depth_mm - 0.5).abs() < 0.02, "{g:?}");
+    assert!((g.position[2] + 5.5).abs() < 1e-3, "{g:?}");
+    // Pass 3 runs at y = 19 from x = 23 to 37: the gouge lies under it.
+    assert!((g.position[1] - 19.0).abs() <= 3.0 && (20.0..=40.0).contains(&g.position[0]));
+    // Its moves are the 2nd and 3rd of pass 3 (moves 20 and 21): lines 210 and 220.
+    let line = g.cause.and_then(|c| c.line);
+    assert!(matches!(line, Some(210) | Some(220)), "{line:?}");
+    let area = 14.0 * 6.0 + PI * 9.0;
+    assert!((g.area_mm2 - area).abs() / area < 0.1, "{}", g.area_mm2);
+}
+
+#[test]
+fn parallel_runs_are_deterministic_and_playback_rewinds() {
+    let tp = pocket_program(Some(2));
+    let stock = block(60.0, 40.0, -10.0);
+    let tools = SimTools::one(Cutter::ball(6.0));
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| simulate(&tp, Cutter::ball(6.0), &stock, 0.2));
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| simulate(&tp, Cutter::ball(6.0), &stock, 0.2));
+    assert_eq!(one.stock().heights(), two.stock().heights());
+    assert_eq!(one.records(), two.records());
+
+    let mut c = cfg(0.2);
+    c.checkpoint_every = 7;
+    let mut play = Simulation::new(&tp, &tools, &stock, &c).unwrap();
+    let pr = Progress::none();
+    play.run_to(20, &pr).unwrap();
+    assert_eq!(play.position(), 20);
+    let mut fresh = Simulation::new(&tp, &tools, &stock, &cfg(0.2)).unwrap();
+    fresh.run_to(20, &pr).unwrap();
+    let at20 = fresh.stock().heights();
+    assert_eq!(play.stock().heights(), at20);
+    play.run(&pr).unwrap();
+    assert_eq!(play.stock().heights(), one.stock().heights());
+    play.run_to(20, &pr).unwrap(); // back
+    assert_eq!(play.stock().heights(), at20);
+    assert_eq!(&play.records()[..20], &fresh.records()[..20]);
+}
+
+#[test]
+fn memory_budget_refuses_or_coarsens() {
+    let tp = pocket_program(None);
+    let stock = block(60.0, 40.0, -10.0);
+    let tools = SimTools::one(Cutter::flat(6.0));
+    let mut c = cfg(0.01); // 24 M cells
+    c.memory_budget = 16 << 20;
+    c.coarsen = false;
+    let e = Simulation::new(&tp, &tools, &stock, &c).unwrap_err();
+    assert!(e.to_string().contains("budget"), "{e}");
+    c.coarsen = true;
+    let sim = Simulation::new(&tp, &tools, &stock, &c).unwrap();
+    assert!(sim.plan.resolution > 0.01);
+    assert!(sim.plan.bytes <= c.memory_budget);
+    assert!(sim.plan.message.as_deref().unwrap().contains("coarsened"));
+    let used = sim.memory_bytes() as f64;
+    assert!(
+        (used - sim.plan.bytes as f64).abs() / used < 0.1,
+        "{used} vs {}",
+        sim.plan.bytes
+    );
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let stock = block(10.0, 10.0, -5.0);
+    let tp = program(vec![rapid(1.0, 1.0, f64::NAN)]);
+    assert!(Simulation::new(&tp, &SimTools::one(Cutter::flat(2.0)), &stock, &cfg(0.5)).is_err());
+    let tp = program(vec![rapid(1.0, 1.0, 1.0)]);
+    let e = Simulation::new(&tp, &SimTools::default(), &stock, &cfg(0.5)).unwrap_err();
+    assert!(e.to_string().contains("tool"), "{e}");
+    let tp = program(vec![Move::ToolChange { number: 7 }, rapid(1.0, 1.0, 1.0)]);
+    let e = Simulation::new(&tp, &SimTools::default(), &stock, &cfg(0.5)).unwrap_err();
+    assert!(e.to_string().contains("T7"), "{e}");
+    let mut c = cfg(0.5);
+    c.resolution = -1.0;
+    assert!(Simulation::new(&tp, &SimTools::one(Cutter::flat(2.0)), &stock, &c).is_err());
+}
+
+#[test]
+fn stock_mesh_is_closed_and_holds_the_remaining_volume() {
+    let tp = pocket_program(None);
+    let stock = block(60.0, 40.0, -10.0);
+    let sim = simulate(&tp, Cutter::flat(6.0), &stock, 0.25);
+    let m = swarf::sim::output::stock_mesh(&sim);
+    let rep = swarf::geom::validate::report(&m);
+    assert!(rep.watertight && rep.non_manifold_edges == 0 && rep.inconsistent_edges == 0);
+    let json = serde_json::to_value(&rep).unwrap();
+    let v = m.volume();
+    let expect = sim.stock().volume();
+    assert!(
+        (v - expect).abs() / expect < 0.01,
+        "{v} vs {expect}: {json}"
+    );
+    let mut bytes = Vec::new();
+    swarf::geom::stl::write_binary(&m, &mut bytes).unwrap();
+    let back = swarf::geom::stl::parse_binary(&bytes, 1e-6).unwrap();
+    assert_eq!(back.triangles.len(), m.triangles.len());
+}
+
+#[test]
+fn pictures_show_gouges_in_red() {
+    let stock = block(60.0, 40.0, -10.0);
+    let bad = simulate(&pocket_program(Some(3)), Cutter::flat(6.0), &stock, 0.2);
+    let v = verify(&bad, &pocket_part(), &VerifyConfig::default());
+    let img = swarf::sim::render::render(bad.stock(), Some(&v), 200);
+    assert_eq!((img.width, img.height), (400, 200));
+    let red = img
+        .pixels
+        .chunks(3)
+        .filter(|c| c[0] > 150 && c[1] < 80 && c[2] < 80)
+        .count();
+    assert!(red > 100, "{red} red pixels");
+    // The top view's centre column at y = 19 mm is red; the untouched corner is grey.
+    let dir = std::env::temp_dir().join("swarf-sim-test.png");
+    img.write_png(&dir).unwrap();
+    let data = std::fs::read(&dir).unwrap();
+    assert_eq!(&data[1..4], b"PNG");
+    let _ = std::fs::remove_file(&dir);
+}
