@@ -29,7 +29,8 @@ impl Span {
         hi: 0.0,
     };
     fn is_empty(&self) -> bool {
-        !(self.lo <= self.hi)
+        use std::cmp::Ordering::{Equal, Less};
+        !matches!(self.lo.partial_cmp(&self.hi), Some(Less | Equal))
     }
     fn is_multi(&self) -> bool {
         self.lo.is_nan()
@@ -101,7 +102,7 @@ fn axis_range(origin: f64, res: f64, n: usize, lo: f64, hi: f64) -> (usize, usiz
     let a = ((lo - origin) / res - 0.5).ceil().max(0.0);
     let b = ((hi - origin) / res - 0.5).floor() + 1.0;
     let b = b.min(n as f64);
-    if !(a < b) {
+    if a.is_nan() || b.is_nan() || a >= b {
         return (0, 0);
     }
     (a as usize, b as usize)
@@ -192,7 +193,7 @@ impl Tile {
     /// Removes [lo, hi] from local cell `k`; returns the length removed (mm).
     #[inline]
     pub fn remove(&mut self, k: usize, lo: f64, hi: f64) -> f64 {
-        if !(lo < hi) {
+        if lo.is_nan() || hi.is_nan() || lo >= hi {
             return 0.0;
         }
         let s = self.cells[k];

@@ -446,22 +446,14 @@ fn estimate_bytes(grid: &Grid, sweeps: &[Sweep], moves: usize, cfg: &SimConfig) 
     let (tx, ty) = grid.tiles();
     let bins = bin_entries(grid, sweeps) * 4 + tx * ty * std::mem::size_of::<Vec<u32>>();
     let per_move = std::mem::size_of::<MoveRef>() + std::mem::size_of::<MoveRecord>();
-    let checkpoints = if cfg.checkpoint_every > 0 {
-        sweeps.len() / cfg.checkpoint_every * (stock + moves * std::mem::size_of::<MoveRecord>())
-    } else {
-        0
-    };
+    let checkpoints = sweeps.len().checked_div(cfg.checkpoint_every).unwrap_or(0)
+        * (stock + moves * std::mem::size_of::<MoveRecord>());
     let verify = if cfg.with_verification {
         grid.cells() * verify::BYTES_PER_CELL
     } else {
         0
     };
-    stock
-        + sweeps.len() * std::mem::size_of::<Sweep>()
-        + bins
-        + moves * per_move
-        + checkpoints
-        + verify
+    stock + std::mem::size_of_val(sweeps) + bins + moves * per_move + checkpoints + verify
 }
 
 impl Simulation {
@@ -642,10 +634,9 @@ impl Simulation {
         progress.start((target_sweep - self.applied) as u64);
         let every = self.config.checkpoint_every;
         while self.applied < target_sweep {
-            let end = if every > 0 {
-                ((self.applied / every + 1) * every).min(target_sweep)
-            } else {
-                target_sweep
+            let end = match self.applied.checked_div(every) {
+                Some(q) => ((q + 1) * every).min(target_sweep),
+                None => target_sweep,
             };
             self.apply_range(self.applied, end, progress)?;
             if every > 0 && end % every == 0 && !self.checkpoints.iter().any(|c| c.applied == end) {
