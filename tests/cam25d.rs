@@ -215,3 +215,230 @@ fn deep_holes_are_limited_to_the_flute_length_and_said_so() {
     });
     assert_eq!(c.expect("a cycle").bottom_z, -40.0);
 }
+
+/// Feed segments of the toolpath at height `z` (arcs sampled within 0.005 mm).
+fn segments_at(tp: &Toolpath, z: f64) -> Vec<(DVec2, DVec2)> {
+    let pts = tp.sample(None, 0.005);
+    pts.windows(2)
+        .filter(|w| !w[1].1 && (w[0].0.z - z).abs() < 1e-6 && (w[1].0.z - z).abs() < 1e-6)
+        .map(|w| (w[0].0.truncate(), w[1].0.truncate()))
+        .collect()
+}
+
+fn seg_dist(q: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 {
+        ((q - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    q.distance(a + ab * t)
+}
+
+/// The coverage test: every point of `region` (a grid of `step`) lies within the tool
+/// radius of the path at the floor, and no point of the path at the floor comes closer
+/// to the region's boundary than the radius (minus `tol`) or leaves the region.
+fn check_coverage(tp: &Toolpath, region: &swarf::geom::region::Region, z: f64, r: f64, tol: f64) {
+    let segs = segments_at(tp, z);
+    assert!(!segs.is_empty(), "no cut at Z {z}");
+    for (a, b) in &segs {
+        for q in [*a, *b, 0.5 * (*a + *b)] {
+            assert!(region.contains(q), "path leaves the region at {q}");
+            let d = region.boundary_distance(q);
+            assert!(d >= r - tol, "path gouges the wall at {q}: {d}");
+        }
+    }
+    // Buckets of segments for the distance queries.
+    let cell = 2.0 * r;
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<(DVec2, DVec2)>> = Default::default();
+    for &(a, b) in &segs {
+        let lo = a.min(b);
+        let hi = a.max(b);
+        for i in (lo.x / cell).floor() as i64..=(hi.x / cell).floor() as i64 {
+            for j in (lo.y / cell).floor() as i64..=(hi.y / cell).floor() as i64 {
+                grid.entry((i, j)).or_default().push((a, b));
+            }
+        }
+    }
+    let bb = region.bounds();
+    let step = 0.25;
+    let mut y = bb.min.y;
+    let mut checked = 0;
+    while y <= bb.max.y {
+        let mut x = bb.min.x;
+        while x <= bb.max.x {
+            let q = DVec2::new(x, y);
+            if region.contains(q) && region.boundary_distance(q) > tol {
+                let (ci, cj) = ((q.x / cell).floor() as i64, (q.y / cell).floor() as i64);
+                let mut d = f64::INFINITY;
+                for di in -1..=1 {
+                    for dj in -1..=1 {
+                        if let Some(v) = grid.get(&(ci + di, cj + dj)) {
+                            for (a, b) in v {
+                                d = d.min(seg_dist(q, *a, *b));
+                            }
+                        }
+                    }
+                }
+                assert!(d <= r + tol, "uncut sliver at {q}: {d} from the path");
+                checked += 1;
+            }
+            x += step;
+        }
+        y += step;
+    }
+    assert!(checked > 1000);
+}
+
+/// The region of [`POCKET_REGION`] as the library builds it.
+fn pocket_region() -> swarf::geom::region::Region {
+    let spec: swarf::cam::area::AreaSpec = toml::from_str(
+        "rectangle = [0.0, 0.0, 40.0, 30.0]\ncorner_radius = 4.0\nisland_circles = [[22.0, 14.0, 5.0]]",
+    )
+    .unwrap();
+    spec.to_region(&mut Vec::new()).unwrap()
+}
+
+const POCKET_REGION: &str = "region = { rectangle = [0.0, 0.0, 40.0, 30.0], corner_radius = 4.0, island_circles = [[22.0, 14.0, 5.0]] }";
+
+#[test]
+fn pocket_contour_parallel_leaves_no_slivers_and_never_gouges() {
+    for stepover in [1.5, 2.4, 3.0, 5.5] {
+        let (_, out) = run(&format!(
+            "{STOCK}\n[[operation]]\nkind = \"pocket\"\ntool = 1\ndepth = 4.0\nstepover = {stepover}\n{POCKET_REGION}\n"
+        ));
+        let region = pocket_region();
+        check_coverage(&out.toolpath, &region, -4.0, 3.0, 0.02);
+        let r = &out.reports[0];
+        assert!(r.uncut.is_empty(), "{:?}", r.uncut);
+        no_plunge_into_material(&out.toolpath, 0.0, 3.0f64);
+    }
+}
+
+#[test]
+fn pocket_zigzag_leaves_no_slivers_and_never_gouges() {
+    for (stepover, angle) in [(2.4, 0.0), (5.9, 30.0)] {
+        let (_, out) = run(&format!(
+            "{STOCK}\n[[operation]]\nkind = \"pocket\"\ntool = 1\ndepth = 4.0\npattern = \"zigzag\"\nstepover = {stepover}\nangle = {angle}\n{POCKET_REGION}\n"
+        ));
+        let region = pocket_region();
+        check_coverage(&out.toolpath, &region, -4.0, 3.0, 0.02);
+        assert!(
+            out.reports[0].uncut.is_empty(),
+            "{:?}",
+            out.reports[0].uncut
+        );
+        no_plunge_into_material(&out.toolpath, 0.0, 3.0f64);
+    }
+}
+
+/// Flat end mills never go straight down below `top` at a point where nothing was cut
+/// at that depth before: every vertical feed move below the top is shorter than the
+/// ramp it could be, i.e. no vertical feed below `top` except over cut material.
+fn no_plunge_into_material(tp: &Toolpath, top: f64, r: f64) {
+    let pts = tp.sample(None, 0.01);
+    let mut cut: Vec<swarf::geom::DVec3> = Vec::new();
+    for w in pts.windows(2) {
+        let (a, b) = (w[0].0, w[1].0);
+        if !w[1].1
+            && b.z < a.z - 1e-9
+            && b.z < top - 1e-9
+            && a.truncate().distance(b.truncate()) < 1e-9
+        {
+            // A vertical descent: the tool centre must be over material cut at or below b.z.
+            let over = cut
+                .iter()
+                .any(|c| c.z <= b.z + 1e-9 && c.truncate().distance(b.truncate()) <= r);
+            assert!(over, "straight plunge into material at {b}");
+        }
+        if !w[1].1 {
+            cut.push(b);
+        }
+    }
+}
+
+#[test]
+fn pocket_too_small_for_the_tool_is_reported_not_skipped_silently() {
+    let (_, out) = run(&format!(
+        "{STOCK}\n[[operation]]\nkind = \"pocket\"\ntool = 1\ndepth = 2.0\nregion = {{ rectangle = [5.0, 5.0, 10.0, 20.0] }}\n"
+    ));
+    let r = &out.reports[0];
+    assert!(r.uncut.iter().any(|u| u.contains("too small")), "{r:?}");
+    // A region with a slot narrower than the tool: the wide part is cut, the slot is reported.
+    let (_, out) = run(&format!(
+        "{STOCK}\n[[operation]]\nkind = \"pocket\"\ntool = 1\ndepth = 2.0\nregion = {{ polygon = [[2.0, 2.0], [20.0, 2.0], [20.0, 20.0], [14.0, 20.0], [14.0, 28.0], [10.0, 28.0], [10.0, 20.0], [2.0, 20.0]] }}\n"
+    ));
+    let r = &out.reports[0];
+    assert!(r.uncut.iter().any(|u| u.contains("narrower")), "{r:?}");
+    assert!(r.cutting_mm > 100.0);
+}
+
+#[test]
+fn pocket_of_the_model_finds_the_pocket_and_leaves_the_through_hole() {
+    let dir = std::env::temp_dir().join(format!("swarf-cam25d-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let stl = dir.join("pocket_block.stl");
+    let mesh = swarf::geom::extrude::pocket_block(64);
+    let mut f = std::fs::File::create(&stl).unwrap();
+    swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
+    let text = format!(
+        "machine = \"grbl-3018\"\nmodel = \"pocket_block.stl\"\n{TOOLS}\n[[operation]]\nkind = \"pocket\"\ntool = 1\ndepth = 10.0\n"
+    );
+    let job = Job::parse(&text, &dir.join("job.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    let r = &out.reports[0];
+    assert!(r.uncut.is_empty(), "{r:?}");
+    let b = out.toolpath.bounds(None);
+    // Pocket [20, 60] x [15, 45] with a D6 tool: the centre stays 3 mm inside.
+    assert!(b.min.x >= 23.0 - 1e-3 && b.max.x <= 57.0 + 1e-3, "{b:?}");
+    assert!(b.min.y >= 18.0 - 1e-3 && b.max.y <= 42.0 + 1e-3, "{b:?}");
+    assert!((b.min.z + 10.0).abs() < 1e-9);
+    let region =
+        swarf::geom::region::Region::from_contour(swarf::geom::extrude::polygon_rounded_rectangle(
+            DVec2::new(20.0, 15.0),
+            DVec2::new(60.0, 45.0),
+            5.0,
+            16,
+        ));
+    check_coverage(&out.toolpath, &region, -10.0, 3.0, 0.02);
+}
+
+/// The example job: its model is the generated pocket block (set SWARF_WRITE_EXAMPLES=1
+/// to write it), and the job runs with every operation cutting and nothing left unsaid.
+#[test]
+fn example_job_runs() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut bytes = Vec::new();
+    swarf::geom::stl::write_binary(&swarf::geom::extrude::pocket_block(64), &mut bytes).unwrap();
+    let stl = root.join("pocket_block.stl");
+    if std::env::var_os("SWARF_WRITE_EXAMPLES").is_some() {
+        std::fs::write(&stl, &bytes).unwrap();
+    }
+    assert_eq!(
+        std::fs::read(&stl).expect("examples/pocket_block.stl"),
+        bytes
+    );
+    let job = Job::load(&root.join("pocket_block.toml")).expect("example job loads");
+    let out = job.run(&Progress::none()).expect("example job runs");
+    for r in &out.reports {
+        assert!(r.cutting_mm > 0.0, "{} cuts nothing", r.name);
+        assert!(r.uncut.is_empty(), "{}: {:?}", r.name, r.uncut);
+    }
+    let kinds: Vec<&str> = out.reports.iter().map(|r| r.kind.as_str()).collect();
+    for k in ["face", "pocket", "drill"] {
+        assert!(kinds.contains(&k), "{kinds:?}");
+    }
+    // The drill found the through hole at (70, 30) + the 2 mm margin.
+    let hole = out.toolpath.moves().find_map(|m| match m {
+        Move::Cycle(c) => Some(*c),
+        _ => None,
+    });
+    let hole = hole.expect("a drilling cycle");
+    assert!(
+        (hole.at - DVec2::new(72.0, 32.0)).length() < 1e-6,
+        "{hole:?}"
+    );
+    assert!(hole.bottom_z < -26.0);
+    // Arcs where the part is round.
+    assert!(out.toolpath.moves().any(|m| matches!(m, Move::Arc { .. })));
+}

@@ -147,6 +147,21 @@ impl Pass {
             in_air: false,
         }
     }
+    /// A closed pass around `c` at height `z`, in the loop's own direction, its arcs kept.
+    pub fn from_contour(c: &crate::geom::region::Contour, z: f64) -> Self {
+        let mut p = Pass::new(c.vertices.first().map_or(DVec2::ZERO, |v| v.p).extend(z));
+        for s in c.segments() {
+            match s {
+                crate::geom::region::Segment::Line { b, .. } => p.line_to(b.extend(z)),
+                crate::geom::region::Segment::Arc { b, center, ccw, .. } => p.arc_to(
+                    b.extend(z),
+                    center,
+                    if ccw { ArcDir::Ccw } else { ArcDir::Cw },
+                ),
+            }
+        }
+        p
+    }
     /// A pass through `points` joined by straight lines.
     pub fn polyline(points: &[DVec3]) -> Self {
         let mut p = Pass::new(points.first().copied().unwrap_or(DVec3::ZERO));
@@ -334,6 +349,71 @@ pub struct AlwaysRetract;
 
 impl Cleared for AlwaysRetract {
     fn link_ok(&self, _: DVec3, _: DVec3) -> bool {
+        false
+    }
+}
+
+/// Links stay down when they run inside a tool-centre domain (a region the tool centre
+/// may be anywhere in without touching what must stay), sampled every `step` mm.
+pub struct InsideDomain<'a> {
+    pub domain: &'a crate::geom::region::Region,
+    pub step: f64,
+}
+
+impl Cleared for InsideDomain<'_> {
+    fn link_ok(&self, a: DVec3, b: DVec3) -> bool {
+        let (a, b) = (a.truncate(), b.truncate());
+        let n = (a.distance(b) / self.step.max(1e-3)).ceil().max(1.0) as usize;
+        (0..=n).all(|i| self.domain.contains(a.lerp(b, i as f64 / n as f64)))
+    }
+}
+
+/// Where the tool has cut at the current level: sampled pass points in a grid, to ask
+/// whether the tool centre above a point finds material already removed.
+pub struct CutMap {
+    cell: f64,
+    map: std::collections::HashMap<(i64, i64), Vec<DVec2>>,
+}
+
+impl CutMap {
+    /// An empty map with grid cells of `cell` mm (about the tool radius).
+    pub fn new(cell: f64) -> Self {
+        CutMap {
+            cell: cell.max(1e-3),
+            map: Default::default(),
+        }
+    }
+    fn key(&self, p: DVec2) -> (i64, i64) {
+        (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        )
+    }
+    /// Forgets everything (a new level).
+    pub fn clear(&mut self) {
+        self.map.clear();
+    }
+    /// Records the points of `pass` (sampled every quarter cell).
+    pub fn add(&mut self, pass: &Pass) {
+        for p in pass.sample(self.cell * 0.25) {
+            let q = p.truncate();
+            let k = self.key(q);
+            self.map.entry(k).or_default().push(q);
+        }
+    }
+    /// True when a recorded point lies within `d` (at most one cell) of `p`.
+    pub fn near(&self, p: DVec2, d: f64) -> bool {
+        let (i, j) = self.key(p);
+        let d2 = d * d;
+        for di in -1..=1 {
+            for dj in -1..=1 {
+                if let Some(v) = self.map.get(&(i + di, j + dj)) {
+                    if v.iter().any(|q| q.distance_squared(p) <= d2) {
+                        return true;
+                    }
+                }
+            }
+        }
         false
     }
 }

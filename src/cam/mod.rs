@@ -3,10 +3,12 @@
 //!
 //! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
 
+pub mod area;
 pub mod drill;
 pub mod dropcutter;
 pub mod face;
 pub mod linking;
+pub mod pocket;
 
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
@@ -92,13 +94,14 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
     match kind {
         "face" => Some(face::face),
         "drill" => Some(drill::drill),
+        "pocket" => Some(pocket::pocket),
         _ => None,
     }
 }
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    vec!["face", "drill"]
+    vec!["face", "drill", "pocket"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.
