@@ -603,6 +603,65 @@ pub fn sample_move(from: DVec3, m: &Move, tolerance: f64, out: &mut Vec<(DVec3, 
     }
 }
 
+/// The canon move along a 2D segment lying in `plane` at axis coordinate `w`: a
+/// `Move::Linear` for a line, a `Move::Arc` (G2/G3) for an arc.
+pub fn segment_move(seg: &crate::geom::Segment, plane: Plane, w: f64, feed: f64) -> Move {
+    use crate::geom::Segment;
+    match *seg {
+        Segment::Line { b, .. } => Move::Linear {
+            to: plane.join(b, w),
+            feed,
+        },
+        Segment::Arc { b, center, ccw, .. } => Move::Arc {
+            to: plane.join(b, w),
+            center: plane.join(center, w),
+            plane,
+            dir: if ccw { ArcDir::Ccw } else { ArcDir::Cw },
+            extra_turns: 0,
+            feed,
+        },
+    }
+}
+
+/// Feed moves along a 3D polyline starting at `points[0]` (where the tool is assumed to
+/// be), with lines and arcs fitted within `tolerance` (see `geom::arcfit`) when the
+/// polyline lies in a plane parallel to XY, XZ or YZ; plain linear moves otherwise.
+pub fn fit_moves(points: &[DVec3], tolerance: f64, feed: f64) -> Vec<Move> {
+    use crate::geom::arcfit::{fit_path, ArcFitOptions};
+    if points.len() < 2 {
+        return Vec::new();
+    }
+    for plane in [Plane::XY, Plane::XZ, Plane::YZ] {
+        let (lo, hi) = points
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+                let w = plane.split(*p).1;
+                (l.min(w), h.max(w))
+            });
+        if hi - lo <= tolerance * 1e-3 {
+            let uv: Vec<DVec2> = points.iter().map(|p| plane.split(*p).0).collect();
+            let w = plane.split(points[0]).1;
+            let closed = (uv[0] - uv[uv.len() - 1]).length() <= 1e-9;
+            let segs = fit_path(&uv, closed, &ArcFitOptions::new(tolerance));
+            let mut out: Vec<Move> = segs
+                .iter()
+                .map(|s| segment_move(s, plane, w, feed))
+                .collect();
+            if closed {
+                // a closed loop ends where it started
+                if let Some(Move::Linear { to, .. } | Move::Arc { to, .. }) = out.last_mut() {
+                    *to = plane.join(uv[0], w);
+                }
+            }
+            return out;
+        }
+    }
+    points[1..]
+        .iter()
+        .map(|&to| Move::Linear { to, feed })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,11 +3,14 @@
 
 use proptest::prelude::*;
 use std::f64::consts::{PI, TAU};
+use swarf::geom::arcfit::{fit_path, fit_region, ArcFitOptions};
 use swarf::geom::extrude::{self, heightfield_block, island_block, pocket_block};
 use swarf::geom::mesh::box_mesh;
+use swarf::geom::silhouette::silhouette;
 use swarf::geom::slice::{slice, SliceOptions};
 use swarf::geom::triangulate::triangulate;
-use swarf::geom::{Contour, DVec2, DVec3, Mesh, Region};
+use swarf::geom::{Contour, DVec2, DVec3, Mesh, Region, Segment};
+use swarf::toolpath::{fit_moves, ArcDir, Move, Plane};
 
 /// Area of the regular n-gon inscribed in a circle of radius r.
 fn ngon(n: usize, r: f64) -> f64 {
@@ -238,6 +241,93 @@ fn grid(min: DVec2, max: DVec2, n: usize) -> impl Iterator<Item = DVec2> {
     })
 }
 
+/// Largest distance from any of `pts` to the path, and whether the path is contiguous.
+fn path_error(pts: &[DVec2], segs: &[Segment]) -> (f64, bool) {
+    let contiguous = segs
+        .windows(2)
+        .all(|w| (w[0].end() - w[1].start()).length() < 1e-9);
+    let err = pts
+        .iter()
+        .map(|p| {
+            segs.iter()
+                .map(|s| s.distance_to(*p))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max);
+    (err, contiguous)
+}
+
+#[test]
+fn arcfit_of_an_open_sine_stays_within_tolerance() {
+    let pts: Vec<DVec2> = (0..=400)
+        .map(|i| {
+            let x = i as f64 * 0.1;
+            DVec2::new(x, 3.0 * (x / 4.0).sin())
+        })
+        .collect();
+    for tol in [0.001, 0.01, 0.05] {
+        let segs = fit_path(&pts, false, &ArcFitOptions::new(tol));
+        let (err, contiguous) = path_error(&pts, &segs);
+        assert!(contiguous);
+        assert!(err <= tol, "tol {tol}: err {err}");
+        assert!((segs[0].start() - pts[0]).length() < 1e-12);
+        assert!((segs[segs.len() - 1].end() - pts[400]).length() < 1e-12);
+        assert!(segs.len() < 100, "tol {tol}: {} segments", segs.len());
+        // tangent continuity: consecutive segments meet at the same direction
+        for w in segs.windows(2) {
+            let (t0, t1) = (w[0].tangent_at(1.0), w[1].tangent_at(0.0));
+            assert!(
+                t0.dot(t1) > 0.999,
+                "kink {} at {:?}",
+                t0.dot(t1),
+                w[0].end()
+            );
+        }
+    }
+}
+
+#[test]
+fn fit_moves_emits_g2_g3_in_the_right_plane() {
+    // a half circle of radius 5 in the XZ plane at y = 2, from x = 5 over the top to x = -5
+    let pts: Vec<DVec3> = (0..=90)
+        .map(|i| {
+            let a = std::f64::consts::PI * i as f64 / 90.0;
+            DVec3::new(5.0 * a.cos(), 2.0, 5.0 * a.sin())
+        })
+        .collect();
+    let moves = fit_moves(&pts, 0.001, 500.0);
+    assert!(moves.len() <= 2, "{moves:?}");
+    for m in &moves {
+        let Move::Arc {
+            center, plane, dir, ..
+        } = m
+        else {
+            panic!("expected arcs: {moves:?}")
+        };
+        assert_eq!(*plane, Plane::XZ);
+        assert!((*center - DVec3::new(0.0, 2.0, 0.0)).length() < 1e-3);
+        // in (z, x) coordinates this half circle runs clockwise: G2 seen from +Y
+        assert_eq!(*dir, ArcDir::Cw);
+    }
+    assert!((moves.last().unwrap().target().unwrap() - pts[90]).length() < 1e-12);
+    // a polyline that is not planar in an axis plane stays linear
+    let skew = [
+        DVec3::ZERO,
+        DVec3::new(1.0, 1.0, 1.0),
+        DVec3::new(2.0, 0.0, 3.0),
+    ];
+    assert!(fit_moves(&skew, 0.01, 100.0)
+        .iter()
+        .all(|m| matches!(m, Move::Linear { .. })));
+}
+
+#[test]
+fn silhouette_of_the_island_block_is_its_outline() {
+    let s = silhouette(&island_block());
+    assert!((s.area() - 8000.0).abs() < 1e-6);
+    assert_eq!(s.loops().len(), 1);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 
@@ -304,6 +394,23 @@ proptest! {
         prop_assert!((s[0].region.area() - flat.area()).abs() < 1e-9);
         prop_assert_eq!(s[0].region.loops().len(), r.loops().len());
         prop_assert_eq!(s[0].gaps_closed + s[0].open_chains, 0);
+    }
+
+    /// Arc fitting an offset region (arcs flattened finely) keeps every input point
+    /// within the tolerance and the area within tolerance × perimeter.
+    #[test]
+    fn arcfit_stays_within_tolerance(r in star_region(), d in 0.3f64..2.0, tol in 0.002f64..0.05) {
+        let o = r.offset(d);
+        let fitted = fit_region(&o, &ArcFitOptions::new(tol));
+        prop_assert_eq!(fitted.loops().len(), o.loops().len());
+        for (a, f) in o.loops().iter().zip(fitted.loops()) {
+            let pts = a.to_polyline(tol * 0.1);
+            let segs: Vec<Segment> = f.segments().collect();
+            let (err, contiguous) = path_error(&pts, &segs);
+            prop_assert!(contiguous);
+            prop_assert!(err <= tol, "err {} tol {}", err, tol);
+        }
+        prop_assert!((fitted.area() - o.area()).abs() <= tol * o.perimeter());
     }
 
     /// Triangulations cover exactly the region.

@@ -4,12 +4,14 @@
 //! `geom` knows nothing of tools, toolpaths or G-code, and does no I/O beyond its loaders.
 
 pub mod aabb;
+pub mod arcfit;
 pub mod bvh;
 pub mod extrude;
 pub mod generate;
 pub mod mesh;
 pub mod obj;
 pub mod region;
+pub mod silhouette;
 pub mod slice;
 pub mod stl;
 pub mod stock;
