@@ -7,6 +7,7 @@
 
 pub mod cam;
 pub mod cli;
+pub mod control;
 pub mod error;
 pub mod geom;
 pub mod job;

@@ -1,0 +1,835 @@
+//! The streamer: sends a program to a Grbl-family controller with character counting,
+//! keeps a priority path for real-time bytes, polls status, stops safely on any fault and
+//! knows which lines have certainly been executed.
+//!
+//! [`StreamCore`] is the whole protocol logic with no I/O and no clock of its own: feed it
+//! the bytes that arrived and the time, take the bytes to write. [`run`] drives it on a
+//! [`Link`] in real time; a simulation can drive it in virtual time.
+//!
+//! Character counting: the controller's RX buffer (128 bytes on Grbl, read from `[OPT:…]`)
+//! holds every line sent but not yet answered; a line goes out when the bytes of all
+//! unanswered lines plus its own fit. Settings, `$` commands and coordinate writes go
+//! alone (send-and-wait). Every `ok`/`error` answers the oldest unanswered line.
+
+use crate::control::program::Program;
+use crate::control::protocol::{
+    alarm_text, error_text, needs_sync, realtime, LineSplitter, MachineState, Response,
+    StatusReport, StatusTracker,
+};
+use crate::control::transport::Link;
+use crate::error::{Error, ErrorKind, Result};
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// Streaming parameters. Times in seconds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamConfig {
+    /// RX buffer assumed until the controller reports its own in `[OPT:…]`.
+    pub rx_buffer: usize,
+    /// Usable planner blocks assumed until `[OPT:…]` says otherwise.
+    pub planner_blocks: usize,
+    /// Status polling interval (5 Hz by default).
+    pub status_interval: f64,
+    /// How long the controller may sit idle with its planner empty while lines are still
+    /// unanswered before the answer is declared lost (dwells on those lines are added).
+    pub ack_timeout: f64,
+    /// How long to wait for the first status report.
+    pub handshake_timeout: f64,
+    /// How long a hold or a reset may take before giving up on it.
+    pub stop_timeout: f64,
+    /// Hold (and stop) at the first `error:N`; otherwise report it and carry on.
+    pub stop_on_error: bool,
+    /// After a fault, reset the controller once it is held (flushes what it still has).
+    pub reset_after_fault: bool,
+    /// Ask `$I` for the buffer sizes before streaming.
+    pub query_options: bool,
+    /// Dry run in check mode (`$C` before, `$C` after).
+    pub check_mode: bool,
+    /// Send-and-wait for every line (the slow baseline; for comparison only).
+    pub send_and_wait: bool,
+}
+
+impl Default for StreamConfig {
+    fn default() -> Self {
+        StreamConfig {
+            rx_buffer: 128,
+            planner_blocks: 15,
+            status_interval: 0.2,
+            ack_timeout: 2.0,
+            handshake_timeout: 3.0,
+            stop_timeout: 5.0,
+            stop_on_error: true,
+            reset_after_fault: true,
+            query_options: true,
+            check_mode: false,
+            send_and_wait: false,
+        }
+    }
+}
+
+/// Operator commands, taken on the priority path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    /// Feed hold (`!`).
+    Hold,
+    /// Cycle start (`~`).
+    Resume,
+    /// Hold, then soft reset once stopped (position kept), and finish.
+    Stop,
+    /// Any real-time byte (overrides, coolant toggles, jog cancel).
+    Realtime(u8),
+}
+
+/// Why a stream ended early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fault {
+    /// `error:code` on program line `idx`; `in_controller` lines were still unanswered.
+    Rejected {
+        idx: usize,
+        code: u8,
+        in_controller: usize,
+    },
+    /// `ALARM:code`.
+    Alarm(u8),
+    /// The controller reset by itself (banner in mid-stream).
+    Reset,
+    /// The link failed.
+    Disconnected(String),
+    /// An answer never came although the controller is idle.
+    AckTimeout { idx: usize },
+    /// The controller sends nothing at all.
+    Unresponsive,
+    /// The controller was not ready to stream (alarm, running, …).
+    NotReady(String),
+    /// The operator stopped the job.
+    Stopped,
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fault::Rejected {
+                idx,
+                code,
+                in_controller,
+            } => write!(
+                f,
+                "line {} rejected: error:{code} ({}); {in_controller} more line(s) were in the controller",
+                idx + 1,
+                error_text(*code)
+            ),
+            Fault::Alarm(c) => write!(f, "ALARM:{c} ({})", alarm_text(*c)),
+            Fault::Reset => write!(f, "the controller reset itself in mid-stream"),
+            Fault::Disconnected(m) => write!(f, "link lost: {m}"),
+            Fault::AckTimeout { idx } => write!(
+                f,
+                "no answer to line {} although the controller is idle (lost byte or lost ok)",
+                idx + 1
+            ),
+            Fault::Unresponsive => write!(f, "the controller stopped answering"),
+            Fault::NotReady(m) => write!(f, "controller not ready: {m}"),
+            Fault::Stopped => write!(f, "stopped by the operator"),
+        }
+    }
+}
+
+/// How a stream ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Completed,
+    Failed(Fault),
+}
+
+/// What happened, for journals, progress bars and logs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Program line `idx` written to the link.
+    Sent { idx: usize },
+    Acked { idx: usize },
+    Rejected { idx: usize, code: u8 },
+    /// The first `count` program lines are certainly executed.
+    Executed { count: usize },
+    Status(StatusReport),
+    Message(String),
+    Alarm(u8),
+    Fault(Fault),
+    Finished(Outcome),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Inflight {
+    Line { idx: usize, len: usize },
+    Control { len: usize },
+}
+
+impl Inflight {
+    fn len(&self) -> usize {
+        match self {
+            Inflight::Line { len, .. } | Inflight::Control { len } => *len,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Phase {
+    /// Waiting for the first status report (sent `?` at the time given).
+    Hello { since: f64 },
+    /// `$I` / `$C` sent, waiting for its `ok`.
+    Setup { step: u8 },
+    Streaming,
+    /// Every line answered; waiting for the machine to finish.
+    Draining,
+    /// Leaving check mode.
+    ExitCheck,
+    /// Holding, then resetting, after a fault or a stop.
+    Stopping {
+        fault: Fault,
+        since: f64,
+        reset_sent: Option<f64>,
+    },
+    Done(Outcome),
+}
+
+/// The streamer's logic, free of I/O. Times are seconds on any monotonic clock.
+pub struct StreamCore {
+    cfg: StreamConfig,
+    program: Program,
+    rx_buffer: usize,
+    planner_blocks: usize,
+    phase: Phase,
+    next: usize,
+    acked: usize,
+    inflight: VecDeque<Inflight>,
+    inflight_bytes: usize,
+    urgent: Vec<u8>,
+    pending_control: Vec<u8>,
+    splitter: LineSplitter,
+    status: StatusTracker,
+    status_after_answer: bool,
+    last_poll: f64,
+    last_answer: f64,
+    last_rx: f64,
+    executed: usize,
+    events: Vec<Event>,
+    bytes_sent: u64,
+    max_inflight_bytes: usize,
+    started: Option<f64>,
+    rejected: Vec<(usize, u8)>,
+}
+
+impl StreamCore {
+    /// A streamer for `program`.
+    pub fn new(program: Program, cfg: StreamConfig) -> StreamCore {
+        StreamCore {
+            rx_buffer: cfg.rx_buffer,
+            planner_blocks: cfg.planner_blocks,
+            cfg,
+            program,
+            phase: Phase::Hello { since: f64::NAN },
+            next: 0,
+            acked: 0,
+            inflight: VecDeque::new(),
+            inflight_bytes: 0,
+            urgent: Vec::new(),
+            pending_control: Vec::new(),
+            splitter: LineSplitter::default(),
+            status: StatusTracker::default(),
+            status_after_answer: false,
+            last_poll: f64::NEG_INFINITY,
+            last_answer: 0.0,
+            last_rx: 0.0,
+            executed: 0,
+            events: Vec::new(),
+            bytes_sent: 0,
+            max_inflight_bytes: 0,
+            started: None,
+            rejected: Vec::new(),
+        }
+    }
+
+    /// The program being streamed.
+    pub fn program(&self) -> &Program {
+        &self.program
+    }
+    /// Lines answered so far (ok or error).
+    pub fn acked(&self) -> usize {
+        self.acked
+    }
+    /// Lines written so far.
+    pub fn sent(&self) -> usize {
+        self.next
+    }
+    /// The first `n` lines are certainly executed.
+    pub fn executed(&self) -> usize {
+        self.executed
+    }
+    /// Bytes written (program and control lines and real-time bytes).
+    pub fn bytes_sent(&self) -> u64 {
+        self.bytes_sent
+    }
+    /// Most bytes ever outstanding in the controller's RX buffer by our count.
+    pub fn max_inflight_bytes(&self) -> usize {
+        self.max_inflight_bytes
+    }
+    /// The RX buffer size streamed against.
+    pub fn rx_buffer(&self) -> usize {
+        self.rx_buffer
+    }
+    /// The latest status fields.
+    pub fn status(&self) -> &StatusTracker {
+        &self.status
+    }
+    /// Lines rejected (index, code) when not stopping on errors.
+    pub fn rejected(&self) -> &[(usize, u8)] {
+        &self.rejected
+    }
+    /// The outcome once finished.
+    pub fn outcome(&self) -> Option<&Outcome> {
+        match &self.phase {
+            Phase::Done(o) => Some(o),
+            _ => None,
+        }
+    }
+    /// Takes the events since the last call.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+    /// Lines the program's journal numbering calls certainly executed (the original
+    /// program's index of the first line not certainly executed).
+    pub fn executed_origin(&self) -> usize {
+        self.program.lines[..self.executed]
+            .iter()
+            .rev()
+            .find_map(|l| l.origin.map(|o| o + 1))
+            .unwrap_or_else(|| {
+                self.program
+                    .lines
+                    .iter()
+                    .find_map(|l| l.origin)
+                    .unwrap_or(0)
+            })
+    }
+
+    /// An operator command.
+    pub fn command(&mut self, now: f64, cmd: Command) {
+        match cmd {
+            Command::Hold => self.urgent.push(realtime::FEED_HOLD),
+            Command::Resume => self.urgent.push(realtime::CYCLE_START),
+            Command::Realtime(b) => self.urgent.push(b),
+            Command::Stop => {
+                if !matches!(self.phase, Phase::Done(_) | Phase::Stopping { .. }) {
+                    self.begin_stop(now, Fault::Stopped);
+                }
+            }
+        }
+    }
+
+    /// The link failed: nothing more can be sent or learned.
+    pub fn link_lost(&mut self, message: &str) {
+        if !matches!(self.phase, Phase::Done(_)) {
+            let f = Fault::Disconnected(message.to_string());
+            self.events.push(Event::Fault(f.clone()));
+            self.finish(Outcome::Failed(f));
+        }
+    }
+
+    fn finish(&mut self, o: Outcome) {
+        self.events.push(Event::Finished(o.clone()));
+        self.phase = Phase::Done(o);
+    }
+
+    fn begin_stop(&mut self, now: f64, fault: Fault) {
+        if fault != Fault::Stopped {
+            self.events.push(Event::Fault(fault.clone()));
+        }
+        self.urgent.push(realtime::FEED_HOLD);
+        self.urgent.push(realtime::STATUS);
+        self.status_after_answer = false;
+        self.phase = Phase::Stopping {
+            fault,
+            since: now,
+            reset_sent: None,
+        };
+    }
+
+    /// Bytes that arrived from the controller.
+    pub fn receive(&mut self, now: f64, bytes: &[u8]) {
+        if !bytes.is_empty() {
+            self.last_rx = now;
+        }
+        for line in self.splitter.push(bytes) {
+            self.handle(now, Response::parse(&line));
+        }
+    }
+
+    fn handle(&mut self, now: f64, r: Response) {
+        if matches!(self.phase, Phase::Done(_)) {
+            return;
+        }
+        match r {
+            Response::Ok => self.answer(now, None),
+            Response::Error(code) => self.answer(now, Some(code)),
+            Response::Status(s) => self.on_status(now, s),
+            Response::Alarm(code) => {
+                self.events.push(Event::Alarm(code));
+                match self.phase {
+                    Phase::Stopping { .. } => {}
+                    _ => {
+                        let f = Fault::Alarm(code);
+                        self.events.push(Event::Fault(f.clone()));
+                        // Grbl has already stopped and flushed; a reset follows by itself.
+                        self.inflight.clear();
+                        self.inflight_bytes = 0;
+                        self.phase = Phase::Stopping {
+                            fault: f,
+                            since: now,
+                            reset_sent: Some(now),
+                        };
+                    }
+                }
+            }
+            Response::Banner(_) => match self.phase.clone() {
+                Phase::Hello { .. } => self.urgent.push(realtime::STATUS),
+                Phase::Stopping {
+                    fault,
+                    reset_sent: Some(_),
+                    ..
+                } => self.finish(Outcome::Failed(fault)),
+                Phase::ExitCheck => self.finish(Outcome::Completed),
+                _ => {
+                    self.inflight.clear();
+                    self.inflight_bytes = 0;
+                    self.events.push(Event::Fault(Fault::Reset));
+                    self.finish(Outcome::Failed(Fault::Reset));
+                }
+            },
+            Response::Options(o) => {
+                if o.rx_buffer > 0 {
+                    self.rx_buffer = o.rx_buffer;
+                }
+                if o.planner_blocks > 0 {
+                    self.planner_blocks = o.planner_blocks;
+                }
+            }
+            Response::Message(m) => self.events.push(Event::Message(m)),
+            _ => {}
+        }
+    }
+
+    fn answer(&mut self, now: f64, error: Option<u8>) {
+        self.last_answer = now;
+        self.status_after_answer = false;
+        let Some(front) = self.inflight.pop_front() else {
+            return; // an answer to nothing we sent (a late ok after a reset)
+        };
+        self.inflight_bytes -= front.len();
+        match front {
+            Inflight::Control { .. } => match (&self.phase, error) {
+                (Phase::Setup { step }, None) => {
+                    let step = *step;
+                    self.setup_step(now, step + 1)
+                }
+                (Phase::Setup { .. }, Some(code)) => {
+                    let f = Fault::NotReady(format!(
+                        "setup command rejected: error:{code} ({})",
+                        error_text(code)
+                    ));
+                    self.events.push(Event::Fault(f.clone()));
+                    self.finish(Outcome::Failed(f));
+                }
+                _ => {}
+            },
+            Inflight::Line { idx, .. } => {
+                self.acked = idx + 1;
+                match error {
+                    None => self.events.push(Event::Acked { idx }),
+                    Some(code) => {
+                        self.events.push(Event::Rejected { idx, code });
+                        self.rejected.push((idx, code));
+                        if self.cfg.stop_on_error && !matches!(self.phase, Phase::Stopping { .. })
+                        {
+                            let in_controller = self.inflight.len();
+                            self.begin_stop(
+                                now,
+                                Fault::Rejected {
+                                    idx,
+                                    code,
+                                    in_controller,
+                                },
+                            );
+                        }
+                    }
+                }
+                if self.acked == self.program.len() && matches!(self.phase, Phase::Streaming) {
+                    self.phase = Phase::Draining;
+                    self.urgent.push(realtime::STATUS);
+                }
+            }
+        }
+    }
+
+    fn on_status(&mut self, now: f64, s: StatusReport) {
+        self.status.update(&s);
+        self.status_after_answer = true;
+        let state = s.state.unwrap_or(MachineState::Idle);
+        let planner_empty = match s.buffer {
+            Some((free, _)) => free >= self.planner_blocks,
+            None => true,
+        };
+        // Which lines are certainly done.
+        let idle = matches!(state, MachineState::Idle | MachineState::Check);
+        let in_planner = if idle && planner_empty {
+            0
+        } else {
+            match s.buffer {
+                Some((free, _)) => self.planner_blocks.saturating_sub(free),
+                None => self.planner_blocks,
+            }
+        };
+        let mut certain = self.acked;
+        let mut k = in_planner;
+        while k > 0 && certain > 0 {
+            certain -= 1;
+            if self.program.lines[certain].motion {
+                k -= 1;
+            }
+        }
+        if certain > self.executed {
+            self.executed = certain;
+            self.events.push(Event::Executed { count: certain });
+        }
+        self.events.push(Event::Status(s));
+        match self.phase.clone() {
+            Phase::Hello { .. } => match state {
+                MachineState::Idle | MachineState::Check => self.setup_step(now, 0),
+                other => {
+                    let f = Fault::NotReady(format!(
+                        "the controller is in state {other}; {}",
+                        if other == MachineState::Alarm {
+                            "home it ($H) or unlock it ($X) first"
+                        } else {
+                            "wait until it is idle"
+                        }
+                    ));
+                    self.events.push(Event::Fault(f.clone()));
+                    self.finish(Outcome::Failed(f));
+                }
+            },
+            Phase::Draining if idle && planner_empty && self.inflight.is_empty() => {
+                if self.cfg.check_mode {
+                    self.send_control("$C");
+                    self.phase = Phase::ExitCheck;
+                } else {
+                    self.finish(Outcome::Completed);
+                }
+            }
+            Phase::Stopping {
+                fault,
+                since,
+                reset_sent: None,
+            } => {
+                let stopped = matches!(
+                    state,
+                    MachineState::Hold(0)
+                        | MachineState::Idle
+                        | MachineState::Alarm
+                        | MachineState::Check
+                        | MachineState::Door(0)
+                );
+                if stopped {
+                    if self.cfg.reset_after_fault {
+                        self.urgent.push(realtime::RESET);
+                        self.inflight.clear();
+                        self.inflight_bytes = 0;
+                        self.phase = Phase::Stopping {
+                            fault,
+                            since,
+                            reset_sent: Some(now),
+                        };
+                    } else {
+                        self.finish(Outcome::Failed(fault));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn setup_step(&mut self, _now: f64, step: u8) {
+        let in_check = self.status.last.state == Some(MachineState::Check);
+        let (cmd, next) = match step {
+            0 if self.cfg.query_options => ("$I", 0),
+            0 | 1 if self.cfg.check_mode && !in_check => ("$C", 1),
+            _ => {
+                self.phase = if self.program.is_empty() {
+                    Phase::Draining
+                } else {
+                    Phase::Streaming
+                };
+                return;
+            }
+        };
+        self.send_control(cmd);
+        self.phase = Phase::Setup { step: next };
+    }
+
+    fn send_control(&mut self, cmd: &str) {
+        let len = cmd.len() + 1;
+        self.inflight.push_back(Inflight::Control { len });
+        self.inflight_bytes += len;
+        self.pending_control.extend_from_slice(cmd.as_bytes());
+        self.pending_control.push(b'\n');
+    }
+
+    /// The bytes to write now: real-time bytes first, then whatever lines fit.
+    pub fn poll(&mut self, now: f64) -> Vec<u8> {
+        self.started.get_or_insert(now);
+        let mut out = std::mem::take(&mut self.urgent);
+        out.append(&mut self.pending_control);
+        match self.phase.clone() {
+            Phase::Hello { since } => {
+                if since.is_nan() {
+                    self.phase = Phase::Hello { since: now };
+                    self.last_rx = now;
+                    out.push(realtime::STATUS);
+                    self.last_poll = now;
+                } else if now - since > self.cfg.handshake_timeout {
+                    let f = Fault::Unresponsive;
+                    self.events.push(Event::Fault(f.clone()));
+                    self.finish(Outcome::Failed(f));
+                } else if now - self.last_poll > 0.25 {
+                    out.push(realtime::STATUS);
+                    self.last_poll = now;
+                }
+            }
+            Phase::Streaming => {
+                self.fill(&mut out);
+                self.watchdog(now);
+                self.poll_status(now, &mut out, self.cfg.status_interval);
+            }
+            Phase::Draining | Phase::Setup { .. } | Phase::ExitCheck => {
+                self.watchdog(now);
+                self.poll_status(now, &mut out, self.cfg.status_interval);
+            }
+            Phase::Stopping {
+                fault,
+                since,
+                reset_sent,
+            } => {
+                let waited = now - reset_sent.unwrap_or(since);
+                if waited > self.cfg.stop_timeout {
+                    if reset_sent.is_none() && self.cfg.reset_after_fault {
+                        out.push(realtime::RESET);
+                        self.phase = Phase::Stopping {
+                            fault,
+                            since,
+                            reset_sent: Some(now),
+                        };
+                    } else {
+                        self.finish(Outcome::Failed(fault));
+                    }
+                } else if reset_sent.is_none() {
+                    self.poll_status(now, &mut out, 0.05);
+                }
+            }
+            Phase::Done(_) => {}
+        }
+        self.bytes_sent += out.len() as u64;
+        out
+    }
+
+    fn poll_status(&mut self, now: f64, out: &mut Vec<u8>, interval: f64) {
+        if now - self.last_poll >= interval {
+            out.push(realtime::STATUS);
+            self.last_poll = now;
+        }
+    }
+
+    fn fill(&mut self, out: &mut Vec<u8>) {
+        while self.next < self.program.len() {
+            let line = &self.program.lines[self.next];
+            let len = line.text.len() + 1;
+            let alone = self.cfg.send_and_wait || needs_sync(&line.text);
+            let blocked_by_sync = self.inflight.iter().any(|i| match i {
+                Inflight::Line { idx, .. } => {
+                    self.cfg.send_and_wait || needs_sync(&self.program.lines[*idx].text)
+                }
+                Inflight::Control { .. } => true,
+            });
+            let fits = if alone {
+                self.inflight.is_empty()
+            } else {
+                !blocked_by_sync
+                    && (self.inflight_bytes + len <= self.rx_buffer || self.inflight.is_empty())
+            };
+            if !fits {
+                break;
+            }
+            out.extend_from_slice(line.text.as_bytes());
+            out.push(b'\n');
+            self.inflight.push_back(Inflight::Line {
+                idx: self.next,
+                len,
+            });
+            self.inflight_bytes += len;
+            self.max_inflight_bytes = self.max_inflight_bytes.max(self.inflight_bytes);
+            self.events.push(Event::Sent { idx: self.next });
+            self.next += 1;
+        }
+    }
+
+    fn watchdog(&mut self, now: f64) {
+        let Some(&front) = self.inflight.front() else {
+            return;
+        };
+        let dwell: f64 = self
+            .inflight
+            .iter()
+            .filter_map(|i| match i {
+                Inflight::Line { idx, .. } => Some(self.program.lines[*idx].dwell_s),
+                _ => None,
+            })
+            .sum();
+        let limit = self.cfg.ack_timeout + dwell;
+        if now - self.last_rx > limit.max(4.0 * self.cfg.status_interval) {
+            self.begin_stop(now, Fault::Unresponsive);
+            return;
+        }
+        let s = &self.status.last;
+        let idle = matches!(s.state, Some(MachineState::Idle) | Some(MachineState::Check));
+        let planner_empty = s
+            .buffer
+            .map(|(free, _)| free >= self.planner_blocks)
+            .unwrap_or(true);
+        if self.status_after_answer && idle && planner_empty && now - self.last_answer > limit {
+            let idx = match front {
+                Inflight::Line { idx, .. } => idx,
+                Inflight::Control { .. } => self.next,
+            };
+            self.begin_stop(now, Fault::AckTimeout { idx });
+        }
+    }
+}
+
+/// The end of a stream: what was done, and where it stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    pub outcome: Outcome,
+    pub lines: usize,
+    pub sent: usize,
+    pub acked: usize,
+    /// The first `executed` lines certainly ran (index of the first line to resume from).
+    pub executed: usize,
+    /// The same in the original program's numbering (for the journal and `--resume`).
+    pub executed_origin: usize,
+    pub bytes_sent: u64,
+    pub elapsed: Duration,
+    pub rx_buffer: usize,
+    pub max_inflight_bytes: usize,
+    pub rejected: Vec<(usize, u8)>,
+}
+
+impl Summary {
+    /// The source-file line of the last line certainly executed, if any.
+    pub fn last_executed_source_line(&self, program: &Program) -> Option<usize> {
+        self.executed
+            .checked_sub(1)
+            .map(|i| program.lines[i].source_line)
+    }
+}
+
+/// Drives `core` on `link` in real time until it finishes or `limit` passes (then it stops
+/// the job as an operator would). `commands` is polled between reads; `on_event` sees
+/// every event (write the journal there).
+pub fn run(
+    link: &mut dyn Link,
+    core: &mut StreamCore,
+    commands: Option<&std::sync::mpsc::Receiver<Command>>,
+    on_event: &mut dyn FnMut(&StreamCore, &Event) -> Result<()>,
+    limit: Duration,
+) -> Result<Summary> {
+    let start = Instant::now();
+    let mut buf = [0u8; 512];
+    let mut overtime = false;
+    let hard_limit = limit + Duration::from_secs_f64(core.cfg.stop_timeout * 2.0 + 1.0);
+    loop {
+        let now = start.elapsed().as_secs_f64();
+        if let Some(rx) = commands {
+            while let Ok(c) = rx.try_recv() {
+                core.command(now, c);
+            }
+        }
+        if !overtime && start.elapsed() > limit {
+            overtime = true;
+            core.command(now, Command::Stop);
+        }
+        if start.elapsed() > hard_limit {
+            core.link_lost("the stream exceeded its time limit and did not stop");
+        }
+        let out = core.poll(now);
+        if !out.is_empty() {
+            if let Err(e) = link.write_all(&out) {
+                core.link_lost(&e.message);
+            }
+        }
+        for ev in core.take_events() {
+            on_event(core, &ev)?;
+        }
+        if core.outcome().is_some() {
+            break;
+        }
+        match link.read(&mut buf, Duration::from_millis(1)) {
+            Ok(n) => core.receive(start.elapsed().as_secs_f64(), &buf[..n]),
+            Err(e) => core.link_lost(&e.message),
+        }
+        for ev in core.take_events() {
+            on_event(core, &ev)?;
+        }
+    }
+    Ok(summary(core, start.elapsed()))
+}
+
+/// The summary of a finished (or abandoned) core.
+pub fn summary(core: &StreamCore, elapsed: Duration) -> Summary {
+    Summary {
+        outcome: core
+            .outcome()
+            .cloned()
+            .unwrap_or(Outcome::Failed(Fault::Stopped)),
+        lines: core.program.len(),
+        sent: core.next,
+        acked: core.acked,
+        executed: core.executed,
+        executed_origin: core.executed_origin(),
+        bytes_sent: core.bytes_sent,
+        elapsed,
+        rx_buffer: core.rx_buffer,
+        max_inflight_bytes: core.max_inflight_bytes,
+        rejected: core.rejected.clone(),
+    }
+}
+
+/// The error a failed summary stands for (kind Device; Cancelled for an operator stop).
+pub fn outcome_error(s: &Summary, program: &Program) -> Option<Error> {
+    match &s.outcome {
+        Outcome::Completed => None,
+        Outcome::Failed(f) => {
+            let kind = if *f == Fault::Stopped {
+                ErrorKind::Cancelled
+            } else {
+                ErrorKind::Device
+            };
+            let mut e = Error::new(kind, f.to_string());
+            if let Fault::Rejected { idx, .. } = f {
+                e = e.at_line(program.lines[*idx].source_line);
+            }
+            let last = s
+                .last_executed_source_line(program)
+                .map(|l| format!("line {l}"))
+                .unwrap_or_else(|| "none".into());
+            Some(e.hint(format!(
+                "last line certainly executed: {last}; resume with `swarf send --resume JOURNAL`"
+            )))
+        }
+    }
+}
