@@ -8,6 +8,7 @@
 pub mod cam;
 pub mod cli;
 pub mod control;
+pub mod emulator;
 pub mod error;
 pub mod geom;
 pub mod job;

@@ -109,9 +109,7 @@ impl JournalState {
             match tag {
                 "swarf-journal" if n == 0 => {}
                 _ if n == 0 => {
-                    return Err(Error::parse("not a swarf journal")
-                        .in_file(path)
-                        .at_line(1))
+                    return Err(Error::parse("not a swarf journal").in_file(path).at_line(1))
                 }
                 "program" => st.program = (!rest.is_empty()).then(|| PathBuf::from(rest)),
                 "lines" => st.lines = num(rest).unwrap_or(0),

@@ -5,9 +5,11 @@
 //! (motion or not, dwell time) — pre-flight checks and resume state come from `gcode`;
 //! every wait is bounded by an explicit timeout; real-time bytes never wait behind lines.
 
+pub mod cosim;
 pub mod journal;
 pub mod program;
 pub mod protocol;
+pub mod session;
 pub mod streamer;
 pub mod transport;
 

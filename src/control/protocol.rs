@@ -166,7 +166,10 @@ pub struct StatusReport {
 }
 
 fn parse_vec(s: &str) -> Option<DVec3> {
-    let v: Vec<f64> = s.split(',').map(|p| p.parse().ok()).collect::<Option<_>>()?;
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.parse().ok())
+        .collect::<Option<_>>()?;
     (v.len() >= 3).then(|| DVec3::new(v[0], v[1], v[2]))
 }
 

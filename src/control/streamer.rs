@@ -144,11 +144,20 @@ pub enum Outcome {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
     /// Program line `idx` written to the link.
-    Sent { idx: usize },
-    Acked { idx: usize },
-    Rejected { idx: usize, code: u8 },
+    Sent {
+        idx: usize,
+    },
+    Acked {
+        idx: usize,
+    },
+    Rejected {
+        idx: usize,
+        code: u8,
+    },
     /// The first `count` program lines are certainly executed.
-    Executed { count: usize },
+    Executed {
+        count: usize,
+    },
     Status(StatusReport),
     Message(String),
     Alarm(u8),
@@ -173,9 +182,13 @@ impl Inflight {
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
     /// Waiting for the first status report (sent `?` at the time given).
-    Hello { since: f64 },
+    Hello {
+        since: f64,
+    },
     /// `$I` / `$C` sent, waiting for its `ok`.
-    Setup { step: u8 },
+    Setup {
+        step: u8,
+    },
     Streaming,
     /// Every line answered; waiting for the machine to finish.
     Draining,
@@ -446,8 +459,7 @@ impl StreamCore {
                     Some(code) => {
                         self.events.push(Event::Rejected { idx, code });
                         self.rejected.push((idx, code));
-                        if self.cfg.stop_on_error && !matches!(self.phase, Phase::Stopping { .. })
-                        {
+                        if self.cfg.stop_on_error && !matches!(self.phase, Phase::Stopping { .. }) {
                             let in_controller = self.inflight.len();
                             self.begin_stop(
                                 now,
@@ -696,7 +708,10 @@ impl StreamCore {
             return;
         }
         let s = &self.status.last;
-        let idle = matches!(s.state, Some(MachineState::Idle) | Some(MachineState::Check));
+        let idle = matches!(
+            s.state,
+            Some(MachineState::Idle) | Some(MachineState::Check)
+        );
         let planner_empty = s
             .buffer
             .map(|(free, _)| free >= self.planner_blocks)

@@ -37,8 +37,9 @@ impl SerialLink {
             .timeout(Duration::from_millis(10))
             .open()
             .map_err(|e| {
-                Error::new(ErrorKind::Device, format!("cannot open {path}: {e}"))
-                    .hint("list ports with `swarf send --list-ports`; check permissions (dialout group)")
+                Error::new(ErrorKind::Device, format!("cannot open {path}: {e}")).hint(
+                    "list ports with `swarf send --list-ports`; check permissions (dialout group)",
+                )
             })?;
         Ok(SerialLink {
             port,
@@ -211,7 +212,9 @@ impl Drop for MemoryLink {
 impl Link for MemoryLink {
     fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
         let (m, c) = &*self.tx;
-        let mut g = m.lock().map_err(|_| Error::device("memory link poisoned"))?;
+        let mut g = m
+            .lock()
+            .map_err(|_| Error::device("memory link poisoned"))?;
         if g.closed {
             return Err(Error::device(format!("{} was closed", self.name)));
         }
@@ -223,7 +226,9 @@ impl Link for MemoryLink {
     fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize> {
         let (m, c) = &*self.rx;
         let deadline = Instant::now() + timeout;
-        let mut g = m.lock().map_err(|_| Error::device("memory link poisoned"))?;
+        let mut g = m
+            .lock()
+            .map_err(|_| Error::device("memory link poisoned"))?;
         loop {
             if !g.bytes.is_empty() {
                 let n = buf.len().min(g.bytes.len());
@@ -279,7 +284,10 @@ mod tests {
         let deadline = Instant::now() + Duration::from_secs(2);
         let mut n = 0;
         while n == 0 && Instant::now() < deadline {
-            n = pty.master.read(&mut buf, Duration::from_millis(20)).unwrap();
+            n = pty
+                .master
+                .read(&mut buf, Duration::from_millis(20))
+                .unwrap();
         }
         assert_eq!(&buf[..n], b"?");
         pty.master.write_all(b"ok\r\n").unwrap();

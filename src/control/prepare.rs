@@ -1,0 +1,226 @@
+//! Before a program goes to a machine: the pre-flight check (every line through the G-code
+//! interpreter in the controller's dialect, the planned run time), and the program that
+//! resumes a stopped job with its modal state rebuilt first.
+
+use crate::control::program::{Program, ProgramLine};
+use crate::control::protocol::clean_line;
+use crate::error::{Error, Result};
+use crate::gcode::{self, Diagnostic, Dialect, Interpreter, Options};
+use crate::machine::Machine;
+use crate::sim::planner;
+use crate::toolpath::{Move, Toolpath};
+use glam::DVec3;
+
+/// What the pre-flight check found.
+#[derive(Debug, Clone)]
+pub struct Preflight {
+    /// The cleaned program to stream.
+    pub program: Program,
+    /// Its canon (program frame).
+    pub toolpath: Toolpath,
+    /// Errors (lines the controller would reject) and warnings.
+    pub diagnostics: Vec<Diagnostic>,
+    /// Planned run time on the machine (s).
+    pub planned_s: f64,
+    /// Lines longer than the controller keeps.
+    pub too_long: Vec<usize>,
+}
+
+impl Preflight {
+    /// True when the controller would reject nothing.
+    pub fn is_clean(&self) -> bool {
+        self.too_long.is_empty() && !self.diagnostics.iter().any(|d| d.is_error())
+    }
+    /// The first problem as an error naming `file` and the line.
+    pub fn first_error(&self, file: Option<&std::path::Path>) -> Option<Error> {
+        if let Some(d) = self.diagnostics.iter().find(|d| d.is_error()) {
+            let mut e = d.to_error(file);
+            if let Some(c) = d.code {
+                e = e.hint(format!(
+                    "Grbl would answer error:{c} ({}); fix the line or pass --force",
+                    crate::control::protocol::error_text(c.min(255) as u8)
+                ));
+            }
+            return Some(e);
+        }
+        self.too_long.first().map(|&l| {
+            let mut e = Error::invalid("line too long for the controller's line buffer")
+                .at_line(l)
+                .hint("shorten the line (fewer digits) or split it");
+            if let Some(f) = file {
+                e = e.in_file(f);
+            }
+            e
+        })
+    }
+}
+
+/// The interpreter options for `machine` (Grbl dialect for the Grbl family).
+pub fn options_for(machine: &Machine) -> Options {
+    let mut o = Options::new(Dialect::of(machine.controller));
+    o.comments = false;
+    o
+}
+
+/// Checks `text` for `machine`: interprets every line in the controller's dialect, checks
+/// line lengths against the controller's line buffer, and plans the run time.
+pub fn preflight(text: &str, machine: &Machine) -> Result<Preflight> {
+    let opts = options_for(machine);
+    let interpreted = gcode::interpret(text, &opts)?;
+    let program = Program::from_text(text);
+    let max = machine
+        .serial
+        .map(|s| s.max_line_length.saturating_sub(1))
+        .or(opts.dialect.max_line_chars())
+        .unwrap_or(usize::MAX);
+    let too_long = program
+        .lines
+        .iter()
+        .filter(|l| l.text.len() > max)
+        .map(|l| l.source_line)
+        .collect();
+    let planned_s = planner::estimate(&interpreted.toolpath, machine).time_s;
+    Ok(Preflight {
+        program,
+        toolpath: interpreted.toolpath,
+        diagnostics: interpreted.diagnostics,
+        planned_s,
+        too_long,
+    })
+}
+
+/// How to approach the point where a resumed job continues.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResumeOptions {
+    /// Height (program Z, mm) to travel at; `None`: the highest Z the program reached
+    /// before the resume point (its clearance plane).
+    pub safe_z: Option<f64>,
+    /// Feed (mm/min) of the final plunge to the resume point; `None`: the program's feed.
+    pub plunge_feed: Option<f64>,
+    /// Dwell after starting the spindle (s); `None`: the machine's spin-up time.
+    pub spin_up_s: Option<f64>,
+}
+
+impl Default for ResumeOptions {
+    fn default() -> Self {
+        ResumeOptions {
+            safe_z: None,
+            plunge_feed: None,
+            spin_up_s: None,
+        }
+    }
+}
+
+fn fmt(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.').to_string();
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
+}
+
+/// The program that continues `text` at cleaned line `from` (0-based index into
+/// [`Program::from_text`]'s lines): the modal state the program had just before that line
+/// is rebuilt (units, plane, distance and feed modes, work offset, tool, spindle and
+/// coolant, feed), the tool travels at a safe height above the resume point and plunges
+/// to it, and then the rest of the program follows. Lines keep their original numbering
+/// (`origin`), so the journal continues where it stopped.
+pub fn resume_program(
+    text: &str,
+    from: usize,
+    machine: &Machine,
+    ro: &ResumeOptions,
+) -> Result<Program> {
+    let full = Program::from_text(text);
+    if from > full.len() {
+        return Err(Error::invalid(format!(
+            "cannot resume at line index {from}: the program has {} lines",
+            full.len()
+        )));
+    }
+    let stop_source = full
+        .lines
+        .get(from)
+        .map(|l| l.source_line)
+        .unwrap_or(usize::MAX);
+    let mut interp = Interpreter::new(options_for(machine));
+    let mut highest: Option<f64> = None;
+    let mut moved = false;
+    for (i, line) in text.lines().enumerate() {
+        let n = i + 1;
+        if n >= stop_source {
+            break;
+        }
+        if clean_line(line).is_empty() {
+            continue;
+        }
+        let moves = interp.line(n as u32, line).map_err(|d| {
+            d.to_error(None)
+                .context("the program before the resume point is not valid")
+        })?;
+        for m in &moves {
+            if let Some(t) = m.target() {
+                moved = true;
+                highest = Some(highest.map_or(t.z, |h: f64| h.max(t.z)));
+            }
+        }
+    }
+    let st = interp.state().clone();
+    let at: DVec3 = st.position;
+    let safe_z = ro
+        .safe_z
+        .unwrap_or_else(|| highest.unwrap_or(at.z).max(at.z));
+    let mut pre: Vec<String> = Vec::new();
+    // Approach in millimetres, absolute, in the canon (G54) frame.
+    pre.push("G21G90G17G94G54".into());
+    if moved {
+        pre.push(format!("G0Z{}", fmt(safe_z)));
+        pre.push(format!("G0X{}Y{}", fmt(at.x), fmt(at.y)));
+    }
+    if let Some(dir) = st.spindle {
+        let m = match dir {
+            crate::toolpath::SpindleDir::Cw => "M3",
+            crate::toolpath::SpindleDir::Ccw => "M4",
+        };
+        pre.push(format!("{m}S{}", fmt(st.spindle_rpm)));
+        let dwell = ro.spin_up_s.unwrap_or(machine.spindle.spin_up_s);
+        if dwell > 0.0 {
+            pre.push(format!("G4P{}", fmt(dwell)));
+        }
+    }
+    match st.coolant() {
+        crate::toolpath::Coolant::Off => {}
+        crate::toolpath::Coolant::Mist => pre.push("M7".into()),
+        crate::toolpath::Coolant::Flood => pre.push("M8".into()),
+        crate::toolpath::Coolant::MistAndFlood => {
+            pre.push("M7".into());
+            pre.push("M8".into());
+        }
+    }
+    if moved && at.z < safe_z {
+        let f = ro.plunge_feed.or(st.feed).unwrap_or(100.0);
+        pre.push(format!("G1Z{}F{}", fmt(at.z), fmt(f)));
+    }
+    // Finally the program's own modes (this may switch to inches or incremental).
+    pre.push(clean_line(&st.restore_block()));
+    let mut lines: Vec<ProgramLine> = pre
+        .into_iter()
+        .map(|t| ProgramLine::new(0, t))
+        .collect();
+    lines.extend(full.lines[from..].iter().cloned());
+    Ok(Program { lines })
+}
+
+/// The canon of `program`'s lines as the controller would execute them, motions and
+/// state changes only (comments dropped), for comparing with an executed-move log.
+pub fn canon_of(text: &str, machine: &Machine) -> Result<Vec<Move>> {
+    let interpreted = gcode::interpret(text, &options_for(machine))?;
+    Ok(interpreted
+        .toolpath
+        .moves()
+        .filter(|m| !matches!(m, Move::Comment(_)))
+        .cloned()
+        .collect())
+}

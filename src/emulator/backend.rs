@@ -1,0 +1,77 @@
+//! The emulator's motion seam backed by the one planner model ([`crate::sim::planner`]).
+
+use super::MotionModel;
+use crate::machine::Machine;
+use crate::sim::planner::{Planner, PlannerConfig};
+use crate::sim::ExecutedBlock;
+use crate::toolpath::{ArcGeometry, Move};
+use glam::DVec3;
+
+/// [`MotionModel`] on [`crate::sim::planner::Planner`].
+pub struct PlannerMotion {
+    cfg: PlannerConfig,
+    planner: Planner,
+}
+
+impl PlannerMotion {
+    /// The planner model of `machine`.
+    pub fn new(machine: &Machine) -> Self {
+        let cfg = PlannerConfig::from_machine(machine);
+        PlannerMotion {
+            planner: Planner::with_config(cfg.clone()),
+            cfg,
+        }
+    }
+}
+
+impl MotionModel for PlannerMotion {
+    fn reset(&mut self, position: DVec3) {
+        let clock = self.planner.clock();
+        self.planner = Planner::with_config(self.cfg.clone());
+        self.planner.set_position(position);
+        // A fresh planner starts at time 0; the next push_at moves it to "now".
+        let _ = clock;
+    }
+    fn capacity(&self) -> usize {
+        self.planner.config().blocks
+    }
+    fn planned(&self) -> usize {
+        self.planner.len()
+    }
+    fn blocks_needed(&self, mv: &Move) -> usize {
+        match mv {
+            Move::Arc {
+                to,
+                center,
+                plane,
+                dir,
+                extra_turns,
+                ..
+            } => {
+                let g = ArcGeometry::new(
+                    self.planner.position(),
+                    *to,
+                    *center,
+                    *plane,
+                    *dir,
+                    *extra_turns,
+                );
+                self.planner.arc_segments(&g)
+            }
+            Move::Cycle(_) => self.capacity(),
+            _ => 1,
+        }
+    }
+    fn push_at(&mut self, mv: &Move, tag: u64, now: f64) {
+        self.planner.push_at(mv, tag, now);
+    }
+    fn advance_to(&mut self, t: f64) {
+        self.planner.advance_to(t);
+    }
+    fn drain_into(&mut self, out: &mut Vec<ExecutedBlock>) {
+        out.extend(self.planner.drain());
+    }
+    fn position_at(&self, t: f64) -> DVec3 {
+        self.planner.position_at(t)
+    }
+}
