@@ -10,6 +10,7 @@ pub mod cli;
 pub mod control;
 pub mod emulator;
 pub mod error;
+pub mod gcode;
 pub mod geom;
 pub mod job;
 pub mod machine;
