@@ -336,6 +336,12 @@ fn pocket_zigzag_leaves_no_slivers_and_never_gouges() {
 /// at that depth before: every vertical feed move below the top is shorter than the
 /// ramp it could be, i.e. no vertical feed below `top` except over cut material.
 fn no_plunge_into_material(tp: &Toolpath, top: f64, r: f64) {
+    no_plunge_except_off_stock(tp, top, r, None)
+}
+
+/// As [`no_plunge_into_material`], also allowing descents with the whole tool outside the
+/// stock box `off` (min, max in XY).
+fn no_plunge_except_off_stock(tp: &Toolpath, top: f64, r: f64, off: Option<(DVec2, DVec2)>) {
     let pts = tp.sample(None, 0.01);
     let mut cut: Vec<swarf::geom::DVec3> = Vec::new();
     for w in pts.windows(2) {
@@ -346,9 +352,14 @@ fn no_plunge_into_material(tp: &Toolpath, top: f64, r: f64) {
             && a.truncate().distance(b.truncate()) < 1e-9
         {
             // A vertical descent: the tool centre must be over material cut at or below b.z.
-            let over = cut
-                .iter()
-                .any(|c| c.z <= b.z + 1e-9 && c.truncate().distance(b.truncate()) <= r);
+            let q = b.truncate();
+            let outside = off.is_some_and(|(lo, hi)| {
+                (lo.x - q.x).max(q.x - hi.x).max(lo.y - q.y).max(q.y - hi.y) >= r - 1e-9
+            });
+            let over = outside
+                || cut
+                    .iter()
+                    .any(|c| c.z <= b.z + 1e-9 && c.truncate().distance(q) <= r);
             assert!(over, "straight plunge into material at {b}");
         }
         if !w[1].1 {
@@ -441,4 +452,69 @@ fn example_job_runs() {
     assert!(hole.bottom_z < -26.0);
     // Arcs where the part is round.
     assert!(out.toolpath.moves().any(|m| matches!(m, Move::Arc { .. })));
+}
+
+#[test]
+fn outside_profile_with_tabs_stays_outside_the_part_and_leaves_the_tabs() {
+    let dir = std::env::temp_dir().join(format!("swarf-cam25d-prof-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mesh = swarf::geom::extrude::pocket_block(64);
+    let mut f = std::fs::File::create(dir.join("pb.stl")).unwrap();
+    swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
+    let text = format!(
+        "machine = \"grbl-3018\"\nmodel = \"pb.stl\"\n{TOOLS}\n[stock]\nmargin = [2.0, 2.0, 0.0]\n[[operation]]\nkind = \"profile\"\ntool = 1\nstepdown = 5.0\ntabs = 4\ntab_width = 5.0\ntab_height = 2.0\nstock_to_leave = 0.5\nfinish = true\n"
+    );
+    let job = Job::parse(&text, &dir.join("job.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    let r = &out.reports[0];
+    assert!(r.uncut.is_empty() && r.warnings.is_empty(), "{r:?}");
+    // Work coordinates: the part is [2, 82] x [2, 62], top at 0, bottom at -25.
+    let part = swarf::geom::region::Region::rectangle(DVec2::new(2.0, 2.0), DVec2::new(82.0, 62.0));
+    let pts = out.toolpath.sample(None, 0.01);
+    let mut at_bottom = 0;
+    let mut on_tab = 0;
+    for (q, rapid) in &pts {
+        if *rapid || q.z > 0.0 {
+            continue;
+        }
+        let d = part.boundary_distance(q.truncate());
+        assert!(
+            !part.contains(q.truncate()) && d >= 3.0 - 1e-3,
+            "gouge at {q}: {d}"
+        );
+        if (q.z + 25.0).abs() < 1e-9 {
+            at_bottom += 1;
+        }
+        if (q.z + 23.0).abs() < 1e-9 {
+            on_tab += 1;
+        }
+    }
+    assert!(at_bottom > 0 && on_tab > 0, "{at_bottom} {on_tab}");
+    // Climb milling around the outside: clockwise seen from above, so the signed area
+    // swept by the bottom-level path is negative.
+    let bottom: Vec<DVec2> = pts
+        .iter()
+        .filter(|(q, r)| !r && (q.z + 25.0).abs() < 1e-9)
+        .map(|(q, _)| q.truncate())
+        .collect();
+    let area: f64 = bottom.windows(2).map(|w| w[0].perp_dot(w[1])).sum::<f64>() * 0.5;
+    assert!(area < 0.0);
+    // No straight plunge onto the wall: every descent below the top is in air (outside
+    // the stock) or over material already cut.
+    no_plunge_except_off_stock(
+        &out.toolpath,
+        0.0,
+        3.0,
+        Some((DVec2::ZERO, DVec2::new(84.0, 64.0))),
+    );
+}
+
+#[test]
+fn tabs_taller_than_the_cut_are_refused_in_the_report() {
+    let (_, out) = run(&format!(
+        "{STOCK}\n[[operation]]\nkind = \"profile\"\ntool = 1\ndepth = 2.0\ntabs = 2\ntab_height = 3.0\nregion = {{ rectangle = [10.0, 10.0, 30.0, 20.0] }}\n"
+    ));
+    let r = &out.reports[0];
+    assert!(r.warnings.iter().any(|w| w.contains("no tabs")), "{r:?}");
+    assert!(r.cutting_mm > 0.0);
 }

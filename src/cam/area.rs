@@ -210,8 +210,7 @@ pub fn model_pockets(
 /// Arcs recovered from flattened geometry within `tolerance`, so that toolpaths get G2/G3
 /// where the part is round.
 pub fn fit_arcs(region: &Region, tolerance: f64) -> Region {
-    let _ = tolerance;
-    region.clone()
+    crate::geom::arcfit::fit_region(region, &crate::geom::arcfit::ArcFitOptions::new(tolerance))
 }
 
 #[cfg(test)]

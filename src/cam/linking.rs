@@ -26,8 +26,9 @@ const SAME: f64 = 1e-6;
 pub enum Seg {
     /// Straight feed to a point.
     Line(DVec3),
-    /// Arc in the XY plane about `center` to `to` (Z moves linearly: a helix). Equal start
-    /// and end points make a full circle.
+    /// Arc in the XY plane about `center` to `to` (Z moves linearly: a helix), less than
+    /// a full turn: a full circle is two arcs (an arc ending where it starts is dropped as
+    /// zero-length when linked).
     Arc {
         to: DVec3,
         center: DVec2,
@@ -214,9 +215,15 @@ impl Pass {
             }
             let t = ((s - acc) / l).clamp(0.0, 1.0);
             let (first, rest) = seg.split(a, t);
-            head.segs.push(first);
-            let mut tail = Pass::new(first.to());
-            tail.segs.push(rest);
+            let mut tail;
+            if t * l <= 1e-9 {
+                tail = Pass::new(a);
+                tail.segs.push(*seg);
+            } else {
+                head.segs.push(first);
+                tail = Pass::new(first.to());
+                tail.segs.push(rest);
+            }
             tail.segs.extend(iter.map(|(_, s)| *s));
             tail.in_air = self.in_air;
             head.in_air = self.in_air;
@@ -227,6 +234,35 @@ impl Pass {
         tail.in_air = self.in_air;
         head.in_air = self.in_air;
         (head, tail)
+    }
+    /// The pass with its height set by `z_of(s)`, a function of arc length that is
+    /// linear between the `breaks` (sorted arc lengths): the pass is split there and each
+    /// piece's Z runs linearly (arcs become helices). Used for holding tabs.
+    pub fn with_height_profile(&self, breaks: &[f64], z_of: impl Fn(f64) -> f64) -> Pass {
+        let mut out = Pass::new(self.start.truncate().extend(z_of(0.0)));
+        out.in_air = self.in_air;
+        let mut rest = self.clone();
+        let mut done = 0.0;
+        let mut cuts: Vec<f64> = breaks.iter().copied().filter(|b| *b > 1e-9).collect();
+        cuts.push(f64::INFINITY);
+        for b in cuts {
+            let (head, tail) = if b.is_finite() {
+                rest.split_at_length(b - done)
+            } else {
+                (rest.clone(), Pass::new(rest.end()))
+            };
+            let mut s = done;
+            for (a, seg) in head.iter() {
+                s += seg.length(a);
+                out.segs.push(seg.with_end_z(z_of(s)));
+            }
+            done = s;
+            rest = tail;
+            if rest.segs.is_empty() {
+                break;
+            }
+        }
+        out
     }
     /// The same path run backwards.
     pub fn reversed(&self) -> Pass {
@@ -542,8 +578,8 @@ impl Linker {
     }
 
     fn seg(&mut self, s: &Seg, feed: f64, class: Class) {
-        if let (Seg::Line(p), Some(q)) = (s, self.pos) {
-            if p.distance(q) <= SAME {
+        if let Some(q) = self.pos {
+            if s.to().distance(q) <= SAME {
                 return;
             }
         }

@@ -9,6 +9,7 @@ pub mod dropcutter;
 pub mod face;
 pub mod linking;
 pub mod pocket;
+pub mod profile;
 
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
@@ -95,13 +96,14 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "face" => Some(face::face),
         "drill" => Some(drill::drill),
         "pocket" => Some(pocket::pocket),
+        "profile" => Some(profile::profile),
         _ => None,
     }
 }
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    vec!["face", "drill", "pocket"]
+    vec!["face", "drill", "pocket", "profile"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.

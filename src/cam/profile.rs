@@ -1,0 +1,461 @@
+//! Profiling: follow a boundary with the tool beside it (outside, inside) or on it, in
+//! step-downs, with an optional finishing pass, holding tabs and lead arcs.
+//!
+//! Job parameters (`kind = "profile"`):
+//! - the boundary: `region` (table, see [`crate::cam::area`]), or `slice_z` (the model's
+//!   section just below that Z), or by default the model's silhouette seen from above.
+//! - `side`: `"outside"` (default: around the outer loops), `"inside"` (inside the holes
+//!   of the boundary, or inside its outer loops when it has no holes) or `"on"`.
+//! - `depth` (mm below `top`) or `bottom` (absolute Z); `top` default the stock top.
+//!   Without either, an outside profile of the model goes to the model's bottom.
+//! - `stepdown` (mm): default the tool's.
+//! - `climb` (bool): climb milling (default true).
+//! - `stock_to_leave` (mm, radial) on the roughing passes; `finish` (bool, default false):
+//!   one more pass at full depth on the final wall (a spring pass when no stock is left).
+//! - `lead_radius` (mm): tangent lead-in and lead-out arcs on the free side; default the
+//!   tool radius, 0 for none. Leads are used where the tool can go down beside the wall
+//!   without cutting (off the stock, or in the slot of the roughing passes); elsewhere the
+//!   tool ramps down along the contour at `ramp_angle` (degrees, default 3), never
+//!   plunging on the wall.
+//! - `tabs`: number of holding tabs per loop, or `tab_spacing` (mm between tabs); 0 / none
+//!   by default. `tab_width` (mm of material left, default 4), `tab_height` (mm above the
+//!   bottom, default 1.5), `tab_ramp_angle` (degrees, default 30: tabs are trapezoids).
+//!   Tabs go only on straight or arc edges long enough to hold the whole tab.
+
+use super::area::{fit_arcs, slice_notes, slice_options, AreaSpec};
+use super::linking::{levels, AlwaysRetract, Entry, LinkParams, Linker, Pass, Seg};
+use super::{params, CamContext, OperationOutput, OperationReport};
+use crate::error::{Error, Result};
+use crate::geom::region::Region;
+use crate::geom::DVec2;
+use crate::toolpath::Section;
+use serde::Deserialize;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProfileParams {
+    region: Option<AreaSpec>,
+    slice_z: Option<f64>,
+    #[serde(default)]
+    side: Side,
+    depth: Option<f64>,
+    bottom: Option<f64>,
+    top: Option<f64>,
+    stepdown: Option<f64>,
+    #[serde(default = "yes")]
+    climb: bool,
+    #[serde(default)]
+    stock_to_leave: f64,
+    #[serde(default)]
+    finish: bool,
+    lead_radius: Option<f64>,
+    #[serde(default = "three")]
+    ramp_angle: f64,
+    #[serde(default)]
+    tabs: usize,
+    tab_spacing: Option<f64>,
+    #[serde(default = "four")]
+    tab_width: f64,
+    #[serde(default = "tab_h")]
+    tab_height: f64,
+    #[serde(default = "thirty")]
+    tab_ramp_angle: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn three() -> f64 {
+    3.0
+}
+fn four() -> f64 {
+    4.0
+}
+fn tab_h() -> f64 {
+    1.5
+}
+fn thirty() -> f64 {
+    30.0
+}
+
+#[derive(Debug, Default, Deserialize, Clone, Copy, PartialEq)]
+#[serde(rename_all = "snake_case")]
+enum Side {
+    #[default]
+    Outside,
+    Inside,
+    On,
+}
+
+/// Tool-centre loops for `boundary` on `side` at radial distance `d` from it, oriented
+/// for climb milling with an M3 spindle (wall on the right of travel).
+fn tool_loops(boundary: &Region, side: Side, d: f64) -> Vec<crate::geom::region::Contour> {
+    match side {
+        Side::Outside | Side::On => {
+            let outers = Region::from_oriented_loops(boundary.outers().cloned().collect());
+            let grown = if side == Side::On {
+                outers
+            } else {
+                outers.offset(d)
+            };
+            // Outer loops of the result run clockwise for climb; holes (pockets between
+            // merged parts) counter-clockwise: both are the reversed region loops.
+            grown.loops().iter().map(|c| c.reversed()).collect()
+        }
+        Side::Inside => {
+            let holes: Vec<_> = boundary.holes().map(|h| h.reversed()).collect();
+            let inner = if holes.is_empty() {
+                Region::from_oriented_loops(boundary.outers().cloned().collect())
+            } else {
+                Region::from_oriented_loops(holes)
+            };
+            inner.offset(-d).loops().to_vec()
+        }
+    }
+}
+
+/// The `profile` strategy.
+pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
+    let p: ProfileParams = params(table)?;
+    let r = ctx.tool.cutter.radius();
+    let mut report = OperationReport::default();
+    let top = p.top.unwrap_or(ctx.stock.top());
+    let boundary = if let Some(spec) = &p.region {
+        spec.to_region(&mut report.warnings)?
+    } else {
+        let Some(mesh) = ctx.model else {
+            return Err(
+                Error::invalid("a profile needs a `region` or a model in the job")
+                    .hint("region = { rectangle = [x0, y0, x1, y1] }"),
+            );
+        };
+        let rep = crate::geom::validate::report(mesh);
+        if !rep.watertight {
+            report.warnings.push(format!(
+                "the model is not watertight ({} open edges)",
+                rep.boundary_edges
+            ));
+        }
+        match p.slice_z {
+            Some(z) => {
+                let idx = crate::geom::slice::SliceIndex::new(mesh);
+                let level = idx.slice(z, &slice_options(ctx.tolerances.chordal));
+                slice_notes(&level, &mut report.warnings);
+                level.region
+            }
+            None => crate::geom::silhouette::silhouette(mesh),
+        }
+    };
+    let boundary = fit_arcs(&boundary, ctx.tolerances.arc_fit);
+    let floor = match (p.depth, p.bottom) {
+        (Some(d), None) if d > 0.0 => top - d,
+        (None, Some(b)) if b < top => b,
+        (Some(_), Some(_)) => return Err(Error::invalid("give `depth` or `bottom`, not both")),
+        (None, None) => match ctx.model {
+            Some(m) if p.region.is_none() => m.bounds().min.z,
+            _ => return Err(Error::invalid("a profile needs `depth` or `bottom`")),
+        },
+        _ => return Err(Error::invalid("the profile bottom must be below its top")),
+    };
+    let bottom = floor;
+    if bottom < ctx.stock.bottom() - 1e-9 {
+        report.warnings.push(format!(
+            "the profile goes to Z {bottom:.3}, below the stock bottom Z {:.3}: mind the fixture",
+            ctx.stock.bottom()
+        ));
+    }
+    let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
+    for (name, v) in [
+        ("stepdown", stepdown),
+        ("ramp_angle", p.ramp_angle),
+        ("tab_width", p.tab_width),
+        ("tab_height", p.tab_height),
+        ("tab_ramp_angle", p.tab_ramp_angle),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(format!(
+                "`{name}` must be positive, not {v}"
+            )));
+        }
+    }
+    if p.stock_to_leave.is_nan() || p.stock_to_leave < 0.0 {
+        return Err(Error::invalid("`stock_to_leave` must not be negative"));
+    }
+    let lead = p.lead_radius.unwrap_or(r).max(0.0);
+    let depth = top - bottom;
+    let mut want_tabs = p.tabs > 0 || p.tab_spacing.is_some();
+    if want_tabs && p.tab_height >= depth - 1e-9 {
+        report.warnings.push(format!(
+            "tab height {} is not less than the cut depth {depth:.3}: no tabs (the part would not be cut free anywhere)",
+            p.tab_height
+        ));
+        want_tabs = false;
+    }
+    let tab_top = bottom + p.tab_height;
+    let stock_box = ctx.stock.bounds().xy();
+    let in_air = |q: DVec2| {
+        let dx = (stock_box.min.x - q.x).max(q.x - stock_box.max.x);
+        let dy = (stock_box.min.y - q.y).max(q.y - stock_box.max.y);
+        dx.max(dy) >= r
+    };
+    let rough_d = if p.side == Side::On {
+        0.0
+    } else {
+        r + p.stock_to_leave
+    };
+    let mut loops = tool_loops(&boundary, p.side, rough_d);
+    if !p.climb {
+        loops = loops.into_iter().map(|c| c.reversed()).collect();
+    }
+    if loops.is_empty() {
+        report.uncut.push(format!(
+            "the boundary ({:.1} mm²) is narrower than the D{} tool on the {:?} side: nothing to profile",
+            boundary.area(),
+            2.0 * r,
+            p.side
+        ));
+    }
+    let finish_loops = if p.finish {
+        let d = if p.side == Side::On { 0.0 } else { r };
+        let mut l = tool_loops(&boundary, p.side, d);
+        if !p.climb {
+            l = l.into_iter().map(|c| c.reversed()).collect();
+        }
+        l
+    } else {
+        Vec::new()
+    };
+    let free_left = p.climb;
+    let mut link = Linker::new(LinkParams::from_context(ctx));
+    // Order loops by nearest start from the origin side.
+    let starts: Vec<DVec2> = loops.iter().map(|c| c.vertices[0].p).collect();
+    let order = super::linking::order_points(&starts, stock_box.min);
+    let zs = levels(top, bottom, stepdown);
+    for &i in &order {
+        let base = Pass::from_contour(&loops[i], bottom);
+        let base = start_on_long_edge(&base);
+        let tabs = if want_tabs {
+            let (t, note) = place_tabs(&base, &p, r);
+            if let Some(n) = note {
+                report.warnings.push(n);
+            }
+            t
+        } else {
+            Vec::new()
+        };
+        let mut level_top = top;
+        for &z in &zs {
+            ctx.progress.check()?;
+            let mut pass = base.at_z(z);
+            if z < tab_top - 1e-9 && !tabs.is_empty() {
+                pass = with_tabs(&pass, &tabs, tab_top, p.tab_ramp_angle);
+            }
+            let led = pass.with_leads(lead, free_left);
+            if lead > 0.0 && in_air(led.start.truncate()) {
+                link.cut(&led, Entry::Clear, level_top, &AlwaysRetract);
+            } else {
+                let ramped = Entry::Ramp {
+                    angle: p.ramp_angle,
+                    max_length: f64::INFINITY,
+                };
+                link.cut(&pass, ramped, level_top, &AlwaysRetract);
+            }
+            level_top = z;
+        }
+    }
+    for c in &finish_loops {
+        let pass = start_on_long_edge(&Pass::from_contour(c, bottom));
+        let pass = if want_tabs {
+            let (tabs, _) = place_tabs(&pass, &p, r);
+            with_tabs(&pass, &tabs, tab_top, p.tab_ramp_angle)
+        } else {
+            pass
+        };
+        let led = pass.with_leads(lead.min(r), free_left);
+        // The lead-in start lies in the roughing slot (within a radius of the wall).
+        let entry = if lead > 0.0 {
+            Entry::Clear
+        } else {
+            Entry::Ramp {
+                angle: p.ramp_angle,
+                max_length: f64::INFINITY,
+            }
+        };
+        link.cut(
+            if lead > 0.0 { &led } else { &pass },
+            entry,
+            bottom,
+            &AlwaysRetract,
+        );
+    }
+    let mut section = Section::new("profile");
+    section.moves = link.finish(&mut report);
+    Ok(OperationOutput { section, report })
+}
+
+/// The loop restarted in the middle of its longest straight edge (leads and ramps then
+/// start away from corners), or unchanged.
+fn start_on_long_edge(pass: &Pass) -> Pass {
+    let mut best = (0.0, None);
+    for (a, s) in pass.iter() {
+        if let Seg::Line(b) = s {
+            let l = a.distance(*b);
+            if l > best.0 {
+                best = (l, Some(a.lerp(*b, 0.5)));
+            }
+        }
+    }
+    match best.1 {
+        Some(m) => {
+            let mut out = Pass::new(m);
+            let (head, tail) = {
+                let mut acc = 0.0;
+                let mut at = 0.0;
+                for (a, s) in pass.iter() {
+                    if let Seg::Line(b) = s {
+                        if (a.lerp(*b, 0.5) - m).length() < 1e-9 {
+                            at = acc + 0.5 * a.distance(*b);
+                        }
+                    }
+                    acc += s.length(a);
+                }
+                pass.split_at_length(at)
+            };
+            out.segs.extend(tail.segs);
+            out.segs.extend(head.segs);
+            out
+        }
+        None => pass.clone(),
+    }
+}
+
+/// Tab intervals (arc length from the pass start, of the lifted tool-centre path without
+/// its ramps) on edges long enough to hold them; with a note when tabs had to be left out.
+fn place_tabs(pass: &Pass, p: &ProfileParams, r: f64) -> (Vec<(f64, f64)>, Option<String>) {
+    let total = pass.length();
+    let ramp = p.tab_height / p.tab_ramp_angle.to_radians().tan();
+    let lifted = p.tab_width + 2.0 * r;
+    let need = lifted + 2.0 * ramp;
+    let count = match p.tab_spacing {
+        Some(s) if s > 0.0 => ((total / s).floor() as usize).max(1),
+        _ => p.tabs,
+    };
+    // Edges long enough: (start, end) in arc length.
+    let mut edges = Vec::new();
+    let mut acc = 0.0;
+    for (a, s) in pass.iter() {
+        let l = s.length(a);
+        if l >= need + 1e-6 {
+            edges.push((acc, acc + l));
+        }
+        acc += l;
+    }
+    if edges.is_empty() {
+        return (
+            Vec::new(),
+            Some(format!(
+                "no edge of the {:.1} mm loop is long enough for a {:.1} mm tab (with ramps {need:.1} mm of path): no tabs on it",
+                total, p.tab_width
+            )),
+        );
+    }
+    let mut tabs: Vec<(f64, f64)> = Vec::new();
+    for k in 0..count {
+        let want = (k as f64 + 0.5) * total / count as f64;
+        let mut best: Option<f64> = None;
+        for &(a, b) in &edges {
+            let c = want.clamp(a + need / 2.0, b - need / 2.0);
+            if best.is_none_or(|x| (x - want).abs() > (c - want).abs()) {
+                best = Some(c);
+            }
+        }
+        let c = best.expect("edges");
+        if tabs
+            .iter()
+            .all(|&(a, b)| c + need / 2.0 <= a - ramp || c - need / 2.0 >= b + ramp)
+        {
+            tabs.push((c - lifted / 2.0, c + lifted / 2.0));
+        }
+    }
+    tabs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let note = (tabs.len() < count).then(|| {
+        format!(
+            "only {} of {count} tabs fit on the long edges of the {total:.1} mm loop",
+            tabs.len()
+        )
+    });
+    (tabs, note)
+}
+
+/// The pass lifted to `tab_top` over each tab, with ramps at `angle` on both sides.
+fn with_tabs(pass: &Pass, tabs: &[(f64, f64)], tab_top: f64, angle: f64) -> Pass {
+    let z = pass.start.z;
+    if tabs.is_empty() || tab_top <= z {
+        return pass.clone();
+    }
+    let h = tab_top - z;
+    let ramp = h / angle.to_radians().tan();
+    let mut breaks = Vec::new();
+    for &(a, b) in tabs {
+        breaks.extend([a - ramp, a, b, b + ramp]);
+    }
+    let z_of = |s: f64| {
+        let mut best = z;
+        for &(a, b) in tabs {
+            let lift = if s < a - ramp || s > b + ramp {
+                0.0
+            } else if s < a {
+                (s - (a - ramp)) / ramp * h
+            } else if s <= b {
+                h
+            } else {
+                ((b + ramp) - s) / ramp * h
+            };
+            best = best.max(z + lift);
+        }
+        best
+    };
+    pass.with_height_profile(&breaks, z_of)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::DVec3;
+
+    #[test]
+    fn outside_loops_run_clockwise_inside_loops_counter_clockwise() {
+        let b = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
+        let out = tool_loops(&b, Side::Outside, 3.0);
+        assert_eq!(out.len(), 1);
+        assert!(!out[0].is_ccw());
+        let a = -out[0].signed_area();
+        let want = 600.0 + 2.0 * 3.0 * 50.0 + std::f64::consts::PI * 9.0;
+        assert!((a - want).abs() < 1e-6, "{a}");
+        let inn = tool_loops(&b, Side::Inside, 3.0);
+        assert!(inn[0].is_ccw());
+        assert!((inn[0].signed_area() - 24.0 * 14.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn tabs_lift_to_the_tab_top_with_ramps_and_keep_xy() {
+        let pass = Pass::polyline(&[DVec3::new(0.0, 0.0, -5.0), DVec3::new(100.0, 0.0, -5.0)]);
+        let tabs = [(40.0, 50.0)];
+        let t = with_tabs(&pass, &tabs, -3.0, 45.0);
+        assert!((t.end() - pass.end()).length() < 1e-12);
+        let pts = t.sample(0.5);
+        for q in &pts {
+            let want = if q.x < 38.0 || q.x > 52.0 {
+                -5.0
+            } else if q.x < 40.0 {
+                -5.0 + (q.x - 38.0)
+            } else if q.x <= 50.0 {
+                -3.0
+            } else {
+                -3.0 - (q.x - 50.0)
+            };
+            assert!((q.z - want).abs() < 1e-9, "{q}");
+            assert!(q.y.abs() < 1e-12);
+        }
+    }
+}
