@@ -47,7 +47,7 @@ fn dome_sag(m: &Mesh, c: DVec3, r: f64) -> f64 {
     for i in 0..m.triangles.len() {
         let p = m.corners(i);
         if p.iter()
-            .all(|v| v.z > c.z - 1e-9 && (v.distance(c) - r).abs() < 1e-9)
+            .all(|v| v.z > c.z - 1e-9 && (v.distance(c) - r).abs() < 1e-5)
         {
             let (n, d) = m.face_plane(i);
             min_d = min_d.min(d - n.dot(c));
@@ -378,4 +378,276 @@ fn stock_to_leave_grows_the_cutter_exactly() {
     assert!((z - (25.0 + 1.0)).abs() < 1e-9, "{z}");
     let z = s.drop(DVec2::new(25.0, 0.0)).z + lift;
     assert!((z - 6.0).abs() < 1e-9, "{z}");
+}
+
+/// The example's model is exactly what the generator writes (set SWARF_REGENERATE=1 to
+/// rewrite it).
+#[test]
+fn example_hemisphere_stl_is_generated() {
+    let mesh = example_hemisphere(192);
+    let mut bytes = Vec::new();
+    swarf::geom::stl::write_binary(&mesh, &mut bytes).unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/hemisphere.stl");
+    if std::env::var_os("SWARF_REGENERATE").is_some() {
+        std::fs::write(&path, &bytes).unwrap();
+    }
+    let stored = std::fs::read(&path).expect("examples/hemisphere.stl");
+    assert!(
+        stored == bytes,
+        "examples/hemisphere.stl differs from the generator's output"
+    );
+    let loaded = swarf::geom::load_mesh(&path, 1.0).unwrap();
+    assert_eq!(loaded.triangles.len(), mesh.triangles.len());
+    assert!(swarf::geom::validate::report(&loaded).watertight);
+}
+
+fn example_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")
+}
+
+/// The example job with lighter parameters, so the test stays quick.
+fn light_job() -> swarf::job::Job {
+    let text = std::fs::read_to_string(example_dir().join("hemisphere_finish.toml")).unwrap();
+    let text = text
+        .replace(
+            "scallop = 0.01\nmax_slope = 50.0",
+            "stepover = 2.5\nsample = 0.75\nmax_slope = 50.0",
+        )
+        .replace(
+            "scallop = 0.01\ntop_z = 19.2",
+            "stepdown = 1.5\ntop_z = 19.2",
+        )
+        .replace("sample = 0.25", "sample = 0.4");
+    swarf::job::Job::parse(&text, &example_dir().join("light.toml")).unwrap()
+}
+
+/// The feed moves of a section as (from, to) pairs.
+fn feeds(s: &swarf::toolpath::Section) -> Vec<(DVec3, DVec3)> {
+    let mut out = Vec::new();
+    let mut pos: Option<DVec3> = None;
+    for m in &s.moves {
+        if let swarf::toolpath::Move::Linear { to, .. } = m {
+            if let Some(p) = pos {
+                out.push((p, *to));
+            }
+        }
+        if let Some(t) = m.target() {
+            pos = Some(t);
+        }
+    }
+    out
+}
+
+#[test]
+fn example_job_finishes_the_hemisphere_with_raster_and_waterline() {
+    let job = light_job();
+    let out = job.run(&swarf::progress::Progress::none()).unwrap();
+    assert_eq!(out.reports.len(), 2);
+    let mesh = job.model.as_ref().unwrap();
+    let bvh = Bvh::build(mesh);
+    let s = DropSurface::new(mesh, &bvh, DropCutter::new(&Cutter::ball(6.0)).unwrap()).unwrap();
+    let sag = dome_sag(mesh, DVec3::new(0.0, 0.0, 5.0), 20.0) + 1e-5; // f32 STL vertices
+    let retract = job.heights.retract_z;
+
+    // Raster: every point of a pass is an exact cutter location, within the sphere's
+    // closed form, and no straight move between two of them cuts into the part.
+    let raster = &out.toolpath.sections[0];
+    let moves = feeds(raster);
+    assert!(moves.len() > 500, "{} raster moves", moves.len());
+    let mut checked = 0;
+    for (a, b) in &moves {
+        if a.z >= retract - 1e-9 || b.z >= retract - 1e-9 {
+            continue; // plunge
+        }
+        let z = s.drop(b.truncate()).z;
+        assert!(
+            (z - b.z).abs() < 1e-9,
+            "raster point {b} off the surface ({z})"
+        );
+        let r = b.truncate().length();
+        assert!(b.z <= closed_form(true, 3.0, 20.0, r) + 1e-9);
+        assert!(
+            b.z >= closed_form(true, 3.0, 20.0 - sag, r) - 1e-9,
+            "{b} vs {}",
+            closed_form(true, 3.0, 20.0 - sag, r)
+        );
+        for k in 1..16 {
+            let q = a.lerp(*b, k as f64 / 16.0);
+            let cl = s.drop(q.truncate()).z;
+            assert!(
+                cl <= q.z + job.tolerances.chordal + 1e-9,
+                "gouge {} at {q}",
+                cl - q.z
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked > 500);
+
+    // Waterline: closed loops top-down whose points are where a 3 mm ball touches the
+    // sphere at that level: horizontal radius √(23² − (z − 2)²).
+    let wl = &out.toolpath.sections[1];
+    let mut last_z = f64::INFINITY;
+    let mut points = 0;
+    for (a, b) in feeds(wl) {
+        if (a.z - b.z).abs() > 1e-12 || b.z >= retract - 1e-9 {
+            continue; // plunges and links between levels
+        }
+        assert!(b.z <= last_z + 1e-12, "levels must go down");
+        last_z = b.z;
+        assert!(b.z >= 5.0 - 1e-9 && b.z <= 19.2 + 1e-9);
+        let rho = b.truncate().length();
+        let hi = (23.0f64.powi(2) - (b.z - 2.0).powi(2)).sqrt();
+        let lo = ((23.0 - sag).powi(2) - (b.z - 2.0).powi(2)).sqrt();
+        let tol = job.tolerances.chordal;
+        assert!(
+            rho <= hi + tol && rho >= lo - tol,
+            "z {}: ρ {rho} not in [{lo}, {hi}]",
+            b.z
+        );
+        points += 1;
+    }
+    assert!(points > 100, "{points} waterline points");
+    assert!(last_z <= 5.0 + 1e-9, "the lowest level is the block's top");
+}
+
+#[test]
+fn waterline_loops_are_closed_circles_with_material_on_the_right() {
+    use swarf::cam::waterline::level_loops;
+    let m = example_hemisphere(128);
+    let bvh = Bvh::build(&m);
+    let s = DropSurface::new(&m, &bvh, DropCutter::new(&Cutter::flat(4.0)).unwrap()).unwrap();
+    // A flat cutter of radius 2 at tip z = 15 touches the sphere's circle of radius
+    // √(400 − 100) with its rim: the axis runs on the circle of radius √300 + 2.
+    let loops = level_loops(&s, 15.0, 0.2, 0.005);
+    assert_eq!(loops.len(), 1);
+    let want = 300f64.sqrt() + 2.0;
+    let area: f64 = {
+        let l = &loops[0];
+        (0..l.len())
+            .map(|i| l[i].perp_dot(l[(i + 1) % l.len()]))
+            .sum::<f64>()
+            * 0.5
+    };
+    assert!(area > 0.0, "material on the left of the raw loop");
+    for q in &loops[0] {
+        assert!((q.length() - want).abs() < 0.02, "{} vs {want}", q.length());
+    }
+    assert!(level_loops(&s, 25.5, 0.2, 0.005).is_empty());
+}
+
+#[test]
+fn bad_operation_parameters_are_errors_not_panics() {
+    let text = std::fs::read_to_string(example_dir().join("hemisphere_finish.toml")).unwrap();
+    for (from, to) in [
+        ("angle = 45.0", "angle = 45.0\nwobble = 1"),
+        ("scallop = 0.01\nmax_slope = 50.0", "stepover = 100.0"),
+        (
+            "scallop = 0.01\nmax_slope = 50.0",
+            "scallop = 0.01\nstepover = 1.0",
+        ),
+        ("max_slope = 50.0", "max_slope = 120.0"),
+        ("sample = 0.25", "sample = -1.0"),
+        ("bottom_z = 5.0", "bottom_z = 50.0"),
+    ] {
+        let t = text.replacen(from, to, 1);
+        let job = swarf::job::Job::parse(&t, &example_dir().join("bad.toml")).unwrap();
+        let e = job.run(&swarf::progress::Progress::none()).unwrap_err();
+        assert!(e.location.line.is_some(), "{e}");
+    }
+}
+
+#[test]
+fn surface_command_writes_the_grid() {
+    let dir = std::env::temp_dir().join(format!("swarf-cam3d-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("hemi.stl");
+    let mesh = example_hemisphere(64);
+    let mut f = std::fs::File::create(&model).unwrap();
+    swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
+    drop(f);
+    let csv = dir.join("cl.csv");
+    let exe = env!("CARGO_BIN_EXE_swarf");
+    let run = |args: &[&str]| std::process::Command::new(exe).args(args).output().unwrap();
+    let o = run(&[
+        "surface",
+        model.to_str().unwrap(),
+        "--cutter",
+        "bull",
+        "--diameter",
+        "6",
+        "--corner-radius",
+        "1",
+        "--step",
+        "0.7",
+        "--bounds",
+        "-10,-5.5,10,5",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("x,y,z"));
+    let rows: Vec<[f64; 3]> = lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|t| t.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    // x = -10 + 0.7 i ≤ 10: 29 columns; y = -5.5 + 0.7 j ≤ 5: 16 rows.
+    assert_eq!(rows.len(), 29 * 16);
+    let loaded = swarf::geom::load_mesh(&model, 1.0).unwrap();
+    let bvh = Bvh::build(&loaded);
+    let s = DropSurface::new(
+        &loaded,
+        &bvh,
+        DropCutter::new(&Cutter::bull(6.0, 1.0)).unwrap(),
+    )
+    .unwrap();
+    for (k, r) in rows.iter().enumerate() {
+        let (i, j) = (k % 29, k / 29);
+        assert!((r[0] - (-10.0 + 0.7 * i as f64)).abs() < 1e-6);
+        assert!((r[1] - (-5.5 + 0.7 * j as f64)).abs() < 1e-6);
+        let z = s.drop(DVec2::new(r[0], r[1])).z;
+        assert!((r[2] - z).abs() < 1e-6, "{r:?} vs {z}");
+    }
+    // Bad input: a message and exit status 1, never a panic.
+    for args in [
+        vec!["--cutter", "bull", "--diameter", "6", "--step", "1"],
+        vec!["--cutter", "vbit", "--diameter", "6", "--step", "1"],
+        vec!["--cutter", "ball", "--diameter", "6", "--step", "0"],
+        vec![
+            "--cutter",
+            "ball",
+            "--diameter",
+            "6",
+            "--step",
+            "1",
+            "--bounds",
+            "1,2,3",
+        ],
+        vec!["--cutter", "spoon", "--diameter", "6", "--step", "1"],
+    ] {
+        let mut a = vec!["surface", model.to_str().unwrap()];
+        a.extend(args);
+        a.extend(["--csv", csv.to_str().unwrap()]);
+        let o = run(&a);
+        assert_eq!(o.status.code(), Some(1), "{a:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("error"));
+    }
+    let o = run(&[
+        "surface",
+        "/nonexistent.stl",
+        "--cutter",
+        "ball",
+        "--diameter",
+        "6",
+        "--step",
+        "1",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -470,6 +470,34 @@ impl<'a> DropSurface<'a> {
         v.found
     }
 
+    /// True when some triangle of the mesh lies under the point `q` (it is inside the
+    /// mesh's XY shadow).
+    pub fn over_model(&self, q: DVec2) -> bool {
+        struct Over<'a> {
+            mesh: &'a Mesh,
+            q: DVec2,
+            found: bool,
+        }
+        impl Visitor for Over<'_> {
+            fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+                (b.distance_xy(self.q) <= 0.0).then_some(0.0)
+            }
+            fn triangle(&mut self, t: u32) -> bool {
+                let p = self.mesh.corners(t as usize);
+                let area = (p[1] - p[0]).truncate().perp_dot((p[2] - p[0]).truncate());
+                self.found = area != 0.0 && inside_xy(self.q, &p);
+                self.found
+            }
+        }
+        let mut v = Over {
+            mesh: self.mesh,
+            q,
+            found: false,
+        };
+        self.bvh.traverse(&mut v);
+        v.found
+    }
+
     /// The same as [`DropSurface::drop`], testing every triangle of the mesh.
     pub fn drop_brute_force(&self, c: DVec2) -> Contact {
         let mut best = Contact::NONE;

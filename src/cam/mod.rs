@@ -4,6 +4,8 @@
 //! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
 
 pub mod dropcutter;
+pub mod raster;
+pub mod waterline;
 
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
@@ -86,13 +88,16 @@ pub type Strategy = fn(&CamContext, &toml::Table) -> Result<OperationOutput>;
 
 /// The strategy for an operation kind, if swarf has it.
 pub fn strategy(kind: &str) -> Option<Strategy> {
-    let _ = kind;
-    None
+    match kind {
+        "raster" => Some(raster::raster),
+        "waterline" => Some(waterline::waterline),
+        _ => None,
+    }
 }
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    Vec::new()
+    vec!["raster", "waterline"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.

@@ -5,6 +5,7 @@
 mod info;
 mod run;
 mod slice;
+mod surface;
 
 use crate::error::Error;
 use crate::progress::Progress;
@@ -28,6 +29,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
     Slice(slice::SliceArgs),
+    /// The drop-cutter's cutter-location grid of a model as CSV (x, y, tool-tip z).
+    Surface(surface::SurfaceArgs),
 }
 
 /// Exit status of the command.
@@ -47,6 +50,7 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
+        Command::Surface(a) => surface::run(a),
     };
     match result {
         Ok(code) => code,

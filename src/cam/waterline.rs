@@ -1,0 +1,447 @@
+//! Waterline finishing: closed loops of the cutter around the part at constant Z.
+//!
+//! At level `z` the cutter's axis may stand wherever the drop-cutter height is at most
+//! `z`; the loops are the boundary of the region where it is higher (where the cutter at
+//! `z` would cut into the part). That region is sampled on a grid of `sample` spacing
+//! with an early-exit index query ([`DropSurface::cuts_at`]), only over the part of the
+//! model that reaches above `z`; the boundary is traced by marching squares (saddles
+//! resolved at the cell's centre) and each crossing is placed on its grid edge by
+//! bisection to the tolerance. Loops keep the material on the cutter's right (climb
+//! milling with a clockwise spindle) unless `direction = "conventional"`.
+//!
+//! Levels run top-down from `top_z` to `bottom_z`, `stepdown` apart, or, with
+//! `scallop`, as far apart as keeps the step along the wall within the scallop height of
+//! the cutter's corner radius.
+//!
+//! Job keys: `stepdown` or `scallop` (mm), `top_z`, `bottom_z`, `sample` (mm), `tolerance`
+//! (mm, default: the job's chordal tolerance), `stock_to_leave` (mm), `direction`
+//! ("climb" | "conventional"), `min_stepdown` (mm, with `scallop`).
+
+use super::dropcutter::DropSurface;
+use super::raster::{link, prepare, LineSampler, Pass};
+use super::{CamContext, OperationOutput, OperationReport};
+use crate::error::{Error, Result};
+use crate::geom::bvh::{NodeBounds, Visitor};
+use crate::geom::{Aabb2, DVec2, DVec3};
+use crate::toolpath::Move;
+use rayon::prelude::*;
+use serde::Deserialize;
+use std::collections::HashMap;
+
+/// Cutting direction around the material.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Material on the right of the cutter (clockwise around an outside wall).
+    #[default]
+    Climb,
+    /// Material on the left.
+    Conventional,
+}
+
+/// Parameters of a waterline operation.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaterlineParams {
+    pub stepdown: Option<f64>,
+    pub scallop: Option<f64>,
+    pub min_stepdown: Option<f64>,
+    pub top_z: Option<f64>,
+    pub bottom_z: Option<f64>,
+    pub sample: Option<f64>,
+    pub tolerance: Option<f64>,
+    #[serde(default)]
+    pub stock_to_leave: f64,
+    #[serde(default)]
+    pub direction: Direction,
+}
+
+/// Closed loops of the cutter's tip at one level (each as points; the last connects back
+/// to the first), the material on their left.
+pub fn level_loops(surface: &DropSurface, z: f64, sample: f64, tolerance: f64) -> Vec<Vec<DVec2>> {
+    let Some(area) = area_above(surface, z) else {
+        return Vec::new();
+    };
+    let area = area.expanded(surface.cutter.radius + 2.0 * sample);
+    let nx = ((area.size().x / sample).ceil() as usize + 1).max(2);
+    let ny = ((area.size().y / sample).ceil() as usize + 1).max(2);
+    let at = |i: usize, j: usize| area.min + DVec2::new(i as f64 * sample, j as f64 * sample);
+    let inside: Vec<bool> = (0..nx * ny)
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|k| surface.cuts_at(at(k % nx, k / nx), z))
+        .collect();
+    let val = |i: usize, j: usize| inside[j * nx + i];
+    // Edge ids: horizontal (i,j)-(i+1,j) → 2(j·nx+i), vertical (i,j)-(i,j+1) → 2(j·nx+i)+1.
+    let h = |i: usize, j: usize| 2 * (j * nx + i);
+    let v = |i: usize, j: usize| 2 * (j * nx + i) + 1;
+    // Directed segments (from edge, to edge) with the inside on the left.
+    let segs: Vec<(usize, usize)> = (0..ny - 1)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let mut out = Vec::new();
+            for i in 0..nx - 1 {
+                let c = [val(i, j), val(i + 1, j), val(i + 1, j + 1), val(i, j + 1)];
+                if c.iter().all(|&b| b) || c.iter().all(|&b| !b) {
+                    continue;
+                }
+                // Counter-clockwise edges: bottom, right, top, left.
+                let e = [h(i, j), v(i + 1, j), h(i, j + 1), v(i, j)];
+                let exits: Vec<usize> = (0..4).filter(|&k| c[k] && !c[(k + 1) % 4]).collect();
+                let entries: Vec<usize> = (0..4).filter(|&k| !c[k] && c[(k + 1) % 4]).collect();
+                if exits.len() == 1 {
+                    out.push((e[exits[0]], e[entries[0]]));
+                } else {
+                    let centre = surface.cuts_at(at(i, j) + DVec2::splat(0.5 * sample), z);
+                    for &x in &exits {
+                        // Centre inside: to the next entry counter-clockwise; else clockwise.
+                        let to = if centre { (x + 1) % 4 } else { (x + 3) % 4 };
+                        out.push((e[x], e[to]));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    if segs.is_empty() {
+        return Vec::new();
+    }
+    // Crossing points, each found once per edge by bisection.
+    let mut edges: Vec<usize> = segs.iter().map(|s| s.0).collect();
+    edges.sort_unstable();
+    let iters = ((sample / tolerance.max(1e-9)).log2().ceil().max(0.0) as usize + 1).min(60);
+    let points: Vec<DVec2> = edges
+        .par_iter()
+        .map(|&e| {
+            let k = e / 2;
+            let (i, j) = (k % nx, k / nx);
+            let a = at(i, j);
+            let b = if e % 2 == 0 {
+                at(i + 1, j)
+            } else {
+                at(i, j + 1)
+            };
+            let (mut lo, mut hi) = if val(i, j) { (a, b) } else { (b, a) };
+            for _ in 0..iters {
+                let m = 0.5 * (lo + hi);
+                if surface.cuts_at(m, z) {
+                    lo = m;
+                } else {
+                    hi = m;
+                }
+            }
+            0.5 * (lo + hi)
+        })
+        .collect();
+    let point_of = |e: usize| points[edges.binary_search(&e).expect("edge has a point")];
+    let next: HashMap<usize, usize> = segs.iter().copied().collect();
+    let mut used: HashMap<usize, bool> = HashMap::with_capacity(segs.len());
+    let mut loops = Vec::new();
+    for &(start, _) in &segs {
+        if used.contains_key(&start) {
+            continue;
+        }
+        let mut lp = Vec::new();
+        let mut e = start;
+        loop {
+            used.insert(e, true);
+            lp.push(point_of(e));
+            match next.get(&e) {
+                Some(&n) if n != start && !used.contains_key(&n) => e = n,
+                _ => break,
+            }
+        }
+        if lp.len() >= 3 {
+            loops.push(simplify_closed(&lp, tolerance));
+        }
+    }
+    loops
+}
+
+/// The XY box of the triangles that reach above `z`.
+fn area_above(surface: &DropSurface, z: f64) -> Option<Aabb2> {
+    struct Above<'a> {
+        s: &'a DropSurface<'a>,
+        z: f64,
+        b: Aabb2,
+    }
+    impl Visitor for Above<'_> {
+        fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+            (b.zmax > self.z).then_some(0.0)
+        }
+        fn triangle(&mut self, t: u32) -> bool {
+            let p = self.s.mesh.corners(t as usize);
+            if p.iter().any(|q| q.z > self.z) {
+                for q in p {
+                    self.b.grow(q.truncate());
+                }
+            }
+            false
+        }
+    }
+    let mut v = Above {
+        s: surface,
+        z,
+        b: Aabb2::EMPTY,
+    };
+    surface.bvh.traverse(&mut v);
+    (!v.b.is_empty()).then_some(v.b)
+}
+
+/// Drops points of a closed polyline that lie within `tol` of the chord that replaces
+/// them (Douglas–Peucker on each half of the loop).
+fn simplify_closed(pts: &[DVec2], tol: f64) -> Vec<DVec2> {
+    let n = pts.len();
+    // Split at the point farthest from the first so both halves are open polylines.
+    let far = (1..n)
+        .max_by(|&a, &b| {
+            pts[a]
+                .distance_squared(pts[0])
+                .total_cmp(&pts[b].distance_squared(pts[0]))
+        })
+        .unwrap_or(0);
+    let mut keep = vec![false; n + 1];
+    keep[0] = true;
+    keep[far] = true;
+    keep[n] = true;
+    let at = |k: usize| pts[k % n];
+    let mut stack = vec![(0usize, far), (far, n)];
+    while let Some((a, b)) = stack.pop() {
+        if b <= a + 1 {
+            continue;
+        }
+        let (pa, pb) = (at(a), at(b));
+        let d = pb - pa;
+        let len = d.length();
+        let mut worst = (0.0, a);
+        for k in a + 1..b {
+            let q = at(k) - pa;
+            let dist = if len > 0.0 {
+                d.perp_dot(q).abs() / len
+            } else {
+                q.length()
+            };
+            if dist > worst.0 {
+                worst = (dist, k);
+            }
+        }
+        if worst.0 > tol {
+            keep[worst.1] = true;
+            stack.push((a, worst.1));
+            stack.push((worst.1, b));
+        }
+    }
+    (0..n).filter(|&k| keep[k]).map(|k| pts[k]).collect()
+}
+
+/// The waterline finishing strategy (`kind = "waterline"`).
+pub fn waterline(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
+    let p: WaterlineParams = super::params(table)?;
+    for (name, v) in [
+        ("stepdown", p.stepdown),
+        ("scallop", p.scallop),
+        ("min_stepdown", p.min_stepdown),
+        ("sample", p.sample),
+        ("tolerance", p.tolerance),
+    ] {
+        if let Some(x) = v {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(Error::invalid(format!(
+                    "`{name}` must be a positive number of mm, not {x}"
+                )));
+            }
+        }
+    }
+    let prep = prepare(ctx, p.stock_to_leave)?;
+    let surface = DropSurface::new(prep.mesh, &prep.bvh, prep.cutter)?;
+    let r = ctx.tool.cutter.radius();
+    let tol = p.tolerance.unwrap_or(ctx.tolerances.chordal);
+    let sample = p.sample.unwrap_or((r / 6.0).min(0.5));
+    let mb = prep.mesh.bounds();
+    let top = p.top_z.unwrap_or(mb.max.z);
+    let bottom = p.bottom_z.unwrap_or(mb.min.z);
+    if bottom > top {
+        return Err(Error::invalid(format!(
+            "bottom_z {bottom} is above top_z {top}"
+        )));
+    }
+    let (fixed, scallop_step) = match (p.stepdown, p.scallop) {
+        (Some(s), None) => (s, None),
+        (None, Some(h)) => {
+            let rc = ctx.tool.cutter.corner_radius() + p.stock_to_leave;
+            if rc <= 0.0 {
+                return Err(Error::invalid(
+                    "a sharp-cornered cutter leaves no scallop to size the step-down by",
+                )
+                .hint("give `stepdown` in mm instead"));
+            }
+            let h = h.min(rc);
+            let s = 2.0 * (2.0 * rc * h - h * h).sqrt();
+            (s, Some(s))
+        }
+        (Some(_), Some(_)) => {
+            return Err(Error::invalid(
+                "give either `stepdown` or `scallop`, not both",
+            ))
+        }
+        (None, None) => (ctx.tool.cutting.stepdown, None),
+    };
+    let min_step = p.min_stepdown.unwrap_or(fixed / 16.0).min(fixed);
+    let lift = prep.lift;
+    let loops_at = |z: f64| level_loops(&surface, z - lift, sample, tol);
+
+    // Levels top-down. With a scallop, the largest step (up to 4× the wall step) whose
+    // loops stay within the wall step of the previous level's, measured along the wall.
+    let mut levels: Vec<(f64, Vec<Vec<DVec2>>)> = Vec::new();
+    let mut z = top - fixed.min(top - bottom).max(0.0);
+    if top - bottom <= 1e-9 {
+        z = bottom;
+    }
+    ctx.progress
+        .start(((top - bottom) / min_step).ceil().max(1.0) as u64);
+    loop {
+        ctx.progress.check()?;
+        let mut loops = loops_at(z);
+        if let (Some(s), Some((prev_z, prev))) = (scallop_step, levels.last()) {
+            let mut dz = (prev_z - z).max(min_step);
+            // The wall step grows about linearly with dz: scale dz down until it fits.
+            for _ in 0..8 {
+                let ws = wall_step(prev, &loops, dz, 4.0 * r);
+                if dz <= min_step + 1e-12 || ws <= s {
+                    break;
+                }
+                dz = (dz * 0.97 * s / ws).clamp(min_step, 0.7 * dz);
+                z = prev_z - dz;
+                loops = loops_at(z);
+            }
+        }
+        ctx.progress.advance(1);
+        levels.push((z, loops));
+        if z <= bottom + 1e-9 {
+            break;
+        }
+        let step = if scallop_step.is_some() {
+            4.0 * fixed
+        } else {
+            fixed
+        };
+        z = (z - step).max(bottom);
+    }
+
+    // Passes: each level's loops, each started at its point nearest to where the cutter
+    // is, turned to the cutting direction.
+    let mut passes = Vec::new();
+    let mut here = DVec2::new(mb.min.x, mb.min.y);
+    let mut n_loops = 0;
+    for (z, loops) in &levels {
+        let mut rest: Vec<Vec<DVec2>> = loops.clone();
+        while !rest.is_empty() {
+            let (k, s) = nearest_start(&rest, here);
+            let mut lp = rest.swap_remove(k);
+            lp.rotate_left(s);
+            if p.direction == Direction::Climb {
+                lp[1..].reverse();
+            }
+            here = lp[0];
+            passes.push(Pass {
+                points: lp.iter().map(|q| DVec3::new(q.x, q.y, *z)).collect(),
+                closed: true,
+            });
+            n_loops += 1;
+        }
+    }
+    let sampler = LineSampler {
+        surface,
+        lift,
+        floor_z: f64::NEG_INFINITY,
+        tolerance: tol,
+        min_segment: sample,
+    };
+    let linked = link(ctx, &sampler, &passes, 2.0 * r);
+    let mut section = linked.section;
+    section.moves.insert(
+        0,
+        Move::Comment(format!(
+            "waterline {} levels {top:.3}..{bottom:.3}, {n_loops} loops, sample {sample} mm",
+            levels.len()
+        )),
+    );
+    let mut report = OperationReport {
+        cutting_mm: linked.cutting_mm + linked.link_mm,
+        rapid_mm: linked.rapid_mm,
+        warnings: prep.warnings,
+        ..Default::default()
+    };
+    if n_loops == 0 {
+        report
+            .warnings
+            .push(format!("no waterline loop between z {bottom} and {top}"));
+    }
+    Ok(OperationOutput { section, report })
+}
+
+/// The index of the loop with the point nearest to `p`, and that point's index.
+fn nearest_start(loops: &[Vec<DVec2>], p: DVec2) -> (usize, usize) {
+    let mut best = (f64::INFINITY, 0, 0);
+    for (k, lp) in loops.iter().enumerate() {
+        for (i, q) in lp.iter().enumerate() {
+            let d = q.distance_squared(p);
+            if d < best.0 {
+                best = (d, k, i);
+            }
+        }
+    }
+    (best.1, best.2)
+}
+
+/// The largest step along the wall between two levels `dz` apart: for each point of the
+/// new loops, the hypotenuse of `dz` and its horizontal distance to the old loops.
+/// Points farther than `cap` from every old loop start new features, not walls, and are
+/// left out.
+fn wall_step(old: &[Vec<DVec2>], new: &[Vec<DVec2>], dz: f64, cap: f64) -> f64 {
+    let cell = cap.max(1e-3);
+    let key = |q: DVec2| ((q.x / cell).floor() as i64, (q.y / cell).floor() as i64);
+    // Each old segment is filed under every cell its box touches.
+    let mut grid: HashMap<(i64, i64), Vec<(DVec2, DVec2)>> = HashMap::new();
+    for lp in old {
+        for k in 0..lp.len() {
+            let (a, b) = (lp[k], lp[(k + 1) % lp.len()]);
+            let (lo, hi) = (key(a.min(b)), key(a.max(b)));
+            for x in lo.0..=hi.0 {
+                for y in lo.1..=hi.1 {
+                    grid.entry((x, y)).or_default().push((a, b));
+                }
+            }
+        }
+    }
+    let mut worst: f64 = dz;
+    for q in new.iter().flatten() {
+        let (kx, ky) = key(*q);
+        let mut best = f64::INFINITY;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                if let Some(v) = grid.get(&(kx + dx, ky + dy)) {
+                    for &(a, b) in v {
+                        best = best.min(segment_distance(*q, a, b));
+                    }
+                }
+            }
+        }
+        if best <= cap {
+            worst = worst.max(best.hypot(dz));
+        }
+    }
+    worst
+}
+
+/// Distance from `q` to the segment `a`–`b`.
+fn segment_distance(q: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let d = b - a;
+    let l2 = d.length_squared();
+    let t = if l2 > 0.0 {
+        ((q - a).dot(d) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    q.distance(a + t * d)
+}
