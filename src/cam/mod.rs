@@ -3,7 +3,10 @@
 //!
 //! `cam` never formats G-code: it writes [`crate::toolpath`] canon only.
 
+pub mod drill;
 pub mod dropcutter;
+pub mod face;
+pub mod linking;
 pub mod raster;
 pub mod waterline;
 
@@ -89,6 +92,8 @@ pub type Strategy = fn(&CamContext, &toml::Table) -> Result<OperationOutput>;
 /// The strategy for an operation kind, if swarf has it.
 pub fn strategy(kind: &str) -> Option<Strategy> {
     match kind {
+        "face" => Some(face::face),
+        "drill" => Some(drill::drill),
         "raster" => Some(raster::raster),
         "waterline" => Some(waterline::waterline),
         _ => None,
@@ -97,7 +102,7 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    vec!["raster", "waterline"]
+    vec!["face", "drill", "raster", "waterline"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.
