@@ -2,8 +2,11 @@
 //! file; this one parses arguments, dispatches, and maps errors to exit codes
 //! (0 success, 1 bad input or failed check, 2 usage).
 
+mod demo;
+mod emulate;
 mod info;
 mod run;
+mod send;
 mod slice;
 
 use crate::error::Error;
@@ -28,6 +31,12 @@ pub enum Command {
     Run(run::RunArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
     Slice(slice::SliceArgs),
+    /// Stream a G-code program to a controller (pre-flight check, progress, journal).
+    Send(send::SendArgs),
+    /// Run a simulated Grbl 1.1 on a pseudo-terminal and print its path.
+    Emulate(emulate::EmulateArgs),
+    /// Stream a demo program to a simulated controller started in-process.
+    Demo(demo::DemoArgs),
 }
 
 /// Exit status of the command.
@@ -47,6 +56,9 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
+        Command::Send(a) => send::run(a),
+        Command::Emulate(a) => emulate::run(a),
+        Command::Demo(a) => demo::run(a),
     };
     match result {
         Ok(code) => code,

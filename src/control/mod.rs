@@ -7,6 +7,7 @@
 
 pub mod cosim;
 pub mod journal;
+pub mod prepare;
 pub mod program;
 pub mod protocol;
 pub mod session;

@@ -66,7 +66,7 @@ pub fn options_for(machine: &Machine) -> Options {
 /// line lengths against the controller's line buffer, and plans the run time.
 pub fn preflight(text: &str, machine: &Machine) -> Result<Preflight> {
     let opts = options_for(machine);
-    let interpreted = gcode::interpret(text, &opts)?;
+    let interpreted = gcode::interpret(&as_sent(text), &opts)?;
     let program = Program::from_text(text);
     let max = machine
         .serial
@@ -99,6 +99,9 @@ pub struct ResumeOptions {
     pub plunge_feed: Option<f64>,
     /// Dwell after starting the spindle (s); `None`: the machine's spin-up time.
     pub spin_up_s: Option<f64>,
+    /// Where the tool was when the program started (canon frame), for programs whose
+    /// first moves depend on it.
+    pub start: DVec3,
 }
 
 impl Default for ResumeOptions {
@@ -107,6 +110,7 @@ impl Default for ResumeOptions {
             safe_z: None,
             plunge_feed: None,
             spin_up_s: None,
+            start: DVec3::ZERO,
         }
     }
 }
@@ -145,7 +149,9 @@ pub fn resume_program(
         .get(from)
         .map(|l| l.source_line)
         .unwrap_or(usize::MAX);
-    let mut interp = Interpreter::new(options_for(machine));
+    let mut o = options_for(machine);
+    o.start = ro.start;
+    let mut interp = Interpreter::new(o);
     let mut highest: Option<f64> = None;
     let mut moved = false;
     for (i, line) in text.lines().enumerate() {
@@ -156,7 +162,7 @@ pub fn resume_program(
         if clean_line(line).is_empty() {
             continue;
         }
-        let moves = interp.line(n as u32, line).map_err(|d| {
+        let moves = interp.line(n as u32, &clean_line(line)).map_err(|d| {
             d.to_error(None)
                 .context("the program before the resume point is not valid")
         })?;
@@ -205,18 +211,29 @@ pub fn resume_program(
     }
     // Finally the program's own modes (this may switch to inches or incremental).
     pre.push(clean_line(&st.restore_block()));
-    let mut lines: Vec<ProgramLine> = pre
-        .into_iter()
-        .map(|t| ProgramLine::new(0, t))
-        .collect();
+    let mut lines: Vec<ProgramLine> = pre.into_iter().map(|t| ProgramLine::new(0, t)).collect();
     lines.extend(full.lines[from..].iter().cloned());
     Ok(Program { lines })
 }
 
-/// The canon of `program`'s lines as the controller would execute them, motions and
-/// state changes only (comments dropped), for comparing with an executed-move log.
-pub fn canon_of(text: &str, machine: &Machine) -> Result<Vec<Move>> {
-    let interpreted = gcode::interpret(text, &options_for(machine))?;
+/// `text` as the streamer sends it (each line cleaned, blank where dropped), so that line
+/// numbers still match the file.
+pub fn as_sent(text: &str) -> String {
+    let mut s = String::with_capacity(text.len());
+    for l in text.lines() {
+        s.push_str(&clean_line(l));
+        s.push('\n');
+    }
+    s
+}
+
+/// The canon of `text` as the controller executes it with the tool starting at `start`
+/// (canon frame): motions and state changes only (comments dropped), for comparing with
+/// an executed-move log.
+pub fn canon_of(text: &str, machine: &Machine, start: DVec3) -> Result<Vec<Move>> {
+    let mut o = options_for(machine);
+    o.start = start;
+    let interpreted = gcode::interpret(&as_sent(text), &o)?;
     Ok(interpreted
         .toolpath
         .moves()

@@ -44,9 +44,15 @@ impl ProgramLine {
         let motion = if is_dollar {
             text.starts_with("$J=") || text.starts_with("$H")
         } else {
-            text.contains(['X', 'Y', 'Z', 'I', 'J', 'K', 'R'])
+            // Axis words and arcs; spindle starts, dwells and tool changes, which a
+            // planner may hold as delays; homing returns.
+            text.contains(['X', 'Y', 'Z', 'I', 'J', 'K', 'R', 'S'])
                 || text.contains("G28")
                 || text.contains("G30")
+                || text.contains("M3")
+                || text.contains("M4")
+                || text.contains("M6")
+                || has_g(&text, 4)
         };
         let dwell_s = if !is_dollar && has_g(&text, 4) {
             word_value(&text, 'P').unwrap_or(0.0).max(0.0)
@@ -145,7 +151,7 @@ mod tests {
         let t: Vec<_> = p.lines.iter().map(|l| l.text.as_str()).collect();
         assert_eq!(t, ["G21G90", "G0X1Y2", "G4P0.5", "M3S1000", "G40", "$H"]);
         assert_eq!(p.lines[1].source_line, 3);
-        assert!(!p.lines[0].motion && p.lines[1].motion && !p.lines[3].motion);
+        assert!(!p.lines[0].motion && p.lines[1].motion && p.lines[3].motion && !p.lines[4].motion);
         assert_eq!(p.lines[2].dwell_s, 0.5);
         assert_eq!(p.lines[4].dwell_s, 0.0);
         assert!(p.lines[5].motion);

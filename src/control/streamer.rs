@@ -502,8 +502,15 @@ impl StreamCore {
         let mut k = in_planner;
         while k > 0 && certain > 0 {
             certain -= 1;
-            if self.program.lines[certain].motion {
+            let rejected = self.rejected.iter().any(|&(i, _)| i == certain);
+            if self.program.lines[certain].motion && !rejected {
                 k -= 1;
+            }
+        }
+        // A rejected line did nothing: a resume must start at it, not after it.
+        if let Some(&(first, _)) = self.rejected.first() {
+            if self.cfg.stop_on_error {
+                certain = certain.min(first);
             }
         }
         if certain > self.executed {

@@ -76,7 +76,7 @@ pub struct ExecutedMove {
     /// 1-based count of the line (received since start) that produced it.
     pub line: u64,
     pub mv: Move,
-    /// Emulator time at which it finished (s).
+    /// Motion time at which it finished (s; see [`Grbl::motion_time`]).
     pub end_time: f64,
 }
 
@@ -143,6 +143,7 @@ pub struct Grbl {
     starved_s: f64,
     idle_since: Option<f64>,
     was_busy: bool,
+    first_motion: Option<f64>,
 }
 
 fn grbl_settings(m: &Machine, cfg: &EmulatorConfig) -> BTreeMap<u16, String> {
@@ -273,6 +274,7 @@ impl Grbl {
             starved_s: 0.0,
             idle_since: None,
             was_busy: false,
+            first_motion: None,
         };
         let p = g.canon_position();
         g.exec.reset(p);
@@ -317,6 +319,15 @@ impl Grbl {
     /// other synchronising lines empty the planner by design and count too.
     pub fn starvation(&self) -> (u64, f64) {
         (self.starved, self.starved_s)
+    }
+    /// Emulator motion time at which the first block started.
+    pub fn first_motion_start(&self) -> Option<f64> {
+        self.first_motion
+    }
+    /// Emulator motion time (the clock motion runs on: stops in a hold, scaled by the
+    /// feed override).
+    pub fn motion_time(&self) -> f64 {
+        self.motion_time
     }
     /// Blocks planned now.
     pub fn planned(&self) -> usize {
@@ -549,6 +560,7 @@ impl Grbl {
                 break;
             }
             let b = self.timeline.pop_front().expect("front");
+            self.first_motion.get_or_insert(b.start_time);
             self.position = b.end;
             if let Some(m) = self.in_motion.iter_mut().find(|m| m.tag == b.tag) {
                 m.blocks_left = m.blocks_left.saturating_sub(1);

@@ -14,12 +14,14 @@
 //! model of its own.
 
 pub mod backend;
+pub mod gcode_exec;
 pub mod grbl;
 pub mod runner;
 
 pub use backend::PlannerMotion;
+pub use gcode_exec::GcodeExecutor;
 pub use grbl::{EmulatorConfig, ExecutedMove, FaultPlan, Grbl};
-pub use runner::{spawn, EmulatorHandle};
+pub use runner::{build, spawn, spawn_pty, EmulatorHandle};
 
 use crate::sim::ExecutedBlock;
 use crate::toolpath::Move;

@@ -1,9 +1,11 @@
 //! Runs a [`Grbl`] on a link in a thread, in real time scaled by a speed factor.
 
 use super::backend::PlannerMotion;
+use super::gcode_exec::GcodeExecutor;
 use super::grbl::{EmulatorConfig, ExecutedMove, FaultPlan, Grbl};
 use super::LineExecutor;
-use crate::control::transport::Link;
+use crate::control::transport::{Link, Pty};
+use crate::error::Result;
 use crate::machine::Machine;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -51,6 +53,42 @@ impl Drop for EmulatorHandle {
     fn drop(&mut self) {
         self.shutdown();
     }
+}
+
+/// The standard emulator of `machine`: the Grbl-dialect interpreter with its G54 zero at
+/// [`default_g54`], and the planner model.
+pub fn build(machine: &Machine, cfg: EmulatorConfig) -> Grbl {
+    build_with(
+        machine,
+        cfg,
+        Box::new(GcodeExecutor::new(machine, default_g54(machine))),
+    )
+}
+
+/// Machine coordinates of the emulator's default G54 zero for `machine`: the front-left
+/// corner of the table, 60 % up the Z travel.
+pub fn default_g54(machine: &Machine) -> glam::DVec3 {
+    let (lo, hi) = machine.envelope();
+    glam::DVec3::new(lo.x, lo.y, lo.z + 0.6 * (hi.z - lo.z))
+}
+
+/// Opens a pty and runs the standard emulator of `machine` on it at `speed`.
+pub fn spawn_pty(
+    machine: &Machine,
+    cfg: EmulatorConfig,
+    speed: f64,
+    faults: FaultPlan,
+) -> Result<EmulatorHandle> {
+    let pty = Pty::open()?;
+    let path = pty.path.clone();
+    Ok(spawn(
+        Box::new(pty.master),
+        build(machine, cfg),
+        speed,
+        faults,
+        Some(path),
+        Some(Box::new(pty.slave)),
+    ))
 }
 
 /// The emulator with a given executor and the planner model of `machine`.

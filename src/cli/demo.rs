@@ -1,0 +1,102 @@
+//! `swarf demo`: stream a program to a simulated Grbl started in-process on a pty, so a
+//! new user sees a whole job run with no hardware.
+
+use crate::control::prepare::preflight;
+use crate::control::session::StreamOptions;
+use crate::control::streamer::StreamConfig;
+use crate::control::transport::SerialLink;
+use crate::emulator::{self, EmulatorConfig, FaultPlan};
+use crate::error::{Error, Result};
+use crate::machine::Machine;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Arguments of `swarf demo`.
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// A G-code file to stream instead of the built-in demo program.
+    pub file: Option<PathBuf>,
+    /// Machine definition (id or TOML path).
+    #[arg(long, default_value = "grbl-3018")]
+    pub machine: String,
+    /// Emulated motion runs this many times faster than real time.
+    #[arg(long, default_value_t = 20.0)]
+    pub speed: f64,
+}
+
+/// The built-in demo: face a 40 × 30 mm area, then mill a circular pocket with arcs.
+pub fn demo_program() -> String {
+    let mut g = String::from(
+        "(swarf demo: facing and a circular pocket)\nG21 G90 G17 G94 G54\nM3 S9000\nG0 Z5\nG0 X0 Y0\nG1 Z-0.5 F200\n",
+    );
+    let mut y = 0.0;
+    let mut right = true;
+    while y <= 30.0 + 1e-9 {
+        g.push_str(&format!(
+            "G1 X{} Y{y:.1} F800\n",
+            if right { 40 } else { 0 }
+        ));
+        y += 2.5;
+        if y <= 30.0 + 1e-9 {
+            g.push_str(&format!("G1 Y{y:.1}\n"));
+        }
+        right = !right;
+    }
+    g.push_str("G0 Z5\nG0 X20 Y15\nG1 Z-2 F150\n");
+    for r in [2.0, 4.0, 6.0, 8.0] {
+        g.push_str(&format!(
+            "G1 X{:.1} Y15 F600\nG2 X{:.1} Y15 I{:.1} J0\n",
+            20.0 + r,
+            20.0 + r,
+            -r
+        ));
+    }
+    g.push_str("G0 Z5\nM5\nG0 X0 Y0\nM30\n");
+    g
+}
+
+pub fn run(a: DemoArgs) -> Result<i32> {
+    let machine = Machine::load(&a.machine)?;
+    if !(a.speed > 0.0 && a.speed.is_finite()) {
+        return Err(Error::invalid("--speed must be a positive number"));
+    }
+    let text = match &a.file {
+        Some(f) => std::fs::read_to_string(f).map_err(|e| Error::io(f, &e))?,
+        None => demo_program(),
+    };
+    let pf = preflight(&text, &machine)?;
+    if let Some(e) = pf.first_error(a.file.as_deref()) {
+        return Err(e.context("pre-flight check failed"));
+    }
+    let cfg = EmulatorConfig::for_machine(&machine);
+    let emu = emulator::spawn_pty(&machine, cfg, a.speed, FaultPlan::default())?;
+    let path = emu.path.clone().unwrap_or_default();
+    println!(
+        "emulated {} on {path} at {}x speed; planned time {}",
+        machine.name,
+        a.speed,
+        super::send::hms(pf.planned_s)
+    );
+    let mut link = SerialLink::open(&path, 115_200)?;
+    let journal = std::env::temp_dir().join(format!("swarf-demo-{}.journal", std::process::id()));
+    let opts = StreamOptions {
+        config: StreamConfig::default(),
+        journal: Some(journal.clone()),
+        ..Default::default()
+    };
+    let summary = super::send::stream_interactive(
+        &mut link,
+        pf.program.clone(),
+        &opts,
+        pf.planned_s / a.speed,
+    )?;
+    let (moves, t) = emu.with(|g| (g.log().len(), g.now()));
+    super::send::print_summary(&summary, &pf.program, &journal);
+    println!(
+        "emulator: {moves} moves executed in {} of machine time (planned {})",
+        super::send::hms(t),
+        super::send::hms(pf.planned_s)
+    );
+    let _ = std::fs::remove_file(&journal);
+    Ok(super::send::exit_code(&summary))
+}

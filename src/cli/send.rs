@@ -1,0 +1,304 @@
+//! `swarf send FILE.nc --port PATH`: pre-flight check, stream with progress, summary;
+//! Ctrl-C holds the machine and asks what to do. `--resume JOURNAL` continues a stopped
+//! job with its modal state rebuilt.
+//!
+//! Exit codes: 0 done, 1 bad input or failed pre-flight check, 2 usage, 3 the controller
+//! rejected a line or raised an alarm, 4 the link or controller failed (lost answer,
+//! spontaneous reset, vanished port), 5 stopped by the operator.
+
+use crate::control::journal::JournalState;
+use crate::control::prepare::{preflight, resume_program, ResumeOptions};
+use crate::control::session::{self, default_journal_path, StreamOptions};
+use crate::control::streamer::{Command, Event, Fault, Outcome, StreamConfig, Summary};
+use crate::control::transport::{list_ports, SerialLink};
+use crate::control::Program;
+use crate::error::{Error, Result};
+use crate::machine::Machine;
+use clap::Args;
+use std::io::{BufRead, IsTerminal, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// Arguments of `swarf send`.
+#[derive(Args, Debug)]
+pub struct SendArgs {
+    /// The G-code program (with --resume: taken from the journal unless given).
+    pub file: Option<PathBuf>,
+    /// Serial port or pty path of the controller.
+    #[arg(long)]
+    pub port: Option<String>,
+    /// Baud rate (default: the machine's, else 115200).
+    #[arg(long)]
+    pub baud: Option<u32>,
+    /// Machine definition (id or TOML path).
+    #[arg(long, default_value = "grbl-3018")]
+    pub machine: String,
+    /// Journal file (default FILE.journal).
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
+    /// Resume the job recorded in this journal.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// With --resume: the source line to restart from (default: the first line not
+    /// certainly executed).
+    #[arg(long)]
+    pub from: Option<usize>,
+    /// With --resume: travel height (program Z) for the approach.
+    #[arg(long)]
+    pub safe_z: Option<f64>,
+    /// Dry run in the controller's check mode ($C).
+    #[arg(long)]
+    pub check: bool,
+    /// Stream even if the pre-flight check finds errors.
+    #[arg(long)]
+    pub force: bool,
+    /// Carry on after `error:N` instead of stopping.
+    #[arg(long)]
+    pub keep_going: bool,
+    /// Status polling rate (Hz).
+    #[arg(long, default_value_t = 5.0)]
+    pub status_hz: f64,
+    /// List serial ports and exit.
+    #[arg(long)]
+    pub list_ports: bool,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_sigint(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+/// Installs the Ctrl-C handler (sets a flag instead of killing the process).
+pub(crate) fn catch_interrupt() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(
+            libc::SIGINT,
+            on_sigint as extern "C" fn(libc::c_int) as libc::sighandler_t,
+        );
+    }
+}
+
+/// True once (per Ctrl-C) after the user pressed Ctrl-C.
+pub(crate) fn take_interrupt() -> bool {
+    INTERRUPTED.swap(false, Ordering::SeqCst)
+}
+
+/// The exit code of a finished stream.
+pub fn exit_code(s: &Summary) -> i32 {
+    match &s.outcome {
+        Outcome::Completed => 0,
+        Outcome::Failed(Fault::Rejected { .. } | Fault::Alarm(_)) => 3,
+        Outcome::Failed(Fault::Stopped) => 5,
+        Outcome::Failed(Fault::NotReady(_)) => 3,
+        Outcome::Failed(_) => 4,
+    }
+}
+
+pub fn run(a: SendArgs) -> Result<i32> {
+    if a.list_ports {
+        for (p, d) in list_ports()? {
+            println!("{p}\t{d}");
+        }
+        return Ok(0);
+    }
+    let machine = Machine::load(&a.machine)?;
+    let Some(port) = a.port.clone() else {
+        return Err(Error::invalid("no port given").hint("pass --port PATH (see --list-ports)"));
+    };
+    let resume_state = match &a.resume {
+        Some(j) => Some(JournalState::load(j)?),
+        None => None,
+    };
+    let file = a
+        .file
+        .clone()
+        .or_else(|| resume_state.as_ref().and_then(|s| s.program.clone()))
+        .ok_or_else(|| Error::invalid("no G-code file given"))?;
+    let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, &e))?;
+    let pf = preflight(&text, &machine).map_err(|e| e.in_file(&file))?;
+    for d in pf.diagnostics.iter().filter(|d| !d.is_error()) {
+        eprintln!("{}: {d}", file.display());
+    }
+    if let Some(e) = pf.first_error(Some(&file)) {
+        for d in pf.diagnostics.iter().filter(|d| d.is_error()) {
+            eprintln!("{}: {d}", file.display());
+        }
+        if !a.force {
+            super::report_error(&e.context("pre-flight check failed"));
+            return Ok(1);
+        }
+    }
+    let (program, journal, append) = match (&a.resume, &resume_state) {
+        (Some(jpath), Some(st)) => {
+            let from = match a.from {
+                Some(src) => pf
+                    .program
+                    .lines
+                    .iter()
+                    .position(|l| l.source_line >= src)
+                    .unwrap_or(pf.program.len()),
+                None => st.executed,
+            };
+            let ro = ResumeOptions {
+                safe_z: a.safe_z,
+                ..Default::default()
+            };
+            let p = resume_program(&text, from, &machine, &ro).map_err(|e| e.in_file(&file))?;
+            let at = pf
+                .program
+                .lines
+                .get(from)
+                .map(|l| l.source_line.to_string())
+                .unwrap_or_else(|| "the end".into());
+            println!(
+                "resuming {} at line {at} ({} lines left) with the modal state rebuilt",
+                file.display(),
+                pf.program.len() - from
+            );
+            (p, jpath.clone(), true)
+        }
+        _ => (
+            pf.program.clone(),
+            a.journal
+                .clone()
+                .unwrap_or_else(|| default_journal_path(&file)),
+            false,
+        ),
+    };
+    println!(
+        "{}: {} lines, {} bytes, planned time {}",
+        file.display(),
+        program.len(),
+        program.bytes(),
+        hms(pf.planned_s)
+    );
+    let baud = a.baud.or(machine.serial.map(|s| s.baud)).unwrap_or(115_200);
+    let mut link = SerialLink::open(&port, baud)?;
+    let opts = StreamOptions {
+        config: StreamConfig {
+            stop_on_error: !a.keep_going,
+            check_mode: a.check,
+            status_interval: 1.0 / a.status_hz.clamp(0.2, 50.0),
+            ..Default::default()
+        },
+        journal: Some(journal.clone()),
+        append_journal: append,
+        program_path: Some(file.clone()),
+        ..Default::default()
+    };
+    let summary = stream_interactive(&mut link, program.clone(), &opts, pf.planned_s)?;
+    print_summary(&summary, &program, &journal);
+    Ok(exit_code(&summary))
+}
+
+/// Streams on a worker thread while this thread draws progress and watches Ctrl-C.
+pub(crate) fn stream_interactive(
+    link: &mut SerialLink,
+    program: Program,
+    opts: &StreamOptions,
+    planned_s: f64,
+) -> Result<Summary> {
+    catch_interrupt();
+    let (ctx, crx) = mpsc::channel::<Command>();
+    let total = program.len() as u64;
+    let (progress, bar) = super::progress_bar("lines");
+    if let Some(b) = &bar {
+        b.set_length(total);
+    }
+    let interactive = std::io::stdin().is_terminal();
+    let worker_bar = bar.clone();
+    std::thread::scope(|s| {
+        let worker = s.spawn(move || {
+            let bar = worker_bar;
+            let mut on_event = |core: &crate::control::StreamCore, ev: &Event| {
+                if let Some(b) = &bar {
+                    if let Event::Acked { .. } = ev {
+                        let done = core.acked() as f64 / core.program().len().max(1) as f64;
+                        b.set_message(format!("ETA {}", hms(planned_s * (1.0 - done))));
+                    }
+                }
+                match ev {
+                    Event::Fault(f) => eprintln!("swarf: {f}"),
+                    Event::Message(m) => eprintln!("controller: {m}"),
+                    _ => {}
+                }
+            };
+            session::stream(link, program, opts, Some(&crx), &progress, &mut on_event)
+        });
+        loop {
+            if worker.is_finished() {
+                break;
+            }
+            if take_interrupt() {
+                let _ = ctx.send(Command::Hold);
+                if interactive {
+                    if let Some(b) = &bar {
+                        b.suspend(|| {});
+                    }
+                    eprint!("\nfeed hold. [r]esume or [s]top? ");
+                    let _ = std::io::stderr().flush();
+                    let mut answer = String::new();
+                    let _ = std::io::stdin().lock().read_line(&mut answer);
+                    if answer.trim_start().starts_with('r') {
+                        let _ = ctx.send(Command::Resume);
+                    } else {
+                        let _ = ctx.send(Command::Stop);
+                    }
+                } else {
+                    let _ = ctx.send(Command::Stop);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let r = worker
+            .join()
+            .unwrap_or_else(|_| Err(Error::device("the streaming thread panicked")));
+        if let Some(b) = &bar {
+            b.finish_and_clear();
+        }
+        r.map(|(s, _)| s)
+    })
+}
+
+pub(crate) fn print_summary(s: &Summary, program: &Program, journal: &std::path::Path) {
+    let last = s
+        .last_executed_source_line(program)
+        .map(|l| format!("line {l}"))
+        .unwrap_or_else(|| "none".into());
+    println!(
+        "{}: {}/{} lines answered, {} bytes, {:.1} s, peak RX use {}/{} bytes, last line certainly executed: {last}",
+        match &s.outcome {
+            Outcome::Completed => "done".to_string(),
+            Outcome::Failed(f) => format!("stopped ({f})"),
+        },
+        s.acked,
+        s.lines,
+        s.bytes_sent,
+        s.elapsed.as_secs_f64(),
+        s.max_inflight_bytes,
+        s.rx_buffer
+    );
+    if s.outcome != Outcome::Completed {
+        println!(
+            "journal: {} — continue with `swarf send --resume {} --port …`",
+            journal.display(),
+            journal.display()
+        );
+    }
+}
+
+/// `1h02m03s`-style duration.
+pub(crate) fn hms(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m{:02}s", s / 3600, s / 60 % 60, s % 60)
+    } else if s >= 60 {
+        format!("{}m{:02}s", s / 60, s % 60)
+    } else {
+        format!("{s}s")
+    }
+}

@@ -1,0 +1,148 @@
+//! The emulator's line seam backed by the G-code interpreter in its Grbl dialect.
+
+use super::LineExecutor;
+use crate::gcode::{Dialect, Distance, Interpreter, Motion, Options, Units};
+use crate::machine::Machine;
+use crate::toolpath::Move;
+use crate::toolpath::{Plane, SpindleDir};
+use glam::DVec3;
+/// [`LineExecutor`] on [`crate::gcode::Interpreter`] in the Grbl dialect of the machine.
+pub struct GcodeExecutor {
+    interp: Interpreter,
+    line: u32,
+}
+
+impl GcodeExecutor {
+    /// An interpreter for `machine` whose G54 zero is `g54` (machine coordinates).
+    pub fn new(machine: &Machine, g54: DVec3) -> Self {
+        let mut o = Options::new(Dialect::of(machine.controller));
+        if !o.dialect.is_grbl() {
+            o = Options::new(Dialect::Grbl);
+        }
+        o.work_offsets = [g54; 9];
+        o.comments = false;
+        GcodeExecutor {
+            interp: Interpreter::new(o),
+            line: 0,
+        }
+    }
+    /// The interpreter (its modal state).
+    pub fn interpreter(&self) -> &Interpreter {
+        &self.interp
+    }
+}
+
+fn code_of(d: &crate::gcode::Diagnostic) -> u8 {
+    d.code.map(|c| c.min(255) as u8).unwrap_or(20)
+}
+
+impl LineExecutor for GcodeExecutor {
+    fn execute(&mut self, line: &str) -> Result<Vec<Move>, u8> {
+        self.line += 1;
+        let r = self.interp.line(self.line, line).map_err(|d| code_of(&d));
+        let _ = self.interp.take_warnings();
+        r
+    }
+
+    fn parser_state(&self) -> String {
+        let s = self.interp.state();
+        let motion = match s.motion {
+            Motion::Rapid => "G0",
+            Motion::Linear => "G1",
+            Motion::CwArc => "G2",
+            Motion::CcwArc => "G3",
+            _ => "G80",
+        };
+        let wcs = [
+            "G54", "G55", "G56", "G57", "G58", "G59", "G59.1", "G59.2", "G59.3",
+        ][s.work_offset.min(8)];
+        let plane = match s.plane {
+            Plane::XY => "G17",
+            Plane::XZ => "G18",
+            Plane::YZ => "G19",
+        };
+        let units = match s.units {
+            Units::Mm => "G21",
+            Units::Inch => "G20",
+        };
+        let dist = match s.distance {
+            Distance::Absolute => "G90",
+            Distance::Incremental => "G91",
+        };
+        let spindle = match s.spindle {
+            Some(SpindleDir::Cw) => "M3",
+            Some(SpindleDir::Ccw) => "M4",
+            None => "M5",
+        };
+        let coolant = match (s.mist, s.flood) {
+            (false, false) => "M9".to_string(),
+            (true, false) => "M7".into(),
+            (false, true) => "M8".into(),
+            (true, true) => "M7 M8".into(),
+        };
+        format!(
+            "{motion} {wcs} {plane} {units} {dist} G94 {spindle} {coolant} T{} F{} S{}",
+            s.selected_tool.or(s.tool).unwrap_or(0),
+            s.feed.unwrap_or(0.0),
+            s.spindle_rpm
+        )
+    }
+
+    fn reset(&mut self, position: DVec3) {
+        let kept = self.interp.state().clone();
+        let mut o = self.interp.options().clone();
+        o.start = position;
+        o.work_offsets = kept.work_offsets;
+        let mut fresh = Interpreter::new(o);
+        let mut st = fresh.state().clone();
+        st.home = kept.home;
+        st.position = position;
+        fresh.set_state(st);
+        self.interp = fresh;
+    }
+
+    fn jog(&mut self, words: &str) -> Result<Move, u8> {
+        let saved = self.interp.state().clone();
+        let line = format!("G1{words}");
+        let r = self.execute(&line);
+        self.interp.set_state(saved.clone());
+        let moves = r?;
+        match moves.into_iter().find(|m| m.target().is_some()) {
+            Some(Move::Linear { to, feed }) => Ok(Move::Linear { to, feed }),
+            Some(_) => Err(16),
+            None => Ok(Move::Linear {
+                to: saved.position,
+                feed: 1.0,
+            }),
+        }
+    }
+
+    fn frame_origin(&self) -> DVec3 {
+        self.interp.options().work_offsets[0]
+    }
+
+    fn work_offset(&self) -> DVec3 {
+        let s = self.interp.state();
+        let mut w = s.work_offsets[s.work_offset.min(8)];
+        if s.g92_active {
+            w += s.g92;
+        }
+        w + DVec3::new(0.0, 0.0, s.tool_length)
+    }
+
+    fn offsets_report(&self) -> Vec<String> {
+        let s = self.interp.state();
+        let v = |p: DVec3| format!("{:.3},{:.3},{:.3}", p.x, p.y, p.z);
+        let mut out: Vec<String> = ["G54", "G55", "G56", "G57", "G58", "G59"]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| format!("[{n}:{}]", v(s.work_offsets[i])))
+            .collect();
+        out.push(format!("[G28:{}]", v(s.home[0])));
+        out.push(format!("[G30:{}]", v(s.home[1])));
+        out.push(format!("[G92:{}]", v(s.g92)));
+        out.push(format!("[TLO:{:.3}]", s.tool_length));
+        out.push("[PRB:0.000,0.000,0.000:0]".into());
+        out
+    }
+}
