@@ -10,6 +10,8 @@ pub mod face;
 pub mod linking;
 pub mod pocket;
 pub mod profile;
+pub mod raster;
+pub mod waterline;
 
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
@@ -97,13 +99,15 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "drill" => Some(drill::drill),
         "pocket" => Some(pocket::pocket),
         "profile" => Some(profile::profile),
+        "raster" => Some(raster::raster),
+        "waterline" => Some(waterline::waterline),
         _ => None,
     }
 }
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    vec!["face", "drill", "pocket", "profile"]
+    vec!["face", "drill", "pocket", "profile", "raster", "waterline"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.
