@@ -9,6 +9,8 @@ pub mod cam;
 pub mod cli;
 pub mod error;
 pub mod geom;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod job;
 pub mod machine;
 pub mod progress;

@@ -27,8 +27,12 @@ pub fn run(a: InfoArgs) -> crate::Result<i32> {
             )))
         }
     };
+    let spin = super::spinner("loading");
     let mesh = geom::load_mesh(&a.model, scale)?;
     let r = validate::report(&mesh);
+    if let Some(s) = spin {
+        s.finish_and_clear();
+    }
     if a.json {
         let mut v = serde_json::to_value(&r).expect("report serialises");
         v["file"] = serde_json::Value::String(a.model.display().to_string());

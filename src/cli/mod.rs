@@ -2,6 +2,8 @@
 //! file; this one parses arguments, dispatches, and maps errors to exit codes
 //! (0 success, 1 bad input or failed check, 2 usage).
 
+#[cfg(feature = "gui")]
+mod gui;
 mod info;
 mod run;
 
@@ -25,6 +27,9 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
     Run(run::RunArgs),
+    /// Open the workstation window.
+    #[cfg(feature = "gui")]
+    Gui(gui::GuiArgs),
 }
 
 /// Exit status of the command.
@@ -43,6 +48,8 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
+        #[cfg(feature = "gui")]
+        Command::Gui(a) => gui::run(a),
     };
     match result {
         Ok(code) => code,
@@ -81,4 +88,16 @@ pub fn progress_bar(label: &str) -> (Progress, Option<indicatif::ProgressBar>) {
         b.set_position(done);
     });
     (p, Some(bar))
+}
+
+/// A spinner on stderr for work of unknown length (loading a model), when stdout is a
+/// terminal; `None` otherwise. Finish it with `finish_and_clear`.
+pub fn spinner(label: &str) -> Option<indicatif::ProgressBar> {
+    if !std::io::stdout().is_terminal() {
+        return None;
+    }
+    let s = indicatif::ProgressBar::new_spinner();
+    s.set_message(label.to_string());
+    s.enable_steady_tick(std::time::Duration::from_millis(100));
+    Some(s)
 }

@@ -15,7 +15,11 @@ pub struct RunArgs {
 }
 
 pub fn run(a: RunArgs) -> crate::Result<i32> {
+    let spin = super::spinner("loading job");
     let job = Job::load(&a.job)?;
+    if let Some(s) = spin {
+        s.finish_and_clear();
+    }
     let (progress, bar) = super::progress_bar("operations");
     progress.start(job.operations.len() as u64);
     let out = job.run(&progress)?;

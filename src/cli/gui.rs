@@ -1,0 +1,16 @@
+//! `swarf gui [JOB.toml]`: the workstation window.
+
+use clap::Args;
+use std::path::PathBuf;
+
+/// Arguments of `swarf gui`.
+#[derive(Args, Debug)]
+pub struct GuiArgs {
+    /// A job file to load at start.
+    pub job: Option<PathBuf>,
+}
+
+pub fn run(a: GuiArgs) -> crate::Result<i32> {
+    crate::gui::run(a.job)?;
+    Ok(0)
+}

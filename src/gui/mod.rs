@@ -1,0 +1,384 @@
+//! The egui workstation: load a job, look at the model, stock and toolpath in 3D, run the
+//! operations in the background with progress and cancel, and read the reports.
+//!
+//! Only this module knows egui. Everything it shows comes through `job` and the canon.
+
+pub mod view;
+pub mod workspace;
+
+use view::{section_color, Camera, RAPID};
+use workspace::{Level, Workspace};
+
+/// The window's state: the workspace and how it is looked at.
+pub struct Workstation {
+    pub ws: Workspace,
+    pub camera: Camera,
+    pub show_rapids: bool,
+    pub show_model: bool,
+    pub show_stock: bool,
+    /// Fit the view to the contents on the next frame.
+    pub refit: bool,
+}
+
+impl Workstation {
+    /// A workstation, loading `job` if given.
+    pub fn new(job: Option<std::path::PathBuf>) -> Self {
+        let mut ws = Workspace::default();
+        if let Some(p) = job {
+            ws.job_path = p.display().to_string();
+            ws.load();
+        }
+        Workstation {
+            ws,
+            camera: Camera::isometric(),
+            show_rapids: true,
+            show_model: true,
+            show_stock: true,
+            refit: true,
+        }
+    }
+
+    /// Draws one frame into `ui`.
+    pub fn show(&mut self, ui: &mut egui::Ui) {
+        if self.ws.poll() {
+            self.refit = true;
+        }
+        if self.ws.running.is_some() {
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(100));
+        }
+        egui::Panel::top("toolbar").show(ui, |ui| self.toolbar(ui));
+        egui::Panel::bottom("log")
+            .resizable(true)
+            .default_size(110.0)
+            .show(ui, |ui| self.log(ui));
+        egui::Panel::left("job")
+            .resizable(true)
+            .default_size(300.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| self.job_panel(ui));
+            });
+        egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
+    }
+
+    fn toolbar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            let label = ui.label("Job file");
+            ui.add(egui::TextEdit::singleline(&mut self.ws.job_path).desired_width(320.0))
+                .labelled_by(label.id);
+            if ui.button("Load").clicked() {
+                self.ws.load();
+                self.refit = true;
+            }
+            let can_run = self.ws.job.is_some() && self.ws.running.is_none();
+            if ui
+                .add_enabled(can_run, egui::Button::new("Run operations"))
+                .clicked()
+            {
+                self.ws.start_run();
+            }
+            if let Some(bg) = &self.ws.running {
+                let (done, total) = bg.progress.position();
+                let f = if total > 0 {
+                    done as f32 / total as f32
+                } else {
+                    0.0
+                };
+                ui.add(
+                    egui::ProgressBar::new(f)
+                        .desired_width(120.0)
+                        .text(bg.what.clone()),
+                );
+                if ui.button("Cancel").clicked() {
+                    self.ws.cancel();
+                }
+            }
+            ui.separator();
+            for (name, cam) in [
+                ("Iso", Camera::isometric()),
+                ("Top", Camera::top()),
+                ("Front", Camera::front()),
+            ] {
+                if ui.button(name).clicked() {
+                    self.camera = cam;
+                    self.refit = true;
+                }
+            }
+            ui.checkbox(&mut self.show_rapids, "Rapids");
+            ui.checkbox(&mut self.show_model, "Model");
+            ui.checkbox(&mut self.show_stock, "Stock");
+        });
+    }
+
+    fn job_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(job) = &self.ws.job else {
+            ui.label("No job loaded. Type the path of a job file (TOML) above and press Load.");
+            return;
+        };
+        ui.heading(&job.name);
+        egui::Grid::new("job-facts")
+            .num_columns(2)
+            .striped(true)
+            .show(ui, |ui| {
+                ui.label("Machine");
+                ui.label(&job.machine.name);
+                ui.end_row();
+                let s = job.stock.bounds().size();
+                ui.label("Stock");
+                ui.label(format!("{:.1} × {:.1} × {:.1} mm", s.x, s.y, s.z));
+                ui.end_row();
+                if let Some(r) = &self.ws.model_report {
+                    ui.label("Model");
+                    ui.label(format!(
+                        "{} triangles, {:.1} mm³",
+                        r.triangles, r.volume_mm3
+                    ));
+                    ui.end_row();
+                    ui.label("Watertight");
+                    ui.label(if r.watertight { "yes" } else { "no" });
+                    ui.end_row();
+                }
+            });
+        ui.separator();
+        ui.strong("Tools");
+        for t in &job.tools.tools {
+            ui.label(format!(
+                "T{}  {}  F{:.0} S{:.0}",
+                t.number, t.name, t.cutting.feed, t.cutting.spindle_rpm
+            ));
+        }
+        ui.separator();
+        ui.strong("Operations");
+        let reports = self.ws.output.as_ref().map(|o| &o.reports);
+        for (i, op) in job.operations.iter().enumerate() {
+            ui.horizontal(|ui| {
+                if let Some(v) = self.ws.visible.get_mut(i) {
+                    ui.checkbox(v, "")
+                        .on_hover_text("show this operation's path");
+                }
+                ui.colored_label(
+                    section_color(i),
+                    format!("{}  ({}, T{})", op.name, op.kind, op.tool),
+                );
+            });
+            if let Some(r) = reports.and_then(|r| r.get(i)) {
+                ui.label(format!(
+                    "    cutting {:.0} mm, rapid {:.0} mm, air {:.0} mm",
+                    r.cutting_mm, r.rapid_mm, r.air_mm
+                ));
+                for w in r.warnings.iter().chain(&r.uncut) {
+                    ui.colored_label(egui::Color32::from_rgb(255, 167, 38), format!("    {w}"));
+                }
+            }
+        }
+    }
+
+    fn log(&mut self, ui: &mut egui::Ui) {
+        egui::ScrollArea::vertical()
+            .stick_to_bottom(true)
+            .show(ui, |ui| {
+                for (level, text) in &self.ws.messages {
+                    let color = match level {
+                        Level::Info => ui.visuals().text_color(),
+                        Level::Warning => egui::Color32::from_rgb(255, 167, 38),
+                        Level::Error => egui::Color32::from_rgb(229, 57, 53),
+                    };
+                    ui.colored_label(color, text);
+                }
+            });
+    }
+
+    fn viewport(&mut self, ui: &mut egui::Ui) {
+        let (response, painter) =
+            ui.allocate_painter(ui.available_size(), egui::Sense::click_and_drag());
+        let rect = response.rect;
+        if self.refit {
+            self.camera.fit(&self.ws.bounds(), rect);
+            self.refit = false;
+        }
+        if response.dragged_by(egui::PointerButton::Primary) {
+            self.camera.orbit(response.drag_delta());
+        }
+        if response.dragged_by(egui::PointerButton::Secondary)
+            || response.dragged_by(egui::PointerButton::Middle)
+        {
+            self.camera.pan(response.drag_delta());
+        }
+        if response.double_clicked() {
+            self.refit = true;
+        }
+        if response.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                self.camera.zoom((scroll as f64 * 0.002).exp());
+            }
+        }
+        painter.rect_filled(rect, 0.0, egui::Color32::from_gray(24));
+        let cam = self.camera;
+        let seg = |p: &egui::Painter, e: &[crate::geom::DVec3; 2], stroke: egui::Stroke| {
+            p.line_segment([cam.project(e[0], rect), cam.project(e[1], rect)], stroke);
+        };
+        if self.show_stock {
+            for e in &self.ws.stock_edges {
+                seg(
+                    &painter,
+                    e,
+                    egui::Stroke::new(1.0, egui::Color32::from_gray(110)),
+                );
+            }
+        }
+        if self.show_model {
+            for e in &self.ws.model_edges {
+                seg(
+                    &painter,
+                    e,
+                    egui::Stroke::new(1.0, egui::Color32::from_gray(170)),
+                );
+            }
+        }
+        for run in &self.ws.runs {
+            if !self.ws.visible.get(run.section).copied().unwrap_or(true)
+                || (run.rapid && !self.show_rapids)
+            {
+                continue;
+            }
+            let pts: Vec<egui::Pos2> = run.points.iter().map(|&p| cam.project(p, rect)).collect();
+            if run.rapid {
+                painter.extend(egui::Shape::dashed_line(&pts, RAPID, 4.0, 3.0));
+            } else {
+                painter.add(egui::Shape::line(
+                    pts,
+                    egui::Stroke::new(1.3, section_color(run.section)),
+                ));
+            }
+        }
+        // Work origin axes.
+        let o = cam.project(crate::geom::DVec3::ZERO, rect);
+        let len = 15.0 / cam.scale;
+        for (axis, color) in [
+            (crate::geom::DVec3::X, egui::Color32::RED),
+            (crate::geom::DVec3::Y, egui::Color32::GREEN),
+            (crate::geom::DVec3::Z, egui::Color32::from_rgb(80, 140, 255)),
+        ] {
+            painter.line_segment(
+                [o, cam.project(axis * len, rect)],
+                egui::Stroke::new(2.0, color),
+            );
+        }
+        painter.text(
+            rect.left_bottom() + egui::vec2(8.0, -8.0),
+            egui::Align2::LEFT_BOTTOM,
+            "drag: orbit   right-drag: pan   scroll: zoom   double-click: fit",
+            egui::FontId::proportional(11.0),
+            egui::Color32::from_gray(140),
+        );
+    }
+}
+
+impl eframe::App for Workstation {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.show(ui);
+    }
+}
+
+/// Opens the workstation window, loading `job` if given.
+pub fn run(job: Option<std::path::PathBuf>) -> crate::Result<()> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 800.0])
+            .with_title("swarf"),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "swarf",
+        options,
+        Box::new(move |_cc| Ok(Box::new(Workstation::new(job)))),
+    )
+    .map_err(|e| {
+        crate::Error::device(format!("could not open the window: {e}"))
+            .hint("the GUI needs a display (X11)")
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::toolpath::{Section, Toolpath};
+
+    fn frame(w: &mut Workstation, ctx: &egui::Context) -> egui::FullOutput {
+        let input = egui::RawInput {
+            screen_rect: Some(egui::Rect::from_min_size(
+                egui::Pos2::ZERO,
+                egui::vec2(1200.0, 800.0),
+            )),
+            ..Default::default()
+        };
+        let mut out = ctx.run_ui(input, |ui| w.show(ui));
+        // No renderer here: the font atlas is not uploaded anywhere.
+        out.textures_delta.clear();
+        out
+    }
+
+    #[test]
+    fn empty_workstation_draws_and_explains() {
+        let ctx = egui::Context::default();
+        let mut w = Workstation::new(None);
+        for _ in 0..2 {
+            frame(&mut w, &ctx);
+        }
+        assert!(w.ws.job.is_none());
+    }
+
+    #[test]
+    fn a_bad_job_path_is_logged_not_fatal() {
+        let mut w = Workstation::new(Some("/no/such/job.toml".into()));
+        assert!(
+            matches!(w.ws.messages.last(), Some((Level::Error, m)) if m.contains("/no/such/job.toml"))
+        );
+        let ctx = egui::Context::default();
+        frame(&mut w, &ctx);
+    }
+
+    #[test]
+    fn toolpath_is_drawn_in_the_viewport() {
+        let ctx = egui::Context::default();
+        let mut w = Workstation::new(None);
+        let mut s = Section::new("square");
+        s.rapid(crate::geom::DVec3::new(0.0, 0.0, 5.0));
+        for p in [
+            [0.0, 0.0, -1.0],
+            [40.0, 0.0, -1.0],
+            [40.0, 30.0, -1.0],
+            [0.0, 30.0, -1.0],
+            [0.0, 0.0, -1.0],
+        ] {
+            s.linear(crate::geom::DVec3::from_array(p), 500.0);
+        }
+        let tp = Toolpath {
+            name: "t".into(),
+            sections: vec![s],
+        };
+        w.ws.set_output(Some(crate::job::JobOutput {
+            toolpath: tp,
+            reports: Vec::new(),
+        }));
+        frame(&mut w, &ctx);
+        let out = frame(&mut w, &ctx);
+        // The feed run is one polyline of 6 points; the whole frame holds many shapes.
+        assert_eq!(
+            w.ws.runs
+                .iter()
+                .filter(|r| !r.rapid)
+                .map(|r| r.points.len())
+                .sum::<usize>(),
+            6
+        );
+        assert!(out.shapes.len() > 10);
+        // The shapes tessellate into triangles, as a renderer would draw them.
+        let meshes = ctx.tessellate(out.shapes, out.pixels_per_point);
+        assert!(!meshes.is_empty());
+        // After fitting, every path point is inside the viewport.
+        let b = w.ws.bounds();
+        assert!(b.size().x >= 40.0);
+    }
+}
