@@ -7,7 +7,10 @@
 
 pub mod cam;
 pub mod cli;
+pub mod control;
+pub mod emulator;
 pub mod error;
+pub mod gcode;
 pub mod geom;
 #[cfg(feature = "gui")]
 pub mod gui;

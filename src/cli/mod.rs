@@ -6,6 +6,7 @@
 mod gui;
 mod info;
 mod run;
+mod slice;
 
 use crate::error::Error;
 use crate::progress::Progress;
@@ -23,13 +24,15 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Open the workstation window.
+    #[cfg(feature = "gui")]
+    Gui(gui::GuiArgs),
     /// Print a mesh's measures and validity report.
     Info(info::InfoArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
     Run(run::RunArgs),
-    /// Open the workstation window.
-    #[cfg(feature = "gui")]
-    Gui(gui::GuiArgs),
+    /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
+    Slice(slice::SliceArgs),
 }
 
 /// Exit status of the command.
@@ -46,10 +49,11 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Info(a) => info::run(a),
-        Command::Run(a) => run::run(a),
         #[cfg(feature = "gui")]
         Command::Gui(a) => gui::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Run(a) => run::run(a),
+        Command::Slice(a) => slice::run(a),
     };
     match result {
         Ok(code) => code,

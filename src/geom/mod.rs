@@ -4,13 +4,19 @@
 //! `geom` knows nothing of tools, toolpaths or G-code, and does no I/O beyond its loaders.
 
 pub mod aabb;
+pub mod arcfit;
+pub mod bvh;
+pub mod extrude;
+pub mod generate;
 pub mod mesh;
 pub mod obj;
 pub mod region;
+pub mod silhouette;
 pub mod slice;
 pub mod stl;
 pub mod stock;
 pub mod transform;
+pub mod triangulate;
 pub mod validate;
 
 pub use aabb::{Aabb2, Aabb3};
