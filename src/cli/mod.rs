@@ -10,6 +10,7 @@ mod info;
 mod run;
 mod send;
 mod slice;
+mod surface;
 
 use crate::error::Error;
 use crate::progress::Progress;
@@ -42,6 +43,8 @@ pub enum Command {
     Emulate(emulate::EmulateArgs),
     /// Stream a demo program to a simulated controller started in-process.
     Demo(demo::DemoArgs),
+    /// The drop-cutter's cutter-location grid of a model as CSV (x, y, tool-tip z).
+    Surface(surface::SurfaceArgs),
 }
 
 /// Exit status of the command.
@@ -66,6 +69,7 @@ pub fn main() -> ExitCode {
         Command::Send(a) => send::run(a),
         Command::Emulate(a) => emulate::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Surface(a) => surface::run(a),
     };
     match result {
         Ok(code) => code,
