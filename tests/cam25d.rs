@@ -518,3 +518,52 @@ fn tabs_taller_than_the_cut_are_refused_in_the_report() {
     assert!(r.warnings.iter().any(|w| w.contains("no tabs")), "{r:?}");
     assert!(r.cutting_mm > 0.0);
 }
+
+#[test]
+fn zlevel_roughing_never_enters_the_part_plus_stock_and_clears_around_it() {
+    let dir = std::env::temp_dir().join(format!("swarf-cam25d-z-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mesh = swarf::geom::extrude::boss_plate(64);
+    let mut f = std::fs::File::create(dir.join("boss.stl")).unwrap();
+    swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
+    let text = format!(
+        "machine = \"grbl-3018\"\nmodel = \"boss.stl\"\n{TOOLS}\n[stock]\nmargin = [3.0, 3.0, 1.0]\n[[operation]]\nkind = \"zlevel\"\ntool = 1\nstepdown = 3.0\nstock_to_leave = 0.5\n"
+    );
+    let job = Job::parse(&text, &dir.join("job.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    let r = &out.reports[0];
+    assert!(r.uncut.is_empty(), "{r:?}");
+    let mb = job.model.as_ref().unwrap().bounds();
+    let centre = 0.5 * (mb.min.truncate() + mb.max.truncate());
+    let plate_top = mb.min.z + 5.0;
+    let plate = swarf::geom::region::Region::rectangle(mb.min.truncate(), mb.max.truncate());
+    let mut near_boss = f64::INFINITY;
+    let mut levels = std::collections::BTreeSet::new();
+    for (q, rapid) in out.toolpath.sample(None, 0.01) {
+        if rapid || q.z > mb.max.z {
+            continue;
+        }
+        let d = q.truncate().distance(centre);
+        assert!(
+            d >= 10.0 + 3.0 + 0.5 - 0.02,
+            "inside the boss + stock at {q}: {d}"
+        );
+        if q.z < plate_top - 1e-9 {
+            let e = plate.boundary_distance(q.truncate());
+            assert!(
+                !plate.contains(q.truncate()) && e >= 3.5 - 0.02,
+                "inside the plate at {q}"
+            );
+        } else {
+            near_boss = near_boss.min(d);
+        }
+        levels.insert((q.z * 1000.0).round() as i64);
+    }
+    // The wall pass runs at the boss + stock + radius, and the plate top is a level.
+    assert!((near_boss - 13.5).abs() < 0.05, "{near_boss}");
+    assert!(
+        levels.contains(&((plate_top * 1000.0).round() as i64)),
+        "{levels:?}"
+    );
+    no_plunge_except_off_stock(&out.toolpath, 0.0, 3.0, None);
+}

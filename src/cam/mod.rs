@@ -12,6 +12,7 @@ pub mod pocket;
 pub mod profile;
 pub mod raster;
 pub mod waterline;
+pub mod zlevel;
 
 use crate::error::{Error, Result};
 use crate::geom::{Mesh, Stock};
@@ -101,13 +102,22 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "profile" => Some(profile::profile),
         "raster" => Some(raster::raster),
         "waterline" => Some(waterline::waterline),
+        "zlevel" => Some(zlevel::zlevel),
         _ => None,
     }
 }
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    vec!["face", "drill", "pocket", "profile", "raster", "waterline"]
+    vec![
+        "face",
+        "drill",
+        "pocket",
+        "profile",
+        "raster",
+        "waterline",
+        "zlevel",
+    ]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.

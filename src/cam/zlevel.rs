@@ -1,0 +1,203 @@
+//! Z-level roughing of a 3D part: at each step-down, clear the material between the
+//! stock outline and the part (offset by the tool radius plus stock to leave) like a
+//! pocket, from the top down.
+//!
+//! Job parameters (`kind = "zlevel"`):
+//! - `stepdown`, `stepover` (mm): default the tool's.
+//! - `stock_to_leave` (mm, radial) and `axial_stock_to_leave` (mm, on flat areas).
+//! - `top`, `bottom` (absolute Z): default the stock top and the model's bottom.
+//! - `pattern` (`"contour"` default or `"zigzag"`), `angle`, `climb`, `entry`,
+//!   `ramp_angle`, `helix_radius`, `allow_plunge`: as for `pocket`.
+//!
+//! The tool never goes inside the part plus stock to leave: at each level the keep-out
+//! area is the union of the part's sections at that level, at two heights between it and
+//! the level above, and of every level above (so overhangs above are respected). Extra
+//! levels are added at the part's flat areas (plus the axial stock) so terraces between
+//! step-downs are roughed to their height. The material is the stock's own section at
+//! the level (a mesh stock — a casting — is sliced), so air outside it is not cut.
+
+use super::area::slice_options;
+use super::linking::{LinkParams, Linker};
+use super::pocket::{clear_level, Clearing, EntryKind, Pattern};
+use super::{params, CamContext, OperationOutput, OperationReport};
+use crate::error::{Error, Result};
+use crate::geom::region::Region;
+use crate::geom::slice::SliceIndex;
+use crate::geom::Stock;
+use crate::toolpath::Section;
+use serde::Deserialize;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ZLevelParams {
+    stepdown: Option<f64>,
+    stepover: Option<f64>,
+    #[serde(default)]
+    stock_to_leave: f64,
+    #[serde(default)]
+    axial_stock_to_leave: f64,
+    top: Option<f64>,
+    bottom: Option<f64>,
+    #[serde(default)]
+    pattern: Pattern,
+    #[serde(default)]
+    angle: f64,
+    #[serde(default = "yes")]
+    climb: bool,
+    #[serde(default)]
+    entry: EntryKind,
+    #[serde(default = "three")]
+    ramp_angle: f64,
+    helix_radius: Option<f64>,
+    allow_plunge: Option<bool>,
+}
+
+fn yes() -> bool {
+    true
+}
+fn three() -> f64 {
+    3.0
+}
+
+/// The stock's material at height `z` as a region.
+fn stock_section(stock: &Stock, z: f64, tol: f64) -> Region {
+    match stock {
+        Stock::Box(b) => Region::rectangle(b.min.truncate(), b.max.truncate()),
+        Stock::Cylinder { center, radius, .. } => Region::circle(*center, *radius),
+        Stock::Mesh(m) => SliceIndex::new(m).slice(z, &slice_options(tol)).region,
+    }
+}
+
+/// The `zlevel` strategy.
+pub fn zlevel(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
+    let p: ZLevelParams = params(table)?;
+    let Some(mesh) = ctx.model else {
+        return Err(Error::invalid("z-level roughing needs a model in the job"));
+    };
+    let r = ctx.tool.cutter.radius();
+    let mut report = OperationReport::default();
+    let mb = mesh.bounds();
+    let top = p.top.unwrap_or(ctx.stock.top());
+    let mut bottom = p.bottom.unwrap_or(mb.min.z);
+    if bottom < ctx.stock.bottom() - 1e-9 {
+        report.uncut.push(format!(
+            "the bottom Z {bottom:.3} is below the stock bottom Z {:.3}; roughed to the stock bottom only",
+            ctx.stock.bottom()
+        ));
+        bottom = ctx.stock.bottom();
+    }
+    if bottom >= top {
+        return Err(Error::invalid("the z-level bottom must be below its top"));
+    }
+    let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
+    let stepover = p.stepover.unwrap_or(ctx.tool.cutting.stepover);
+    for (name, v) in [
+        ("stepdown", stepdown),
+        ("stepover", stepover),
+        ("ramp_angle", p.ramp_angle),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(format!(
+                "`{name}` must be positive, not {v}"
+            )));
+        }
+    }
+    if p.stock_to_leave.is_nan()
+        || p.stock_to_leave < 0.0
+        || p.axial_stock_to_leave.is_nan()
+        || p.axial_stock_to_leave < 0.0
+    {
+        return Err(Error::invalid("stock to leave must not be negative"));
+    }
+    let rep = crate::geom::validate::report(mesh);
+    if !rep.watertight {
+        report.warnings.push(format!(
+            "the model is not watertight ({} open edges): sections were closed across gaps where possible",
+            rep.boundary_edges
+        ));
+    }
+    let pattern_stepover = match p.pattern {
+        Pattern::Contour => stepover.min(r),
+        Pattern::Zigzag => stepover.min(2.0 * r),
+    };
+    let clearing = Clearing {
+        pattern: p.pattern,
+        stepover: pattern_stepover,
+        angle: p.angle,
+        climb: p.climb,
+        stock_to_leave: 0.0,
+        entry: p.entry,
+        ramp_angle: p.ramp_angle,
+        helix_radius: p.helix_radius.unwrap_or(0.8 * r),
+        allow_plunge: p.allow_plunge.unwrap_or(ctx.tool.cutter.can_plunge()),
+        tolerance: ctx.tolerances.chordal,
+    };
+    // Levels: step-downs plus the part's flat areas.
+    let mut zs = super::linking::levels(top, bottom, stepdown);
+    let normals = mesh.face_normals();
+    for (t, n) in normals.iter().enumerate() {
+        if n.z > 0.999 {
+            let z = mesh.corners(t)[0].z + p.axial_stock_to_leave;
+            if z < top - 1e-6 && z > bottom + 1e-6 {
+                zs.push(z);
+            }
+        }
+    }
+    zs.sort_by(|a, b| b.total_cmp(a));
+    zs.dedup_by(|a, b| (*a - *b).abs() < 1e-3);
+    let index = SliceIndex::new(mesh);
+    let opts = slice_options(ctx.tolerances.chordal);
+    let mut keep_out = Region::new();
+    let mut link = Linker::new(LinkParams::from_context(ctx));
+    let mut level_top = top;
+    for &z in &zs {
+        ctx.progress.check()?;
+        for zz in [
+            level_top - (level_top - z) / 3.0,
+            level_top - 2.0 * (level_top - z) / 3.0,
+            z,
+        ] {
+            let level = index.slice(zz, &opts);
+            super::area::slice_notes(&level, &mut report.warnings);
+            if !level.region.is_empty() {
+                keep_out = if keep_out.is_empty() {
+                    level.region
+                } else {
+                    keep_out.union(&level.region)
+                };
+            }
+        }
+        let material = stock_section(ctx.stock, z, ctx.tolerances.chordal).offset(r + 1.0);
+        let guard = if p.stock_to_leave > 0.0 && !keep_out.is_empty() {
+            keep_out.offset(p.stock_to_leave)
+        } else {
+            keep_out.clone()
+        };
+        let region = if guard.is_empty() {
+            material
+        } else {
+            material.difference(&guard)
+        };
+        let region = super::area::fit_arcs(&region, ctx.tolerances.arc_fit);
+        clear_level(
+            ctx,
+            &region,
+            z,
+            level_top,
+            &clearing,
+            &mut link,
+            &mut report,
+        );
+        level_top = z;
+    }
+    dedup(&mut report.warnings);
+    dedup(&mut report.uncut);
+    let mut section = Section::new("zlevel");
+    section.moves = link.finish(&mut report);
+    Ok(OperationOutput { section, report })
+}
+
+fn dedup(v: &mut Vec<String>) {
+    let mut seen = std::collections::HashSet::new();
+    v.retain(|s| seen.insert(s.clone()));
+}
