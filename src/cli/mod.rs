@@ -4,6 +4,7 @@
 
 mod info;
 mod run;
+mod sim;
 mod slice;
 
 use crate::error::Error;
@@ -28,6 +29,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
     Slice(slice::SliceArgs),
+    /// Simulate a G-code program on stock: removal, crashes, gouges, cycle time, pictures.
+    Sim(sim::SimArgs),
 }
 
 /// Exit status of the command.
@@ -47,6 +50,7 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
+        Command::Sim(a) => sim::run(a),
     };
     match result {
         Ok(code) => code,

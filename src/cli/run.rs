@@ -12,6 +12,12 @@ pub struct RunArgs {
     /// Write the job report (per operation: lengths, warnings, what was not cut) as JSON.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Simulate the program on the job's stock (implied by --png and --stl); the report
+    /// gains a `simulation` key.
+    #[arg(long)]
+    pub sim: bool,
+    #[command(flatten)]
+    pub sim_options: super::sim::SimOptions,
 }
 
 pub fn run(a: RunArgs) -> crate::Result<i32> {
@@ -43,10 +49,26 @@ pub fn run(a: RunArgs) -> crate::Result<i32> {
             println!("    not cut: {u}");
         }
     }
+    let simulation = if a.sim || a.sim_options.png.is_some() || a.sim_options.stl.is_some() {
+        Some(super::sim::simulate_and_write(
+            &job.name,
+            &out.toolpath,
+            &crate::sim::SimTools::library(&job.tools),
+            &job.stock,
+            Some(&job.machine),
+            job.model.as_ref(),
+            &a.sim_options,
+        )?)
+    } else {
+        None
+    };
     if let Some(p) = &a.report {
-        let v = serde_json::json!({ "job": job.name, "operations": out.reports });
+        let mut v = serde_json::json!({ "job": job.name, "operations": out.reports });
+        if let Some(s) = &simulation {
+            v["simulation"] = serde_json::to_value(&s.report).unwrap_or_default();
+        }
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json"))
             .map_err(|e| crate::Error::io(p, &e))?;
     }
-    Ok(0)
+    Ok(simulation.as_ref().map(super::sim::verdict).unwrap_or(0))
 }

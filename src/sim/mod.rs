@@ -767,3 +767,51 @@ impl Simulation {
         self.stock.top(i, j).map(|z| c.extend(z))
     }
 }
+
+/// Everything one simulation run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub sim: Simulation,
+    pub verification: Option<verify::Verification>,
+    pub time: Option<TimeEstimate>,
+    pub report: output::SimReport,
+}
+
+/// Simulates `toolpath` on `stock` with `tools`: removal, then verification against
+/// `part` and the cycle time on `machine` when given, and the report.
+#[allow(clippy::too_many_arguments)]
+pub fn run_program(
+    name: &str,
+    toolpath: &Toolpath,
+    tools: &SimTools,
+    stock: &Stock,
+    machine: Option<&crate::machine::Machine>,
+    part: Option<&crate::geom::Mesh>,
+    config: &SimConfig,
+    check: &verify::VerifyConfig,
+    progress: &Progress,
+) -> Result<Outcome> {
+    let started = std::time::Instant::now();
+    let mut cfg = config.clone();
+    cfg.with_verification |= part.is_some();
+    let mut sim = Simulation::new(toolpath, tools, stock, &cfg)?;
+    sim.run(progress)?;
+    let verification = part.map(|p| verify::verify(&sim, p, check));
+    let time = machine.map(|m| {
+        planner::estimate_with(toolpath, &PlannerConfig::from_machine(m), cfg.start)
+    });
+    let report = output::report(
+        name,
+        config.resolution,
+        &sim,
+        verification.as_ref(),
+        time.as_ref(),
+        started.elapsed().as_secs_f64(),
+    );
+    Ok(Outcome {
+        sim,
+        verification,
+        time,
+        report,
+    })
+}

@@ -1,0 +1,132 @@
+//! Simulation: one million short moves (a 3D ball-nose finishing raster, 0.1 mm moves,
+//! 0.1 mm step-over, over a wavy surface so half the moves descend) on a 100 × 100 mm
+//! stock at 0.1 mm resolution; the memory estimate checked against the heap actually
+//! used (counting allocator); and the planner's estimate of the same program.
+//! Run: `cargo bench --no-default-features --bench sim`.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+use swarf::geom::{Aabb3, DVec3, Stock};
+use swarf::machine::Machine;
+use swarf::progress::Progress;
+use swarf::sim::{planner, SimConfig, SimTools, Simulation};
+use swarf::tool::Cutter;
+use swarf::toolpath::{Move, Section, Toolpath};
+
+struct Counting;
+static CURRENT: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let now = CURRENT.fetch_add(l.size(), Ordering::Relaxed) + l.size();
+        PEAK.fetch_max(now, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        CURRENT.fetch_sub(l.size(), Ordering::Relaxed);
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static ALLOC: Counting = Counting;
+
+/// 1000 passes of 1000 moves of 0.1 mm over z = −2 + sin(x/7)·cos(y/9).
+fn program() -> Toolpath {
+    let surface = |x: f64, y: f64| -2.0 + (x / 7.0).sin() * (y / 9.0).cos();
+    let mut s = Section::new("finish");
+    s.moves.reserve(1_000_100);
+    s.rapid(DVec3::new(0.0, 0.05, 5.0));
+    for row in 0..1000 {
+        let y = 0.05 + row as f64 * 0.1;
+        for k in 0..1000 {
+            let i = if row % 2 == 0 { k } else { 999 - k };
+            let x = 0.05 + i as f64 * 0.1;
+            s.linear(DVec3::new(x, y, surface(x, y)), 2000.0);
+        }
+    }
+    s.rapid(DVec3::new(99.95, 99.95, 5.0));
+    Toolpath {
+        name: "finish".into(),
+        sections: vec![s],
+    }
+}
+
+fn stock() -> Stock {
+    Stock::Box(Aabb3::new(
+        DVec3::new(0.0, 0.0, -5.0),
+        DVec3::new(100.0, 100.0, 0.0),
+    ))
+}
+
+fn config() -> SimConfig {
+    SimConfig {
+        resolution: 0.1,
+        ..Default::default()
+    }
+}
+
+fn main() {
+    let tp = program();
+    let tools = SimTools::one(Cutter::ball(6.0));
+    let before = CURRENT.load(Ordering::Relaxed);
+    PEAK.store(before, Ordering::Relaxed);
+    let t0 = Instant::now();
+    let mut sim = Simulation::new(&tp, &tools, &stock(), &config()).unwrap();
+    let t1 = Instant::now();
+    sim.run(&Progress::none()).unwrap();
+    let t2 = Instant::now();
+    let held = CURRENT.load(Ordering::Relaxed) - before;
+    let peak = PEAK.load(Ordering::Relaxed) - before;
+    eprintln!(
+        "sim: {} moves, {} sweeps, {} cells: setup {:.2} s, removal {:.2} s on {} threads; removed {:.0} mm³",
+        sim.moves().len(),
+        sim.sweeps().len(),
+        sim.plan.cells,
+        (t1 - t0).as_secs_f64(),
+        (t2 - t1).as_secs_f64(),
+        rayon::current_num_threads(),
+        sim.removed_volume()
+    );
+    let est = sim.plan.bytes as f64;
+    eprintln!(
+        "memory: estimate {:.1} MB, accounted {:.1} MB, heap held {:.1} MB (estimate off by {:+.1} %), peak {:.1} MB",
+        est / 1048576.0,
+        sim.memory_bytes() as f64 / 1048576.0,
+        held as f64 / 1048576.0,
+        (est - held as f64) / held as f64 * 100.0,
+        peak as f64 / 1048576.0
+    );
+    drop(sim);
+    let machine = Machine::load("grbl-3018").unwrap();
+    let t3 = Instant::now();
+    let e = planner::estimate(&tp, &machine);
+    eprintln!(
+        "planner: {} blocks in {:.2} s: {:.0} s planned vs {:.0} s naive on grbl-3018",
+        e.blocks,
+        t3.elapsed().as_secs_f64(),
+        e.time_s,
+        e.naive_time_s
+    );
+    divan::main();
+}
+
+#[divan::bench(sample_count = 1, sample_size = 1)]
+fn million_moves_100mm_at_0_1mm(b: divan::Bencher) {
+    let tp = program();
+    let tools = SimTools::one(Cutter::ball(6.0));
+    b.bench_local(|| {
+        let mut sim = Simulation::new(&tp, &tools, &stock(), &config()).unwrap();
+        sim.run(&Progress::none()).unwrap();
+        divan::black_box(sim.removed_volume())
+    });
+}
+
+#[divan::bench(sample_count = 3, sample_size = 1)]
+fn planner_million_moves(b: divan::Bencher) {
+    let tp = program();
+    let machine = Machine::load("grbl-3018").unwrap();
+    b.bench_local(|| divan::black_box(planner::estimate(&tp, &machine).time_s));
+}
