@@ -12,7 +12,7 @@ use swarf::machine::Machine;
 use swarf::progress::Progress;
 use swarf::sim::{planner, SimConfig, SimTools, Simulation};
 use swarf::tool::Cutter;
-use swarf::toolpath::{Move, Section, Toolpath};
+use swarf::toolpath::{Section, Toolpath};
 
 struct Counting;
 static CURRENT: AtomicUsize = AtomicUsize::new(0);
@@ -68,6 +68,19 @@ fn config() -> SimConfig {
     }
 }
 
+/// CPU seconds used by this process so far (user + system, from /proc), for figures that
+/// mean something on a busy machine.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<f64> = after
+        .split_whitespace()
+        .map(|x| x.parse().unwrap_or(0.0))
+        .collect();
+    // Fields 14 and 15 (utime, stime) in clock ticks; after ")" they are 12th and 13th.
+    (f.get(11).unwrap_or(&0.0) + f.get(12).unwrap_or(&0.0)) / 100.0
+}
+
 fn main() {
     let tp = program();
     let tools = SimTools::one(Cutter::ball(6.0));
@@ -76,17 +89,20 @@ fn main() {
     let t0 = Instant::now();
     let mut sim = Simulation::new(&tp, &tools, &stock(), &config()).unwrap();
     let t1 = Instant::now();
+    let c1 = cpu_seconds();
     sim.run(&Progress::none()).unwrap();
     let t2 = Instant::now();
+    let cpu = cpu_seconds() - c1;
     let held = CURRENT.load(Ordering::Relaxed) - before;
     let peak = PEAK.load(Ordering::Relaxed) - before;
     eprintln!(
-        "sim: {} moves, {} sweeps, {} cells: setup {:.2} s, removal {:.2} s on {} threads; removed {:.0} mm³",
+        "sim: {} moves, {} sweeps, {} cells: setup {:.2} s, removal {:.2} s wall / {:.2} s CPU on {} threads; removed {:.0} mm³",
         sim.moves().len(),
         sim.sweeps().len(),
         sim.plan.cells,
         (t1 - t0).as_secs_f64(),
         (t2 - t1).as_secs_f64(),
+        cpu,
         rayon::current_num_threads(),
         sim.removed_volume()
     );

@@ -418,3 +418,64 @@ fn pictures_show_gouges_in_red() {
     assert_eq!(&data[1..4], b"PNG");
     let _ = std::fs::remove_file(&dir);
 }
+
+#[test]
+fn swarf_sim_reads_gcode_and_writes_report_picture_and_stl() {
+    let dir = std::env::temp_dir().join(format!("swarf-sim-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let nc = dir.join("slot.nc");
+    // A slot, then a rapid through the stock on line 9.
+    std::fs::write(
+        &nc,
+        "G21 G90 G17\nG0 Z5\nG0 X10 Y10\nG1 Z-1 F200\nG1 X30 F600\nG0 Z5\nG0 X-5 Y15\nG0 Z-0.5\nG0 X45 Y15\nG0 Z5\nM30\n",
+    )
+    .unwrap();
+    let report = dir.join("r.json");
+    let png = dir.join("s.png");
+    let stl = dir.join("s.stl");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarf"))
+        .args(["sim", nc.to_str().unwrap(), "--machine", "grbl-3018"])
+        .args([
+            "--stock",
+            "0,0,-5,40,20,0",
+            "--tool",
+            "ball:4",
+            "--resolution",
+            "0.2",
+        ])
+        .args([
+            "--report",
+            report.to_str().unwrap(),
+            "--png",
+            png.to_str().unwrap(),
+        ])
+        .args(["--stl", stl.to_str().unwrap(), "--png-size", "100"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("line 9: rapid into material"), "{stdout}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    for key in [
+        "removed_volume_mm3",
+        "gouges",
+        "rapid_collisions",
+        "time_s",
+        "naive_time_s",
+        "resolution_mm",
+        "memory_bytes",
+    ] {
+        assert!(!r[key].is_null(), "{key} missing: {r}");
+    }
+    assert_eq!(r["rapid_collisions"].as_array().unwrap().len(), 1);
+    assert_eq!(r["rapid_collisions"][0]["line"], 9);
+    assert!(r["time_s"].as_f64().unwrap() > 0.0 && r["naive_time_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    assert!(std::fs::metadata(&stl).unwrap().len() > 84);
+    let _ = std::fs::remove_dir_all(&dir);
+}

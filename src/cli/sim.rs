@@ -102,7 +102,10 @@ pub fn parse_stock(s: &str) -> Result<Stock> {
                 .hint("a box is XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX; a cylinder cylinder:CX,CY,R,ZMIN,ZMAX; or a mesh file")),
         }
     };
-    if let Some(rest) = s.strip_prefix("cylinder:").or_else(|| s.strip_prefix("cyl:")) {
+    if let Some(rest) = s
+        .strip_prefix("cylinder:")
+        .or_else(|| s.strip_prefix("cyl:"))
+    {
         let v = nums(rest, 5, "five numbers CX,CY,RADIUS,ZMIN,ZMAX")?;
         if !(v[2] > 0.0 && v[3] < v[4]) {
             return Err(Error::invalid(format!(
@@ -121,7 +124,11 @@ pub fn parse_stock(s: &str) -> Result<Stock> {
         let mesh = geom::load_mesh(path, 1.0)?;
         return Ok(Stock::Mesh(mesh));
     }
-    let v = nums(s, 6, "six numbers XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX (or a mesh file that exists)")?;
+    let v = nums(
+        s,
+        6,
+        "six numbers XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX (or a mesh file that exists)",
+    )?;
     let (a, b) = (DVec3::new(v[0], v[1], v[2]), DVec3::new(v[3], v[4], v[5]));
     if !(a.x < b.x && a.y < b.y && a.z < b.z) {
         return Err(Error::invalid(format!(
@@ -192,11 +199,7 @@ fn print_summary(out: &Outcome) {
         r.removed_volume_mm3, r.stock_volume_mm3
     );
     if let (Some(t), Some(n)) = (r.time_s, r.naive_time_s) {
-        println!(
-            "cycle time {} (naive length/feed {})",
-            hms(t),
-            hms(n)
-        );
+        println!("cycle time {} (naive length/feed {})", hms(t), hms(n));
     }
     let line = |at: &sim::MoveRef| match at.line {
         Some(l) => format!("line {l}"),
@@ -260,7 +263,8 @@ pub fn run(a: SimArgs) -> Result<i32> {
         .unwrap_or_default();
     let text = std::fs::read(&a.program).map_err(|e| Error::io(&a.program, &e))?;
     let text = String::from_utf8_lossy(&text);
-    let prog = gcode::interpret(&text, &Options::new(dialect)).map_err(|e| e.in_file(&a.program))?;
+    let prog =
+        gcode::interpret(&text, &Options::new(dialect)).map_err(|e| e.in_file(&a.program))?;
     for d in prog.diagnostics.iter().take(20) {
         eprintln!("{}: {d}", a.program.display());
     }

@@ -797,9 +797,8 @@ pub fn run_program(
     let mut sim = Simulation::new(toolpath, tools, stock, &cfg)?;
     sim.run(progress)?;
     let verification = part.map(|p| verify::verify(&sim, p, check));
-    let time = machine.map(|m| {
-        planner::estimate_with(toolpath, &PlannerConfig::from_machine(m), cfg.start)
-    });
+    let time = machine
+        .map(|m| planner::estimate_with(toolpath, &PlannerConfig::from_machine(m), cfg.start));
     let report = output::report(
         name,
         config.resolution,

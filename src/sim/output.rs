@@ -152,7 +152,10 @@ pub fn report(
         resolution_mm: sim.plan.resolution,
         requested_resolution_mm: requested_resolution,
         cells: sim.plan.cells,
-        memory_bytes: sim.memory_bytes(),
+        memory_bytes: sim.memory_bytes()
+            + check
+                .map(|v| v.deviation.capacity() * 4 + sim.plan.cells)
+                .unwrap_or(0),
         memory_estimate_bytes: sim.plan.bytes,
         moves: sim.moves().len(),
         sweeps: sim.sweeps().len(),

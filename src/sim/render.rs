@@ -163,6 +163,16 @@ fn top_view(f: &Field, size: usize) -> Image {
     let (ox, oy) = ((size as f64 - pw) * 0.5, (size as f64 - ph) * 0.5);
     let mut img = Image::new(size, size, BACKGROUND);
     let l = light();
+    // Lower is darker, so depth reads from above.
+    let zlo = f.z.iter().copied().fold(f64::INFINITY, f64::min);
+    let zhi = f.z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let tint = |z: f64| {
+        if zhi > zlo {
+            0.6 + 0.4 * (z - zlo) / (zhi - zlo)
+        } else {
+            1.0
+        }
+    };
     for py in 0..size {
         for px in 0..size {
             let x = (px as f64 + 0.5 - ox) / scale;
@@ -173,7 +183,8 @@ fn top_view(f: &Field, size: usize) -> Image {
             let i = ((x / f.step) as usize).min(f.nx - 1);
             let j = ((y / f.step) as usize).min(f.ny - 1);
             let k = j * f.nx + i;
-            img.set(px, py, shade(f.colour(k), f.normal(i, j), l));
+            let t = tint(f.z[k]);
+            img.set(px, py, shade(f.colour(k).map(|c| c * t), f.normal(i, j), l));
         }
     }
     img

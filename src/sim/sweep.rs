@@ -88,6 +88,25 @@ impl ToolModel {
         self.radius
     }
 
+    /// True when the profile at distance √d2 is at least `t` above the tip (so a tip at
+    /// height z cannot cut below z + t there); true outside the radius.
+    #[inline]
+    fn bottom_ge(&self, d2: f64, t: f64) -> bool {
+        let r = self.radius;
+        if t <= 0.0 || d2 >= r * r {
+            return t <= 0.0 || d2 > r * r;
+        }
+        match self.profile {
+            Profile::Flat => false,
+            Profile::Ball => {
+                let m = r - t;
+                m >= 0.0 && r * r - d2 <= m * m
+            }
+            Profile::Cone { k } => k * k * d2 >= t * t,
+            Profile::General => self.h(d2.sqrt()) >= t,
+        }
+    }
+
     #[inline]
     fn h(&self, d: f64) -> f64 {
         match self.profile {
@@ -209,6 +228,8 @@ struct LineCtx {
     zb: f64,
     /// dz per mm of XY travel.
     g: f64,
+    /// 1 / √(1 + g²).
+    inv_slope: f64,
 }
 
 impl LineCtx {
@@ -228,22 +249,23 @@ impl LineCtx {
             za: a.z,
             zb: b.z,
             g,
+            inv_slope: 1.0 / (1.0 + g * g).sqrt(),
         }
     }
 
     /// The s range over which `p` lies within `rho` of the tool axis, with (along, q).
     #[inline]
-    fn range(&self, along: f64, q: f64, rho: f64) -> Option<(f64, f64)> {
+    fn range(&self, along: f64, q: f64, rho: f64) -> Option<(f64, f64, f64)> {
         if q > rho {
             return None;
         }
         if self.len == 0.0 {
-            return Some((0.0, 0.0));
+            return Some((0.0, 0.0, 0.0));
         }
         let w = (rho * rho - q * q).sqrt();
         let s0 = (along - w).max(0.0);
         let s1 = (along + w).min(self.len);
-        (s0 <= s1).then_some((s0, s1))
+        (s0 <= s1).then_some((s0, s1, w))
     }
 
     #[inline]
@@ -255,18 +277,42 @@ impl LineCtx {
         (z0.min(z1), z0.max(z1))
     }
 
-    fn eval(&self, tool: &ToolModel, p: DVec2) -> ColumnCut {
+    /// (along, q): distance along the move from its start and across it, of `p`.
+    #[inline]
+    fn local(&self, p: DVec2) -> (f64, f64) {
         let rel = p - self.a2;
-        let (along, q) = if self.len == 0.0 {
+        if self.len == 0.0 {
             (0.0, rel.length())
         } else {
             (rel.dot(self.u), rel.perp_dot(self.u).abs())
-        };
-        let dmin = if self.len == 0.0 {
+        }
+    }
+
+    /// Squared XY distance from the segment of a point at (along, q).
+    #[inline]
+    fn dist2(&self, along: f64, q: f64) -> f64 {
+        let s = along - along.clamp(0.0, self.len);
+        q * q + s * s
+    }
+
+    #[cfg(test)]
+    fn eval(&self, tool: &ToolModel, p: DVec2, top: f64, need_dmin: bool) -> ColumnCut {
+        let (along, q) = self.local(p);
+        self.eval_at(tool, along, q, top, need_dmin)
+    }
+
+    fn eval_at(
+        &self,
+        tool: &ToolModel,
+        along: f64,
+        q: f64,
+        top: f64,
+        need_dmin: bool,
+    ) -> ColumnCut {
+        let dmin = if self.len == 0.0 || !need_dmin {
             q
         } else {
-            let s = along.clamp(0.0, self.len);
-            q.hypot(along - s)
+            self.dist2(along, q).sqrt()
         };
         let mut cut = ColumnCut {
             flute: None,
@@ -274,23 +320,27 @@ impl LineCtx {
             holder: None,
             dmin,
         };
-        if let Some((s0, s1)) = self.range(along, q, tool.radius) {
+        if let Some((s0, s1, w)) = self.range(along, q, tool.radius) {
             let (zlo, zhi) = self.z_range(s0, s1);
             let bottom = if self.len == 0.0 {
                 zlo + tool.h(q)
             } else {
-                self.min_bottom(tool, along, q, s0, s1)
+                self.min_bottom(tool, along, q, s0, s1, w)
             };
             cut.flute = Some((bottom, zhi + tool.flute));
         }
+        // Nothing above the flutes can touch material lower than the lowest flute top.
+        if top <= self.za.min(self.zb) + tool.flute {
+            return cut;
+        }
         if tool.stick_out > tool.flute {
-            if let Some((s0, s1)) = self.range(along, q, tool.shank_r) {
+            if let Some((s0, s1, _)) = self.range(along, q, tool.shank_r) {
                 let (zlo, zhi) = self.z_range(s0, s1);
                 cut.shank = Some((zlo + tool.flute, zhi + tool.stick_out));
             }
         }
         if let Some((hr, hl)) = tool.holder {
-            if let Some((s0, s1)) = self.range(along, q, hr) {
+            if let Some((s0, s1, _)) = self.range(along, q, hr) {
                 let (zlo, zhi) = self.z_range(s0, s1);
                 cut.holder = Some((zlo + tool.stick_out, zhi + tool.stick_out + hl));
             }
@@ -298,17 +348,24 @@ impl LineCtx {
         cut
     }
 
-    /// min over s in [s0, s1] of z(s) + h(√(q² + (along − s)²)).
+    /// min over s in [s0, s1] of z(s) + h(√(q² + (along − s)²)); `w` = √(R² − q²).
     #[inline]
-    fn min_bottom(&self, tool: &ToolModel, along: f64, q: f64, s0: f64, s1: f64) -> f64 {
+    fn min_bottom(&self, tool: &ToolModel, along: f64, q: f64, s0: f64, s1: f64, w: f64) -> f64 {
         let g = self.g;
-        let f = |s: f64| self.za + g * s + tool.h(q.hypot(along - s));
+        let f = |s: f64| {
+            let a = along - s;
+            self.za + g * s + tool.h((q * q + a * a).sqrt())
+        };
         match tool.profile {
             Profile::Flat => self.za + if g > 0.0 { g * s0 } else { g * s1 },
             Profile::Ball => {
-                let w2 = (tool.radius * tool.radius - q * q).max(0.0);
-                let sigma = g * w2.sqrt() / (1.0 + g * g).sqrt();
-                f((along - sigma).clamp(s0, s1))
+                let s = along - g * w * self.inv_slope;
+                if s >= s0 && s <= s1 {
+                    // Interior: R² − d² = w² / (1 + g²), no further root needed.
+                    self.za + g * s + tool.radius - w * self.inv_slope
+                } else {
+                    f(s.clamp(s0, s1))
+                }
             }
             Profile::Cone { k } => {
                 let m = g / k;
@@ -414,7 +471,7 @@ impl ArcCtx {
             .sqrt()
     }
 
-    fn eval(&self, tool: &ToolModel, p: DVec2) -> ColumnCut {
+    fn eval(&self, tool: &ToolModel, p: DVec2, top: f64) -> ColumnCut {
         let rel = p - self.c;
         let rho_p = rel.length();
         let phi = rel.y.atan2(rel.x);
@@ -450,14 +507,20 @@ impl ArcCtx {
             });
             out
         };
-        let shank = if tool.stick_out > tool.flute {
+        let clear = top <= self.za.min(self.za + self.dz) + tool.flute;
+        let shank = if clear {
+            None
+        } else if tool.stick_out > tool.flute {
             region(tool.shank_r, tool.flute, tool.stick_out)
         } else {
             None
         };
-        let holder = tool
-            .holder
-            .and_then(|(hr, hl)| region(hr, tool.stick_out, tool.stick_out + hl));
+        let holder = if clear {
+            None
+        } else {
+            tool.holder
+                .and_then(|(hr, hl)| region(hr, tool.stick_out, tool.stick_out + hl))
+        };
         ColumnCut {
             flute,
             shank,
@@ -527,15 +590,23 @@ pub fn apply(
                 let (i0, i1) = grid.x_range(xl, xh);
                 for i in i0.max(tile_i.0)..i1.min(tile_i.1) {
                     let k = tile.local(i, j);
-                    match tile.top(k) {
-                        Some(top) if top as f64 > zmin + DEPTH_EPS => {}
+                    let top = match tile.top(k) {
+                        Some(top) if top as f64 > zmin + DEPTH_EPS => top as f64,
                         _ => continue,
-                    }
+                    };
                     let p = DVec2::new(grid.origin.x + (i as f64 + 0.5) * grid.resolution, y);
-                    if skip_behind && (p - ctx.a2).dot(ctx.u) < 0.0 {
+                    let (along, q) = ctx.local(p);
+                    if skip_behind && along < 0.0 {
                         continue;
                     }
-                    let cut = ctx.eval(tool, p);
+                    // Cheap rejection: the cutter's lowest possible bottom here is at or
+                    // above the material, and nothing above the flutes can reach it.
+                    if top <= zmin + tool.flute
+                        && tool.bottom_ge(ctx.dist2(along, q), top - zmin - DEPTH_EPS)
+                    {
+                        continue;
+                    }
+                    let cut = ctx.eval_at(tool, along, q, top, sweep.plunge_check);
                     cell(tile, k, cut, &mut eff);
                 }
             }
@@ -566,16 +637,16 @@ pub fn apply(
                 let y = grid.origin.y + (j as f64 + 0.5) * grid.resolution;
                 for i in i0..i1 {
                     let k = tile.local(i, j);
-                    match tile.top(k) {
-                        Some(top) if top as f64 > zmin + DEPTH_EPS => {}
+                    let top = match tile.top(k) {
+                        Some(top) if top as f64 > zmin + DEPTH_EPS => top as f64,
                         _ => continue,
-                    }
+                    };
                     let p = DVec2::new(grid.origin.x + (i as f64 + 0.5) * grid.resolution, y);
                     let dc = p.distance(c);
                     if dc < inner || dc > outer {
                         continue;
                     }
-                    let cut = ctx.eval(tool, p);
+                    let cut = ctx.eval(tool, p, top);
                     cell(tile, k, cut, &mut eff);
                 }
             }
@@ -608,7 +679,7 @@ mod tests {
             let t = ToolModel::new(c);
             for (px, py) in [(1.0, 1.0), (5.0, 0.0), (9.5, 4.0), (-1.0, 0.5), (4.0, 2.9)] {
                 let p = DVec2::new(px, py);
-                let got = ctx.eval(&t, p).flute.map(|f| f.0);
+                let got = ctx.eval(&t, p, 1e9, true).flute.map(|f| f.0);
                 let mut best: Option<f64> = None;
                 for n in 0..=20000 {
                     let s = n as f64 / 20000.0;
@@ -622,6 +693,31 @@ mod tests {
                     (Some(g), Some(bf)) => assert!((g - bf).abs() < 2e-3, "{c:?} {p}: {g} vs {bf}"),
                     (None, None) => {}
                     other => panic!("{c:?} {p}: {other:?}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cheap_rejection_agrees_with_the_profile() {
+        for c in [
+            Cutter::flat(6.0),
+            Cutter::ball(6.0),
+            Cutter::vbit(6.0, 60.0),
+            Cutter::drill(5.0, 118.0),
+            Cutter::bull(6.0, 1.5),
+        ] {
+            let t = ToolModel::new(&c);
+            for i in 0..=60 {
+                let d = i as f64 * 0.05;
+                for j in -10..=40 {
+                    let th = j as f64 * 0.1;
+                    let truth = d > t.radius() || c.height_at(d).unwrap() >= th;
+                    let exact =
+                        d >= t.radius() - 1e-12 || (c.height_at(d).unwrap() - th).abs() < 1e-9;
+                    if !exact {
+                        assert_eq!(t.bottom_ge(d * d, th), truth, "{c:?} d {d} t {th}");
+                    }
                 }
             }
         }
@@ -645,7 +741,7 @@ mod tests {
             DVec2::new(-11.0, -3.0),
             DVec2::new(0.0, -10.0),
         ] {
-            let got = ctx.eval(&t, p).flute.map(|f| f.0);
+            let got = ctx.eval(&t, p, 1e9).flute.map(|f| f.0);
             let mut best: Option<f64> = None;
             for n in 0..=40000 {
                 let tau = n as f64 / 40000.0;
