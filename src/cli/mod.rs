@@ -2,9 +2,12 @@
 //! file; this one parses arguments, dispatches, and maps errors to exit codes
 //! (0 success, 1 bad input or failed check, 2 usage).
 
+mod demo;
+mod emulate;
 mod info;
 mod run;
 mod sim;
+mod send;
 mod slice;
 
 use crate::error::Error;
@@ -31,6 +34,12 @@ pub enum Command {
     Slice(slice::SliceArgs),
     /// Simulate a G-code program on stock: removal, crashes, gouges, cycle time, pictures.
     Sim(sim::SimArgs),
+    /// Stream a G-code program to a controller (pre-flight check, progress, journal).
+    Send(send::SendArgs),
+    /// Run a simulated Grbl 1.1 on a pseudo-terminal and print its path.
+    Emulate(emulate::EmulateArgs),
+    /// Stream a demo program to a simulated controller started in-process.
+    Demo(demo::DemoArgs),
 }
 
 /// Exit status of the command.
@@ -51,6 +60,9 @@ pub fn main() -> ExitCode {
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
         Command::Sim(a) => sim::run(a),
+        Command::Send(a) => send::run(a),
+        Command::Emulate(a) => emulate::run(a),
+        Command::Demo(a) => demo::run(a),
     };
     match result {
         Ok(code) => code,
