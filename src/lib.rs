@@ -12,6 +12,8 @@ pub mod emulator;
 pub mod error;
 pub mod gcode;
 pub mod geom;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod job;
 pub mod machine;
 pub mod progress;

@@ -4,11 +4,14 @@
 
 mod demo;
 mod emulate;
+#[cfg(feature = "gui")]
+mod gui;
 mod info;
 mod run;
 mod sim;
 mod send;
 mod slice;
+mod surface;
 
 use crate::error::Error;
 use crate::progress::Progress;
@@ -26,6 +29,9 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Open the workstation window.
+    #[cfg(feature = "gui")]
+    Gui(gui::GuiArgs),
     /// Print a mesh's measures and validity report.
     Info(info::InfoArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
@@ -40,6 +46,8 @@ pub enum Command {
     Emulate(emulate::EmulateArgs),
     /// Stream a demo program to a simulated controller started in-process.
     Demo(demo::DemoArgs),
+    /// The drop-cutter's cutter-location grid of a model as CSV (x, y, tool-tip z).
+    Surface(surface::SurfaceArgs),
 }
 
 /// Exit status of the command.
@@ -56,6 +64,8 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        #[cfg(feature = "gui")]
+        Command::Gui(a) => gui::run(a),
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
@@ -63,6 +73,7 @@ pub fn main() -> ExitCode {
         Command::Send(a) => send::run(a),
         Command::Emulate(a) => emulate::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Surface(a) => surface::run(a),
     };
     match result {
         Ok(code) => code,
@@ -101,4 +112,16 @@ pub fn progress_bar(label: &str) -> (Progress, Option<indicatif::ProgressBar>) {
         b.set_position(done);
     });
     (p, Some(bar))
+}
+
+/// A spinner on stderr for work of unknown length (loading a model), when stdout is a
+/// terminal; `None` otherwise. Finish it with `finish_and_clear`.
+pub fn spinner(label: &str) -> Option<indicatif::ProgressBar> {
+    if !std::io::stdout().is_terminal() {
+        return None;
+    }
+    let s = indicatif::ProgressBar::new_spinner();
+    s.set_message(label.to_string());
+    s.enable_steady_tick(std::time::Duration::from_millis(100));
+    Some(s)
 }
