@@ -12,6 +12,7 @@ pub mod gcode;
 pub mod geom;
 pub mod job;
 pub mod machine;
+pub mod post;
 pub mod progress;
 pub mod sim;
 pub mod tool;

@@ -724,6 +724,7 @@ impl Interpreter {
                         }
                         let code = code10 / 10;
                         let grp = match m_group(code) {
+                            None if code == 600 && self.rules.dwell_s => M_STOP,
                             Some(grp) => grp,
                             None if self.rules.unknown_m_warn => {
                                 self.warnings.push(Diagnostic::warning(
@@ -1128,8 +1129,10 @@ impl Interpreter {
                 if g.has_axes() {
                     let present = [b'X', b'Y', b'Z'].map(|l| g.val(l).is_some());
                     let mid = self.target(s, g, false);
-                    out.push(Move::Rapid { to: mid });
-                    s.position = mid;
+                    if mid != s.position {
+                        out.push(Move::Rapid { to: mid });
+                        s.position = mid;
+                    }
                     let mut home = mid;
                     for i in 0..3 {
                         if present[i] {
@@ -1203,7 +1206,7 @@ impl Interpreter {
         // Stops.
         if let Some((c, _)) = g.m[M_STOP] {
             match c {
-                0 | 60 => out.push(Move::Stop { optional: false }),
+                0 | 60 | 600 => out.push(Move::Stop { optional: false }),
                 1 => out.push(Move::Stop { optional: true }),
                 _ => {
                     if s.spindle.is_some() {
