@@ -7,6 +7,8 @@
 
 pub mod cam;
 pub mod cli;
+pub mod control;
+pub mod emulator;
 pub mod error;
 pub mod gcode;
 pub mod geom;
