@@ -4,6 +4,8 @@
 
 mod demo;
 mod emulate;
+#[cfg(feature = "gui")]
+mod gui;
 mod info;
 mod run;
 mod send;
@@ -26,6 +28,9 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Open the workstation window.
+    #[cfg(feature = "gui")]
+    Gui(gui::GuiArgs),
     /// Print a mesh's measures and validity report.
     Info(info::InfoArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
@@ -56,6 +61,8 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        #[cfg(feature = "gui")]
+        Command::Gui(a) => gui::run(a),
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
@@ -101,4 +108,16 @@ pub fn progress_bar(label: &str) -> (Progress, Option<indicatif::ProgressBar>) {
         b.set_position(done);
     });
     (p, Some(bar))
+}
+
+/// A spinner on stderr for work of unknown length (loading a model), when stdout is a
+/// terminal; `None` otherwise. Finish it with `finish_and_clear`.
+pub fn spinner(label: &str) -> Option<indicatif::ProgressBar> {
+    if !std::io::stdout().is_terminal() {
+        return None;
+    }
+    let s = indicatif::ProgressBar::new_spinner();
+    s.set_message(label.to_string());
+    s.enable_steady_tick(std::time::Duration::from_millis(100));
+    Some(s)
 }
