@@ -9,6 +9,7 @@ pub mod dropcutter;
 pub mod face;
 pub mod linking;
 pub mod pocket;
+pub mod profile;
 pub mod raster;
 pub mod waterline;
 
@@ -97,6 +98,7 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "face" => Some(face::face),
         "drill" => Some(drill::drill),
         "pocket" => Some(pocket::pocket),
+        "profile" => Some(profile::profile),
         "raster" => Some(raster::raster),
         "waterline" => Some(waterline::waterline),
         _ => None,
@@ -105,7 +107,7 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
 
 /// Operation kinds swarf knows.
 pub fn known_kinds() -> Vec<&'static str> {
-    vec!["face", "drill", "pocket", "raster", "waterline"]
+    vec!["face", "drill", "pocket", "profile", "raster", "waterline"]
 }
 
 /// Deserialises an operation's parameters, rejecting unknown keys and wrong types.
