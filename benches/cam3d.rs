@@ -3,7 +3,8 @@
 //! - index build time for 500k- and 2M-triangle terrains;
 //! - drop-cutter CL points per second, 6 mm ball on a 0.5 mm grid, on one core (a
 //!   one-thread rayon pool) and on all cores;
-//! - one waterline level of a 500k-triangle part at 0.1 mm sampling.
+//! - one waterline level of a 500k-triangle part (hemisphere on a block) at 0.1 mm
+//!   sampling.
 //!
 //! Both terrains span 200 × 200 mm (500k: 0.4 mm quads; 2M: 0.2 mm quads), heights 0–12
 //! mm. The CL grid is the 40 × 40 mm window [80, 120]² (81 × 81 = 6561 points).
@@ -98,4 +99,16 @@ fn ball6_grid05_2m_one_core(bencher: Bencher) {
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn ball6_grid05_2m_all_cores(bencher: Bencher) {
     drop_grid(bencher, &T2M, &B2M, 0);
+}
+
+/// One waterline level (z = 15, 6 mm ball) of the ~500k-triangle hemisphere part at
+/// 0.1 mm sampling, crossings placed to 0.001 mm; all cores.
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn waterline_level_part_500k_sample01() -> usize {
+    let (m, b) = &*PART;
+    let s = DropSurface::new(m, b, DropCutter::new(&Cutter::ball(6.0)).unwrap()).unwrap();
+    swarf::cam::waterline::level_loops(&s, 15.0, 0.1, 0.001)
+        .iter()
+        .map(Vec::len)
+        .sum()
 }

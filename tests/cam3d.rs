@@ -484,30 +484,63 @@ fn example_job_finishes_the_hemisphere_with_raster_and_waterline() {
     }
     assert!(checked > 500);
 
-    // Waterline: closed loops top-down whose points are where a 3 mm ball touches the
-    // sphere at that level: horizontal radius √(23² − (z − 2)²).
+    // Waterline: closed loops top-down, arc-fitted, whose every point is where a 3 mm ball
+    // touches the sphere at that level: horizontal radius √(23² − (z − 2)²), within the
+    // chordal plus the arc-fit tolerance.
     let wl = &out.toolpath.sections[1];
     let mut last_z = f64::INFINITY;
-    let mut points = 0;
-    for (a, b) in feeds(wl) {
-        if (a.z - b.z).abs() > 1e-12 || b.z >= retract - 1e-9 {
-            continue; // plunges and links between levels
+    let (mut arcs, mut points) = (0, 0);
+    let mut pos: Option<DVec3> = None;
+    let tol = job.tolerances.chordal + job.tolerances.arc_fit;
+    for m in &wl.moves {
+        let samples: Vec<DVec3> = match (m, pos) {
+            (swarf::toolpath::Move::Linear { to, .. }, Some(p)) => {
+                (1..=4).map(|k| p.lerp(*to, k as f64 / 4.0)).collect()
+            }
+            (
+                swarf::toolpath::Move::Arc {
+                    to,
+                    center,
+                    plane,
+                    dir,
+                    extra_turns,
+                    ..
+                },
+                Some(p),
+            ) => {
+                arcs += 1;
+                let g =
+                    swarf::toolpath::ArcGeometry::new(p, *to, *center, *plane, *dir, *extra_turns);
+                (1..=16).map(|k| g.point_at(k as f64 / 16.0)).collect()
+            }
+            _ => Vec::new(),
+        };
+        let level = pos.is_some_and(|p| m.target().is_some_and(|t| (t.z - p.z).abs() < 1e-12));
+        if let Some(t) = m.target() {
+            pos = Some(t);
         }
-        assert!(b.z <= last_z + 1e-12, "levels must go down");
-        last_z = b.z;
-        assert!(b.z >= 5.0 - 1e-9 && b.z <= 19.2 + 1e-9);
-        let rho = b.truncate().length();
-        let hi = (23.0f64.powi(2) - (b.z - 2.0).powi(2)).sqrt();
-        let lo = ((23.0 - sag).powi(2) - (b.z - 2.0).powi(2)).sqrt();
-        let tol = job.tolerances.chordal;
-        assert!(
-            rho <= hi + tol && rho >= lo - tol,
-            "z {}: ρ {rho} not in [{lo}, {hi}]",
-            b.z
-        );
-        points += 1;
+        if !level || samples.is_empty() || samples[0].z >= retract - 1e-9 {
+            continue; // rapids, plunges and links between levels
+        }
+        let z = samples[0].z;
+        assert!(z <= last_z + 1e-12, "levels must go down");
+        last_z = z;
+        assert!((5.0 - 1e-9..=19.2 + 1e-9).contains(&z));
+        let hi = (23.0f64.powi(2) - (z - 2.0).powi(2)).sqrt();
+        let lo = ((23.0 - sag).powi(2) - (z - 2.0).powi(2)).sqrt();
+        for q in samples {
+            let rho = q.truncate().length();
+            assert!(
+                rho <= hi + tol && rho >= lo - tol,
+                "z {z}: ρ {rho} not in [{lo}, {hi}]"
+            );
+            points += 1;
+        }
     }
-    assert!(points > 100, "{points} waterline points");
+    assert!(
+        points > 100 && arcs > 10,
+        "{points} waterline points, {arcs} arcs"
+    );
     assert!(last_z <= 5.0 + 1e-9, "the lowest level is the block's top");
 }
 

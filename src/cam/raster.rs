@@ -19,12 +19,13 @@
 //! (where nothing is under the cutter; default the model's bottom).
 
 use super::dropcutter::{grid_axis, Contact, DropCutter, DropSurface};
+use super::linking::{Cleared, Entry, LinkParams, Linker, Pass};
 use super::{CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
 use crate::geom::bvh::Bvh;
 use crate::geom::region::{Contour, Region};
 use crate::geom::{Aabb2, DVec2, DVec3, Mesh};
-use crate::toolpath::{Move, Section};
+use crate::toolpath::{fit_moves, Move, Section};
 use rayon::prelude::*;
 use serde::Deserialize;
 
@@ -210,105 +211,82 @@ impl LineSampler<'_> {
     }
 }
 
-/// A pass: tool-tip points fed in order; a closed pass returns to its first point.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Pass {
-    pub points: Vec<DVec3>,
-    pub closed: bool,
+/// Stay-down check for the shared linker: a straight move keeps the cutter on or above
+/// the surface (the drop-cutter is sampled every quarter of the cutter radius).
+pub struct SurfaceClear<'a> {
+    pub sampler: &'a LineSampler<'a>,
 }
 
-/// What linking passes produced.
-pub struct Linked {
-    pub section: Section,
-    pub cutting_mm: f64,
-    pub rapid_mm: f64,
-    /// Feed moves of direct links between passes.
-    pub link_mm: f64,
+impl Cleared for SurfaceClear<'_> {
+    fn link_ok(&self, a: DVec3, b: DVec3) -> bool {
+        let d = a.truncate().distance(b.truncate());
+        let n = ((d / (0.25 * self.sampler.surface.cutter.radius)).ceil() as usize).clamp(2, 400);
+        (0..=n).all(|i| {
+            let q = a.lerp(b, i as f64 / n as f64);
+            self.sampler.at(q.truncate()).0.z <= q.z + self.sampler.tolerance
+        })
+    }
 }
 
-/// Links passes into one section: from clearance down to the first pass, along each
-/// pass, then to the next either by a direct feed (when it is short and the cutter stays
-/// clear of the surface along it) or up to the retract height, across and down; clearance
-/// at the end. This is the one place where raster and waterline passes are linked.
-pub fn link(ctx: &CamContext, sampler: &LineSampler, passes: &[Pass], max_direct: f64) -> Linked {
-    let mut s = Section::new("");
-    let (feed, plunge) = (ctx.feed, ctx.plunge_feed);
-    let clear = ctx.heights.clearance_z;
-    let retract = ctx.heights.retract_z;
-    let mut cutting = 0.0;
-    let mut rapid = 0.0;
-    let mut link_mm = 0.0;
-    let mut pos: Option<DVec3> = None;
-    let mut rapid_to = |s: &mut Section, pos: &mut Option<DVec3>, to: DVec3| {
-        if let Some(p) = *pos {
-            rapid += p.distance(to);
-        }
-        s.rapid(to);
-        *pos = Some(to);
-    };
+/// Links 3D finishing passes with the shared [`Linker`] (plunging at each pass start,
+/// staying down across links up to `max_stay_down` that keep clear of the surface), then
+/// arc-fits every run of cutting moves that lies in a principal plane (waterline loops in
+/// XY; raster lines at 0° or 90° in XZ or YZ) within `arc_fit`. This is the one place
+/// where raster and waterline passes are linked.
+pub fn link(
+    ctx: &CamContext,
+    sampler: &LineSampler,
+    passes: &[Pass],
+    max_stay_down: f64,
+    arc_fit: f64,
+    report: &mut OperationReport,
+) -> Section {
+    let mut params = LinkParams::from_context(ctx);
+    params.max_stay_down = max_stay_down;
+    let mut linker = Linker::new(params);
+    let clear = SurfaceClear { sampler };
     for pass in passes {
-        let Some(&first) = pass.points.first() else {
-            continue;
-        };
-        match pos {
-            None => {
-                rapid_to(&mut s, &mut pos, DVec3::new(first.x, first.y, clear));
-                rapid_to(
-                    &mut s,
-                    &mut pos,
-                    DVec3::new(first.x, first.y, retract.max(first.z)),
-                );
-                s.linear(first, plunge);
-            }
-            Some(p) => {
-                let d = p.truncate().distance(first.truncate());
-                if d <= max_direct && direct_link_is_clear(sampler, p, first) {
-                    s.linear(first, feed);
-                    link_mm += p.distance(first);
-                } else {
-                    let up = retract.max(p.z).max(first.z);
-                    rapid_to(&mut s, &mut pos, DVec3::new(p.x, p.y, up));
-                    rapid_to(&mut s, &mut pos, DVec3::new(first.x, first.y, up));
-                    s.linear(first, plunge);
-                    cutting += up - first.z;
-                }
-            }
-        }
-        let mut prev = first;
-        for &q in pass.points.iter().skip(1) {
-            s.linear(q, feed);
-            cutting += prev.distance(q);
-            prev = q;
-        }
-        if pass.closed && prev != first {
-            s.linear(first, feed);
-            cutting += prev.distance(first);
-            prev = first;
-        }
-        pos = Some(prev);
+        linker.cut(pass, Entry::Plunge, pass.start.z, &clear);
     }
-    if let Some(p) = pos {
-        s.rapid(DVec3::new(p.x, p.y, clear));
-        rapid += clear - p.z;
-    }
-    Linked {
-        section: s,
-        cutting_mm: cutting,
-        rapid_mm: rapid,
-        link_mm,
-    }
+    let moves = linker.finish(report);
+    let mut section = Section::new("");
+    section.moves = fit_feed_runs(&moves, ctx.feed, arc_fit);
+    section
 }
 
-/// True when a straight feed from `a` to `b` keeps the cutter on or above the surface
-/// (checked every quarter of the sampler's tolerance-limited spacing).
-fn direct_link_is_clear(sampler: &LineSampler, a: DVec3, b: DVec3) -> bool {
-    let d = a.truncate().distance(b.truncate());
-    let n = ((d / (0.25 * sampler.surface.cutter.radius)).ceil() as usize).clamp(2, 400);
-    (1..n).all(|i| {
-        let t = i as f64 / n as f64;
-        let q = a.lerp(b, t);
-        sampler.at(q.truncate()).0.z <= q.z + sampler.tolerance
-    })
+/// Replaces each run of two or more linear moves at `feed` by lines and arcs fitted
+/// within `tolerance` ([`fit_moves`]; runs out of any principal plane stay as they are).
+fn fit_feed_runs(moves: &[Move], feed: f64, tolerance: f64) -> Vec<Move> {
+    let mut out = Vec::with_capacity(moves.len());
+    let mut pos: Option<DVec3> = None;
+    let mut run: Vec<DVec3> = Vec::new();
+    let flush = |run: &mut Vec<DVec3>, out: &mut Vec<Move>| {
+        if run.len() >= 3 {
+            out.extend(fit_moves(run, tolerance, feed));
+        } else {
+            out.extend(run.iter().skip(1).map(|&to| Move::Linear { to, feed }));
+        }
+        run.clear();
+    };
+    for m in moves {
+        match m {
+            Move::Linear { to, feed: f } if *f == feed && pos.is_some() => {
+                if run.is_empty() {
+                    run.push(pos.expect("checked"));
+                }
+                run.push(*to);
+            }
+            _ => {
+                flush(&mut run, &mut out);
+                out.push(m.clone());
+            }
+        }
+        if let Some(t) = m.target() {
+            pos = Some(t);
+        }
+    }
+    flush(&mut run, &mut out);
+    out
 }
 
 /// An index of the model and the drop surface of the operation's tool.
@@ -465,7 +443,7 @@ pub fn raster(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
     }
     ctx.progress.start(vs.len() as u64);
     let cancelled = std::sync::atomic::AtomicBool::new(false);
-    let lines: Vec<Vec<Pass>> = vs
+    let lines: Vec<Vec<Vec<DVec3>>> = vs
         .par_iter()
         .map(|&v| {
             if cancelled.load(std::sync::atomic::Ordering::Relaxed) || ctx.progress.is_cancelled() {
@@ -474,7 +452,7 @@ pub fn raster(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
             }
             let origin = v * nrm;
             let pts = sampler.line(origin, dir, u0, u1, sample);
-            let mut runs: Vec<Pass> = Vec::new();
+            let mut runs: Vec<Vec<DVec3>> = Vec::new();
             let mut cur: Vec<DVec3> = Vec::new();
             for q in &pts {
                 let ok = inside(q.p.truncate())
@@ -483,19 +461,13 @@ pub fn raster(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
                 if ok {
                     cur.push(q.p);
                 } else if !cur.is_empty() {
-                    runs.push(Pass {
-                        points: std::mem::take(&mut cur),
-                        closed: false,
-                    });
+                    runs.push(std::mem::take(&mut cur));
                 }
             }
             if !cur.is_empty() {
-                runs.push(Pass {
-                    points: cur,
-                    closed: false,
-                });
+                runs.push(cur);
             }
-            runs.retain(|r| r.points.len() >= 2);
+            runs.retain(|r| r.len() >= 2);
             ctx.progress.advance(1);
             runs
         })
@@ -506,24 +478,28 @@ pub fn raster(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
         if p.pattern == Pattern::Zigzag && i % 2 == 1 {
             runs.reverse();
             for r in &mut runs {
-                r.points.reverse();
+                r.reverse();
             }
         }
-        passes.extend(runs);
+        passes.extend(runs.iter().map(|r| Pass::polyline(r)));
     }
-    let linked = link(ctx, &sampler, &passes, 2.0 * stepover);
     let mut report = OperationReport {
-        cutting_mm: linked.cutting_mm + linked.link_mm,
-        rapid_mm: linked.rapid_mm,
         warnings: prep.warnings,
         ..Default::default()
     };
+    let mut section = link(
+        ctx,
+        &sampler,
+        &passes,
+        2.0 * stepover,
+        ctx.tolerances.arc_fit,
+        &mut report,
+    );
     if passes.is_empty() {
         report
             .warnings
             .push("no raster pass lies inside the boundary and slope limits".into());
     }
-    let mut section = linked.section;
     section.moves.insert(
         0,
         Move::Comment(format!(

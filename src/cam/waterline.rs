@@ -18,7 +18,8 @@
 //! ("climb" | "conventional"), `min_stepdown` (mm, with `scallop`).
 
 use super::dropcutter::DropSurface;
-use super::raster::{link, prepare, LineSampler, Pass};
+use super::linking::Pass;
+use super::raster::{link, prepare, LineSampler};
 use super::{CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
 use crate::geom::bvh::{NodeBounds, Visitor};
@@ -152,7 +153,7 @@ pub fn level_loops(surface: &DropSurface, z: f64, sample: f64, tolerance: f64) -
             }
         }
         if lp.len() >= 3 {
-            loops.push(simplify_closed(&lp, tolerance));
+            loops.push(lp);
         }
     }
     loops
@@ -186,52 +187,6 @@ fn area_above(surface: &DropSurface, z: f64) -> Option<Aabb2> {
     };
     surface.bvh.traverse(&mut v);
     (!v.b.is_empty()).then_some(v.b)
-}
-
-/// Drops points of a closed polyline that lie within `tol` of the chord that replaces
-/// them (Douglas–Peucker on each half of the loop).
-fn simplify_closed(pts: &[DVec2], tol: f64) -> Vec<DVec2> {
-    let n = pts.len();
-    // Split at the point farthest from the first so both halves are open polylines.
-    let far = (1..n)
-        .max_by(|&a, &b| {
-            pts[a]
-                .distance_squared(pts[0])
-                .total_cmp(&pts[b].distance_squared(pts[0]))
-        })
-        .unwrap_or(0);
-    let mut keep = vec![false; n + 1];
-    keep[0] = true;
-    keep[far] = true;
-    keep[n] = true;
-    let at = |k: usize| pts[k % n];
-    let mut stack = vec![(0usize, far), (far, n)];
-    while let Some((a, b)) = stack.pop() {
-        if b <= a + 1 {
-            continue;
-        }
-        let (pa, pb) = (at(a), at(b));
-        let d = pb - pa;
-        let len = d.length();
-        let mut worst = (0.0, a);
-        for k in a + 1..b {
-            let q = at(k) - pa;
-            let dist = if len > 0.0 {
-                d.perp_dot(q).abs() / len
-            } else {
-                q.length()
-            };
-            if dist > worst.0 {
-                worst = (dist, k);
-            }
-        }
-        if worst.0 > tol {
-            keep[worst.1] = true;
-            stack.push((a, worst.1));
-            stack.push((worst.1, b));
-        }
-    }
-    (0..n).filter(|&k| keep[k]).map(|k| pts[k]).collect()
 }
 
 /// The waterline finishing strategy (`kind = "waterline"`).
@@ -343,10 +298,9 @@ pub fn waterline(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutpu
                 lp[1..].reverse();
             }
             here = lp[0];
-            passes.push(Pass {
-                points: lp.iter().map(|q| DVec3::new(q.x, q.y, *z)).collect(),
-                closed: true,
-            });
+            let mut pts: Vec<DVec3> = lp.iter().map(|q| DVec3::new(q.x, q.y, *z)).collect();
+            pts.push(pts[0]);
+            passes.push(Pass::polyline(&pts));
             n_loops += 1;
         }
     }
@@ -357,8 +311,18 @@ pub fn waterline(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutpu
         tolerance: tol,
         min_segment: sample,
     };
-    let linked = link(ctx, &sampler, &passes, 2.0 * r);
-    let mut section = linked.section;
+    let mut report = OperationReport {
+        warnings: prep.warnings,
+        ..Default::default()
+    };
+    let mut section = link(
+        ctx,
+        &sampler,
+        &passes,
+        2.0 * r,
+        ctx.tolerances.arc_fit,
+        &mut report,
+    );
     section.moves.insert(
         0,
         Move::Comment(format!(
@@ -366,12 +330,6 @@ pub fn waterline(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutpu
             levels.len()
         )),
     );
-    let mut report = OperationReport {
-        cutting_mm: linked.cutting_mm + linked.link_mm,
-        rapid_mm: linked.rapid_mm,
-        warnings: prep.warnings,
-        ..Default::default()
-    };
     if n_loops == 0 {
         report
             .warnings
