@@ -281,8 +281,9 @@ impl eframe::App for Workstation {
     }
 }
 
-/// Opens the workstation window, loading `job` if given.
-pub fn run(job: Option<std::path::PathBuf>) -> crate::Result<()> {
+/// Opens the workstation window, loading `job` if given and running its operations at
+/// once when `run_at_start`.
+pub fn run(job: Option<std::path::PathBuf>, run_at_start: bool) -> crate::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 800.0])
@@ -292,7 +293,13 @@ pub fn run(job: Option<std::path::PathBuf>) -> crate::Result<()> {
     eframe::run_native(
         "swarf",
         options,
-        Box::new(move |_cc| Ok(Box::new(Workstation::new(job)))),
+        Box::new(move |_cc| {
+            let mut w = Workstation::new(job);
+            if run_at_start {
+                w.ws.start_run();
+            }
+            Ok(Box::new(w))
+        }),
     )
     .map_err(|e| {
         crate::Error::device(format!("could not open the window: {e}"))
