@@ -16,6 +16,7 @@ pub mod geom;
 pub mod gui;
 pub mod job;
 pub mod machine;
+pub mod post;
 pub mod progress;
 pub mod sim;
 pub mod tool;
