@@ -475,7 +475,7 @@ pub fn clear_level(
                     }
                     None => {
                         report.uncut.push(format!(
-                            "no room for a helix or ramp into the pocket near ({:.3}, {:.3}) at Z {z:.3}; set allow_plunge = true to plunge",
+                            "no room for a helix or ramp into the area near ({:.3}, {:.3}); it is not cut (set allow_plunge = true to plunge)",
                             pass.start.x, pass.start.y
                         ));
                         continue;

@@ -14,7 +14,8 @@
 //! the level above, and of every level above (so overhangs above are respected). Extra
 //! levels are added at the part's flat areas (plus the axial stock) so terraces between
 //! step-downs are roughed to their height. The material is the stock's own section at
-//! the level (a mesh stock — a casting — is sliced), so air outside it is not cut.
+//! the level (a mesh stock — a casting — is sliced), and the tool centre runs at most a
+//! radius + 0.5 mm outside it.
 
 use super::area::slice_options;
 use super::linking::{LinkParams, Linker};
@@ -167,7 +168,9 @@ pub fn zlevel(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
                 };
             }
         }
-        let material = stock_section(ctx.stock, z, ctx.tolerances.chordal).offset(r + 1.0);
+        // The tool centre may run up to a radius and a half outside the stock, so every
+        // bit of stock next to the part is in reach.
+        let material = stock_section(ctx.stock, z, ctx.tolerances.chordal).offset(2.0 * r + 0.5);
         let guard = if p.stock_to_leave > 0.0 && !keep_out.is_empty() {
             keep_out.offset(p.stock_to_leave)
         } else {
