@@ -450,33 +450,8 @@ impl Toolpath {
     pub fn bounds(&self, start: Option<DVec3>) -> Aabb3 {
         let mut b = Aabb3::EMPTY;
         for st in self.walk(start) {
-            match st.mv {
-                Move::Rapid { to } | Move::Linear { to, .. } => {
-                    b.grow(st.from);
-                    b.grow(*to);
-                }
-                Move::Arc {
-                    to,
-                    center,
-                    plane,
-                    dir,
-                    extra_turns,
-                    ..
-                } => {
-                    b = b.union(
-                        &ArcGeometry::new(st.from, *to, *center, *plane, *dir, *extra_turns)
-                            .bounds(),
-                    );
-                }
-                Move::Cycle(c) => {
-                    b.grow(st.from);
-                    for m in expand_cycle(c, st.from) {
-                        if let Some(t) = m.target() {
-                            b.grow(t);
-                        }
-                    }
-                }
-                _ => {}
+            if st.mv.target().is_some() {
+                b = b.union(&move_bounds(st.from, st.mv));
             }
         }
         b
@@ -523,6 +498,39 @@ impl Toolpath {
         }
         v
     }
+}
+
+/// Bounds of what the tool tip passes through in one move from `from` (arcs exactly,
+/// cycles to the bottom); empty for moves that do not move.
+pub fn move_bounds(from: DVec3, m: &Move) -> Aabb3 {
+    match m {
+        Move::Rapid { to } | Move::Linear { to, .. } => Aabb3::from_points([from, *to]),
+        Move::Arc {
+            to,
+            center,
+            plane,
+            dir,
+            extra_turns,
+            ..
+        } => ArcGeometry::new(from, *to, *center, *plane, *dir, *extra_turns).bounds(),
+        Move::Cycle(c) => {
+            let mut b = Aabb3::from_points([from]);
+            for m in expand_cycle(c, from) {
+                if let Some(t) = m.target() {
+                    b.grow(t);
+                }
+            }
+            b
+        }
+        _ => Aabb3::EMPTY,
+    }
+}
+
+/// Lengths of one move from `from`.
+pub fn move_lengths(from: DVec3, m: &Move) -> Lengths {
+    let mut l = Lengths::default();
+    add_length(&mut l, from, m);
+    l
 }
 
 fn add_length(l: &mut Lengths, from: DVec3, m: &Move) {

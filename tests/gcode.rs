@@ -488,3 +488,56 @@ fn state_for_resume() {
     a.selected_tool = b.selected_tool;
     assert_eq!(a, b);
 }
+
+#[test]
+fn swarf_check_exit_codes_and_json() {
+    let dir = std::env::temp_dir().join(format!("swarf-check-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = dir.join("good.nc");
+    std::fs::write(
+        &good,
+        "G21 G90\nG0 X0 Y0 Z5\nG1 Z-1 F100\nG1 X10 Y10\nG0 Z5\nM30\n",
+    )
+    .unwrap();
+    let bad = dir.join("bad.nc");
+    std::fs::write(
+        &bad,
+        "G21 G90\nG0 X0 Y0 Z5\nG1 X10\nG81 X1 Z-1 R1 F10\nM3 S30000\n",
+    )
+    .unwrap();
+    let check = |file: &std::path::Path, extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_swarf"))
+            .arg("check")
+            .arg(file)
+            .args(["--machine", "grbl-3018"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = check(&good, &["--json", "--offset", "-150,-90,-20"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "lines", "moves", "rapid_mm", "feed_mm", "bbox", "errors", "warnings",
+    ] {
+        assert!(v.get(key).is_some(), "no `{key}` in {v}");
+    }
+    assert_eq!(v["lines"], 6);
+    assert_eq!(v["moves"], 4);
+    assert!((v["feed_mm"].as_f64().unwrap() - (6.0 + 200f64.sqrt())).abs() < 1e-9);
+    assert_eq!(v["bbox"]["max"][0], 10.0);
+    // Errors: no feed on line 3, no canned cycles on Grbl (error:20) on line 4, spindle
+    // too fast on line 5.
+    let out = check(&bad, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("bad.nc:3:1: error (error:22)"), "{text}");
+    assert!(text.contains("bad.nc:4:1: error (error:20)"), "{text}");
+    assert!(text.contains("bad.nc:5:1: error: spindle speed"), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}

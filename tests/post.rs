@@ -631,3 +631,56 @@ fn post_errors_name_the_line_too_long() {
     let e = write(&sample(), &p, &ctx(None)).unwrap_err();
     assert!(e.message.contains("characters"), "{e}");
 }
+
+#[test]
+fn example_job_round_trips_through_every_post() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let job = swarf::job::Job::load(&root.join("examples/pocket_block.toml")).unwrap();
+    let out = job.run(&swarf::progress::Progress::none()).unwrap();
+    for p in posts_under_test() {
+        round_trip(&out.toolpath, &p).unwrap_or_else(|e| panic!("{e}"));
+    }
+}
+
+#[test]
+fn swarf_run_posts_with_the_named_post() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("swarf-post-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let nc = dir.join("out.nc");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_swarf"))
+        .arg("run")
+        .arg(root.join("examples/pocket_block.toml"))
+        .arg("-o")
+        .arg(&nc)
+        .args(["--post", "linuxcnc"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(&nc).unwrap();
+    assert!(text.starts_with('%') && text.contains("T2 M6"));
+    // The machine's default post (grbl) when none is named.
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_swarf"))
+        .arg("run")
+        .arg(root.join("examples/pocket_block.toml"))
+        .arg("-o")
+        .arg(&nc)
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        stdout.contains("Grbl 1.1") && stdout.contains("rewrite: "),
+        "{stdout}"
+    );
+    let text = std::fs::read_to_string(&nc).unwrap();
+    assert!(text
+        .lines()
+        .filter(|l| !l.starts_with('('))
+        .all(|l| !l.contains("M6")));
+    std::fs::remove_dir_all(&dir).ok();
+}

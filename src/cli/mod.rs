@@ -2,6 +2,7 @@
 //! file; this one parses arguments, dispatches, and maps errors to exit codes
 //! (0 success, 1 bad input or failed check, 2 usage).
 
+mod check;
 mod demo;
 mod emulate;
 #[cfg(feature = "gui")]
@@ -33,6 +34,8 @@ pub enum Command {
     Gui(gui::GuiArgs),
     /// Print a mesh's measures and validity report.
     Info(info::InfoArgs),
+    /// Check a G-code program against a machine: envelope, feeds, speeds, tools, lines.
+    Check(check::CheckArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
     Run(run::RunArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
@@ -65,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Gui(a) => gui::run(a),
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
+        Command::Check(a) => check::run(a),
         Command::Slice(a) => slice::run(a),
         Command::Send(a) => send::run(a),
         Command::Emulate(a) => emulate::run(a),

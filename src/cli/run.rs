@@ -12,6 +12,13 @@ pub struct RunArgs {
     /// Write the job report (per operation: lengths, warnings, what was not cut) as JSON.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Post the program to this G-code file.
+    #[arg(short = 'o', long = "output")]
+    pub output: Option<PathBuf>,
+    /// Post to use with `-o` (a shipped post or a post TOML file; default: the job's
+    /// post, else the machine's default post).
+    #[arg(long)]
+    pub post: Option<String>,
 }
 
 pub fn run(a: RunArgs) -> crate::Result<i32> {
@@ -47,10 +54,43 @@ pub fn run(a: RunArgs) -> crate::Result<i32> {
             println!("    not cut: {u}");
         }
     }
+    if let Some(path) = &a.output {
+        post_program(&job, &out.toolpath, path, a.post.as_deref())?;
+    }
     if let Some(p) = &a.report {
         let v = serde_json::json!({ "job": job.name, "operations": out.reports });
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json"))
             .map_err(|e| crate::Error::io(p, &e))?;
     }
     Ok(0)
+}
+
+/// Posts the job's toolpath to `path` and says what the post rewrote.
+fn post_program(
+    job: &Job,
+    toolpath: &crate::toolpath::Toolpath,
+    path: &std::path::Path,
+    post: Option<&str>,
+) -> crate::Result<()> {
+    let name = post
+        .or(job.post.as_deref())
+        .unwrap_or(&job.machine.default_post);
+    let post = crate::post::Post::load(name)?;
+    let ctx = crate::post::PostContext {
+        program: job.name.clone(),
+        machine: Some(&job.machine),
+        date: None,
+    };
+    let posted = crate::post::write(toolpath, &post, &ctx)?;
+    std::fs::write(path, &posted.text).map_err(|e| crate::Error::io(path, &e))?;
+    println!(
+        "posted {} lines for {} to {}",
+        posted.lines,
+        post.def.name,
+        path.display()
+    );
+    for r in &posted.rewrites {
+        println!("  rewrite: {r}");
+    }
+    Ok(())
 }

@@ -28,6 +28,10 @@
 //! [`interpret`] reads a whole text into a [`Toolpath`] (one section per tool, with
 //! `source_lines` filled) plus every diagnostic with line and column.
 //!
+//! # Lint
+//! [`check_reader`] streams a program through the interpreter and checks it against a
+//! [`crate::machine::Machine`] (`swarf check`).
+//!
 //! # Canon frame
 //! Canon is in millimetres, absolute, in the work coordinates of the frame active when
 //! the program starts (G54, whose origin is `Options::work_offsets[0]` in machine
@@ -36,9 +40,11 @@
 
 mod interp;
 pub mod lex;
+pub mod lint;
 
 pub use interp::{Distance, FeedMode, Interpreter, Motion, RetractMode, State, Units};
 pub use lex::{parse_line, Block, LexRules, Word};
+pub use lint::{check_reader, Bbox, Finding, LintOptions, LintReport};
 
 use crate::error::{Error, ErrorKind};
 use crate::machine::ControllerKind;

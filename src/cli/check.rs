@@ -1,0 +1,95 @@
+//! `swarf check FILE.nc --machine M [--post NAME] [--offset X,Y,Z] [--json]`: parse,
+//! interpret and lint a G-code program against a machine and its controller.
+
+use crate::gcode::{check_reader, Finding, LintOptions};
+use crate::machine::Machine;
+use crate::post::Post;
+use clap::Args;
+use glam::DVec3;
+use std::path::PathBuf;
+
+/// Arguments of `swarf check`.
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// The G-code program.
+    pub file: PathBuf,
+    /// Machine id (see machines/) or machine TOML file.
+    #[arg(long)]
+    pub machine: String,
+    /// Post whose dialect and line limit apply (default: the machine's default post).
+    #[arg(long)]
+    pub post: Option<String>,
+    /// Machine coordinates of work zero (G54) as X,Y,Z; without it the envelope is
+    /// checked by size only.
+    #[arg(long, value_parser = parse_xyz, allow_hyphen_values = true)]
+    pub offset: Option<DVec3>,
+    /// Print the summary and every finding as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_xyz(s: &str) -> Result<DVec3, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e}"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(DVec3::new(x, y, z)),
+        _ => Err(format!("`{s}`: give three numbers X,Y,Z")),
+    }
+}
+
+pub fn run(a: CheckArgs) -> crate::Result<i32> {
+    let machine = Machine::load(&a.machine)?;
+    let post = Post::load(a.post.as_deref().unwrap_or(&machine.default_post))?;
+    let mut o = LintOptions::new(machine);
+    o.dialect = post.def.dialect;
+    if post.def.lines.max_length > 0 {
+        o.max_line_length = Some(post.def.lines.max_length);
+    }
+    o.work_offset = a.offset;
+    let f = std::fs::File::open(&a.file).map_err(|e| crate::Error::io(&a.file, &e))?;
+    let r = check_reader(std::io::BufReader::with_capacity(1 << 16, f), &o)
+        .map_err(|e| e.in_file(&a.file))?;
+    if a.json {
+        let mut v = serde_json::to_value(&r).expect("report is plain data");
+        v["file"] = serde_json::json!(a.file.display().to_string());
+        v["machine"] = serde_json::json!(o.machine.id);
+        v["post"] = serde_json::json!(post.id);
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        let file = a.file.display();
+        let show = |f: &Finding, sev: &str| {
+            let code = f.code.map(|c| format!(" (error:{c})")).unwrap_or_default();
+            println!("{file}:{}:{}: {sev}{code}: {}", f.line, f.column, f.message);
+        };
+        for e in &r.errors {
+            show(e, "error");
+        }
+        for w in &r.warnings {
+            show(w, "warning");
+        }
+        let bbox = r.bbox.map_or("nothing moves".to_string(), |b| {
+            format!(
+                "X {:.3}..{:.3} Y {:.3}..{:.3} Z {:.3}..{:.3}",
+                b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2]
+            )
+        });
+        println!(
+            "{file}: {} lines, {} moves, feed {:.1} mm, rapid {:.1} mm, about {:.0} s; {bbox}; \
+             {} errors, {} warnings ({:?} on {}, post {})",
+            r.lines,
+            r.moves,
+            r.feed_mm,
+            r.rapid_mm,
+            r.time_s,
+            r.error_count,
+            r.warning_count,
+            o.dialect,
+            o.machine.id,
+            post.id
+        );
+    }
+    Ok(if r.ok() { 0 } else { 1 })
+}
