@@ -10,6 +10,7 @@ mod gui;
 mod info;
 mod run;
 mod send;
+mod sim;
 mod slice;
 mod surface;
 
@@ -40,6 +41,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
     Slice(slice::SliceArgs),
+    /// Simulate a G-code program on stock: removal, crashes, gouges, cycle time, pictures.
+    Sim(sim::SimArgs),
     /// Stream a G-code program to a controller (pre-flight check, progress, journal).
     Send(send::SendArgs),
     /// Run a simulated Grbl 1.1 on a pseudo-terminal and print its path.
@@ -70,6 +73,7 @@ pub fn main() -> ExitCode {
         Command::Run(a) => run::run(a),
         Command::Check(a) => check::run(a),
         Command::Slice(a) => slice::run(a),
+        Command::Sim(a) => sim::run(a),
         Command::Send(a) => send::run(a),
         Command::Emulate(a) => emulate::run(a),
         Command::Demo(a) => demo::run(a),

@@ -19,6 +19,12 @@ pub struct RunArgs {
     /// post, else the machine's default post).
     #[arg(long)]
     pub post: Option<String>,
+    /// Simulate the program on the job's stock (implied by --png and --stl); the report
+    /// gains a `simulation` key.
+    #[arg(long)]
+    pub sim: bool,
+    #[command(flatten)]
+    pub sim_options: super::sim::SimOptions,
 }
 
 pub fn run(a: RunArgs) -> crate::Result<i32> {
@@ -57,12 +63,28 @@ pub fn run(a: RunArgs) -> crate::Result<i32> {
     if let Some(path) = &a.output {
         post_program(&job, &out.toolpath, path, a.post.as_deref())?;
     }
+    let simulation = if a.sim || a.sim_options.png.is_some() || a.sim_options.stl.is_some() {
+        Some(super::sim::simulate_and_write(
+            &job.name,
+            &out.toolpath,
+            &crate::sim::SimTools::library(&job.tools),
+            &job.stock,
+            Some(&job.machine),
+            job.model.as_ref(),
+            &a.sim_options,
+        )?)
+    } else {
+        None
+    };
     if let Some(p) = &a.report {
-        let v = serde_json::json!({ "job": job.name, "operations": out.reports });
+        let mut v = serde_json::json!({ "job": job.name, "operations": out.reports });
+        if let Some(s) = &simulation {
+            v["simulation"] = serde_json::to_value(&s.report).unwrap_or_default();
+        }
         std::fs::write(p, serde_json::to_string_pretty(&v).expect("json"))
             .map_err(|e| crate::Error::io(p, &e))?;
     }
-    Ok(0)
+    Ok(simulation.as_ref().map(super::sim::verdict).unwrap_or(0))
 }
 
 /// Posts the job's toolpath to `path` and says what the post rewrote.
