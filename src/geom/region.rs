@@ -30,10 +30,10 @@
 
 use super::{Aabb2, DVec2, EPS};
 use cavalier_contours::polyline::{PlineCreation, PlineSource, PlineSourceMut, Polyline};
-use cavalier_contours::shape_algorithms::{Shape, ShapeOffsetOptions};
 use std::f64::consts::PI;
 
 pub mod boolean;
+pub mod offset;
 
 /// Loops whose absolute area is below this (mm²) are dropped from offset and boolean
 /// results as degenerate slivers.
@@ -682,36 +682,10 @@ impl Region {
     /// The region grown by `d` (`d > 0`: outward — outers grow, holes shrink; `d < 0`:
     /// inward) with round joins as true arcs. Islands and holes that meet merge; parts
     /// that vanish are gone. Open and zero-area results of the offsetter are dropped.
+    /// See the `offset` submodule for how runs of short lines are handled and how the
+    /// result is checked.
     pub fn offset(&self, d: f64) -> Region {
-        if self.loops.is_empty() || !d.is_finite() {
-            return self.clone();
-        }
-        if d.abs() < EPS {
-            return self.clone();
-        }
-        let plines: Vec<Polyline<f64>> = self
-            .loops
-            .iter()
-            .map(|c| c.cleaned(1e-9).to_pline())
-            .filter(|p| p.vertex_count() >= 2)
-            .collect();
-        let shape = Shape::from_plines(plines);
-        let opts = ShapeOffsetOptions::default();
-        // cavalier offsets to the left of travel for positive values: inward for CCW.
-        let out = shape.parallel_offset(-d, &opts);
-        let mut loops = Vec::new();
-        for ip in out.ccw_plines.iter().chain(out.cw_plines.iter()) {
-            let pl = &ip.polyline;
-            if !pl.is_closed() || pl.vertex_count() < 2 {
-                continue;
-            }
-            let c = Contour::from_pline(pl);
-            if c.signed_area().abs() <= MIN_LOOP_AREA {
-                continue;
-            }
-            loops.push(c);
-        }
-        Region { loops }
+        offset::offset(self, d, &offset::OffsetOptions::default())
     }
 }
 

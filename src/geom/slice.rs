@@ -67,7 +67,10 @@ pub struct SliceLevel {
     pub open_chains: usize,
 }
 
-/// Triangles bucketed by z-range for fast repeated slicing.
+/// Triangles bucketed by z-range for fast repeated slicing: buckets about as tall as the
+/// median triangle, each triangle listed in every bucket its z-range touches, and
+/// triangles spanning more than [`TALL_SPAN`] buckets (long walls) kept in one extra
+/// list that every level scans, so the index stays O(triangles) in size.
 #[derive(Debug, Clone)]
 pub struct SliceIndex<'a> {
     mesh: &'a Mesh,
@@ -76,20 +79,21 @@ pub struct SliceIndex<'a> {
     /// `bucket_start[k]..bucket_start[k+1]` indexes `items` for bucket k.
     bucket_start: Vec<u32>,
     items: Vec<u32>,
+    tall: Vec<u32>,
 }
+
+/// Triangles spanning more buckets than this go to the index's list of tall triangles.
+pub const TALL_SPAN: usize = 8;
 
 impl<'a> SliceIndex<'a> {
     /// Builds the index (O(triangles)).
     pub fn new(mesh: &'a Mesh) -> Self {
-        let n = mesh.triangles.len();
         let b = mesh.bounds();
-        let buckets = (n / 64).clamp(1, 4096);
         let (z0, z1) = if b.is_empty() {
             (0.0, 1.0)
         } else {
             (b.min.z, b.max.z)
         };
-        let dz = ((z1 - z0) / buckets as f64).max(1e-12);
         let zr = |t: &[u32; 3]| {
             let z = [
                 mesh.vertices[t[0] as usize].z,
@@ -98,14 +102,38 @@ impl<'a> SliceIndex<'a> {
             ];
             (z[0].min(z[1]).min(z[2]), z[0].max(z[1]).max(z[2]))
         };
+        let ok: Vec<u32> = (0..mesh.triangles.len() as u32)
+            .filter(|&i| valid(mesh, &mesh.triangles[i as usize]))
+            .collect();
+        // bucket height: the median z-extent of a sample of triangles
+        let mut ext: Vec<f64> = ok
+            .iter()
+            .step_by((ok.len() / 4096).max(1))
+            .map(|&i| {
+                let (lo, hi) = zr(&mesh.triangles[i as usize]);
+                hi - lo
+            })
+            .collect();
+        let range = (z1 - z0).max(1e-12);
+        let median = if ext.is_empty() {
+            range
+        } else {
+            let m = ext.len() / 2;
+            *ext.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
+        };
+        let buckets = ((range / median.max(range / 4096.0)).ceil() as usize).clamp(1, 4096);
+        let dz = range / buckets as f64;
         let bucket_of = |z: f64| (((z - z0) / dz).floor().max(0.0) as usize).min(buckets - 1);
         let mut count = vec![0u32; buckets + 1];
-        for t in &mesh.triangles {
-            if !valid(mesh, t) {
+        let mut tall = Vec::new();
+        for &i in &ok {
+            let (lo, hi) = zr(&mesh.triangles[i as usize]);
+            let (k0, k1) = (bucket_of(lo), bucket_of(hi));
+            if k1 - k0 + 1 > TALL_SPAN {
+                tall.push(i);
                 continue;
             }
-            let (lo, hi) = zr(t);
-            for c in &mut count[bucket_of(lo)..=bucket_of(hi)] {
+            for c in &mut count[k0..=k1] {
                 *c += 1;
             }
         }
@@ -115,13 +143,14 @@ impl<'a> SliceIndex<'a> {
         }
         let mut fill = bucket_start.clone();
         let mut items = vec![0u32; bucket_start[buckets] as usize];
-        for (i, t) in mesh.triangles.iter().enumerate() {
-            if !valid(mesh, t) {
+        for &i in &ok {
+            let (lo, hi) = zr(&mesh.triangles[i as usize]);
+            let (k0, k1) = (bucket_of(lo), bucket_of(hi));
+            if k1 - k0 + 1 > TALL_SPAN {
                 continue;
             }
-            let (lo, hi) = zr(t);
-            for k in bucket_of(lo)..=bucket_of(hi) {
-                items[fill[k] as usize] = i as u32;
+            for k in k0..=k1 {
+                items[fill[k] as usize] = i;
                 fill[k] += 1;
             }
         }
@@ -131,6 +160,7 @@ impl<'a> SliceIndex<'a> {
             dz,
             bucket_start,
             items,
+            tall,
         }
     }
 
@@ -198,7 +228,7 @@ impl<'a> SliceIndex<'a> {
     fn segments_at(&self, h: f64) -> Vec<Seg> {
         let m = self.mesh;
         let mut out = Vec::new();
-        for &ti in self.candidates(h) {
+        for &ti in self.candidates(h).iter().chain(&self.tall) {
             let t = m.triangles[ti as usize];
             let p = [
                 m.vertices[t[0] as usize],
