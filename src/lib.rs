@@ -12,8 +12,11 @@ pub mod emulator;
 pub mod error;
 pub mod gcode;
 pub mod geom;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod job;
 pub mod machine;
+pub mod post;
 pub mod progress;
 pub mod sim;
 pub mod tool;
