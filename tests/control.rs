@@ -545,3 +545,73 @@ fn cli_send_to_cli_emulate() {
     assert_eq!(st.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&st.stderr).contains("line 2"));
 }
+
+#[test]
+fn system_commands_jogging_and_homing() {
+    let emu = emulator(FaultPlan::default());
+    let mut link = SerialLink::open(emu.path.as_deref().unwrap(), 115_200).unwrap();
+    let t = Duration::from_secs(3);
+    let opt = session::build_options(&mut link, t).unwrap().unwrap();
+    assert_eq!((opt.planner_blocks, opt.rx_buffer), (15, 128));
+    let s = session::settings(&mut link, t).unwrap();
+    assert!(s.contains(&(110, "1000.000".to_string())), "{s:?}");
+    let r = session::command(&mut link, "$110=500.0", t).unwrap();
+    session::expect_ok(&r, "set").unwrap();
+    let s = session::settings(&mut link, t).unwrap();
+    assert!(s.contains(&(110, "500.000".to_string())));
+    let r = session::command(&mut link, "$999=1", t).unwrap();
+    assert_eq!(r.last(), Some(&swarf::control::Response::Error(3)));
+    assert!(session::parser_state(&mut link, t).unwrap().contains("G54"));
+    // Jog 10 mm in -X and come to rest there; modal state is not changed by the jog.
+    let p0 = session::status(&mut link, t).unwrap().mpos.unwrap();
+    session::jog(&mut link, "G91X-10F3000", t).unwrap();
+    let s = session::wait_for_state(&mut link, t, |s| s.state == Some(MachineState::Idle)).unwrap();
+    assert!((s.mpos.unwrap().x - (p0.x - 10.0)).abs() < 1e-3, "{s:?}");
+    assert!(session::parser_state(&mut link, t).unwrap().contains("G90"));
+    // A jog past the travel is refused with error:15.
+    let r = session::command(&mut link, "$J=G91X-1000F3000", t).unwrap();
+    assert_eq!(r.last(), Some(&swarf::control::Response::Error(15)));
+    // A long jog cancelled in flight stops short of its target.
+    session::jog(&mut link, "G91X-200F200", t).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    session::jog_cancel(&mut link).unwrap();
+    let s = session::wait_for_state(&mut link, t, |s| s.state == Some(MachineState::Idle)).unwrap();
+    let x = s.mpos.unwrap().x;
+    assert!(x < p0.x - 10.0 && x > p0.x - 210.0, "{x}");
+    // Homing returns to the home corner.
+    session::home(&mut link, Duration::from_secs(10)).unwrap();
+    let s = session::status(&mut link, t).unwrap();
+    assert_eq!(s.mpos, Some(DVec3::ZERO));
+    assert_eq!(s.state, Some(MachineState::Idle));
+}
+
+#[test]
+fn grblhal_buffer_sizes_come_from_opt() {
+    let m = Machine::load("grblhal-router-800").unwrap();
+    let emu = emulator::spawn_pty(
+        &m,
+        EmulatorConfig::for_machine(&m),
+        SPEED,
+        FaultPlan::default(),
+    )
+    .unwrap();
+    let mut link = SerialLink::open(emu.path.as_deref().unwrap(), 115_200).unwrap();
+    let opts = StreamOptions {
+        config: fast_config(),
+        limit: Duration::from_secs(20),
+        ..Default::default()
+    };
+    let (s, _) = session::stream(
+        &mut link,
+        Program::from_text(&program()),
+        &opts,
+        None,
+        &Progress::none(),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(s.outcome, Outcome::Completed);
+    assert_eq!(s.rx_buffer, 1024);
+    assert!(s.max_inflight_bytes > 128, "{}", s.max_inflight_bytes);
+    assert_eq!(emu.with(|g| g.dropped_bytes()), 0);
+}

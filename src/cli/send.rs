@@ -236,13 +236,17 @@ pub(crate) fn stream_interactive(
             if take_interrupt() {
                 let _ = ctx.send(Command::Hold);
                 if interactive {
-                    if let Some(b) = &bar {
-                        b.suspend(|| {});
-                    }
-                    eprint!("\nfeed hold. [r]esume or [s]top? ");
-                    let _ = std::io::stderr().flush();
-                    let mut answer = String::new();
-                    let _ = std::io::stdin().lock().read_line(&mut answer);
+                    let ask = || {
+                        eprint!("\nfeed hold. [r]esume or [s]top? ");
+                        let _ = std::io::stderr().flush();
+                        let mut answer = String::new();
+                        let _ = std::io::stdin().lock().read_line(&mut answer);
+                        answer
+                    };
+                    let answer = match &bar {
+                        Some(b) => b.suspend(ask),
+                        None => ask(),
+                    };
                     if answer.trim_start().starts_with('r') {
                         let _ = ctx.send(Command::Resume);
                     } else {

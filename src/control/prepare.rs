@@ -24,12 +24,17 @@ pub struct Preflight {
     pub planned_s: f64,
     /// Lines longer than the controller keeps.
     pub too_long: Vec<usize>,
+    /// Axes along which the program spans more than the machine travels (no work
+    /// offset can make it fit): (axis, program extent, travel).
+    pub too_large: Vec<(char, f64, f64)>,
 }
 
 impl Preflight {
     /// True when the controller would reject nothing.
     pub fn is_clean(&self) -> bool {
-        self.too_long.is_empty() && !self.diagnostics.iter().any(|d| d.is_error())
+        self.too_long.is_empty()
+            && self.too_large.is_empty()
+            && !self.diagnostics.iter().any(|d| d.is_error())
     }
     /// The first problem as an error naming `file` and the line.
     pub fn first_error(&self, file: Option<&std::path::Path>) -> Option<Error> {
@@ -40,6 +45,16 @@ impl Preflight {
                     "Grbl would answer error:{c} ({}); fix the line or pass --force",
                     crate::control::protocol::error_text(c.min(255) as u8)
                 ));
+            }
+            return Some(e);
+        }
+        if let Some(&(axis, extent, travel)) = self.too_large.first() {
+            let mut e = Error::invalid(format!(
+                "the program spans {extent:.3} mm in {axis}, the machine travels only {travel:.3} mm"
+            ))
+            .hint("check the units (G20/G21) and the machine definition");
+            if let Some(f) = file {
+                e = e.in_file(f);
             }
             return Some(e);
         }
@@ -80,7 +95,19 @@ pub fn preflight(text: &str, machine: &Machine) -> Result<Preflight> {
         .map(|l| l.source_line)
         .collect();
     let planned_s = planner::estimate(&interpreted.toolpath, machine).time_s;
+    let b = interpreted.toolpath.bounds(None);
+    let (lo, hi) = machine.envelope();
+    let mut too_large = Vec::new();
+    if !b.is_empty() {
+        let (size, travel) = (b.size(), hi - lo);
+        for (i, axis) in ['X', 'Y', 'Z'].into_iter().enumerate() {
+            if size[i] > travel[i] + 1e-6 {
+                too_large.push((axis, size[i], travel[i]));
+            }
+        }
+    }
     Ok(Preflight {
+        too_large,
         program,
         toolpath: interpreted.toolpath,
         diagnostics: interpreted.diagnostics,

@@ -173,3 +173,79 @@ pub fn default_journal_path(program: &Path) -> std::path::PathBuf {
     s.push(".journal");
     s.into()
 }
+
+/// `$X`: leave the alarm state.
+pub fn unlock(link: &mut dyn Link, timeout: Duration) -> Result<()> {
+    expect_ok(&command(link, "$X", timeout)?, "unlock ($X)")
+}
+
+/// `$H`: run the homing cycle (answers when done).
+pub fn home(link: &mut dyn Link, timeout: Duration) -> Result<()> {
+    expect_ok(&command(link, "$H", timeout)?, "homing ($H)")
+}
+
+/// `$J=…`: a jog, e.g. `G91X10F600`; answered when planned.
+pub fn jog(link: &mut dyn Link, words: &str, timeout: Duration) -> Result<()> {
+    expect_ok(&command(link, &format!("$J={words}"), timeout)?, "jog")
+}
+
+/// Jog cancel (real-time 0x85).
+pub fn jog_cancel(link: &mut dyn Link) -> Result<()> {
+    send_realtime(link, realtime::JOG_CANCEL)
+}
+
+/// `$$`: the settings as (number, value).
+pub fn settings(link: &mut dyn Link, timeout: Duration) -> Result<Vec<(u16, String)>> {
+    let r = command(link, "$$", timeout)?;
+    expect_ok(&r, "settings ($$)")?;
+    Ok(r.into_iter()
+        .filter_map(|r| match r {
+            Response::Setting { number, value } => Some((number, value)),
+            _ => None,
+        })
+        .collect())
+}
+
+/// `$I`: the build options (buffer sizes), if the controller reports them.
+pub fn build_options(
+    link: &mut dyn Link,
+    timeout: Duration,
+) -> Result<Option<crate::control::protocol::BuildOptions>> {
+    let r = command(link, "$I", timeout)?;
+    expect_ok(&r, "build info ($I)")?;
+    Ok(r.into_iter().find_map(|r| match r {
+        Response::Options(o) => Some(o),
+        _ => None,
+    }))
+}
+
+/// `$G`: the parser state (`G0 G54 G17 …`).
+pub fn parser_state(link: &mut dyn Link, timeout: Duration) -> Result<String> {
+    let r = command(link, "$G", timeout)?;
+    expect_ok(&r, "parser state ($G)")?;
+    r.into_iter()
+        .find_map(|r| match r {
+            Response::ParserState(s) => Some(s),
+            _ => None,
+        })
+        .ok_or_else(|| Error::device("no [GC:…] in the answer to $G"))
+}
+
+/// Waits until a status report shows `pred`, polling every 20 ms, within `timeout`.
+pub fn wait_for_state(
+    link: &mut dyn Link,
+    timeout: Duration,
+    mut pred: impl FnMut(&StatusReport) -> bool,
+) -> Result<StatusReport> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        let s = status(link, Duration::from_millis(500))?;
+        if pred(&s) {
+            return Ok(s);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Err(Error::device(
+        "the controller did not reach the expected state in time",
+    ))
+}

@@ -1,0 +1,145 @@
+//! Streaming throughput: 10,000 short G-code lines to the emulated Grbl 1.1 (grbl-3018:
+//! 128-byte RX buffer, 15-block planner) over a modelled 115200-baud 8-N-1 line, in virtual
+//! time; character counting against the send-and-wait baseline.
+//! Run: `cargo bench --no-default-features --bench control`.
+//!
+//! Two programs of 10,000 lines along a large circle: in "motion-bound" each line's
+//! planned motion lasts 1.1 × its transmission time (a sender that keeps up keeps the
+//! planner full, the line is ~90 % busy); in "serial-bound" 0.8 × (motion outruns the
+//! line, which then should be ~100 % busy).
+
+use swarf::control::cosim::{run_virtual, VirtualRun};
+use swarf::control::prepare::{as_sent, options_for};
+use swarf::control::{Outcome, Program, StreamConfig, StreamCore};
+use swarf::emulator::{self, EmulatorConfig};
+use swarf::machine::Machine;
+use swarf::sim::planner::estimate_with;
+use swarf::sim::PlannerConfig;
+
+const LINES: usize = 10_000;
+const BAUD: u32 = 115_200;
+
+fn machine() -> Machine {
+    Machine::load("grbl-3018").unwrap()
+}
+
+/// 10,000 segments of length `step` mm along a circle of radius 40 mm.
+fn program(step: f64) -> String {
+    let (cx, cy, r) = (100.0, 90.0, 40.0);
+    let mut g = format!("G21G90G94\nG0X{:.4}Y{cy:.4}\nG1F1000\n", cx + r);
+    for i in 1..=LINES {
+        let a = i as f64 * step / r;
+        g.push_str(&format!(
+            "X{:.4}Y{:.4}\n",
+            cx + r * a.cos(),
+            cy + r * a.sin()
+        ));
+    }
+    g
+}
+
+/// Planned motion time per line over transmission time per line.
+fn ratio(step: f64, m: &Machine) -> f64 {
+    let text = program(step);
+    let tp = swarf::gcode::interpret(&as_sent(&text), &options_for(m))
+        .unwrap()
+        .toolpath;
+    let t = estimate_with(&tp, &PlannerConfig::from_machine(m), None).time_s;
+    let bytes = Program::from_text(&text).bytes() as f64;
+    t / (bytes * 10.0 / BAUD as f64)
+}
+
+/// The step whose motion/transmission ratio is `target` (bisection; ratio grows with step).
+fn step_for(target: f64, m: &Machine) -> f64 {
+    let (mut lo, mut hi): (f64, f64) = (1e-4, 0.2);
+    for _ in 0..40 {
+        let mid = (lo * hi).sqrt();
+        if ratio(mid, m) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (lo * hi).sqrt()
+}
+
+struct Figures {
+    run: VirtualRun,
+    starved: u64,
+    starved_s: f64,
+    motion_s: f64,
+    max_planned: usize,
+}
+
+fn stream(text: &str, send_and_wait: bool) -> Figures {
+    let m = machine();
+    // The tool starts where the circle does, so the figures are the stream's alone.
+    let mut cfg = EmulatorConfig::for_machine(&m);
+    cfg.start_position = emulator::runner::default_g54(&m) + glam::DVec3::new(140.0, 90.0, 0.0);
+    let mut g = emulator::build(&m, cfg);
+    let cfg = StreamConfig {
+        send_and_wait,
+        ..Default::default()
+    };
+    let mut core = StreamCore::new(Program::from_text(text), cfg);
+    let run = run_virtual(&mut core, &mut g, BAUD, 7200.0, 0.001, &mut |_| {});
+    assert!(run.finished && core.outcome() == Some(&Outcome::Completed));
+    assert_eq!(g.dropped_bytes(), 0);
+    let (starved, starved_s) = g.starvation();
+    let start = g.first_motion_start().unwrap_or(0.0);
+    let end = g.log().last().map(|m| m.end_time).unwrap_or(0.0);
+    Figures {
+        run,
+        starved,
+        starved_s,
+        motion_s: end - start,
+        max_planned: g.max_planned(),
+    }
+}
+
+fn report(name: &str, text: &str) {
+    let m = machine();
+    let tp = swarf::gcode::interpret(&as_sent(text), &options_for(&m))
+        .unwrap()
+        .toolpath;
+    let planned = estimate_with(&tp, &PlannerConfig::from_machine(&m), None).time_s;
+    for (mode, saw) in [("character counting", false), ("send-and-wait", true)] {
+        let f = stream(text, saw);
+        println!(
+            "{name:>13} | {mode:<18} | line busy {:5.1} % | planner starved {:5} times ({:6.2} s) | motion {:7.2} s (planned {:7.2} s) | peak planner {:2} blocks | streaming {:6.2} s",
+            f.run.line_utilisation * 100.0,
+            f.starved,
+            f.starved_s,
+            f.motion_s,
+            planned,
+            f.max_planned,
+            f.run.streaming_s,
+        );
+    }
+}
+
+fn main() {
+    let m = machine();
+    let (s1, s2) = (step_for(1.1, &m), step_for(0.8, &m));
+    let motion_bound = program(s1);
+    let serial_bound = program(s2);
+    println!(
+        "segment length: motion-bound {s1:.5} mm (planned/TX {:.3}), serial-bound {s2:.5} mm (planned/TX {:.3})",
+        ratio(s1, &m),
+        ratio(s2, &m)
+    );
+    println!(
+        "10,000 lines, {} bytes, 115200 baud 8-N-1 (86.8 µs a byte), grbl-3018 (RX 128 B, 15 blocks, 50 mm/s²)",
+        Program::from_text(&motion_bound).bytes()
+    );
+    report("motion-bound", &motion_bound);
+    report("serial-bound", &serial_bound);
+    divan::main();
+}
+
+/// Wall time to simulate the whole 10,000-line stream (character counting).
+#[divan::bench(sample_count = 3, sample_size = 1)]
+fn simulate_stream_character_counting(b: divan::Bencher) {
+    let text = program(step_for(1.1, &machine()));
+    b.bench(|| stream(&text, false).run.line_utilisation);
+}
