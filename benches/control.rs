@@ -69,6 +69,7 @@ struct Figures {
     starved_s: f64,
     motion_s: f64,
     max_planned: usize,
+    mean_planned: f64,
 }
 
 fn stream(text: &str, send_and_wait: bool) -> Figures {
@@ -94,6 +95,7 @@ fn stream(text: &str, send_and_wait: bool) -> Figures {
         starved_s,
         motion_s: end - start,
         max_planned: g.max_planned(),
+        mean_planned: g.mean_planned(),
     }
 }
 
@@ -106,13 +108,14 @@ fn report(name: &str, text: &str) {
     for (mode, saw) in [("character counting", false), ("send-and-wait", true)] {
         let f = stream(text, saw);
         println!(
-            "{name:>13} | {mode:<18} | line busy {:5.1} % | planner starved {:5} times ({:6.2} s) | motion {:7.2} s (planned {:7.2} s) | peak planner {:2} blocks | streaming {:6.2} s",
+            "{name:>13} | {mode:<18} | line busy {:5.1} % | planner ran empty {:3} times ({:5.2} s) | blocks planned: mean {:5.2}, peak {:2} | motion {:6.2} s (planned {:6.2} s) | streaming {:6.2} s",
             f.run.line_utilisation * 100.0,
             f.starved,
             f.starved_s,
+            f.mean_planned,
+            f.max_planned,
             f.motion_s,
             planned,
-            f.max_planned,
             f.run.streaming_s,
         );
     }

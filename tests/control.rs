@@ -615,3 +615,11 @@ fn grblhal_buffer_sizes_come_from_opt() {
     assert!(s.max_inflight_bytes > 128, "{}", s.max_inflight_bytes);
     assert_eq!(emu.with(|g| g.dropped_bytes()), 0);
 }
+
+#[test]
+fn cli_demo_runs_a_whole_job_on_the_emulator() {
+    let st = swarf().args(["demo", "--speed", "500"]).output().unwrap();
+    let out = String::from_utf8_lossy(&st.stdout);
+    assert_eq!(st.status.code(), Some(0), "{out}\n{}", String::from_utf8_lossy(&st.stderr));
+    assert!(out.contains("done:") && out.contains("moves executed"), "{out}");
+}

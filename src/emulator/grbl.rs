@@ -144,6 +144,7 @@ pub struct Grbl {
     idle_since: Option<f64>,
     was_busy: bool,
     first_motion: Option<f64>,
+    occupancy: (f64, f64),
 }
 
 fn grbl_settings(m: &Machine, cfg: &EmulatorConfig) -> BTreeMap<u16, String> {
@@ -275,6 +276,7 @@ impl Grbl {
             idle_since: None,
             was_busy: false,
             first_motion: None,
+            occupancy: (0.0, 0.0),
         };
         let p = g.canon_position();
         g.exec.reset(p);
@@ -521,6 +523,10 @@ impl Grbl {
         );
         if moving {
             let rate = self.overrides.feed as f64 / 100.0;
+            if !self.motion_idle() {
+                self.occupancy.0 += self.motion.planned() as f64 * dt * rate;
+                self.occupancy.1 += dt * rate;
+            }
             self.motion_time += dt * rate;
         }
         for _ in 0..10_000 {
@@ -1008,6 +1014,16 @@ impl Grbl {
             self.idle_since = Some(self.motion_time);
         }
         self.was_busy = motion_busy;
+    }
+
+    /// Mean number of blocks planned while in motion (time-weighted): how much look-ahead
+    /// the planner had. A planner kept full shows its capacity.
+    pub fn mean_planned(&self) -> f64 {
+        if self.occupancy.1 > 0.0 {
+            self.occupancy.0 / self.occupancy.1
+        } else {
+            0.0
+        }
     }
 
     /// Forgets the idle gaps so far (call when the program starts).
