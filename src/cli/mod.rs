@@ -8,6 +8,7 @@ mod emulate;
 mod gui;
 mod info;
 mod run;
+mod sim;
 mod send;
 mod slice;
 mod surface;
@@ -37,6 +38,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
     Slice(slice::SliceArgs),
+    /// Simulate a G-code program on stock: removal, crashes, gouges, cycle time, pictures.
+    Sim(sim::SimArgs),
     /// Stream a G-code program to a controller (pre-flight check, progress, journal).
     Send(send::SendArgs),
     /// Run a simulated Grbl 1.1 on a pseudo-terminal and print its path.
@@ -66,6 +69,7 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Slice(a) => slice::run(a),
+        Command::Sim(a) => sim::run(a),
         Command::Send(a) => send::run(a),
         Command::Emulate(a) => emulate::run(a),
         Command::Demo(a) => demo::run(a),
