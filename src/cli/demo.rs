@@ -90,10 +90,13 @@ pub fn run(a: DemoArgs) -> Result<i32> {
         &opts,
         pf.planned_s / a.speed,
     )?;
-    let (moves, t) = emu.with(|g| (g.log().len(), g.now()));
+    let (moves, t) = emu.with(|g| {
+        let end = g.log().last().map_or(0.0, |m| m.end_time);
+        (g.log().len(), end - g.first_motion_start().unwrap_or(end))
+    });
     super::send::print_summary(&summary, &pf.program, &journal);
     println!(
-        "emulator: {moves} moves executed in {} of machine time (planned {})",
+        "emulator: {moves} moves executed in {} of machine motion from the home corner (planned {} from the program's first point)",
         super::send::hms(t),
         super::send::hms(pf.planned_s)
     );
