@@ -18,6 +18,8 @@ pub struct Workstation {
     pub show_stock: bool,
     /// Fit the view to the contents on the next frame.
     pub refit: bool,
+    /// The simulation picture uploaded as a texture, made when a simulation arrives.
+    sim_texture: Option<egui::TextureHandle>,
 }
 
 impl Workstation {
@@ -35,6 +37,7 @@ impl Workstation {
             show_model: true,
             show_stock: true,
             refit: true,
+            sim_texture: None,
         }
     }
 
@@ -52,6 +55,12 @@ impl Workstation {
             .resizable(true)
             .default_size(110.0)
             .show(ui, |ui| self.log(ui));
+        if self.ws.gcode.is_some() || self.ws.simulation.is_some() {
+            egui::Panel::right("results")
+                .resizable(true)
+                .default_size(420.0)
+                .show(ui, |ui| self.results(ui));
+        }
         egui::Panel::left("job")
             .resizable(true)
             .default_size(300.0)
@@ -77,6 +86,28 @@ impl Workstation {
             {
                 self.ws.start_run();
             }
+            let has_output = self.ws.output.is_some() && self.ws.running.is_none();
+            if ui
+                .add_enabled(has_output, egui::Button::new("Post G-code"))
+                .clicked()
+            {
+                self.ws.post();
+            }
+            if ui
+                .add_enabled(has_output, egui::Button::new("Simulate"))
+                .clicked()
+            {
+                self.sim_texture = None;
+                self.ws.start_simulation();
+            }
+            let res = ui.label("at");
+            ui.add(
+                egui::DragValue::new(&mut self.ws.sim_resolution)
+                    .range(0.02..=5.0)
+                    .speed(0.01)
+                    .suffix(" mm"),
+            )
+            .labelled_by(res.id);
             if let Some(bg) = &self.ws.running {
                 let (done, total) = bg.progress.position();
                 let f = if total > 0 {
@@ -170,6 +201,74 @@ impl Workstation {
                     ui.colored_label(egui::Color32::from_rgb(255, 167, 38), format!("    {w}"));
                 }
             }
+        }
+    }
+
+    fn results(&mut self, ui: &mut egui::Ui) {
+        if let Some(sim) = &self.ws.simulation {
+            ui.strong("Simulation");
+            let tex = self.sim_texture.get_or_insert_with(|| {
+                let img = egui::ColorImage::from_rgb(
+                    [sim.image.width, sim.image.height],
+                    &sim.image.pixels,
+                );
+                ui.ctx()
+                    .load_texture("simulation", img, egui::TextureOptions::LINEAR)
+            });
+            let w = ui.available_width();
+            let h = w * sim.image.height as f32 / sim.image.width.max(1) as f32;
+            ui.image((tex.id(), egui::vec2(w, h)));
+            let r = &sim.report;
+            egui::Grid::new("sim-report")
+                .num_columns(2)
+                .striped(true)
+                .show(ui, |ui| {
+                    let mut row = |k: &str, v: String| {
+                        ui.label(k);
+                        ui.label(v);
+                        ui.end_row();
+                    };
+                    row("Resolution", format!("{} mm", r.resolution_mm));
+                    row(
+                        "Removed",
+                        format!(
+                            "{:.0} mm³ of {:.0}",
+                            r.removed_volume_mm3, r.stock_volume_mm3
+                        ),
+                    );
+                    row("Rapid collisions", r.rapid_collisions.len().to_string());
+                    row("Plunges", r.plunges.len().to_string());
+                    row("Shank contacts", r.shank_contacts.len().to_string());
+                    row(
+                        "Gouges",
+                        format!(
+                            "{} (deepest {:.3} mm)",
+                            r.gouges.count, r.gouges.max_depth_mm
+                        ),
+                    );
+                    row(
+                        "Cycle time",
+                        r.time_s.map_or("?".into(), workspace::format_duration),
+                    );
+                    row(
+                        "Naive time",
+                        r.naive_time_s
+                            .map_or("?".into(), workspace::format_duration),
+                    );
+                });
+            ui.separator();
+        }
+        if let Some(g) = &self.ws.gcode {
+            ui.strong(format!("G-code ({} lines)", g.lines));
+            let lines: Vec<&str> = g.text.lines().collect();
+            let row_h = ui.text_style_height(&egui::TextStyle::Monospace);
+            egui::ScrollArea::both()
+                .auto_shrink([false, false])
+                .show_rows(ui, row_h, lines.len(), |ui, range| {
+                    for line in &lines[range] {
+                        ui.monospace(*line);
+                    }
+                });
         }
     }
 
@@ -344,6 +443,47 @@ mod tests {
         );
         let ctx = egui::Context::default();
         frame(&mut w, &ctx);
+    }
+
+    /// A job with a box model and one facing operation, written to a temporary folder.
+    fn facing_job() -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("swarf-gui-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let m = crate::geom::mesh::box_mesh(
+            crate::geom::DVec3::ZERO,
+            crate::geom::DVec3::new(30.0, 20.0, 10.0),
+        );
+        let mut bytes = Vec::new();
+        crate::geom::stl::write_binary(&m, &mut bytes).unwrap();
+        std::fs::write(d.join("block.stl"), bytes).unwrap();
+        let job = "model = \"block.stl\"\nmachine = \"grbl-3018\"\n[[tool]]\nnumber = 1\nkind = \"flat\"\ndiameter = 6\n\
+                   [stock]\nmargin = [2, 2, 1]\n[[operation]]\nkind = \"face\"\ntool = 1\ndepth = 1.0\n";
+        std::fs::write(d.join("job.toml"), job).unwrap();
+        d.join("job.toml")
+    }
+
+    #[test]
+    fn run_post_and_simulate_a_job_headless() {
+        let ctx = egui::Context::default();
+        let mut w = Workstation::new(Some(facing_job()));
+        assert!(w.ws.job.is_some(), "{:?}", w.ws.messages);
+        w.ws.start_run();
+        w.ws.wait();
+        assert!(w.ws.output.is_some(), "{:?}", w.ws.messages);
+        w.ws.post();
+        let g = w.ws.gcode.as_ref().expect("posted");
+        assert!(g.text.contains("G1") && g.text.contains("M3"));
+        w.ws.sim_resolution = 0.5;
+        w.ws.start_simulation();
+        w.ws.wait();
+        let sim = w.ws.simulation.as_ref().expect("simulated");
+        // Facing 1 mm off a 34 × 24 stock removes about 34 × 24 × 1 mm³.
+        let removed = sim.report.removed_volume_mm3;
+        assert!((removed - 816.0).abs() < 0.1 * 816.0, "{removed}");
+        assert_eq!(sim.report.rapid_collisions.len(), 0);
+        let out = frame(&mut w, &ctx);
+        assert!(out.shapes.len() > 20);
+        assert!(w.sim_texture.is_some());
     }
 
     #[test]

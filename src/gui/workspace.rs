@@ -5,7 +5,10 @@ use super::view::{self, PathRun};
 use crate::geom::validate::{self, MeshReport};
 use crate::geom::{Aabb3, DVec3};
 use crate::job::{Job, JobOutput};
+use crate::post::{self, Post, PostContext, Posted};
 use crate::progress::Progress;
+use crate::sim::render::Image;
+use crate::sim::{output::SimReport, planner, render, verify, SimConfig, SimTools, Simulation};
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver};
 
@@ -17,15 +20,26 @@ pub enum Level {
     Error,
 }
 
+/// What background work hands back.
+pub enum Finished {
+    Ran(crate::Result<JobOutput>),
+    Simulated(crate::Result<SimOutcome>),
+}
+
+/// A finished simulation: its report and a picture of the cut stock.
+pub struct SimOutcome {
+    pub report: SimReport,
+    pub image: Image,
+}
+
 /// Work running on another thread.
 pub struct Background {
     pub what: String,
     pub progress: Progress,
-    rx: Receiver<crate::Result<JobOutput>>,
+    rx: Receiver<Finished>,
 }
 
 /// The workstation's state, independent of any window.
-#[derive(Default)]
 pub struct Workspace {
     /// The job file field.
     pub job_path: String,
@@ -40,6 +54,11 @@ pub struct Workspace {
     pub stock_edges: Vec<[DVec3; 2]>,
     /// Per section: drawn or hidden.
     pub visible: Vec<bool>,
+    /// The program as posted for the job's machine.
+    pub gcode: Option<Posted>,
+    pub simulation: Option<SimOutcome>,
+    /// Simulation cell size (mm).
+    pub sim_resolution: f64,
 }
 
 impl Workspace {
@@ -91,16 +110,66 @@ impl Workspace {
         if self.running.is_some() {
             return;
         }
+        self.spawn("running operations", move |p| Finished::Ran(job.run(p)));
+    }
+
+    fn spawn(&mut self, what: &str, work: impl FnOnce(&Progress) -> Finished + Send + 'static) {
         let progress = Progress::none();
         let p = progress.clone();
         let (tx, rx) = channel();
         std::thread::spawn(move || {
-            let _ = tx.send(job.run(&p));
+            let _ = tx.send(work(&p));
         });
         self.running = Some(Background {
-            what: "running operations".into(),
+            what: what.into(),
             progress,
             rx,
+        });
+    }
+
+    /// Posts the toolpath with the job's post (or the machine's default post).
+    pub fn post(&mut self) {
+        let (Some(job), Some(out)) = (&self.job, &self.output) else {
+            self.say(Level::Warning, "run the operations first");
+            return;
+        };
+        let name = job
+            .post
+            .clone()
+            .unwrap_or_else(|| job.machine.default_post.clone());
+        let ctx = PostContext {
+            program: job.name.clone(),
+            machine: Some(&job.machine),
+            date: None,
+        };
+        match Post::load(&name).and_then(|p| post::write(&out.toolpath, &p, &ctx)) {
+            Ok(posted) => {
+                self.say(
+                    Level::Info,
+                    format!("posted {} lines with the `{name}` post", posted.lines),
+                );
+                for r in &posted.rewrites {
+                    self.say(Level::Info, format!("post: {r}"));
+                }
+                self.gcode = Some(posted);
+            }
+            Err(e) => self.say(Level::Error, e.to_string()),
+        }
+    }
+
+    /// Starts simulating the toolpath on the job's stock, verified against the model.
+    pub fn start_simulation(&mut self) {
+        let (Some(job), Some(out)) = (self.job.clone(), &self.output) else {
+            self.say(Level::Warning, "run the operations first");
+            return;
+        };
+        if self.running.is_some() {
+            return;
+        }
+        let tp = out.toolpath.clone();
+        let resolution = self.sim_resolution;
+        self.spawn("simulating", move |p| {
+            Finished::Simulated(simulate(&job, &tp, resolution, p))
         });
     }
 
@@ -110,7 +179,30 @@ impl Workspace {
             return false;
         };
         match bg.rx.try_recv() {
-            Ok(result) => {
+            Ok(Finished::Simulated(result)) => {
+                self.running = None;
+                match result {
+                    Ok(s) => {
+                        let r = &s.report;
+                        self.say(
+                            Level::Info,
+                            format!(
+                                "simulated at {} mm: removed {:.0} mm³, {} rapid collisions, {} plunges, {} gouges, time {}",
+                                r.resolution_mm,
+                                r.removed_volume_mm3,
+                                r.rapid_collisions.len(),
+                                r.plunges.len(),
+                                r.gouges.count,
+                                r.time_s.map_or("?".into(), format_duration)
+                            ),
+                        );
+                        self.simulation = Some(s);
+                    }
+                    Err(e) => self.say(Level::Error, e.to_string()),
+                }
+                true
+            }
+            Ok(Finished::Ran(result)) => {
                 self.running = None;
                 match result {
                     Ok(out) => {
@@ -163,8 +255,11 @@ impl Workspace {
         }
     }
 
-    /// Replaces the results and the geometry derived from them.
+    /// Replaces the results and the geometry derived from them; the posted program and
+    /// the simulation of the old results are dropped.
     pub fn set_output(&mut self, out: Option<JobOutput>) {
+        self.gcode = None;
+        self.simulation = None;
         self.runs = out
             .as_ref()
             .map(|o| view::path_runs(&o.toolpath, 0.02))
@@ -187,4 +282,70 @@ impl Workspace {
         }
         b
     }
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Workspace {
+            job_path: String::new(),
+            job: None,
+            model_report: None,
+            output: None,
+            messages: Vec::new(),
+            running: None,
+            runs: Vec::new(),
+            model_edges: Vec::new(),
+            stock_edges: Vec::new(),
+            visible: Vec::new(),
+            gcode: None,
+            simulation: None,
+            sim_resolution: 0.25,
+        }
+    }
+}
+
+/// "1 h 02 min 03 s" style.
+pub fn format_duration(s: f64) -> String {
+    let t = s.max(0.0).round() as u64;
+    let (h, m, sec) = (t / 3600, t / 60 % 60, t % 60);
+    if h > 0 {
+        format!("{h} h {m:02} min {sec:02} s")
+    } else if m > 0 {
+        format!("{m} min {sec:02} s")
+    } else {
+        format!("{sec} s")
+    }
+}
+
+/// Simulates `tp` on the job's stock at `resolution`, verifies it against the model and
+/// estimates the cycle time on the job's machine.
+fn simulate(
+    job: &Job,
+    tp: &crate::toolpath::Toolpath,
+    resolution: f64,
+    p: &Progress,
+) -> crate::Result<SimOutcome> {
+    let started = std::time::Instant::now();
+    let cfg = SimConfig {
+        resolution,
+        with_verification: job.model.is_some(),
+        ..Default::default()
+    };
+    let mut sim = Simulation::new(tp, &SimTools::library(&job.tools), &job.stock, &cfg)?;
+    sim.run(p)?;
+    let check = job
+        .model
+        .as_ref()
+        .map(|m| verify::verify(&sim, m, &Default::default()));
+    let time = planner::estimate(tp, &job.machine);
+    let report = crate::sim::output::report(
+        &job.name,
+        resolution,
+        &sim,
+        check.as_ref(),
+        Some(&time),
+        started.elapsed().as_secs_f64(),
+    );
+    let image = render::render(sim.stock(), check.as_ref(), 360);
+    Ok(SimOutcome { report, image })
 }
