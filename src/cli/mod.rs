@@ -8,8 +8,8 @@ mod emulate;
 mod gui;
 mod info;
 mod run;
-mod sim;
 mod send;
+mod sim;
 mod slice;
 mod surface;
 

@@ -23,7 +23,7 @@ pub enum Level {
 /// What background work hands back.
 pub enum Finished {
     Ran(crate::Result<JobOutput>),
-    Simulated(crate::Result<SimOutcome>),
+    Simulated(crate::Result<Box<SimOutcome>>),
 }
 
 /// A finished simulation: its report and a picture of the cut stock.
@@ -196,7 +196,7 @@ impl Workspace {
                                 r.time_s.map_or("?".into(), format_duration)
                             ),
                         );
-                        self.simulation = Some(s);
+                        self.simulation = Some(*s);
                     }
                     Err(e) => self.say(Level::Error, e.to_string()),
                 }
@@ -324,7 +324,7 @@ fn simulate(
     tp: &crate::toolpath::Toolpath,
     resolution: f64,
     p: &Progress,
-) -> crate::Result<SimOutcome> {
+) -> crate::Result<Box<SimOutcome>> {
     let started = std::time::Instant::now();
     let cfg = SimConfig {
         resolution,
@@ -347,5 +347,5 @@ fn simulate(
         started.elapsed().as_secs_f64(),
     );
     let image = render::render(sim.stock(), check.as_ref(), 360);
-    Ok(SimOutcome { report, image })
+    Ok(Box::new(SimOutcome { report, image }))
 }
