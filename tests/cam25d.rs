@@ -343,7 +343,8 @@ fn no_plunge_into_material(tp: &Toolpath, top: f64, r: f64) {
 /// stock box `off` (min, max in XY).
 fn no_plunge_except_off_stock(tp: &Toolpath, top: f64, r: f64, off: Option<(DVec2, DVec2)>) {
     let pts = tp.sample(None, 0.01);
-    let mut cut: Vec<swarf::geom::DVec3> = Vec::new();
+    // Feed segments cut so far: the tool swept every point between their ends.
+    let mut cut: Vec<(swarf::geom::DVec3, swarf::geom::DVec3)> = Vec::new();
     for w in pts.windows(2) {
         let (a, b) = (w[0].0, w[1].0);
         if !w[1].1
@@ -351,21 +352,34 @@ fn no_plunge_except_off_stock(tp: &Toolpath, top: f64, r: f64, off: Option<(DVec
             && b.z < top - 1e-9
             && a.truncate().distance(b.truncate()) < 1e-9
         {
-            // A vertical descent: the tool centre must be over material cut at or below b.z.
+            // A vertical descent: the tool centre must be within a radius of a segment
+            // already cut at or below b.z (both of its ends at or below).
             let q = b.truncate();
             let outside = off.is_some_and(|(lo, hi)| {
                 (lo.x - q.x).max(q.x - hi.x).max(lo.y - q.y).max(q.y - hi.y) >= r - 1e-9
             });
             let over = outside
-                || cut
-                    .iter()
-                    .any(|c| c.z <= b.z + 1e-9 && c.truncate().distance(q) <= r);
+                || cut.iter().any(|(s, e)| {
+                    s.z.max(e.z) <= b.z + 1e-9
+                        && segment_distance(q, s.truncate(), e.truncate()) <= r
+                });
             assert!(over, "straight plunge into material at {b}");
         }
         if !w[1].1 {
-            cut.push(b);
+            cut.push((a, b));
         }
     }
+}
+
+/// Distance from `q` to the segment from `a` to `b` in the plane.
+fn segment_distance(q: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 {
+        ((q - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    q.distance(a + ab * t)
 }
 
 #[test]
