@@ -620,6 +620,14 @@ fn grblhal_buffer_sizes_come_from_opt() {
 fn cli_demo_runs_a_whole_job_on_the_emulator() {
     let st = swarf().args(["demo", "--speed", "500"]).output().unwrap();
     let out = String::from_utf8_lossy(&st.stdout);
-    assert_eq!(st.status.code(), Some(0), "{out}\n{}", String::from_utf8_lossy(&st.stderr));
-    assert!(out.contains("done:") && out.contains("moves executed"), "{out}");
+    assert_eq!(
+        st.status.code(),
+        Some(0),
+        "{out}\n{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    assert!(
+        out.contains("done:") && out.contains("moves executed"),
+        "{out}"
+    );
 }
