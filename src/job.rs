@@ -512,6 +512,28 @@ impl Job {
         Ok(JobOutput { toolpath, reports })
     }
 
+    /// Posts `toolpath` with the post named `post`, else the job's post, else the
+    /// machine's default post; the header's time is the planner model's estimate on the
+    /// job's machine.
+    pub fn post_program(
+        &self,
+        toolpath: &Toolpath,
+        post: Option<&str>,
+    ) -> Result<(crate::post::Post, crate::post::Posted)> {
+        let name = post
+            .or(self.post.as_deref())
+            .unwrap_or(&self.machine.default_post);
+        let post = crate::post::Post::load(name)?;
+        let ctx = crate::post::PostContext {
+            program: self.name.clone(),
+            machine: Some(&self.machine),
+            date: None,
+            estimated_time_s: Some(crate::sim::planner::estimate(toolpath, &self.machine).time_s),
+        };
+        let posted = crate::post::write(toolpath, &post, &ctx)?;
+        Ok((post, posted))
+    }
+
     /// The tool used by operation `i`.
     pub fn tool_of(&self, i: usize) -> &Tool {
         self.tools

@@ -155,6 +155,7 @@ fn ctx(machine: Option<&Machine>) -> PostContext<'_> {
         program: "sample".into(),
         machine,
         date: Some("2026-01-01".into()),
+        estimated_time_s: None,
     }
 }
 

@@ -94,16 +94,7 @@ fn post_program(
     path: &std::path::Path,
     post: Option<&str>,
 ) -> crate::Result<()> {
-    let name = post
-        .or(job.post.as_deref())
-        .unwrap_or(&job.machine.default_post);
-    let post = crate::post::Post::load(name)?;
-    let ctx = crate::post::PostContext {
-        program: job.name.clone(),
-        machine: Some(&job.machine),
-        date: None,
-    };
-    let posted = crate::post::write(toolpath, &post, &ctx)?;
+    let (post, posted) = job.post_program(toolpath, post)?;
     std::fs::write(path, &posted.text).map_err(|e| crate::Error::io(path, &e))?;
     println!(
         "posted {} lines for {} to {}",

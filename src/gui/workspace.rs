@@ -5,7 +5,7 @@ use super::view::{self, PathRun};
 use crate::geom::validate::{self, MeshReport};
 use crate::geom::{Aabb3, DVec3};
 use crate::job::{Job, JobOutput};
-use crate::post::{self, Post, PostContext, Posted};
+use crate::post::Posted;
 use crate::progress::Progress;
 use crate::sim::render::Image;
 use crate::sim::{output::SimReport, planner, render, verify, SimConfig, SimTools, Simulation};
@@ -133,20 +133,11 @@ impl Workspace {
             self.say(Level::Warning, "run the operations first");
             return;
         };
-        let name = job
-            .post
-            .clone()
-            .unwrap_or_else(|| job.machine.default_post.clone());
-        let ctx = PostContext {
-            program: job.name.clone(),
-            machine: Some(&job.machine),
-            date: None,
-        };
-        match Post::load(&name).and_then(|p| post::write(&out.toolpath, &p, &ctx)) {
-            Ok(posted) => {
+        match job.post_program(&out.toolpath, None) {
+            Ok((post, posted)) => {
                 self.say(
                     Level::Info,
-                    format!("posted {} lines with the `{name}` post", posted.lines),
+                    format!("posted {} lines for {}", posted.lines, post.def.name),
                 );
                 for r in &posted.rewrites {
                     self.say(Level::Info, format!("post: {r}"));

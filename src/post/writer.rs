@@ -26,6 +26,9 @@ pub struct PostContext<'a> {
     pub machine: Option<&'a Machine>,
     /// Date for the header; today (UTC) when `None`.
     pub date: Option<String>,
+    /// Run time for the header (s) as the caller's planner model estimates it; `None`
+    /// gives the naive length / feed time.
+    pub estimated_time_s: Option<f64>,
 }
 
 /// A posted program.
@@ -867,7 +870,10 @@ impl<'a> Writer<'a> {
             "empty".into()
         };
         let rapid = ctx.machine.map_or(5000.0, |m| m.rapid_rate());
-        let secs = tp.naive_time(None, rapid).round() as u64;
+        let secs = ctx
+            .estimated_time_s
+            .unwrap_or_else(|| tp.naive_time(None, rapid))
+            .round() as u64;
         let time_s = format!("{}:{:02}:{:02}", secs / 3600, secs / 60 % 60, secs % 60);
         let tools_s = if self.tool_names.is_empty() {
             let used = tp.tools_used();
