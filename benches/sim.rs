@@ -4,8 +4,7 @@
 //! used (counting allocator); and the planner's estimate of the same program.
 //! Run: `cargo bench --no-default-features --bench sim`.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 use swarf::geom::{Aabb3, DVec3, Stock};
 use swarf::machine::Machine;
@@ -14,24 +13,9 @@ use swarf::sim::{planner, SimConfig, SimTools, Simulation};
 use swarf::tool::Cutter;
 use swarf::toolpath::{Section, Toolpath};
 
-struct Counting;
-static CURRENT: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let now = CURRENT.fetch_add(l.size(), Ordering::Relaxed) + l.size();
-        PEAK.fetch_max(now, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        CURRENT.fetch_sub(l.size(), Ordering::Relaxed);
-        unsafe { System.dealloc(p, l) }
-    }
-}
-
-#[global_allocator]
-static ALLOC: Counting = Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::{CURRENT, PEAK};
 
 /// 1000 passes of 1000 moves of 0.1 mm over z = −2 + sin(x/7)·cos(y/9).
 fn program() -> Toolpath {

@@ -18,15 +18,7 @@ pub struct InfoArgs {
 }
 
 pub fn run(a: InfoArgs) -> crate::Result<i32> {
-    let scale = match a.units.as_str() {
-        "mm" => 1.0,
-        "inch" | "in" => 25.4,
-        u => {
-            return Err(crate::Error::invalid(format!(
-                "--units {u}: use mm or inch"
-            )))
-        }
-    };
+    let scale = super::units_scale(&a.units)?;
     let spin = super::spinner("loading");
     let mesh = geom::load_mesh(&a.model, scale)?;
     let r = validate::report(&mesh);

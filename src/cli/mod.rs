@@ -129,3 +129,14 @@ pub fn spinner(label: &str) -> Option<indicatif::ProgressBar> {
     s.enable_steady_tick(std::time::Duration::from_millis(100));
     Some(s)
 }
+
+/// The scale from a model's declared units (`--units mm|inch`) to millimetres.
+pub fn units_scale(units: &str) -> crate::Result<f64> {
+    match units {
+        "mm" => Ok(1.0),
+        "inch" | "in" => Ok(25.4),
+        u => Err(crate::Error::invalid(format!(
+            "--units {u}: use mm or inch"
+        ))),
+    }
+}

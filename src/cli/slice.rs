@@ -31,15 +31,7 @@ pub struct SliceArgs {
 }
 
 pub fn run(a: SliceArgs) -> crate::Result<i32> {
-    let scale = match a.units.as_str() {
-        "mm" => 1.0,
-        "inch" | "in" => 25.4,
-        u => {
-            return Err(crate::Error::invalid(format!(
-                "--units {u}: use mm or inch"
-            )))
-        }
-    };
+    let scale = super::units_scale(&a.units)?;
     if let Some(z) = a.z.iter().find(|z| !z.is_finite()) {
         return Err(crate::Error::invalid(format!(
             "--z {z}: heights must be finite numbers"
