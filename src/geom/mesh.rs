@@ -304,7 +304,9 @@ impl MeshBuilder {
                 let mut k = key;
                 for a in 0..3 {
                     if mask & (1 << a) != 0 {
-                        k[a] += step[a];
+                        // Keys of huge coordinates saturate at the i64 range; stepping
+                        // past it wraps to a cell no finite point of the mesh is in.
+                        k[a] = k[a].wrapping_add(step[a]);
                     }
                 }
                 if let Some(i) = self.find_in_cell(k, p) {
@@ -463,6 +465,15 @@ mod tests {
         assert_eq!(m.vertices.len(), 2000);
         for (k, &id) in ids.iter().enumerate() {
             assert_eq!(id as usize, k / 3, "point {k}");
+        }
+    }
+
+    #[test]
+    fn welding_huge_coordinates_does_not_overflow() {
+        let mut b = MeshBuilder::new(1e-5);
+        for x in [1e30, -1e30, f64::MAX, f64::MIN, 9.2e13, -9.2e13] {
+            let i = b.vertex(DVec3::new(x, x, x));
+            assert_eq!(b.vertex(DVec3::new(x, x, x)), i);
         }
     }
 
