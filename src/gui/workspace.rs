@@ -8,7 +8,7 @@ use crate::job::{Job, JobOutput};
 use crate::post::Posted;
 use crate::progress::Progress;
 use crate::sim::render::Image;
-use crate::sim::{output::SimReport, planner, render, verify, SimConfig, SimTools, Simulation};
+use crate::sim::{output::SimReport, render, SimConfig, SimTools};
 use std::path::PathBuf;
 use std::sync::mpsc::{channel, Receiver};
 
@@ -316,27 +316,22 @@ fn simulate(
     resolution: f64,
     p: &Progress,
 ) -> crate::Result<Box<SimOutcome>> {
-    let started = std::time::Instant::now();
     let cfg = SimConfig {
         resolution,
-        with_verification: job.model.is_some(),
         ..Default::default()
     };
-    let mut sim = Simulation::new(tp, &SimTools::library(&job.tools), &job.stock, &cfg)?;
-    sim.run(p)?;
-    let check = job
-        .model
-        .as_ref()
-        .map(|m| verify::verify(&sim, m, &Default::default()));
-    let time = planner::estimate(tp, &job.machine);
-    let report = crate::sim::output::report(
+    let out = crate::sim::run_program(
         &job.name,
-        resolution,
-        &sim,
-        check.as_ref(),
-        Some(&time),
-        started.elapsed().as_secs_f64(),
-    );
-    let image = render::render(sim.stock(), check.as_ref(), 360);
+        tp,
+        &SimTools::library(&job.tools),
+        &job.stock,
+        Some(&job.machine),
+        job.model.as_ref(),
+        &cfg,
+        &Default::default(),
+        p,
+    )?;
+    let image = render::render(out.sim.stock(), out.verification.as_ref(), 360);
+    let report = out.report;
     Ok(Box::new(SimOutcome { report, image }))
 }
