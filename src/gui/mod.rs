@@ -436,6 +436,35 @@ mod tests {
     }
 
     #[test]
+    fn the_toolbar_is_reachable_by_its_labels() {
+        use egui_kittest::kittest::{NodeT, Queryable};
+        let mut harness = egui_kittest::Harness::new_ui_state(
+            |ui, w: &mut Workstation| w.show(ui),
+            Workstation::new(None),
+        );
+        harness.run();
+        // Nothing is loaded: the run button is there but disabled, the job field takes text.
+        assert!(harness
+            .get_by_label("Run operations")
+            .accesskit_node()
+            .is_disabled());
+        // A text field takes typing once it has the focus.
+        harness.get_by_label("Job file").focus();
+        harness.run();
+        harness
+            .get_by_label("Job file")
+            .type_text("/no/such/job.toml");
+        harness.run();
+        harness.get_by_label("Load").click();
+        harness.run();
+        assert_eq!(harness.state().ws.job_path, "/no/such/job.toml");
+        assert!(matches!(
+            harness.state().ws.messages.last(),
+            Some((Level::Error, _))
+        ));
+    }
+
+    #[test]
     fn a_bad_job_path_is_logged_not_fatal() {
         let mut w = Workstation::new(Some("/no/such/job.toml".into()));
         assert!(
