@@ -9,6 +9,7 @@ use crate::control::session_core::{Request, RequestId, SessionConfig, SessionCor
 use crate::control::streamer::{Command, Event, StreamConfig, Summary};
 use crate::control::transport::Link;
 use crate::error::{Error, Result};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -287,31 +288,50 @@ impl StreamControl<'_> {
     }
 }
 
+/// A request on its way to the session thread, with the channel its id comes back on.
+struct Envelope {
+    request: Request,
+    id: Sender<RequestId>,
+}
+
 /// A session on its own thread: requests in, events out, live state shared.
+///
+/// [`SessionHandle::send`] returns the id the session gave the request, so a caller can
+/// match the `Done`/`Failed`/`Stream`/`StreamDone` events that answer it. When the session
+/// ends on its own (the link was lost), a last `Failed { id: 0, .. }` says why and
+/// [`SessionHandle::is_alive`] turns false.
 pub struct SessionHandle {
-    requests: Sender<Request>,
+    requests: Sender<Envelope>,
     /// Every event, in order.
     pub events: Receiver<SessionEvent>,
     live: Arc<Mutex<LiveState>>,
+    streaming: Arc<AtomicBool>,
+    port: String,
     thread: Option<std::thread::JoinHandle<()>>,
-    stop: Arc<std::sync::atomic::AtomicBool>,
+    stop: Arc<AtomicBool>,
 }
 
 impl SessionHandle {
     /// Opens a session on `link` (as [`Session::open`]) and runs it on a new thread.
     pub fn spawn(link: Box<dyn Link>, cfg: SessionConfig) -> Result<SessionHandle> {
         let mut s = Session::open(link, cfg, Duration::from_secs(3))?;
-        let (req_tx, req_rx) = std::sync::mpsc::channel::<Request>();
+        let port = s.port();
+        let (req_tx, req_rx) = std::sync::mpsc::channel::<Envelope>();
         let (ev_tx, ev_rx) = std::sync::mpsc::channel();
         let live = Arc::new(Mutex::new(s.live().clone()));
-        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (l2, st2) = (live.clone(), stop.clone());
+        let stop = Arc::new(AtomicBool::new(false));
+        let streaming = Arc::new(AtomicBool::new(false));
+        let (l2, st2, sm2) = (live.clone(), stop.clone(), streaming.clone());
         let thread = std::thread::spawn(move || {
-            while !st2.load(std::sync::atomic::Ordering::Relaxed) {
-                while let Ok(r) = req_rx.try_recv() {
-                    s.request(r);
+            while !st2.load(Ordering::Relaxed) {
+                while let Ok(env) = req_rx.try_recv() {
+                    let id = s.request(env.request);
+                    // The caller may have stopped waiting; the request stands anyway.
+                    let _ = env.id.send(id);
                 }
-                match s.pump(Duration::from_millis(5)) {
+                let result = s.pump(Duration::from_millis(5));
+                sm2.store(s.core.streaming(), Ordering::Relaxed);
+                match result {
                     Ok(events) => {
                         if !events.is_empty() {
                             if let Ok(mut l) = l2.lock() {
@@ -335,29 +355,117 @@ impl SessionHandle {
             requests: req_tx,
             events: ev_rx,
             live,
+            streaming,
+            port,
             thread: Some(thread),
             stop,
         })
     }
 
-    /// Sends a request to the session thread.
-    pub fn send(&self, r: Request) -> Result<()> {
+    /// Sends a request to the session thread and returns the id its events will carry.
+    /// Waits for the thread to take the request (a few milliseconds).
+    pub fn send(&self, r: Request) -> Result<RequestId> {
+        let ended = || Error::device("the machine session has ended");
+        let (tx, rx) = std::sync::mpsc::channel();
         self.requests
-            .send(r)
-            .map_err(|_| Error::device("the machine session has ended"))
+            .send(Envelope { request: r, id: tx })
+            .map_err(|_| ended())?;
+        rx.recv_timeout(Duration::from_secs(2)).map_err(|_| ended())
+    }
+
+    /// Every event that arrived since the last call, without waiting.
+    pub fn drain_events(&self) -> Vec<SessionEvent> {
+        self.events.try_iter().collect()
     }
 
     /// A copy of the live state.
     pub fn live(&self) -> LiveState {
         self.live.lock().map(|l| l.clone()).unwrap_or_default()
     }
+
+    /// True while a program streams (or waits at a tool change), as of the thread's last
+    /// turn.
+    pub fn streaming(&self) -> bool {
+        self.streaming.load(Ordering::Relaxed)
+    }
+
+    /// True while the session thread runs (false once the link was lost).
+    pub fn is_alive(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    /// The link's name (the port).
+    pub fn port(&self) -> &str {
+        &self.port
+    }
 }
 
 impl Drop for SessionHandle {
     fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::commands::{self, Report};
+    use crate::emulator::{self, EmulatorConfig};
+    use crate::machine::Machine;
+
+    /// Waits for the outcome of request `id`, keeping every event seen.
+    fn outcome(h: &SessionHandle, id: RequestId, seen: &mut Vec<SessionEvent>) -> Result<Reply> {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            if let Ok(e) = h.events.recv_timeout(Duration::from_millis(50)) {
+                seen.push(e);
+                if let Some(r) = SessionCore::outcome_of(&seen[seen.len() - 1..], id) {
+                    return r;
+                }
+            }
+        }
+        panic!("request {id} got no answer within 10 s; events: {seen:?}");
+    }
+
+    #[test]
+    fn a_handle_on_an_in_memory_emulator_answers_each_request_by_its_id() {
+        let m = Machine::load("grbl-3018").unwrap();
+        let (emu, link) =
+            emulator::spawn_in_memory(&m, EmulatorConfig::for_machine(&m), None, 50.0);
+        let h = SessionHandle::spawn(Box::new(link), SessionConfig::default()).unwrap();
+        assert!(h.is_alive() && !h.streaming());
+        assert_eq!(h.port(), "memory:b");
+        let first = h
+            .send(Request::Run(Box::new(commands::report(Report::Settings))))
+            .unwrap();
+        let rejected = h
+            .send(Request::Run(Box::new(commands::mdi("G4 P-1").unwrap())))
+            .unwrap();
+        assert_ne!(first, rejected);
+        let mut seen = Vec::new();
+        // Answered in order, each event carrying its own request's id.
+        let settings = outcome(&h, first, &mut seen).unwrap();
+        assert!(settings
+            .responses
+            .iter()
+            .any(|r| matches!(r, crate::control::Response::Setting { number: 110, .. })));
+        let e = outcome(&h, rejected, &mut seen).unwrap_err();
+        assert!(e.message.contains("error:"), "{}", e.message);
+        // The controller going away ends the session with a last `Failed { id: 0 }`.
+        drop(emu);
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while h.is_alive() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(!h.is_alive());
+        let last = h.drain_events().pop();
+        assert!(
+            matches!(last, Some(SessionEvent::Failed { id: 0, .. })),
+            "{last:?}"
+        );
+        assert!(h.send(Request::Realtime(b'?')).is_err());
     }
 }

@@ -3,8 +3,9 @@
 use super::backend::PlannerMotion;
 use super::gcode_exec::GcodeExecutor;
 use super::grbl::{EmulatorConfig, ExecutedMove, FaultPlan, Grbl};
+use super::surface::ProbeWorld;
 use super::LineExecutor;
-use crate::control::transport::{Link, Pty};
+use crate::control::transport::{memory_pair, Link, MemoryLink, Pty};
 use crate::error::Result;
 use crate::machine::Machine;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -89,6 +90,31 @@ pub fn spawn_pty(
         Some(path),
         Some(Box::new(pty.slave)),
     ))
+}
+
+/// Runs the standard emulator of `machine` in this process on an in-memory link at
+/// `speed` × real time, with `probe` as what its probe can touch (none: nothing, every
+/// probing move ends in ALARM:5). Returns the running emulator and the controller's
+/// serial end, to open a session on (no pty, no port).
+pub fn spawn_in_memory(
+    machine: &Machine,
+    mut cfg: EmulatorConfig,
+    probe: Option<ProbeWorld>,
+    speed: f64,
+) -> (EmulatorHandle, MemoryLink) {
+    if let Some(world) = probe {
+        cfg.probe = world;
+    }
+    let (controller_end, sender_end) = memory_pair();
+    let emu = spawn(
+        Box::new(controller_end),
+        build(machine, cfg),
+        speed,
+        FaultPlan::default(),
+        None,
+        None,
+    );
+    (emu, sender_end)
 }
 
 /// The emulator with a given executor and the planner model of `machine`.
