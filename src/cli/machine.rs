@@ -675,28 +675,5 @@ pub fn exit_code(e: &Error) -> i32 {
 
 /// One line from the controller as an operator reads it (error and setting texts added).
 pub fn show_response(r: &Response) -> String {
-    match r {
-        Response::Error(c) => format!("error:{c} ({})", crate::control::protocol::error_text(*c)),
-        Response::Message(m) => format!("[MSG:{m}]"),
-        Response::ParserState(p) => format!("[GC:{p}]"),
-        Response::Probe { position, success } => format!(
-            "[PRB:{:.3},{:.3},{:.3}:{}]",
-            position.x,
-            position.y,
-            position.z,
-            u8::from(*success)
-        ),
-        Response::Setting { number, value } => {
-            let name = crate::control::settings::info(*number)
-                .map(|i| i.name)
-                .unwrap_or("");
-            format!("${number}={value}    ({name})")
-        }
-        Response::Feedback { key, body } => format!("[{key}:{body}]"),
-        Response::Banner(b) => format!("{} {}", b.flavour, b.version),
-        Response::Other(t) | Response::Startup(t) => t.clone(),
-        Response::Version(v) => format!("[VER:{v}]"),
-        Response::Options(o) => format!("[OPT:{},{},{}]", o.codes, o.planner_blocks, o.rx_buffer),
-        other => format!("{other:?}"),
-    }
+    r.operator_text()
 }

@@ -470,6 +470,41 @@ impl Response {
     }
 }
 
+impl Response {
+    /// The line as an operator reads it: error and alarm numbers with their meaning, a
+    /// setting with its name, the rest as the controller wrote it.
+    pub fn operator_text(&self) -> String {
+        match self {
+            Response::Ok => "ok".into(),
+            Response::Error(c) => format!("error:{c} ({})", error_text(*c)),
+            Response::Alarm(c) => format!("ALARM:{c} ({})", alarm_text(*c)),
+            Response::Message(m) => format!("[MSG:{m}]"),
+            Response::ParserState(p) => format!("[GC:{p}]"),
+            Response::Probe { position, success } => format!(
+                "[PRB:{:.3},{:.3},{:.3}:{}]",
+                position.x,
+                position.y,
+                position.z,
+                u8::from(*success)
+            ),
+            Response::Setting { number, value } => {
+                let name = crate::control::settings::info(*number)
+                    .map(|i| i.name)
+                    .unwrap_or("");
+                format!("${number}={value}    ({name})")
+            }
+            Response::Feedback { key, body } => format!("[{key}:{body}]"),
+            Response::Banner(b) => format!("{} {}", b.flavour, b.version),
+            Response::Other(t) | Response::Startup(t) => t.clone(),
+            Response::Version(v) => format!("[VER:{v}]"),
+            Response::Options(o) => {
+                format!("[OPT:{},{},{}]", o.codes, o.planner_blocks, o.rx_buffer)
+            }
+            Response::Status(s) => s.to_string(),
+        }
+    }
+}
+
 /// Splits a byte stream into lines: feed bytes, take complete lines.
 #[derive(Debug, Default, Clone)]
 pub struct LineSplitter {

@@ -114,12 +114,14 @@ pub fn list_ports() -> Result<Vec<(String, String)>> {
         .into_iter()
         .map(|p| {
             let desc = match p.port_type {
-                serialport::SerialPortType::UsbPort(u) => format!(
-                    "USB {:04x}:{:04x} {}",
-                    u.vid,
-                    u.pid,
-                    u.product.unwrap_or_default()
-                ),
+                serialport::SerialPortType::UsbPort(u) => {
+                    let mut d = format!("USB {:04x}:{:04x}", u.vid, u.pid);
+                    for part in [u.product, u.manufacturer].into_iter().flatten() {
+                        d.push(' ');
+                        d.push_str(&part);
+                    }
+                    d
+                }
                 serialport::SerialPortType::PciPort => "PCI".into(),
                 serialport::SerialPortType::BluetoothPort => "Bluetooth".into(),
                 serialport::SerialPortType::Unknown => String::new(),

@@ -3,6 +3,7 @@
 //!
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
+pub mod machine;
 pub mod view;
 pub mod workspace;
 
