@@ -7,6 +7,7 @@ use egui_kittest::Harness;
 use glam::DVec3;
 use std::time::{Duration, Instant};
 use swarf::control::protocol::MachineState;
+use swarf::control::SessionEvent;
 use swarf::gui::machine::{MachinePanel, Speaker};
 
 type Panel<'a> = Harness<'a, MachinePanel>;
@@ -270,4 +271,39 @@ fn settings_are_listed_with_their_meaning_and_checked_before_writing() {
     wait_for(&mut h, "the setting written", |p| {
         p.live().unwrap().setting(110) == Some(800.0)
     });
+}
+
+#[test]
+fn hold_resume_and_stop_a_move() {
+    let mut h = connected_at(5.0);
+    h.get_by_label("Unlock").click();
+    wait_for(&mut h, "Idle", |p| state(p) == Some(MachineState::Idle));
+    let mx = |p: &MachinePanel| p.live().unwrap().mpos().unwrap().x;
+    h.state_mut().console.line = "G53 G1 X-100 F600".into();
+    h.get_by_label("Send").click();
+    wait_for(&mut h, "the move", |p| state(p) == Some(MachineState::Run));
+    h.get_by_label("Hold").click();
+    wait_for(&mut h, "the hold", |p| {
+        state(p) == Some(MachineState::Hold(0))
+    });
+    let held_at = mx(h.state());
+    assert!(held_at > -100.0, "held before the end: {held_at}");
+    h.get_by_label("Resume").click();
+    wait_for(&mut h, "running again", |p| {
+        state(p) == Some(MachineState::Run) && mx(p) < held_at
+    });
+    // Stop: hold, and reset once at rest, so the position is kept (no ALARM:3).
+    h.get_by_label("Stop").click();
+    wait_for(&mut h, "the reset after the hold", |p| {
+        p.events().iter().any(|e| matches!(e, SessionEvent::Reset))
+    });
+    wait_for(&mut h, "Idle after the stop", |p| {
+        state(p) == Some(MachineState::Idle)
+    });
+    let stopped = mx(h.state());
+    assert!(stopped > -100.0, "stopped before the end: {stopped}");
+    assert_eq!(h.state().live().unwrap().alarm, None);
+    std::thread::sleep(Duration::from_millis(300));
+    h.step();
+    assert_eq!(mx(h.state()), stopped, "nothing moves after the stop");
 }

@@ -128,8 +128,11 @@ pub struct MachinePanel {
     /// The MDI line, history and conversation.
     pub console: Console,
     settings: SettingsTable,
-    /// A stop without a stream: feed hold sent, reset once the machine is at rest.
-    stop_after_hold: bool,
+    /// A stop without a stream: feed hold sent when the controller had made this many
+    /// reports; the reset follows once a later report shows the machine at rest.
+    stop_after_hold: Option<u64>,
+    /// The pass whose events [`Self::events`] holds.
+    polled_pass: Option<u64>,
 }
 
 impl Default for MachinePanel {
@@ -158,7 +161,8 @@ impl MachinePanel {
             jog: JogPad::default(),
             console: Console::default(),
             settings: SettingsTable::default(),
-            stop_after_hold: false,
+            stop_after_hold: None,
+            polled_pass: None,
         };
         p.refresh_ports();
         p
@@ -246,17 +250,14 @@ impl MachinePanel {
         self.link = Link::Disconnected;
         self.pending.clear();
         self.live = None;
-        self.stop_after_hold = false;
+        self.stop_after_hold = None;
     }
 
     // --- every frame ----------------------------------------------------------------
 
-    /// Draws the panel and acts on what the operator does.
+    /// Draws the panel and acts on what the operator does (polls the session first).
     pub fn show(&mut self, ui: &mut egui::Ui) {
-        self.poll();
-        if !matches!(self.link, Link::Disconnected) {
-            ui.ctx().request_repaint_after(REPAINT);
-        }
+        self.poll(ui.ctx());
         let key_held = self.keyboard_jog(ui);
         egui::ScrollArea::vertical()
             .id_salt("machine-panel")
@@ -283,8 +284,17 @@ impl MachinePanel {
             });
     }
 
-    /// Takes the connection result or this frame's events; acts on outcomes.
-    fn poll(&mut self) {
+    /// Takes the connection result and this frame's events from the session and acts on
+    /// the outcomes; once per frame (pass) of `ctx`, however often it is called. Call it
+    /// every frame when the panel is not shown, so [`Self::events`] stays current.
+    pub fn poll(&mut self, ctx: &egui::Context) {
+        let pass = ctx.cumulative_pass_nr();
+        if self.polled_pass.replace(pass) == Some(pass) {
+            return;
+        }
+        if !matches!(self.link, Link::Disconnected) {
+            ctx.request_repaint_after(REPAINT);
+        }
         self.events.clear();
         if let Link::Connecting(rx) = &self.link {
             match rx.try_recv() {
@@ -343,9 +353,12 @@ impl MachinePanel {
             }
         }
         self.events = events;
-        if self.stop_after_hold && self.live.as_ref().is_some_and(at_rest) {
-            self.stop_after_hold = false;
-            self.realtime(realtime::RESET);
+        if let (Some(sent_at), Some(live)) = (self.stop_after_hold, &self.live) {
+            // A report made after the hold arrived (not one already on its way) shows rest.
+            if live.reports > sent_at + 1 && at_rest(live) {
+                self.stop_after_hold = None;
+                self.realtime(realtime::RESET);
+            }
         }
         if let Some(why) = lost {
             self.say(Level::Error, format!("the machine session ended: {why}"));
@@ -684,7 +697,7 @@ impl MachinePanel {
                     self.stream_command(Command::Stop);
                 } else {
                     self.realtime(realtime::FEED_HOLD);
-                    self.stop_after_hold = true;
+                    self.stop_after_hold = self.live.as_ref().map(|l| l.reports);
                 }
             }
             let reset = ui
