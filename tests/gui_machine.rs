@@ -307,3 +307,33 @@ fn hold_resume_and_stop_a_move() {
     h.step();
     assert_eq!(mx(h.state()), stopped, "nothing moves after the stop");
 }
+
+#[test]
+fn a_lost_link_disconnects_the_panel_and_says_why() {
+    let mut h = connected();
+    // The controller drops the link after answering one more line.
+    h.state().emulator().unwrap().with(|g| {
+        let n = g.answered();
+        g.set_faults(swarf::emulator::FaultPlan {
+            disconnect_after: Some(n + 1),
+            ..Default::default()
+        })
+    });
+    h.state_mut().console.line = "$G".into();
+    h.get_by_label("Send").click();
+    wait_for(&mut h, "the disconnection", |p| !p.connected());
+    assert!(last_message(h.state()).contains("disconnected"));
+    assert!(
+        h.state()
+            .messages()
+            .iter()
+            .any(|(_, m)| m.contains("the machine session ended")),
+        "{:?}",
+        h.state().messages()
+    );
+    assert!(
+        h.query_by_label("Connect").is_some(),
+        "ready to connect again"
+    );
+    assert!(h.state().handle().is_none() && h.state().live().is_none());
+}

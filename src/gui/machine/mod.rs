@@ -31,6 +31,9 @@ use std::time::{Duration, Instant};
 /// How often the panel redraws while connected.
 const REPAINT: Duration = Duration::from_millis(50);
 
+/// How many messages the panel keeps.
+const KEEP_MESSAGES: usize = 200;
+
 /// The baud rates offered for a serial port.
 const BAUDS: [u32; 7] = [9_600, 19_200, 38_400, 57_600, 115_200, 230_400, 250_000];
 
@@ -94,9 +97,9 @@ enum Link {
 #[derive(Debug, Clone, PartialEq)]
 enum Purpose {
     /// Say the outcome.
-    Plain(String),
-    /// Said only when it fails (reports, MDI: their answers are in the console).
-    Quiet(String),
+    Plain,
+    /// Said only when it fails (reports, MDI, jogs: their answers are in the console).
+    Quiet,
     /// A continuous jog: when the release came before its `ok`, cancel on the `ok`.
     ContinuousJog { cancelled: bool },
     /// Settings written: the edits go once it succeeds.
@@ -302,10 +305,7 @@ impl MachinePanel {
                     let text = format!("connected to {}", c.name);
                     self.link = Link::Connected(c);
                     self.say(Level::Info, text);
-                    self.run(
-                        Purpose::Quiet("read settings".into()),
-                        commands::report(Report::Settings),
-                    );
+                    self.run(Purpose::Quiet, commands::report(Report::Settings));
                 }
                 Ok(Err(e)) => {
                     self.link = Link::Disconnected;
@@ -321,6 +321,8 @@ impl MachinePanel {
         let Link::Connected(c) = &self.link else {
             return;
         };
+        // Checked before the events are read, so a thread that ended has said why in them.
+        let alive = c.handle.is_alive();
         let events = c.handle.drain_events();
         let streaming = c.handle.streaming();
         self.live = Some(c.handle.live());
@@ -353,6 +355,9 @@ impl MachinePanel {
             }
         }
         self.events = events;
+        if lost.is_none() && !alive {
+            lost = Some("the session thread stopped".into());
+        }
         if let (Some(sent_at), Some(live)) = (self.stop_after_hold, &self.live) {
             // A report made after the hold arrived (not one already on its way) shows rest.
             if live.reports > sent_at + 1 && at_rest(live) {
@@ -374,8 +379,8 @@ impl MachinePanel {
     /// Acts on the outcome of one of the panel's requests.
     fn finished(&mut self, purpose: Purpose, outcome: std::result::Result<&str, &Error>) {
         match (purpose, outcome) {
-            (Purpose::Plain(_), Ok(summary)) => self.say(Level::Info, summary.to_string()),
-            (Purpose::Quiet(_), Ok(_)) => {}
+            (Purpose::Plain, Ok(summary)) => self.say(Level::Info, summary.to_string()),
+            (Purpose::Quiet, Ok(_)) => {}
             (Purpose::ContinuousJog { cancelled }, Ok(_)) => {
                 if cancelled {
                     // Released before the jog was planned: it is running now; stop it.
@@ -396,6 +401,9 @@ impl MachinePanel {
     // --- asking the session ---------------------------------------------------------
 
     fn say(&mut self, level: Level, text: impl Into<String>) {
+        if self.messages.len() >= KEEP_MESSAGES {
+            self.messages.remove(0);
+        }
         self.messages.push((level, text.into()));
     }
 
@@ -460,7 +468,7 @@ impl MachinePanel {
                     self.jog.feed,
                 )
                 .and_then(|j| commands::jog(j, &live, &self.machine));
-                self.run_checked(Purpose::Quiet(format!("jog {}", dir.label())), p);
+                self.run_checked(Purpose::Quiet, p);
             }
             JogAction::StartContinuous(dir) => {
                 let p = commands::jog_continuous(dir.vector(), self.jog.feed, &live, &self.machine);
@@ -570,8 +578,12 @@ impl MachinePanel {
             return;
         }
         let text = live.alarm_advice().unwrap_or_else(|| {
-            let why = live.message.clone().unwrap_or_default();
-            format!("The machine is locked {why}: home it, or unlock it if you know where it is.")
+            let why = live
+                .message
+                .as_ref()
+                .map(|m| format!(" (Grbl: {m})"))
+                .unwrap_or_default();
+            format!("The machine is locked{why}: home it, or unlock it if you know where it is.")
         });
         egui::Frame::new()
             .fill(state_color(MachineState::Alarm))
@@ -581,10 +593,10 @@ impl MachinePanel {
                 ui.colored_label(egui::Color32::WHITE, text);
                 ui.horizontal(|ui| {
                     if ui.button("Unlock ($X)").clicked() {
-                        self.run(Purpose::Plain("unlock".into()), commands::unlock());
+                        self.run(Purpose::Plain, commands::unlock());
                     }
                     if ui.button("Home ($H)").clicked() {
-                        self.run(Purpose::Plain("homing".into()), commands::home(None));
+                        self.run(Purpose::Plain, commands::home(None));
                     }
                 });
             });
@@ -641,18 +653,18 @@ impl MachinePanel {
                     if ui.button(format!("Zero {axis}")).clicked() {
                         let mut mask = [false; 3];
                         mask[i] = true;
-                        self.run(Purpose::Plain(format!("zero {axis}")), commands::zero(mask));
+                        self.run(Purpose::Plain, commands::zero(mask));
                     }
                     ui.end_row();
                 }
             });
         ui.horizontal(|ui| {
             if ui.button("Zero all").clicked() {
-                self.run(Purpose::Plain("zero all".into()), commands::zero([true; 3]));
+                self.run(Purpose::Plain, commands::zero([true; 3]));
             }
             if ui.button("Go to zero").clicked() {
                 let p = commands::GotoZero::new(&self.machine, None, 1.0);
-                self.run(Purpose::Plain("go to zero".into()), p);
+                self.run(Purpose::Plain, p);
             }
             let label = ui.label("Work offset");
             let current = live.parser.as_ref().and_then(|p| p.wcs()).unwrap_or(1);
@@ -667,10 +679,7 @@ impl MachinePanel {
                 .response
                 .labelled_by(label.id);
             if chosen != current {
-                self.run_checked(
-                    Purpose::Quiet("select WCS".into()),
-                    commands::select_wcs(chosen),
-                );
+                self.run_checked(Purpose::Quiet, commands::select_wcs(chosen));
             }
         });
     }
@@ -678,10 +687,10 @@ impl MachinePanel {
     fn controls(&mut self, ui: &mut egui::Ui) {
         ui.horizontal_wrapped(|ui| {
             if ui.button("Home").clicked() {
-                self.run(Purpose::Plain("homing".into()), commands::home(None));
+                self.run(Purpose::Plain, commands::home(None));
             }
             if ui.button("Unlock").clicked() {
-                self.run(Purpose::Plain("unlock".into()), commands::unlock());
+                self.run(Purpose::Plain, commands::unlock());
             }
             if ui.button("Hold").clicked() {
                 self.stream_command(Command::Hold);
@@ -707,7 +716,7 @@ impl MachinePanel {
                 self.realtime(realtime::RESET);
             }
             if ui.button("Check mode").clicked() {
-                self.run(Purpose::Plain("check mode".into()), commands::check_mode());
+                self.run(Purpose::Plain, commands::check_mode());
             }
             if ui.button("Flood").clicked() {
                 self.realtime(realtime::FLOOD_TOGGLE);
@@ -878,7 +887,7 @@ impl MachinePanel {
             let send = ui.button("Send").clicked();
             if enter || send {
                 if let Some(line) = self.console.submit() {
-                    self.run_checked(Purpose::Quiet("MDI".into()), commands::mdi(&line));
+                    self.run_checked(Purpose::Quiet, commands::mdi(&line));
                 }
                 field.request_focus();
             }
@@ -888,10 +897,7 @@ impl MachinePanel {
     fn settings_ui(&mut self, ui: &mut egui::Ui, live: &LiveState) {
         match self.settings.show(ui, &live.settings) {
             Some(SettingsRequest::Read) => {
-                self.run(
-                    Purpose::Quiet("read settings".into()),
-                    commands::report(Report::Settings),
-                );
+                self.run(Purpose::Quiet, commands::report(Report::Settings));
             }
             Some(SettingsRequest::Write(list)) => {
                 self.run_checked(Purpose::WriteSettings, commands::write_settings(&list));
