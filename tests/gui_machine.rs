@@ -337,3 +337,33 @@ fn a_lost_link_disconnects_the_panel_and_says_why() {
     );
     assert!(h.state().handle().is_none() && h.state().live().is_none());
 }
+
+#[test]
+fn queued_steps_are_checked_from_where_the_one_before_ends() {
+    // In real time a 100 mm step takes 10 s: the clicks queue up behind the first.
+    let mut h = connected_at(1.0);
+    h.get_by_label("Unlock").click();
+    wait_for(&mut h, "Idle", |p| state(p) == Some(MachineState::Idle));
+    h.get_by_label("100 mm").click();
+    h.run();
+    // X travel is 300 mm from the home corner: three steps fit, the fourth does not, even
+    // though the tool has hardly moved yet.
+    for _ in 0..4 {
+        h.get_by_label("X-").click();
+        h.run();
+    }
+    let refused: Vec<_> = h
+        .state()
+        .messages()
+        .iter()
+        .filter(|(_, m)| m.contains("outside the travel"))
+        .collect();
+    assert_eq!(refused.len(), 1, "{:?}", h.state().messages());
+    assert!(refused[0].1.contains("X-400.000"), "{}", refused[0].1);
+    let m = h.state().live().unwrap().mpos().unwrap();
+    assert!(m.x > -100.0, "still on the first step: {m}");
+    // The first step is under way; the next two wait their turn in the session.
+    wait_for(&mut h, "the first step sent", |p| jogs_sent(p) == 1);
+    h.get_by_label("Reset").click();
+    h.run();
+}

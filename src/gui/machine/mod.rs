@@ -104,6 +104,8 @@ enum Purpose {
     ContinuousJog { cancelled: bool },
     /// Settings written: the edits go once it succeeds.
     WriteSettings,
+    /// A step jog ending at this machine position; the next step starts there.
+    StepJog { end: DVec3 },
 }
 
 /// The machine panel.
@@ -380,7 +382,7 @@ impl MachinePanel {
     fn finished(&mut self, purpose: Purpose, outcome: std::result::Result<&str, &Error>) {
         match (purpose, outcome) {
             (Purpose::Plain, Ok(summary)) => self.say(Level::Info, summary.to_string()),
-            (Purpose::Quiet, Ok(_)) => {}
+            (Purpose::Quiet | Purpose::StepJog { .. }, Ok(_)) => {}
             (Purpose::ContinuousJog { cancelled }, Ok(_)) => {
                 if cancelled {
                     // Released before the jog was planned: it is running now; stop it.
@@ -462,13 +464,34 @@ impl MachinePanel {
         };
         match a {
             JogAction::Step(dir) => {
-                let p = Jog::parse_words(
+                // Steps queued behind one another add up: each is checked against the
+                // travel from where the one before it ends, not from where the tool is now.
+                let queued_end = self.pending.iter().rev().find_map(|(_, p)| match p {
+                    Purpose::StepJog { end } => Some(*end),
+                    _ => None,
+                });
+                let step = Jog::parse_words(
                     &[dir.step_words(self.jog.step)],
                     JogMode::Incremental,
                     self.jog.feed,
-                )
-                .and_then(|j| commands::jog(j, &live, &self.machine));
-                self.run_checked(Purpose::Quiet, p);
+                );
+                let checked = step.and_then(|j| {
+                    let from = queued_end.or(live.mpos());
+                    let end = from.map(|m| j.target(m, live.wco()));
+                    if let Some(end) = end {
+                        commands::check_travel(&self.machine, end)?;
+                    }
+                    Ok((commands::jog(j, &live, &self.machine)?, end))
+                });
+                match checked {
+                    Ok((p, Some(end))) => {
+                        self.run(Purpose::StepJog { end }, p);
+                    }
+                    Ok((p, None)) => {
+                        self.run(Purpose::Quiet, p);
+                    }
+                    Err(e) => self.say(Level::Error, e.to_string()),
+                }
             }
             JogAction::StartContinuous(dir) => {
                 let p = commands::jog_continuous(dir.vector(), self.jog.feed, &live, &self.machine);
