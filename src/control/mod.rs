@@ -8,6 +8,7 @@
 pub mod commands;
 pub mod cosim;
 pub mod driver;
+pub mod eta;
 pub mod heightmap;
 pub mod journal;
 pub mod live;

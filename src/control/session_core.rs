@@ -56,6 +56,9 @@ pub enum Request {
     },
     /// A command for the running stream (hold, resume, stop, continue after a tool change).
     StreamCommand(Command),
+    /// While a stream is paused at a tool change: run a procedure (a tool-length probe)
+    /// and continue the stream if it succeeds (see [`SessionCore::run_then_continue`]).
+    RunThenContinue(Box<dyn Procedure>),
 }
 
 impl std::fmt::Debug for Request {
@@ -63,6 +66,7 @@ impl std::fmt::Debug for Request {
         match self {
             Request::Realtime(b) => write!(f, "Realtime(0x{b:02x})"),
             Request::Run(p) => write!(f, "Run({})", p.name()),
+            Request::RunThenContinue(p) => write!(f, "RunThenContinue({})", p.name()),
             Request::Stream { program, .. } => write!(f, "Stream({} lines)", program.len()),
             Request::StreamCommand(c) => write!(f, "StreamCommand({c:?})"),
         }
@@ -183,8 +187,7 @@ impl SessionCore {
     /// While a stream is paused at a tool change: run `proc` (a tool-length probe, a jog)
     /// and, if it succeeds, continue the stream. Returns the procedure's request id.
     pub fn run_then_continue(&mut self, now: f64, proc: Box<dyn Procedure>) -> RequestId {
-        self.continue_after = true;
-        self.request(now, Request::Run(proc))
+        self.request(now, Request::RunThenContinue(proc))
     }
     /// The running stream, if any.
     pub fn stream(&self) -> Option<&StreamCore> {
@@ -224,6 +227,10 @@ impl SessionCore {
                     }
                 }
             },
+            Request::RunThenContinue(proc) => {
+                self.continue_after = true;
+                self.queue.push_back((id, Request::Run(proc)));
+            }
             other => self.queue.push_back((id, other)),
         }
         id
@@ -550,7 +557,7 @@ impl SessionCore {
                     started: now,
                 });
             }
-            Request::Realtime(_) | Request::StreamCommand(_) => {}
+            Request::Realtime(_) | Request::StreamCommand(_) | Request::RunThenContinue(_) => {}
         }
     }
 
