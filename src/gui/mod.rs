@@ -3,6 +3,8 @@
 //!
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
+pub mod probe_panel;
+pub mod stream_panel;
 pub mod view;
 pub mod workspace;
 
