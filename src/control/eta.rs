@@ -242,11 +242,7 @@ mod tests {
     #[test]
     fn look_ahead_carries_speed_through_collinear_lines() {
         // Two collinear 50 mm lines plan as one 100 mm line: the first ends at speed.
-        let t = LineTimes::plan(
-            &canon("G1 X50 F3000\nG1 X100\n"),
-            &cfg(),
-            Some(DVec3::ZERO),
-        );
+        let t = LineTimes::plan(&canon("G1 X50 F3000\nG1 X100\n"), &cfg(), Some(DVec3::ZERO));
         assert!((t.total() - LINE_S).abs() < 1e-9, "{t:?}");
         // 0.5 s to 12.5 mm, then 37.5 mm at 50 mm/s.
         assert!((t.time_at_end_of(1) - (0.5 + 0.75)).abs() < 1e-9, "{t:?}");

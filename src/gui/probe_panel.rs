@@ -322,12 +322,24 @@ impl ProbePanel {
                     }
                 });
                 number(ui, "Reach", &mut self.corner.reach, 0.1..=200.0, " mm");
-                number(ui, "Probe diameter", &mut self.corner.diameter, 0.0..=50.0, " mm");
+                number(
+                    ui,
+                    "Probe diameter",
+                    &mut self.corner.diameter,
+                    0.0..=50.0,
+                    " mm",
+                );
                 ui.checkbox(&mut self.corner.set_zero, "Set work X0 Y0 at the corner");
                 self.touch_fields(ui);
             }
             ProbeKind::Bore => {
-                number(ui, "Probe diameter", &mut self.bore.diameter, 0.0..=50.0, " mm");
+                number(
+                    ui,
+                    "Probe diameter",
+                    &mut self.bore.diameter,
+                    0.0..=50.0,
+                    " mm",
+                );
                 ui.checkbox(&mut self.bore.set_zero, "Set work X0 Y0 at the centre");
                 self.touch_fields(ui);
             }
@@ -343,7 +355,7 @@ impl ProbePanel {
                 }
             }
             if self.is_running() {
-                ui.spinner();
+                // No spinner: it would repaint without end while the machine moves.
                 ui.label("Probing…");
             }
         });
@@ -358,8 +370,20 @@ impl ProbePanel {
 
     fn touch_fields(&mut self, ui: &mut egui::Ui) {
         let p = &mut self.params;
-        number(ui, "Fast probe feed", &mut p.fast_feed, 1.0..=5000.0, " mm/min");
-        number(ui, "Slow probe feed", &mut p.slow_feed, 1.0..=1000.0, " mm/min");
+        number(
+            ui,
+            "Fast probe feed",
+            &mut p.fast_feed,
+            1.0..=5000.0,
+            " mm/min",
+        );
+        number(
+            ui,
+            "Slow probe feed",
+            &mut p.slow_feed,
+            1.0..=1000.0,
+            " mm/min",
+        );
         number(ui, "Probe travel", &mut p.travel, 0.1..=500.0, " mm");
         number(ui, "Pull-off", &mut p.pull_off, 0.1..=50.0, " mm");
         number(ui, "Retract", &mut p.retract, 0.0..=100.0, " mm");
@@ -415,8 +439,7 @@ impl ProbePanel {
         };
         let (z_lo, z_hi) = view.z_range;
         let side = ui.available_width().clamp(120.0, 320.0);
-        let (response, painter) =
-            ui.allocate_painter(egui::vec2(side, side), egui::Sense::hover());
+        let (response, painter) = ui.allocate_painter(egui::vec2(side, side), egui::Sense::hover());
         let rect = response.rect;
         let cell = side / RASTER as f32;
         for (k, z) in view.cells.iter().enumerate() {
@@ -430,7 +453,11 @@ impl ProbePanel {
                 Some(z) => heat(normalised(*z, z_lo, z_hi)),
                 None => ui.visuals().faint_bg_color,
             };
-            painter.rect_filled(egui::Rect::from_min_size(min, egui::vec2(cell, cell)), 0.0, color);
+            painter.rect_filled(
+                egui::Rect::from_min_size(min, egui::vec2(cell, cell)),
+                0.0,
+                color,
+            );
         }
         // The probed points, as small dots.
         let (lo, hi) = view.map.bounds();
@@ -448,7 +475,11 @@ impl ProbePanel {
         for s in 0..steps {
             let min = egui::pos2(bar.rect.left() + s as f32 * w, bar.rect.top());
             let t = (s as f64 + 0.5) / steps as f64;
-            painter.rect_filled(egui::Rect::from_min_size(min, egui::vec2(w, 12.0)), 0.0, heat(t));
+            painter.rect_filled(
+                egui::Rect::from_min_size(min, egui::vec2(w, 12.0)),
+                0.0,
+                heat(t),
+            );
         }
         ui.horizontal(|ui| {
             ui.label(format!("Z min {z_lo:.3} mm"));

@@ -134,7 +134,7 @@ impl Run {
             }
             _ => {}
         }
-        self.held |= state == Some(MachineState::Hold);
+        self.held |= matches!(state, Some(MachineState::Hold(_)));
         self.state = state;
     }
     fn progressed(&mut self, executed: usize) {
@@ -148,7 +148,6 @@ impl Run {
 
 /// The stream panel: one program, its check, and its stream on the session.
 pub struct StreamPanel {
-    machine: Machine,
     name: String,
     /// What streams: M6 lines kept when the streamer pauses at them.
     program: Program,
@@ -172,7 +171,11 @@ impl StreamPanel {
         // line without it (Grbl rejects M6): that is what is checked, as `swarf send` does.
         let (stripped, tool_changes) = without_tool_changes(text);
         let pause_at_tool_change = tool_changes > 0 && !machine.has_tool_changer();
-        let checked = if pause_at_tool_change { &stripped } else { text };
+        let checked = if pause_at_tool_change {
+            &stripped
+        } else {
+            text
+        };
         let (program, check, eta) = match preflight(checked, machine) {
             Ok(pf) => {
                 let program = if pause_at_tool_change {
@@ -181,12 +184,15 @@ impl StreamPanel {
                     pf.program.clone()
                 };
                 let check = Check::of(&pf);
-                (program, Ok(check), Some(StreamEta::new(pf.toolpath, machine)))
+                (
+                    program,
+                    Ok(check),
+                    Some(StreamEta::new(pf.toolpath, machine)),
+                )
             }
             Err(e) => (Program::from_text(text), Err(e.to_string()), None),
         };
         StreamPanel {
-            machine: machine.clone(),
             name: name.into(),
             program,
             pause_at_tool_change,
@@ -399,8 +405,7 @@ impl StreamPanel {
             };
         }
         if self.is_running() {
-            ui.ctx()
-                .request_repaint_after(Duration::from_millis(100));
+            ui.ctx().request_repaint_after(Duration::from_millis(100));
         }
         ui.label(format!(
             "Program {}: {} lines",
@@ -456,11 +461,14 @@ impl StreamPanel {
         let holding = self
             .run
             .as_ref()
-            .is_some_and(|r| r.state == Some(MachineState::Hold));
+            .is_some_and(|r| matches!(r.state, Some(MachineState::Hold(_))));
         let mut result = Ok(());
         ui.horizontal(|ui| {
             let can_start = session.is_some() && !running && checked;
-            if ui.add_enabled(can_start, egui::Button::new("Start")).clicked() {
+            if ui
+                .add_enabled(can_start, egui::Button::new("Start"))
+                .clicked()
+            {
                 if let Some(s) = session {
                     result = self.start(s);
                 }
@@ -531,7 +539,11 @@ impl StreamPanel {
         let Some(pause) = &run.tool_change else {
             return;
         };
-        let line = self.program.lines.get(pause.idx).map_or(0, |l| l.source_line);
+        let line = self
+            .program
+            .lines
+            .get(pause.idx)
+            .map_or(0, |l| l.source_line);
         let (tool, measuring, error) = (pause.tool, pause.measuring.is_some(), pause.error.clone());
         let has_setter = self.setter.is_some();
         let mut choice = None;
@@ -543,7 +555,10 @@ impl StreamPanel {
                     "Line {line}: fit tool T{tool}, set its length, then continue."
                 ));
                 if let Some(e) = &error {
-                    ui.colored_label(ui.visuals().error_fg_color, format!("Measuring failed: {e}"));
+                    ui.colored_label(
+                        ui.visuals().error_fg_color,
+                        format!("Measuring failed: {e}"),
+                    );
                 }
                 if measuring {
                     ui.label("Measuring the tool on the setter…");
@@ -667,7 +682,7 @@ mod tests {
 
     #[test]
     fn the_check_strips_tool_changes_but_the_stream_keeps_them() {
-        let p = StreamPanel::new("t", "G21 G90\nT2 M6\nG0 X1\n", &machine());
+        let p = StreamPanel::new("t", "G21 G90\nT2 M6\nG0 X1\nG0 X50\n", &machine());
         assert!(p.pause_at_tool_change);
         assert!(p.is_clean(), "{:?}", p.check.as_ref().map(|c| &c.errors));
         assert_eq!(p.program().lines[1].tool_change, Some(2));

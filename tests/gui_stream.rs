@@ -1,0 +1,386 @@
+//! The machine panel's stream and probe dialogs driven headless by their accessible labels,
+//! against the simulated Grbl in this process. Expected values come from the emulated work
+//! (a known plate, a known tilted plane, a known setter), never from swarf's own output.
+#![cfg(feature = "gui")]
+
+use egui_kittest::kittest::{NodeT, Queryable};
+use egui_kittest::Harness;
+use glam::{DVec2, DVec3};
+use std::time::{Duration, Instant};
+use swarf::control::commands::{self, Report};
+use swarf::control::heightmap::{HeightMap, Interpolation};
+use swarf::control::probe::{self, ProbeParams};
+use swarf::control::procedure::{Procedure, Reply};
+use swarf::control::{Request, SessionConfig, SessionCore, SessionEvent, SessionHandle};
+use swarf::emulator::{self, EmulatorConfig, EmulatorHandle, ProbeWorld, Setter, Surface};
+use swarf::gui::probe_panel::ProbePanel;
+use swarf::gui::stream_panel::{StreamOutcome, StreamPanel, ToolSetterSpot};
+use swarf::machine::Machine;
+
+fn machine() -> Machine {
+    Machine::load("grbl-3018").unwrap()
+}
+
+/// A simulated machine in this process at `speed` × real time and a session on it.
+fn connect(world: ProbeWorld, speed: f64) -> (EmulatorHandle, SessionHandle) {
+    let m = machine();
+    let (emu, link) =
+        emulator::spawn_in_memory(&m, EmulatorConfig::for_machine(&m), Some(world), speed);
+    let session = SessionHandle::spawn(Box::new(link), SessionConfig::default()).unwrap();
+    (emu, session)
+}
+
+fn plane(z0: f64, dzdx: f64, dzdy: f64) -> ProbeWorld {
+    ProbeWorld {
+        surface: Some(Surface::Plane { z0, dzdx, dzdy }),
+        setter: None,
+        block: None,
+    }
+}
+
+/// Runs `p` on the session outside the window and waits for its reply.
+fn run_proc(session: &SessionHandle, p: impl Procedure + 'static) -> Reply {
+    let id = session.send(Request::Run(Box::new(p))).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut seen = Vec::new();
+    while Instant::now() < deadline {
+        if let Ok(e) = session.events.recv_timeout(Duration::from_millis(20)) {
+            seen.push(e);
+            if let Some(r) = SessionCore::outcome_of(&seen[seen.len() - 1..], id) {
+                return r.unwrap_or_else(|e| panic!("{e}"));
+            }
+        }
+    }
+    panic!("request {id} got no answer within 30 s");
+}
+
+/// The window's part under test: a panel on a session; each frame reads the session's
+/// events once and hands them to the panel, as the machine panel does.
+struct Rig<P> {
+    emu: EmulatorHandle,
+    session: SessionHandle,
+    panel: P,
+}
+
+fn stream_harness(rig: Rig<StreamPanel>) -> Harness<'static, Rig<StreamPanel>> {
+    Harness::new_ui_state(
+        |ui, r: &mut Rig<StreamPanel>| {
+            let events = r.session.drain_events();
+            r.panel.show(ui, Some(&r.session), &events);
+        },
+        rig,
+    )
+}
+
+/// Tall enough for the height map's picture, legend and save row.
+fn probe_harness(rig: Rig<ProbePanel>) -> Harness<'static, Rig<ProbePanel>> {
+    Harness::builder()
+        .with_size(egui::vec2(800.0, 1100.0))
+        .build_ui_state(
+            |ui, r: &mut Rig<ProbePanel>| {
+                let events: Vec<SessionEvent> = r.session.drain_events();
+                r.panel.show(ui, Some(&r.session), &events);
+            },
+            rig,
+        )
+}
+
+/// Steps the window until `done` holds, failing after `secs` with `what`.
+fn wait_for<S>(h: &mut Harness<'_, S>, what: &str, secs: u64, mut done: impl FnMut(&S) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        h.step();
+        if done(h.state()) {
+            h.run();
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{what} did not happen within {secs} s"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+const SQUARE: &str =
+    "G21 G90\nG0 Z5\nG0 X10 Y10\nG1 X60 F1000\nG1 Y60\nG1 X10\nG1 Y10\nG0 Z10\nM2\n";
+
+#[test]
+fn a_short_program_streams_to_100_percent_and_finishes() {
+    let (emu, session) = connect(ProbeWorld::default(), 50.0);
+    let panel = StreamPanel::new("square.nc", SQUARE, &machine());
+    let planned = panel.planned_s().unwrap();
+    let mut h = stream_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label_contains("Pre-flight: clean");
+    h.get_by_label("Start").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 30, |r| {
+        r.panel.outcome().is_some()
+    });
+    let p = &mut h.state_mut().panel;
+    assert_eq!(p.outcome(), Some(&StreamOutcome::Finished));
+    assert_eq!(p.progress(), 1.0);
+    assert_eq!(p.remaining_s(), Some(0.0));
+    assert_eq!(p.current_line(), None);
+    h.run();
+    h.get_by_label("Progress 100 %");
+    h.get_by_label("Outcome: finished");
+    // Again, watching it run: the line advances through the program and the remaining
+    // time starts at the plan and falls.
+    h.get_by_label("Start").click();
+    h.run();
+    assert!(h.state().panel.is_running());
+    let mut lines_seen = Vec::new();
+    let mut remaining_seen = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while h.state().panel.outcome().is_none() {
+        h.step();
+        let p = &mut h.state_mut().panel;
+        if let Some(l) = p.current_line() {
+            lines_seen.push(l);
+            remaining_seen.push(p.remaining_s().unwrap());
+        }
+        assert!(Instant::now() < deadline, "the second stream did not end");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(h.state().panel.outcome(), Some(&StreamOutcome::Finished));
+    assert!(
+        lines_seen.windows(2).all(|w| w[0] <= w[1]),
+        "{lines_seen:?}"
+    );
+    assert!(lines_seen.iter().all(|l| (1..=9).contains(l)));
+    assert!(lines_seen.iter().any(|&l| l >= 4), "{lines_seen:?}");
+    assert!(remaining_seen[0] <= planned + 1e-9 && remaining_seen[0] > 0.5 * planned);
+    assert!(remaining_seen.last().unwrap() < &remaining_seen[0]);
+    // The emulator ran the square.
+    assert!(h.state().emu.log().len() >= 2 * 6);
+}
+
+#[test]
+fn hold_then_resume_during_a_stream_and_it_still_finishes() {
+    // Slow enough to hold in the middle: about 4 s of wall time.
+    let (emu, session) = connect(ProbeWorld::default(), 10.0);
+    let panel = StreamPanel::new("square.nc", SQUARE, &machine());
+    let mut h = stream_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    assert!(h.get_by_label("Hold").accesskit_node().is_disabled());
+    h.get_by_label("Start").click();
+    h.run();
+    wait_for(&mut h, "the machine running the program", 20, |r| {
+        r.panel.current_line().is_some_and(|l| l >= 3)
+            && r.session.live().state() == Some(swarf::control::MachineState::Run)
+    });
+    h.get_by_label("Hold").click();
+    h.run();
+    wait_for(&mut h, "the hold", 20, |r| r.panel.was_held());
+    assert!(h.state().panel.outcome().is_none());
+    // At rest in the hold, nothing advances.
+    let at = h.state().session.live().mpos();
+    std::thread::sleep(Duration::from_millis(300));
+    h.step();
+    assert_eq!(h.state().session.live().mpos(), at);
+    h.get_by_label("Resume").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 30, |r| {
+        r.panel.outcome().is_some()
+    });
+    assert_eq!(h.state().panel.outcome(), Some(&StreamOutcome::Finished));
+    h.get_by_label("Outcome: finished");
+}
+
+const TOOL_CHANGE: &str = "G21 G90\nG0 Z5\nG0 X5 Y5\nT2 M6\nG0 X10 Y5\nG0 Z8\nM2\n";
+
+#[test]
+fn an_m6_pauses_with_the_dialog_and_continue_finishes_the_program() {
+    let (emu, session) = connect(ProbeWorld::default(), 50.0);
+    let panel = StreamPanel::new("tools.nc", TOOL_CHANGE, &machine());
+    let mut h = stream_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label("Start").click();
+    h.run();
+    wait_for(&mut h, "the tool-change pause", 20, |r| {
+        r.panel.tool_change().is_some()
+    });
+    assert_eq!(h.state().panel.tool_change(), Some(2));
+    assert_eq!(h.state().panel.current_line(), Some(4));
+    h.get_by_label("Line 4: fit tool T2, set its length, then continue.");
+    // No setter is known on this machine: only Continue.
+    assert!(h
+        .get_by_label("Measure with tool setter and continue")
+        .accesskit_node()
+        .is_disabled());
+    // Paused, the machine is at rest and the lines after the M6 have not gone out.
+    let moves = h.state().emu.log().len();
+    std::thread::sleep(Duration::from_millis(200));
+    h.step();
+    assert_eq!(h.state().emu.log().len(), moves);
+    h.get_by_label("Continue").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 20, |r| {
+        r.panel.outcome().is_some()
+    });
+    assert_eq!(h.state().panel.outcome(), Some(&StreamOutcome::Finished));
+    assert!(h.query_by_label("Continue").is_none(), "the dialog closed");
+    assert!(h.state().emu.log().len() > moves);
+}
+
+#[test]
+fn measure_with_the_setter_applies_the_new_tools_length_and_continues() {
+    let setter = Setter {
+        center: DVec2::new(-280.0, -170.0),
+        radius: 6.0,
+        top: -35.0,
+    };
+    let world = ProbeWorld {
+        surface: None,
+        setter: Some(setter),
+        block: None,
+    };
+    let (emu, session) = connect(world, 50.0);
+    let params = ProbeParams {
+        travel: 40.0,
+        ..ProbeParams::default()
+    };
+    // Tool 1 is the reference.
+    let reference = run_proc(
+        &session,
+        probe::tool_setter(setter.center, -1.0, None, params).unwrap(),
+    )
+    .value
+    .unwrap();
+    assert!((reference + 35.0).abs() < 1e-3, "{reference}");
+    let mut panel = StreamPanel::new("tools.nc", TOOL_CHANGE, &machine());
+    panel.set_tool_setter(Some(ToolSetterSpot {
+        xy: setter.center,
+        safe_z: -1.0,
+        reference: Some(reference),
+        params,
+    }));
+    let mut h = stream_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label("Start").click();
+    h.run();
+    wait_for(&mut h, "the tool-change pause", 20, |r| {
+        r.panel.tool_change().is_some()
+    });
+    // The operator fits tool 2, 3 mm longer.
+    h.state().emu.with(|g| g.set_tool_offset(3.0));
+    h.get_by_label("Measure with tool setter and continue")
+        .click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 30, |r| {
+        r.panel.outcome().is_some()
+    });
+    assert_eq!(h.state().panel.outcome(), Some(&StreamOutcome::Finished));
+    let r = h.state();
+    run_proc(&r.session, commands::report(Report::Offsets));
+    let tlo = r.session.live().offsets.tlo;
+    assert!((tlo - 3.0).abs() < 1e-3, "tool length offset {tlo}");
+}
+
+#[test]
+fn probe_z_on_a_plate_sets_work_zero_at_the_surface_below_it() {
+    // The plate's top at machine Z -15 everywhere; 10 mm thick: the work under it is at
+    // machine Z -25. The tool starts at machine Z 0.
+    let (emu, session) = connect(plane(-15.0, 0.0, 0.0), 50.0);
+    let mut panel = ProbePanel::new(&machine());
+    panel.plate = 10.0;
+    let mut h = probe_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label("Z plate").click();
+    h.run();
+    h.get_by_label("Plate thickness");
+    h.get_by_label("Run").click();
+    h.run();
+    wait_for(&mut h, "the Z probe", 30, |r| r.panel.result().is_some());
+    let reply = h.state().panel.result().unwrap().clone().unwrap();
+    assert!(
+        (reply.probes[0].z + 15.0).abs() < 2e-4,
+        "{:?}",
+        reply.probes
+    );
+    h.get_by_label("Touched at machine Z -15.000");
+    // The controller's own work offset says where Z0 is now.
+    let r = h.state();
+    run_proc(&r.session, commands::report(Report::Offsets));
+    let wco = r.session.live().wco();
+    assert!((wco.z + 25.0).abs() < 1e-3, "{wco}");
+}
+
+#[test]
+fn a_3x3_height_map_over_a_tilted_plane_matches_the_plane() {
+    const Z0: f64 = -20.0;
+    const DZDX: f64 = 0.004;
+    const DZDY: f64 = -0.006;
+    let (emu, session) = connect(plane(Z0, DZDX, DZDY), 50.0);
+    let mut panel = ProbePanel::new(&machine());
+    panel.grid.min = DVec2::new(10.0, 10.0);
+    panel.grid.max = DVec2::new(50.0, 50.0);
+    panel.grid.step = 20.0;
+    // Work Z0 is the emulator's G54 (machine Z -18): the surface is about 2 mm below.
+    panel.grid.clearance = 3.0;
+    panel.grid.depth = -8.0;
+    let mut h = probe_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label("Height map").click();
+    h.run();
+    h.get_by_label("3 × 3 points");
+    h.get_by_label("Run").click();
+    h.run();
+    wait_for(&mut h, "the height map", 60, |r| r.panel.result().is_some());
+    if let Some(Err(e)) = h.state().panel.result() {
+        panic!("{e}");
+    }
+    let wco: DVec3 = h.state().session.live().wco();
+    let plane_work = |p: DVec2| Z0 + DZDX * (p.x + wco.x) + DZDY * (p.y + wco.y) - wco.z;
+    let map = h.state().panel.height_map().expect("a map").clone();
+    assert_eq!(map.points.len(), 9);
+    for p in &map.points {
+        let want = plane_work(DVec2::new(p[0], p[1]));
+        assert!((p[2] - want).abs() < 0.01, "{p:?}: plane {want}");
+    }
+    // Between the points too: the map's surface is the plane.
+    let surface = map.surface(Interpolation::NaturalNeighbor).unwrap();
+    for q in [DVec2::new(15.0, 45.0), DVec2::new(33.0, 21.0)] {
+        let z = surface.z_at(q).unwrap();
+        assert!((z - plane_work(q)).abs() < 0.01, "{q}: {z}");
+    }
+    // Drawn with its range, and saved as swarf's map JSON.
+    h.get_by_label_contains("Z min");
+    h.get_by_label_contains("Z max");
+    let path = std::env::temp_dir().join(format!("swarf-gui-map-{}.json", std::process::id()));
+    h.state_mut().panel.map_path = path.display().to_string();
+    h.run();
+    h.get_by_label("Save map").click();
+    h.run();
+    let saved = HeightMap::load(&path).unwrap();
+    assert_eq!(saved.points, map.points);
+    assert_eq!(saved.machine.as_deref(), Some("grbl-3018"));
+    assert!(saved.grid.is_some());
+    let _ = std::fs::remove_file(&path);
+}
