@@ -11,7 +11,9 @@ use swarf::control::commands::{self, Report};
 use swarf::control::heightmap::{HeightMap, Interpolation};
 use swarf::control::probe::{self, ProbeParams};
 use swarf::control::procedure::{Procedure, Reply};
-use swarf::control::{Request, SessionConfig, SessionCore, SessionEvent, SessionHandle};
+use swarf::control::{
+    MachineState, Request, SessionConfig, SessionCore, SessionEvent, SessionHandle,
+};
 use swarf::emulator::{self, EmulatorConfig, EmulatorHandle, ProbeWorld, Setter, Surface};
 use swarf::gui::probe_panel::ProbePanel;
 use swarf::gui::stream_panel::{StreamOutcome, StreamPanel, ToolSetterSpot};
@@ -107,7 +109,8 @@ const SQUARE: &str =
 
 #[test]
 fn a_short_program_streams_to_100_percent_and_finishes() {
-    let (emu, session) = connect(ProbeWorld::default(), 50.0);
+    // Slow enough for a few status reports along the square: about 1.5 s of wall time.
+    let (emu, session) = connect(ProbeWorld::default(), 20.0);
     let panel = StreamPanel::new("square.nc", SQUARE, &machine());
     let planned = panel.planned_s().unwrap();
     let mut h = stream_harness(Rig {
@@ -177,17 +180,24 @@ fn hold_then_resume_during_a_stream_and_it_still_finishes() {
     h.run();
     wait_for(&mut h, "the machine running the program", 20, |r| {
         r.panel.current_line().is_some_and(|l| l >= 3)
-            && r.session.live().state() == Some(swarf::control::MachineState::Run)
+            && r.session.live().state() == Some(MachineState::Run)
     });
     h.get_by_label("Hold").click();
     h.run();
     wait_for(&mut h, "the hold", 20, |r| r.panel.was_held());
     assert!(h.state().panel.outcome().is_none());
-    // At rest in the hold, nothing advances.
+    // Decelerating (Hold:1), then at rest (Hold:0), where nothing advances.
+    wait_for(&mut h, "the machine at rest in the hold", 20, |r| {
+        r.session.live().state() == Some(MachineState::Hold(0))
+    });
+    // Neither does the remaining time count down.
     let at = h.state().session.live().mpos();
+    let left = h.state_mut().panel.remaining_s().unwrap();
     std::thread::sleep(Duration::from_millis(300));
     h.step();
     assert_eq!(h.state().session.live().mpos(), at);
+    assert_eq!(h.state_mut().panel.remaining_s(), Some(left));
+    assert!(left > 0.0);
     h.get_by_label("Resume").click();
     h.run();
     wait_for(&mut h, "the end of the stream", 30, |r| {
@@ -383,4 +393,92 @@ fn a_3x3_height_map_over_a_tilted_plane_matches_the_plane() {
     assert_eq!(saved.machine.as_deref(), Some("grbl-3018"));
     assert!(saved.grid.is_some());
     let _ = std::fs::remove_file(&path);
+}
+
+#[test]
+fn corner_and_bore_dialogs_find_a_blocks_corner_and_its_bore() {
+    // A block from machine (-200, -120) to (-100, -60), top at -20, with a 20 mm bore at
+    // (-150, -90); the probe tip is a point (diameter 0).
+    use swarf::control::commands::{Jog, JogMode};
+    use swarf::emulator::Block;
+    let world = ProbeWorld {
+        surface: None,
+        setter: None,
+        block: Some(Block {
+            min: DVec2::new(-200.0, -120.0),
+            max: DVec2::new(-100.0, -60.0),
+            top: -20.0,
+            bore: Some((DVec2::new(-150.0, -90.0), 10.0)),
+        }),
+    };
+    let (emu, session) = connect(world, 50.0);
+    let m = machine();
+    let to = |s: &SessionHandle, x: f64, y: f64, z: f64| {
+        let j = Jog {
+            axes: [Some(x), Some(y), Some(z)],
+            mode: JogMode::Machine,
+            feed: 2000.0,
+        };
+        run_proc(s, commands::jog(j, &s.live(), &m).unwrap());
+    };
+    // Outside the front-left corner, below the top.
+    to(&session, 0.0, 0.0, -1.0);
+    to(&session, -210.0, -130.0, -1.0);
+    to(&session, -210.0, -130.0, -25.0);
+    let mut panel = ProbePanel::new(&m);
+    panel.params.travel = 15.0;
+    panel.corner.reach = 20.0;
+    panel.corner.diameter = 0.0;
+    let mut h = probe_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label("Corner").click();
+    h.run();
+    h.get_by_label("Front left").click();
+    h.run();
+    assert!(h.state().panel.corner.set_zero);
+    h.get_by_label("Run").click();
+    h.run();
+    wait_for(&mut h, "the corner probe", 30, |r| {
+        r.panel.result().is_some()
+    });
+    let reply = h.state().panel.result().unwrap().clone().unwrap();
+    assert_eq!(reply.summary, "work X0 Y0 set at the corner");
+    h.get_by_label("Result (Corner): work X0 Y0 set at the corner");
+    run_proc(&h.state().session, commands::report(Report::Offsets));
+    let g54 = h.state().session.live().offsets.wcs[0];
+    assert!(
+        (g54.x + 200.0).abs() < 1e-3 && (g54.y + 120.0).abs() < 1e-3,
+        "{g54}"
+    );
+    // Into the bore, off its centre, and find it.
+    to(&h.state().session, -210.0, -130.0, -1.0);
+    to(&h.state().session, -153.0, -88.0, -1.0);
+    to(&h.state().session, -153.0, -88.0, -25.0);
+    h.state_mut().panel.params.travel = 25.0;
+    h.state_mut().panel.bore.diameter = 0.0;
+    h.get_by_label("Bore").click();
+    h.run();
+    h.get_by_label("Run").click();
+    h.run();
+    assert!(
+        h.state().panel.result().is_none(),
+        "the corner's result is gone"
+    );
+    wait_for(&mut h, "the bore probe", 30, |r| r.panel.result().is_some());
+    let reply = h.state().panel.result().unwrap().clone().unwrap();
+    // Work coordinates: the corner is X0 Y0.
+    let c = reply.points[0];
+    assert!(
+        (c.x - 50.0).abs() < 1e-3 && (c.y - 30.0).abs() < 1e-3,
+        "{c}"
+    );
+    assert!(
+        (reply.value.unwrap() - 20.0).abs() < 2e-3,
+        "{:?}",
+        reply.value
+    );
 }

@@ -245,6 +245,8 @@ impl ProbePanel {
         let (p, grid) = self.procedure()?;
         let id = session.send(Request::Run(Box::new(p)))?;
         self.running = Some((id, self.kind, grid));
+        // The last result would read as this cycle's while it runs.
+        self.result = None;
         self.message = None;
         Ok(())
     }
