@@ -482,3 +482,60 @@ fn corner_and_bore_dialogs_find_a_blocks_corner_and_its_bore() {
         reply.value
     );
 }
+
+#[test]
+fn stop_ends_the_stream_and_says_so_with_the_time_left_undone() {
+    let (emu, session) = connect(ProbeWorld::default(), 10.0);
+    let panel = StreamPanel::new("square.nc", SQUARE, &machine());
+    let mut h = stream_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label("Start").click();
+    h.run();
+    wait_for(&mut h, "the machine running the program", 20, |r| {
+        r.session.live().state() == Some(MachineState::Run)
+    });
+    h.get_by_label("Stop").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 20, |r| {
+        r.panel.outcome().is_some()
+    });
+    assert_eq!(h.state().panel.outcome(), Some(&StreamOutcome::Stopped));
+    h.get_by_label("Outcome: stopped by the operator");
+    let p = &mut h.state_mut().panel;
+    assert!(p.progress() < 1.0);
+    assert!(p.remaining_s().unwrap() > 0.0);
+}
+
+#[test]
+fn a_line_the_controller_rejects_fails_the_stream_naming_that_line() {
+    let (emu, session) = connect(ProbeWorld::default(), 50.0);
+    // Line 3 has no feed rate: Grbl answers error:22, and the check says so first.
+    let panel = StreamPanel::new("nofeed.nc", "G21 G90\nG0 Z5\nG1 X10\nG0 Z8\n", &machine());
+    let mut h = stream_harness(Rig {
+        emu,
+        session,
+        panel,
+    });
+    h.run();
+    h.get_by_label_contains("Pre-flight: 1 error(s)");
+    assert!(h.get_by_label("Start").accesskit_node().is_disabled());
+    h.get_by_label("Stream anyway").click();
+    h.run();
+    h.get_by_label("Start").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 20, |r| {
+        r.panel.outcome().is_some()
+    });
+    match h.state().panel.outcome() {
+        Some(StreamOutcome::Failed { line, error }) => {
+            assert_eq!(*line, Some(3));
+            assert!(error.contains("error:22"), "{error}");
+        }
+        other => panic!("{other:?}"),
+    }
+    h.get_by_label_contains("Outcome: failed at line 3: the controller answered error:22");
+}

@@ -281,22 +281,26 @@ impl StreamPanel {
 
     /// Planned time left (s) at the live overrides: the planner's time from the end of
     /// the last line certainly executed, counting down while the machine runs but never
-    /// below the time left after the line running now.
+    /// below the time left after the line running now. After a stop or a failure, what
+    /// was left undone; 0 once finished.
     pub fn remaining_s(&mut self) -> Option<f64> {
         let ov = self.overrides;
         let eta = self.eta.as_mut()?;
         let Some(run) = &self.run else {
             return Some(eta.total());
         };
-        if run.outcome.is_some() {
-            return Some(0.0);
-        }
         let source = |i: usize| self.program.lines.get(i).map(|l| l.source_line);
         let last_done = run.executed.checked_sub(1).and_then(source);
         let from_last = eta.remaining(last_done, ov);
-        let after_current = eta.remaining(source(run.executed), ov);
-        let counted = from_last - run.ran_since_progress().as_secs_f64();
-        Some(counted.max(after_current))
+        match run.outcome {
+            Some(StreamOutcome::Finished) => Some(0.0),
+            Some(_) => Some(from_last),
+            None => {
+                let after_current = eta.remaining(source(run.executed), ov);
+                let counted = from_last - run.ran_since_progress().as_secs_f64();
+                Some(counted.max(after_current))
+            }
+        }
     }
 
     /// Starts streaming on `session`.
