@@ -120,7 +120,7 @@ fn a_short_program_streams_to_100_percent_and_finishes() {
     });
     h.run();
     h.get_by_label_contains("Pre-flight: clean");
-    h.get_by_label("Start").click();
+    h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the end of the stream", 30, |r| {
         r.panel.outcome().is_some()
@@ -135,7 +135,7 @@ fn a_short_program_streams_to_100_percent_and_finishes() {
     h.get_by_label("Outcome: finished");
     // Again, watching it run: the line advances through the program and the remaining
     // time starts at the plan and falls.
-    h.get_by_label("Start").click();
+    h.get_by_label("Start stream").click();
     h.run();
     assert!(h.state().panel.is_running());
     let mut lines_seen = Vec::new();
@@ -175,14 +175,14 @@ fn hold_then_resume_during_a_stream_and_it_still_finishes() {
         panel,
     });
     h.run();
-    assert!(h.get_by_label("Hold").accesskit_node().is_disabled());
-    h.get_by_label("Start").click();
+    assert!(h.get_by_label("Hold stream").accesskit_node().is_disabled());
+    h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the machine running the program", 20, |r| {
         r.panel.current_line().is_some_and(|l| l >= 3)
             && r.session.live().state() == Some(MachineState::Run)
     });
-    h.get_by_label("Hold").click();
+    h.get_by_label("Hold stream").click();
     h.run();
     wait_for(&mut h, "the hold", 20, |r| r.panel.was_held());
     assert!(h.state().panel.outcome().is_none());
@@ -198,7 +198,7 @@ fn hold_then_resume_during_a_stream_and_it_still_finishes() {
     assert_eq!(h.state().session.live().mpos(), at);
     assert_eq!(h.state_mut().panel.remaining_s(), Some(left));
     assert!(left > 0.0);
-    h.get_by_label("Resume").click();
+    h.get_by_label("Resume stream").click();
     h.run();
     wait_for(&mut h, "the end of the stream", 30, |r| {
         r.panel.outcome().is_some()
@@ -219,7 +219,7 @@ fn an_m6_pauses_with_the_dialog_and_continue_finishes_the_program() {
         panel,
     });
     h.run();
-    h.get_by_label("Start").click();
+    h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the tool-change pause", 20, |r| {
         r.panel.tool_change().is_some()
@@ -285,7 +285,7 @@ fn measure_with_the_setter_applies_the_new_tools_length_and_continues() {
         panel,
     });
     h.run();
-    h.get_by_label("Start").click();
+    h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the tool-change pause", 20, |r| {
         r.panel.tool_change().is_some()
@@ -493,12 +493,12 @@ fn stop_ends_the_stream_and_says_so_with_the_time_left_undone() {
         panel,
     });
     h.run();
-    h.get_by_label("Start").click();
+    h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the machine running the program", 20, |r| {
         r.session.live().state() == Some(MachineState::Run)
     });
-    h.get_by_label("Stop").click();
+    h.get_by_label("Stop stream").click();
     h.run();
     wait_for(&mut h, "the end of the stream", 20, |r| {
         r.panel.outcome().is_some()
@@ -522,10 +522,13 @@ fn a_line_the_controller_rejects_fails_the_stream_naming_that_line() {
     });
     h.run();
     h.get_by_label_contains("Pre-flight: 1 error(s)");
-    assert!(h.get_by_label("Start").accesskit_node().is_disabled());
+    assert!(h
+        .get_by_label("Start stream")
+        .accesskit_node()
+        .is_disabled());
     h.get_by_label("Stream anyway").click();
     h.run();
-    h.get_by_label("Start").click();
+    h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the end of the stream", 20, |r| {
         r.panel.outcome().is_some()
@@ -538,4 +541,56 @@ fn a_line_the_controller_rejects_fails_the_stream_naming_that_line() {
         other => panic!("{other:?}"),
     }
     h.get_by_label_contains("Outcome: failed at line 3: the controller answered error:22");
+}
+
+/// The window's wiring: the machine panel owns the connection and reads the session's
+/// events once a frame; the stream panel beside it gets its handle and those events.
+struct Workbench {
+    machine: swarf::gui::machine::MachinePanel,
+    stream: StreamPanel,
+}
+
+#[test]
+fn beside_the_machine_panel_the_stream_panel_streams_on_its_connection() {
+    let mut machine = swarf::gui::machine::MachinePanel::new();
+    machine.simulation_speed = 50.0;
+    let stream = StreamPanel::new("square.nc", SQUARE, machine.machine());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1200.0, 1400.0))
+        .build_ui_state(
+            |ui, w: &mut Workbench| {
+                ui.columns(2, |cols| {
+                    w.machine.show(&mut cols[0]);
+                    w.stream
+                        .show(&mut cols[1], w.machine.handle(), w.machine.events());
+                });
+            },
+            Workbench { machine, stream },
+        );
+    h.run();
+    assert!(h
+        .get_by_label("Start stream")
+        .accesskit_node()
+        .is_disabled());
+    h.get_by_label("Connect").click();
+    // (Stepped, not run: the machine panel shows a spinner while it connects.)
+    h.step();
+    wait_for(&mut h, "the connection", 10, |w| {
+        w.machine.live().is_some_and(|l| l.state().is_some())
+    });
+    // The simulated machine comes up locked, as after power-up.
+    if h.query_by_label("Unlock ($X)").is_some() {
+        h.get_by_label("Unlock ($X)").click();
+        h.run();
+    }
+    wait_for(&mut h, "the machine idle", 10, |w| {
+        w.machine.live().and_then(|l| l.state()) == Some(MachineState::Idle)
+    });
+    h.get_by_label("Start stream").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 30, |w| {
+        w.stream.outcome().is_some()
+    });
+    assert_eq!(h.state().stream.outcome(), Some(&StreamOutcome::Finished));
+    h.get_by_label("Progress 100 %");
 }

@@ -1,5 +1,6 @@
 //! Streaming a program to the machine from the window: the pre-flight check, Start, Hold,
-//! Resume and Stop, progress with elapsed and remaining time, the line running now, the
+//! Resume and Stop (labelled "… stream", apart from the machine panel's own hold, resume
+//! and stop, which act on a stream too), progress with elapsed and remaining time, the line running now, the
 //! manual tool-change dialog and how the stream ended.
 //!
 //! Everything goes through the machine session as `swarf send` does it: the same
@@ -470,7 +471,7 @@ impl StreamPanel {
         ui.horizontal(|ui| {
             let can_start = session.is_some() && !running && checked;
             if ui
-                .add_enabled(can_start, egui::Button::new("Start"))
+                .add_enabled(can_start, egui::Button::new("Start stream"))
                 .clicked()
             {
                 if let Some(s) = session {
@@ -478,9 +479,9 @@ impl StreamPanel {
                 }
             }
             for (label, command, enabled) in [
-                ("Hold", Command::Hold, running && !holding),
-                ("Resume", Command::Resume, running),
-                ("Stop", Command::Stop, running),
+                ("Hold stream", Command::Hold, running && !holding),
+                ("Resume stream", Command::Resume, running),
+                ("Stop stream", Command::Stop, running),
             ] {
                 let enabled = enabled && session.is_some();
                 if ui.add_enabled(enabled, egui::Button::new(label)).clicked() {
@@ -582,7 +583,7 @@ impl StreamPanel {
                     if !has_setter {
                         r.on_disabled_hover_text("no tool setter position is known");
                     }
-                    if ui.button("Stop").clicked() {
+                    if ui.button("Stop the job").clicked() {
                         choice = Some(ToolChoice::Stop);
                     }
                 });
