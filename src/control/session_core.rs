@@ -228,8 +228,17 @@ impl SessionCore {
                 }
             },
             Request::RunThenContinue(proc) => {
-                self.continue_after = true;
-                self.queue.push_back((id, Request::Run(proc)));
+                if self.streaming() {
+                    self.continue_after = true;
+                    self.queue.push_back((id, Request::Run(proc)));
+                } else {
+                    // Without a stream it would continue some later one unasked.
+                    self.events.push(SessionEvent::Failed {
+                        id,
+                        error: Error::invalid("no program is waiting at a tool change")
+                            .context(proc.name()),
+                    });
+                }
             }
             other => self.queue.push_back((id, other)),
         }
@@ -419,6 +428,8 @@ impl SessionCore {
         }
         if finished.is_some() {
             if let Some(Activity::Stream { id, core, started }) = self.activity.take() {
+                // A procedure still queued for its tool change no longer continues anything.
+                self.continue_after = false;
                 let elapsed = std::time::Duration::from_secs_f64((self.now - started).max(0.0));
                 let summary = streamer::summary(&core, elapsed);
                 self.events.push(SessionEvent::StreamDone { id, summary });
@@ -584,5 +595,23 @@ impl SessionCore {
             SessionEvent::Failed { id: i, error } if *i == id => Some(Err(error.clone())),
             _ => None,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::procedure::Script;
+
+    #[test]
+    fn run_then_continue_without_a_stream_is_refused_and_queues_nothing() {
+        let mut core = SessionCore::new(SessionConfig::default());
+        let script = Script::new("measure", vec!["G0X1".to_string()]);
+        let id = core.request(0.0, Request::RunThenContinue(Box::new(script)));
+        let events = core.take_events();
+        let e = SessionCore::outcome_of(&events, id).expect("answered at once");
+        assert!(e.unwrap_err().message.contains("tool change"));
+        assert!(!core.busy());
+        assert!(!core.poll(0.1).windows(4).any(|w| w == b"G0X1"));
     }
 }
