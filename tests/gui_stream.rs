@@ -550,10 +550,11 @@ struct Workbench {
     stream: StreamPanel,
 }
 
-#[test]
-fn beside_the_machine_panel_the_stream_panel_streams_on_its_connection() {
+/// The machine panel connected to its simulated machine at `speed`, unlocked and idle,
+/// with the stream panel for `SQUARE` beside it.
+fn workbench(speed: f64) -> Harness<'static, Workbench> {
     let mut machine = swarf::gui::machine::MachinePanel::new();
-    machine.simulation_speed = 50.0;
+    machine.simulation_speed = speed;
     let stream = StreamPanel::new("square.nc", SQUARE, machine.machine());
     let mut h = Harness::builder()
         .with_size(egui::vec2(1200.0, 1400.0))
@@ -586,6 +587,12 @@ fn beside_the_machine_panel_the_stream_panel_streams_on_its_connection() {
     wait_for(&mut h, "the machine idle", 10, |w| {
         w.machine.live().and_then(|l| l.state()) == Some(MachineState::Idle)
     });
+    h
+}
+
+#[test]
+fn beside_the_machine_panel_the_stream_panel_streams_on_its_connection() {
+    let mut h = workbench(50.0);
     h.get_by_label("Start stream").click();
     h.run();
     wait_for(&mut h, "the end of the stream", 30, |w| {
@@ -593,4 +600,24 @@ fn beside_the_machine_panel_the_stream_panel_streams_on_its_connection() {
     });
     assert_eq!(h.state().stream.outcome(), Some(&StreamOutcome::Finished));
     h.get_by_label("Progress 100 %");
+}
+
+#[test]
+fn disconnecting_under_a_running_stream_fails_it_where_it_was() {
+    let mut h = workbench(5.0);
+    h.get_by_label("Start stream").click();
+    h.run();
+    wait_for(&mut h, "the machine running the program", 10, |w| {
+        w.machine.live().and_then(|l| l.state()) == Some(MachineState::Run)
+    });
+    h.get_by_label("Disconnect").click();
+    h.run();
+    wait_for(&mut h, "the end of the stream", 10, |w| {
+        w.stream.outcome().is_some()
+    });
+    match h.state().stream.outcome() {
+        Some(StreamOutcome::Failed { line, .. }) => assert!(line.is_some_and(|l| l >= 2)),
+        other => panic!("{other:?}"),
+    }
+    assert!(!h.state().stream.is_running());
 }

@@ -302,6 +302,11 @@ impl ProbePanel {
         events: &[SessionEvent],
     ) {
         self.observe(events);
+        if session.is_none() {
+            if let Some((_, kind, _)) = self.running.take() {
+                self.result = Some((kind, Err("the machine was disconnected".into())));
+            }
+        }
         if self.is_running() {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(100));

@@ -393,6 +393,15 @@ impl StreamPanel {
         }
     }
 
+    /// The session went away under a running stream: it failed where it was.
+    fn connection_gone(&mut self) {
+        let line = self.current_line();
+        if let Some(run) = self.run.as_mut().filter(|r| r.outcome.is_none()) {
+            let error = "the machine was disconnected".to_string();
+            finish(run, StreamOutcome::Failed { line, error });
+        }
+    }
+
     /// Draws the panel; `session` is `None` when no machine is connected, `events` are
     /// this frame's session events (read once per frame by the caller).
     pub fn show(
@@ -402,6 +411,9 @@ impl StreamPanel {
         events: &[SessionEvent],
     ) {
         self.observe(events);
+        if session.is_none() {
+            self.connection_gone();
+        }
         if let Some(s) = session {
             let o = s.live().overrides();
             self.overrides = OverridePct {
