@@ -166,7 +166,8 @@ pub struct StreamPanel {
 }
 
 impl StreamPanel {
-    /// The panel for program `text` called `name` on `machine`; checks it at once.
+    /// The panel for program `text` called `name` on `machine`; checks and plans it at
+    /// once, on the calling thread (make it once per program, not per frame).
     pub fn new(name: impl Into<String>, text: &str, machine: &Machine) -> StreamPanel {
         // Without a tool changer the job pauses at each M6, and the controller is sent the
         // line without it (Grbl rejects M6): that is what is checked, as `swarf send` does.
