@@ -56,6 +56,9 @@ pub enum Request {
     },
     /// A command for the running stream (hold, resume, stop, continue after a tool change).
     StreamCommand(Command),
+    /// While a stream is paused at a tool change: run a procedure (a tool-length probe)
+    /// and continue the stream if it succeeds (see [`SessionCore::run_then_continue`]).
+    RunThenContinue(Box<dyn Procedure>),
 }
 
 impl std::fmt::Debug for Request {
@@ -63,6 +66,7 @@ impl std::fmt::Debug for Request {
         match self {
             Request::Realtime(b) => write!(f, "Realtime(0x{b:02x})"),
             Request::Run(p) => write!(f, "Run({})", p.name()),
+            Request::RunThenContinue(p) => write!(f, "RunThenContinue({})", p.name()),
             Request::Stream { program, .. } => write!(f, "Stream({} lines)", program.len()),
             Request::StreamCommand(c) => write!(f, "StreamCommand({c:?})"),
         }
@@ -183,8 +187,7 @@ impl SessionCore {
     /// While a stream is paused at a tool change: run `proc` (a tool-length probe, a jog)
     /// and, if it succeeds, continue the stream. Returns the procedure's request id.
     pub fn run_then_continue(&mut self, now: f64, proc: Box<dyn Procedure>) -> RequestId {
-        self.continue_after = true;
-        self.request(now, Request::Run(proc))
+        self.request(now, Request::RunThenContinue(proc))
     }
     /// The running stream, if any.
     pub fn stream(&self) -> Option<&StreamCore> {
@@ -224,6 +227,19 @@ impl SessionCore {
                     }
                 }
             },
+            Request::RunThenContinue(proc) => {
+                if self.streaming() {
+                    self.continue_after = true;
+                    self.queue.push_back((id, Request::Run(proc)));
+                } else {
+                    // Without a stream it would continue some later one unasked.
+                    self.events.push(SessionEvent::Failed {
+                        id,
+                        error: Error::invalid("no program is waiting at a tool change")
+                            .context(proc.name()),
+                    });
+                }
+            }
             other => self.queue.push_back((id, other)),
         }
         id
@@ -412,6 +428,8 @@ impl SessionCore {
         }
         if finished.is_some() {
             if let Some(Activity::Stream { id, core, started }) = self.activity.take() {
+                // A procedure still queued for its tool change no longer continues anything.
+                self.continue_after = false;
                 let elapsed = std::time::Duration::from_secs_f64((self.now - started).max(0.0));
                 let summary = streamer::summary(&core, elapsed);
                 self.events.push(SessionEvent::StreamDone { id, summary });
@@ -550,7 +568,7 @@ impl SessionCore {
                     started: now,
                 });
             }
-            Request::Realtime(_) | Request::StreamCommand(_) => {}
+            Request::Realtime(_) | Request::StreamCommand(_) | Request::RunThenContinue(_) => {}
         }
     }
 
@@ -577,5 +595,23 @@ impl SessionCore {
             SessionEvent::Failed { id: i, error } if *i == id => Some(Err(error.clone())),
             _ => None,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::procedure::Script;
+
+    #[test]
+    fn run_then_continue_without_a_stream_is_refused_and_queues_nothing() {
+        let mut core = SessionCore::new(SessionConfig::default());
+        let script = Script::new("measure", vec!["G0X1".to_string()]);
+        let id = core.request(0.0, Request::RunThenContinue(Box::new(script)));
+        let events = core.take_events();
+        let e = SessionCore::outcome_of(&events, id).expect("answered at once");
+        assert!(e.unwrap_err().message.contains("tool change"));
+        assert!(!core.busy());
+        assert!(!core.poll(0.1).windows(4).any(|w| w == b"G0X1"));
     }
 }
