@@ -4,6 +4,7 @@
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
 pub mod machine;
+pub mod machine_tab;
 pub mod probe_panel;
 pub mod stream_panel;
 pub mod view;

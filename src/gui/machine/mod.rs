@@ -21,7 +21,7 @@ use crate::control::protocol::{realtime, MachineState};
 use crate::control::streamer::Command;
 use crate::control::transport::{list_ports, SerialLink};
 use crate::control::{Procedure, Request, RequestId, SessionConfig, SessionEvent, SessionHandle};
-use crate::emulator::{self, EmulatorConfig, EmulatorHandle, ProbeWorld, Surface};
+use crate::emulator::{self, EmulatorConfig, EmulatorHandle, ProbeWorld, Setter, Surface};
 use crate::error::{Error, Result};
 use crate::machine::Machine;
 use glam::DVec3;
@@ -262,31 +262,35 @@ impl MachinePanel {
 
     /// Draws the panel and acts on what the operator does (polls the session first).
     pub fn show(&mut self, ui: &mut egui::Ui) {
-        self.poll(ui.ctx());
-        let key_held = self.keyboard_jog(ui);
         egui::ScrollArea::vertical()
             .id_salt("machine-panel")
-            .show(ui, |ui| {
-                self.connection_ui(ui);
-                if let Some(live) = self.live.clone() {
-                    ui.separator();
-                    self.alarm_banner(ui, &live);
-                    self.dro(ui, &live);
-                    ui.separator();
-                    self.controls(ui);
-                    self.overrides(ui, &live);
-                    ui.separator();
-                    self.jog_pad(ui, key_held);
-                    ui.separator();
-                    egui::CollapsingHeader::new("MDI console")
-                        .default_open(true)
-                        .show(ui, |ui| self.mdi(ui));
-                    egui::CollapsingHeader::new("Settings")
-                        .default_open(false)
-                        .show(ui, |ui| self.settings_ui(ui, &live));
-                }
-                self.recent_messages(ui);
-            });
+            .show(ui, |ui| self.show_inline(ui));
+    }
+
+    /// Like [`Self::show`] without a scroll area of its own, for a caller that scrolls
+    /// the panel with more below it.
+    pub fn show_inline(&mut self, ui: &mut egui::Ui) {
+        self.poll(ui.ctx());
+        let key_held = self.keyboard_jog(ui);
+        self.connection_ui(ui);
+        if let Some(live) = self.live.clone() {
+            ui.separator();
+            self.alarm_banner(ui, &live);
+            self.dro(ui, &live);
+            ui.separator();
+            self.controls(ui);
+            self.overrides(ui, &live);
+            ui.separator();
+            self.jog_pad(ui, key_held);
+            ui.separator();
+            egui::CollapsingHeader::new("MDI console")
+                .default_open(true)
+                .show(ui, |ui| self.mdi(ui));
+            egui::CollapsingHeader::new("Settings")
+                .default_open(false)
+                .show(ui, |ui| self.settings_ui(ui, &live));
+        }
+        self.recent_messages(ui);
     }
 
     /// Takes the connection result and this frame's events from the session and acts on
@@ -975,7 +979,8 @@ fn open(target: &Target, machine: &Machine, baud: u32, speed: f64) -> Result<Con
 }
 
 /// What the simulated machine's probe touches: a flat work surface at the height of the
-/// emulator's default work zero (the stock's top is work Z0), over the whole table.
+/// emulator's default work zero (the stock's top is work Z0), over the whole table, and
+/// the tool setter of [`simulated_setter`].
 pub fn simulated_world(machine: &Machine) -> ProbeWorld {
     let z0 = emulator::runner::default_g54(machine).z;
     ProbeWorld {
@@ -984,7 +989,19 @@ pub fn simulated_world(machine: &Machine) -> ProbeWorld {
             dzdx: 0.0,
             dzdy: 0.0,
         }),
+        setter: Some(simulated_setter(machine)),
         ..ProbeWorld::default()
+    }
+}
+
+/// The simulated machine's tool setter: a 10 mm post 20 mm in from the back-left corner
+/// of the table, its top 10 mm above the work surface.
+pub fn simulated_setter(machine: &Machine) -> Setter {
+    let (lo, hi) = machine.envelope();
+    Setter {
+        center: glam::DVec2::new(lo.x + 20.0, hi.y - 20.0),
+        radius: 5.0,
+        top: emulator::runner::default_g54(machine).z + 10.0,
     }
 }
 
