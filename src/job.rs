@@ -2,148 +2,23 @@
 //! the machine, the tools and an ordered list of operations. The runner loads and checks
 //! it all, hands each operation to its strategy and assembles one program of canon.
 
-use crate::cam::{self, CamContext, Heights, OperationReport, Tolerances};
+pub mod spec;
+
+pub use spec::{
+    HeightsSpec, JobSpec, OperationSpec, OriginSpec, RotateSpec, SetupSpec, StockSpec,
+    TolerancesSpec,
+};
+
+use crate::cam::{self, CamContext, Heights, OperationOutput, OperationReport, Tolerances};
 use crate::error::{from_toml, Error, Result};
-use crate::geom::transform::{anchor_to_origin, Anchor, Axis};
+use crate::geom::transform::{anchor_to_origin, Anchor};
 use crate::geom::{self, Aabb3, DVec2, DVec3, Mesh, Stock, Transform};
 use crate::machine::Machine;
 use crate::progress::Progress;
-use crate::tool::{Tool, ToolLibrary, ToolSpec};
+use crate::tool::{Tool, ToolLibrary};
 use crate::toolpath::{Coolant, Move, Section, SpindleDir, Toolpath};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct JobFile {
-    name: Option<String>,
-    model: Option<String>,
-    #[serde(default = "default_units")]
-    units: String,
-    machine: String,
-    post: Option<String>,
-    tools: Option<String>,
-    #[serde(default)]
-    tool: Vec<toml::Spanned<ToolSpec>>,
-    #[serde(default)]
-    setup: SetupSpec,
-    stock: Option<toml::Spanned<StockSpec>>,
-    #[serde(default)]
-    origin: OriginSpec,
-    #[serde(default)]
-    heights: HeightsSpec,
-    #[serde(default)]
-    tolerances: TolerancesSpec,
-    #[serde(default)]
-    operation: Vec<toml::Spanned<toml::Table>>,
-}
-
-fn default_units() -> String {
-    "mm".into()
-}
-
-/// One rotation step of a setup.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RotateSpec {
-    axis: Axis,
-    degrees: f64,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SetupSpec {
-    /// Rotations applied in order, about the model's origin.
-    #[serde(default)]
-    rotate: Vec<RotateSpec>,
-    mirror: Option<Axis>,
-    translate: Option<[f64; 3]>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct StockSpec {
-    /// "box" (default), "cylinder" or "mesh".
-    #[serde(default = "default_stock_kind")]
-    kind: String,
-    /// Box from the model's bounds grown by [x, y, z-top] (bottom stays at the model's).
-    margin: Option<[f64; 3]>,
-    /// Explicit box corners in setup coordinates (before the work origin is applied).
-    min: Option<[f64; 3]>,
-    max: Option<[f64; 3]>,
-    /// Cylinder: diameter and height; centred on the model in XY, from the model's bottom.
-    diameter: Option<f64>,
-    height: Option<f64>,
-    center: Option<[f64; 2]>,
-    z_min: Option<f64>,
-    /// Mesh stock: a file relative to the job.
-    file: Option<String>,
-}
-
-fn default_stock_kind() -> String {
-    "box".into()
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct OriginSpec {
-    #[serde(default = "anchor_min")]
-    x: String,
-    #[serde(default = "anchor_min")]
-    y: String,
-    #[serde(default = "anchor_max")]
-    z: String,
-}
-
-fn anchor_min() -> String {
-    "min".into()
-}
-fn anchor_max() -> String {
-    "top".into()
-}
-
-impl Default for OriginSpec {
-    fn default() -> Self {
-        OriginSpec {
-            x: anchor_min(),
-            y: anchor_min(),
-            z: anchor_max(),
-        }
-    }
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct HeightsSpec {
-    /// Above the stock top (mm).
-    #[serde(default = "default_clearance")]
-    clearance: f64,
-    #[serde(default = "default_retract")]
-    retract: f64,
-}
-
-fn default_clearance() -> f64 {
-    10.0
-}
-fn default_retract() -> f64 {
-    2.0
-}
-
-impl Default for HeightsSpec {
-    fn default() -> Self {
-        HeightsSpec {
-            clearance: default_clearance(),
-            retract: default_retract(),
-        }
-    }
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct TolerancesSpec {
-    chordal: Option<f64>,
-    arc_fit: Option<f64>,
-}
 
 /// One operation of a job, with the keys every operation shares taken out.
 #[derive(Debug, Clone)]
@@ -155,9 +30,12 @@ pub struct Operation {
     pub plunge_feed: Option<f64>,
     pub spindle_rpm: Option<f64>,
     pub coolant: Coolant,
+    /// A disabled operation is skipped by [`Job::run`].
+    pub enabled: bool,
     /// The strategy's own parameters.
     pub params: toml::Table,
-    /// 1-based line of the `[[operation]]` table in the job file.
+    /// 1-based line of the `[[operation]]` table in the job file (0 for a job built from
+    /// a spec rather than text).
     pub line: usize,
 }
 
@@ -179,6 +57,8 @@ pub struct Job {
     pub heights: Heights,
     pub tolerances: Tolerances,
     pub operations: Vec<Operation>,
+    /// The spec the job was built from.
+    pub spec: JobSpec,
 }
 
 /// The result of running a job.
@@ -197,16 +77,6 @@ fn relative(base: &Path, file: &str) -> PathBuf {
     }
 }
 
-fn parse_anchor(s: &str, axis: &str, text: &str, path: &Path) -> Result<Anchor> {
-    Anchor::parse(s).ok_or_else(|| {
-        let off = text.find("[origin]").unwrap_or(0);
-        Error::invalid(format!("origin.{axis} = `{s}` is not a side of the stock"))
-            .at_span(text, off)
-            .in_file(path)
-            .hint("use left/center/right for x, front/center/back for y, bottom/center/top for z")
-    })
-}
-
 impl Job {
     /// Loads a job file and everything it names.
     pub fn load(path: &Path) -> Result<Job> {
@@ -216,40 +86,61 @@ impl Job {
 
     /// Parses job text; `path` locates errors and relative file names.
     pub fn parse(text: &str, path: &Path) -> Result<Job> {
-        let f: JobFile = toml::from_str(text).map_err(|e| from_toml(e, text, Some(path)))?;
-        let at_key = |key: &str| text.find(key).unwrap_or(0);
+        let (spec, source) = parse_located(text, path)?;
+        Self::build(&spec, path, Some(&source))
+    }
 
-        let scale = match f.units.to_ascii_lowercase().as_str() {
+    /// Builds a job from its spec, loading the files it names relative to `path` (the
+    /// job file's own path, which need not exist yet). Errors name `path` but no line.
+    pub fn from_spec(spec: &JobSpec, path: &Path) -> Result<Job> {
+        Self::build(spec, path, None)
+    }
+
+    fn build(spec: &JobSpec, path: &Path, src: Option<&Source>) -> Result<Job> {
+        let at = |e: Error, offset: Option<usize>| {
+            let e = match (src, offset) {
+                (Some(s), Some(o)) => e.at_span(s.text, o),
+                _ => e,
+            };
+            e.in_file(path)
+        };
+        let key = |k: &str| src.and_then(|s| s.text.find(k));
+
+        let scale = match spec.units.to_ascii_lowercase().as_str() {
             "mm" | "millimetre" | "millimeter" => 1.0,
             "inch" | "in" | "inches" => 25.4,
             other => {
-                return Err(
-                    Error::invalid(format!("units = `{other}` is not mm or inch"))
-                        .at_span(text, at_key("units"))
-                        .in_file(path),
-                )
+                return Err(at(
+                    Error::invalid(format!("units = `{other}` is not mm or inch")),
+                    key("units"),
+                ))
             }
         };
-        let machine = Machine::load(&f.machine).map_err(|e| {
-            e.context("machine")
-                .at_span(text, at_key("machine"))
-                .in_file(path)
-        })?;
+        let machine =
+            Machine::load(&spec.machine).map_err(|e| at(e.context("machine"), key("machine")))?;
 
         // Tools: a library file and inline [[tool]] tables, numbers unique across both.
-        let mut tools = match &f.tools {
+        let mut tools = match &spec.tools {
             Some(file) => ToolLibrary::load(&relative(path, file))?,
             None => ToolLibrary::default(),
         };
-        let inline = ToolLibrary::from_specs(&f.tool, text, Some(path))?;
-        for (t, spec) in inline.tools.into_iter().zip(&f.tool) {
-            if tools.get(t.number).is_some() {
-                return Err(Error::invalid(format!(
-                    "tool {} is defined here and in the tool library too",
-                    t.number
-                ))
-                .at_span(text, spec.span().start)
-                .in_file(path)
+        let from_library = tools.tools.len();
+        for (i, ts) in spec.tool.iter().enumerate() {
+            let offset = src.and_then(|s| s.tools.get(i).copied());
+            let locate = |e: Error| at(e.context(format!("tool {}", ts.number)), offset);
+            let t = ts.build().map_err(locate)?;
+            if let Some(pos) = tools.tools.iter().position(|o| o.number == t.number) {
+                return Err(if pos < from_library {
+                    at(
+                        Error::invalid(format!(
+                            "tool {} is defined here and in the tool library too",
+                            t.number
+                        )),
+                        offset,
+                    )
+                } else {
+                    locate(Error::invalid("this tool number is used twice"))
+                }
                 .hint("give every tool its own number"));
             }
             tools.tools.push(t);
@@ -257,16 +148,16 @@ impl Job {
 
         // Model and setup.
         let mut setup = Transform::scale(scale);
-        for r in &f.setup.rotate {
+        for r in &spec.setup.rotate {
             setup = setup.then(&Transform::rotation(r.axis, r.degrees));
         }
-        if let Some(axis) = f.setup.mirror {
+        if let Some(axis) = spec.setup.mirror {
             setup = setup.then(&Transform::mirror(axis));
         }
-        if let Some(t) = f.setup.translate {
+        if let Some(t) = spec.setup.translate {
             setup = setup.then(&Transform::translation(DVec3::from_array(t)));
         }
-        let (mut model, model_path) = match &f.model {
+        let (mut model, model_path) = match &spec.model {
             Some(file) => {
                 let p = relative(path, file);
                 let mut m = geom::load_mesh(&p, 1.0)?;
@@ -276,96 +167,32 @@ impl Job {
             None => (None, None),
         };
 
-        // Stock in setup coordinates.
-        let model_bounds = model.as_ref().map(|m| m.bounds());
-        let stock_err = |m: String| {
-            let off = f.stock.as_ref().map_or(0, |s| s.span().start);
-            Error::invalid(m).at_span(text, off).in_file(path)
-        };
-        let mut stock = match &f.stock {
-            None => match model_bounds {
-                Some(b) => Stock::Box(b),
-                None => {
-                    return Err(stock_err(
-                        "a job without a model needs a [stock] with min and max".into(),
-                    ))
-                }
-            },
-            Some(s) => {
-                let s = s.get_ref();
-                match s.kind.as_str() {
-                    "box" => match (s.min, s.max, s.margin) {
-                        (Some(a), Some(b), None) => {
-                            let (a, b) = (DVec3::from_array(a), DVec3::from_array(b));
-                            if !(a.cmplt(b).all()) {
-                                return Err(stock_err(
-                                    "stock min must be below max on every axis".into(),
-                                ));
-                            }
-                            Stock::Box(Aabb3::new(a, b))
-                        }
-                        (None, None, margin) => {
-                            let Some(b) = model_bounds else {
-                                return Err(stock_err("a box from margins needs a model".into()));
-                            };
-                            let m = DVec3::from_array(margin.unwrap_or([0.0; 3]));
-                            if m.cmplt(DVec3::ZERO).any() {
-                                return Err(stock_err("stock margins must not be negative".into()));
-                            }
-                            Stock::Box(Aabb3::new(b.min - DVec3::new(m.x, m.y, 0.0), b.max + m))
-                        }
-                        _ => {
-                            return Err(stock_err(
-                                "give a box stock either min and max, or margin".into(),
-                            ))
-                        }
-                    },
-                    "cylinder" => {
-                        let (Some(d), Some(h)) = (s.diameter, s.height) else {
-                            return Err(stock_err(
-                                "a cylinder stock needs diameter and height".into(),
-                            ));
-                        };
-                        if !(d > 0.0 && h > 0.0) {
-                            return Err(stock_err(
-                                "cylinder diameter and height must be positive".into(),
-                            ));
-                        }
-                        let c = s
-                            .center
-                            .map(DVec2::from_array)
-                            .or(model_bounds.map(|b| b.center().truncate()))
-                            .unwrap_or(DVec2::ZERO);
-                        let z0 = s.z_min.or(model_bounds.map(|b| b.min.z)).unwrap_or(0.0);
-                        Stock::Cylinder {
-                            center: c,
-                            radius: d / 2.0,
-                            z_min: z0,
-                            z_max: z0 + h,
-                        }
-                    }
-                    "mesh" => {
-                        let Some(file) = &s.file else {
-                            return Err(stock_err("a mesh stock needs `file`".into()));
-                        };
-                        let mut m = geom::load_mesh(&relative(path, file), 1.0)?;
-                        m.transform(&setup.matrix);
-                        Stock::Mesh(m)
-                    }
-                    other => {
-                        return Err(stock_err(format!(
-                            "stock kind `{other}` is not box, cylinder or mesh"
-                        )))
-                    }
-                }
-            }
-        };
+        let stock_offset = src.and_then(|s| s.stock);
+        let stock_err = |m: String| at(Error::invalid(m), stock_offset);
+        let mut stock = build_stock(
+            spec.stock.as_ref(),
+            model.as_ref().map(|m| m.bounds()),
+            &setup,
+            path,
+        )
+        .map_err(stock_err)?;
 
         // Work origin on the stock.
+        let anchor = |s: &str, axis: &str| {
+            Anchor::parse(s).ok_or_else(|| {
+                at(
+                    Error::invalid(format!("origin.{axis} = `{s}` is not a side of the stock")),
+                    Some(key("[origin]").unwrap_or(0)),
+                )
+                .hint(
+                    "use left/center/right for x, front/center/back for y, bottom/center/top for z",
+                )
+            })
+        };
         let anchors = [
-            parse_anchor(&f.origin.x, "x", text, path)?,
-            parse_anchor(&f.origin.y, "y", text, path)?,
-            parse_anchor(&f.origin.z, "z", text, path)?,
+            anchor(&spec.origin.x, "x")?,
+            anchor(&spec.origin.y, "y")?,
+            anchor(&spec.origin.z, "z")?,
         ];
         let sb = stock.bounds();
         let to_origin = anchor_to_origin(sb.min, sb.max, anchors);
@@ -377,37 +204,68 @@ impl Job {
         let setup = setup.then(&to_origin);
 
         let top = stock.top();
-        if !(f.heights.clearance > f.heights.retract && f.heights.retract >= 0.0) {
-            return Err(Error::invalid(
-                "heights: need clearance > retract >= 0 (mm above the stock top)",
-            )
-            .at_span(text, at_key("[heights]"))
-            .in_file(path));
+        let h = spec.heights;
+        if !(h.clearance > h.retract && h.retract >= 0.0) {
+            return Err(at(
+                Error::invalid("heights: need clearance > retract >= 0 (mm above the stock top)"),
+                Some(key("[heights]").unwrap_or(0)),
+            ));
         }
         let heights = Heights {
-            clearance_z: top + f.heights.clearance,
-            retract_z: top + f.heights.retract,
+            clearance_z: top + h.clearance,
+            retract_z: top + h.retract,
         };
         let mut tolerances = Tolerances::default();
-        if let Some(c) = f.tolerances.chordal {
+        if let Some(c) = spec.tolerances.chordal {
             tolerances.chordal = c;
         }
-        if let Some(a) = f.tolerances.arc_fit {
+        if let Some(a) = spec.tolerances.arc_fit {
             tolerances.arc_fit = a;
         }
         if !(tolerances.chordal > 0.0 && tolerances.arc_fit > 0.0) {
-            return Err(Error::invalid("tolerances must be positive")
-                .at_span(text, at_key("[tolerances]"))
-                .in_file(path));
+            return Err(at(
+                Error::invalid("tolerances must be positive"),
+                Some(key("[tolerances]").unwrap_or(0)),
+            ));
         }
 
         let mut operations = Vec::new();
-        for (i, op) in f.operation.iter().enumerate() {
-            operations.push(parse_operation(i, op, &tools, text, path)?);
+        for (i, op) in spec.operation.iter().enumerate() {
+            let line = src
+                .and_then(|s| s.operations.get(i))
+                .map_or(0, |&o| crate::error::line_column(src.unwrap().text, o).0);
+            let fail = |m: String| {
+                let e = Error::invalid(format!("operation {}: {m}", i + 1));
+                let e = if line > 0 { e.at_line(line) } else { e };
+                e.in_file(path)
+            };
+            if tools.get(op.tool).is_none() {
+                let have: Vec<String> = tools.tools.iter().map(|t| t.number.to_string()).collect();
+                return Err(fail(format!("tool {} is not defined", op.tool)).hint(
+                    if have.is_empty() {
+                        "the job defines no tools: add [[tool]] tables or `tools = \"library.toml\"`"
+                            .to_string()
+                    } else {
+                        format!("defined tools: {}", have.join(", "))
+                    },
+                ));
+            }
+            operations.push(Operation {
+                kind: op.kind.clone(),
+                name: op.display_name(i),
+                tool: op.tool,
+                enabled: op.enabled,
+                feed: op.feed,
+                plunge_feed: op.plunge_feed,
+                spindle_rpm: op.spindle_rpm,
+                coolant: op.coolant,
+                params: op.params.clone(),
+                line,
+            });
         }
 
         Ok(Job {
-            name: f.name.unwrap_or_else(|| {
+            name: spec.name.clone().unwrap_or_else(|| {
                 path.file_stem()
                     .and_then(|s| s.to_str())
                     .unwrap_or("job")
@@ -419,52 +277,143 @@ impl Job {
             setup,
             stock,
             machine,
-            post: f.post,
+            post: spec.post.clone(),
             tools,
             heights,
             tolerances,
             operations,
+            spec: spec.clone(),
         })
     }
-
-    /// Runs every operation and assembles the program: a tool change where the tool
-    /// changes, spindle and coolant at the start of each section, and both off at the end.
+    /// Runs every enabled operation and assembles the program: a tool change where the
+    /// tool changes, spindle and coolant at the start of each section, and both off at the
+    /// end. A disabled operation has no section; its report says it was skipped.
     pub fn run(&self, progress: &Progress) -> Result<JobOutput> {
+        let mut runs = Vec::with_capacity(self.operations.len());
+        for i in 0..self.operations.len() {
+            runs.push(self.run_operation(i, progress)?);
+        }
+        Ok(self.assemble(&runs))
+    }
+
+    /// Runs the operations whose inputs differ from those `cache` holds results for, takes
+    /// the others from it, and assembles the program exactly as [`Job::run`] does.
+    /// Afterwards `cache.last_run` lists the operations that were run.
+    pub fn run_cached(&self, cache: &mut OperationCache, progress: &Progress) -> Result<JobOutput> {
+        cache.last_run.clear();
+        let mut runs = Vec::with_capacity(self.operations.len());
+        let mut keys = Vec::with_capacity(self.operations.len());
+        for i in 0..self.operations.len() {
+            let key = self.operation_key(i);
+            if !self.operations[i].enabled {
+                // Kept, so that enabling it again takes its result from the cache.
+                keys.push(key);
+                runs.push(None);
+                continue;
+            }
+            let out = match cache.entries.iter().find(|(k, _)| *k == key) {
+                Some((_, out)) => out.clone(),
+                None => {
+                    let out = self.run_operation(i, progress)?;
+                    cache.last_run.push(i);
+                    cache.entries.push((key.clone(), out.clone()));
+                    out
+                }
+            };
+            keys.push(key);
+            runs.push(out);
+        }
+        cache.entries.retain(|(k, _)| keys.contains(k));
+        Ok(self.assemble(&runs))
+    }
+
+    /// What operation `i`'s result depends on: its own keys (not its name or whether it
+    /// is enabled), its tool and everything shared that a strategy reads (model, units,
+    /// setup, stock, origin, heights, tolerances).
+    fn operation_key(&self, i: usize) -> OperationKey {
+        let mut shared = self.spec.clone();
+        shared.name = None;
+        shared.machine.clear();
+        shared.post = None;
+        shared.tools = None;
+        shared.tool.clear();
+        shared.operation.clear();
+        let mut op = self.spec.operation[i].clone();
+        op.name = None;
+        op.enabled = true;
+        OperationKey {
+            shared,
+            op,
+            tool: self.tool_of(i).clone(),
+        }
+    }
+
+    /// Runs operation `i` alone: its strategy's moves and report, before the tool change,
+    /// spindle and coolant moves [`Job::assemble`] adds; `None` when it is disabled.
+    pub fn run_operation(&self, i: usize, progress: &Progress) -> Result<Option<OperationOutput>> {
+        progress.check()?;
+        let op = &self.operations[i];
+        if !op.enabled {
+            return Ok(None);
+        }
+        let locate = |e: Error| {
+            let e = e.context(format!("operation `{}` ({})", op.name, op.kind));
+            let e = if op.line > 0 { e.at_line(op.line) } else { e };
+            e.in_file(&self.path)
+        };
+        let strategy = cam::strategy(&op.kind).ok_or_else(|| {
+            let known = cam::known_kinds();
+            locate(
+                Error::unsupported(format!("swarf has no `{}` operation yet", op.kind)).hint(
+                    if known.is_empty() {
+                        "no operation kinds are available in this build".to_string()
+                    } else {
+                        format!("known kinds: {}", known.join(", "))
+                    },
+                ),
+            )
+        })?;
+        let ctx = self.context(i, progress);
+        strategy(&ctx, &op.params).map(Some).map_err(locate)
+    }
+
+    /// The context operation `i`'s strategy runs in.
+    fn context<'a>(&'a self, i: usize, progress: &'a Progress) -> CamContext<'a> {
+        let op = &self.operations[i];
+        let tool = self.tool_of(i);
+        CamContext {
+            model: self.model.as_ref(),
+            stock: &self.stock,
+            tool,
+            feed: op.feed.unwrap_or(tool.cutting.feed),
+            plunge_feed: op.plunge_feed.unwrap_or(tool.cutting.plunge_feed),
+            spindle_rpm: op.spindle_rpm.unwrap_or(tool.cutting.spindle_rpm),
+            heights: self.heights,
+            tolerances: self.tolerances,
+            progress,
+        }
+    }
+
+    /// Assembles the program from the operations' own results (one per operation, `None`
+    /// for a disabled one).
+    pub fn assemble(&self, runs: &[Option<OperationOutput>]) -> JobOutput {
         let mut toolpath = Toolpath::new(self.name.clone());
         let mut reports = Vec::new();
         let mut current_tool: Option<u32> = None;
-        for op in &self.operations {
-            progress.check()?;
-            let locate = |e: Error| {
-                e.context(format!("operation `{}` ({})", op.name, op.kind))
-                    .at_line(op.line)
-                    .in_file(&self.path)
+        let progress = Progress::none();
+        for (i, (op, run)) in self.operations.iter().zip(runs).enumerate() {
+            let tool = self.tool_of(i);
+            let Some(out) = run else {
+                reports.push(OperationReport {
+                    name: op.name.clone(),
+                    kind: op.kind.clone(),
+                    tool: tool.number,
+                    warnings: vec!["disabled: skipped, not in the program".into()],
+                    ..Default::default()
+                });
+                continue;
             };
-            let strategy = cam::strategy(&op.kind).ok_or_else(|| {
-                let known = cam::known_kinds();
-                locate(
-                    Error::unsupported(format!("swarf has no `{}` operation yet", op.kind)).hint(
-                        if known.is_empty() {
-                            "no operation kinds are available in this build".to_string()
-                        } else {
-                            format!("known kinds: {}", known.join(", "))
-                        },
-                    ),
-                )
-            })?;
-            let tool = self.tools.get(op.tool).expect("checked when parsing");
-            let ctx = CamContext {
-                model: self.model.as_ref(),
-                stock: &self.stock,
-                tool,
-                feed: op.feed.unwrap_or(tool.cutting.feed),
-                plunge_feed: op.plunge_feed.unwrap_or(tool.cutting.plunge_feed),
-                spindle_rpm: op.spindle_rpm.unwrap_or(tool.cutting.spindle_rpm),
-                heights: self.heights,
-                tolerances: self.tolerances,
-                progress,
-            };
-            let out = strategy(&ctx, &op.params).map_err(locate)?;
+            let ctx = self.context(i, &progress);
             let mut section = Section::new(op.name.clone());
             section.tool = Some(tool.number);
             section.tool_description = Some(tool.name.clone());
@@ -494,8 +443,8 @@ impl Job {
             if op.coolant != Coolant::Off {
                 section.push(Move::Coolant(op.coolant));
             }
-            section.moves.extend(out.section.moves);
-            let mut report = out.report;
+            section.moves.extend(out.section.moves.iter().cloned());
+            let mut report = out.report.clone();
             report.name = op.name.clone();
             report.kind = op.kind.clone();
             report.tool = tool.number;
@@ -509,7 +458,7 @@ impl Job {
             });
             last.push(Move::Coolant(Coolant::Off));
         }
-        Ok(JobOutput { toolpath, reports })
+        JobOutput { toolpath, reports }
     }
 
     /// Posts `toolpath` with the post named `post`, else the job's post, else the
@@ -542,89 +491,143 @@ impl Job {
     }
 }
 
-fn take_f64(t: &mut toml::Table, key: &str) -> std::result::Result<Option<f64>, String> {
-    match t.remove(key) {
-        None => Ok(None),
-        Some(toml::Value::Float(v)) if v > 0.0 => Ok(Some(v)),
-        Some(toml::Value::Integer(v)) if v > 0 => Ok(Some(v as f64)),
-        Some(v) => Err(format!("`{key}` must be a positive number, not {v}")),
+/// What an operation's result depends on.
+#[derive(Debug, Clone, PartialEq)]
+struct OperationKey {
+    shared: JobSpec,
+    op: OperationSpec,
+    tool: Tool,
+}
+
+/// Results of operations kept between runs of an edited job (see [`Job::run_cached`]):
+/// an edit re-runs only the operations whose own keys, tool, or shared inputs changed.
+#[derive(Debug, Clone, Default)]
+pub struct OperationCache {
+    entries: Vec<(OperationKey, Option<OperationOutput>)>,
+    /// Indices of the operations the last [`Job::run_cached`] ran (the rest came from the
+    /// cache).
+    pub last_run: Vec<usize>,
+}
+
+impl OperationCache {
+    /// How many operation results the cache holds.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+    /// True when the cache holds nothing.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
     }
 }
 
-fn parse_operation(
-    i: usize,
-    op: &toml::Spanned<toml::Table>,
-    tools: &ToolLibrary,
-    text: &str,
-    path: &Path,
-) -> Result<Operation> {
-    let (line, _) = crate::error::line_column(text, op.span().start);
-    let mut t = op.get_ref().clone();
-    let fail = |m: String| {
-        Error::invalid(format!("operation {}: {m}", i + 1))
-            .at_line(line)
-            .in_file(path)
-    };
-    let kind = match t.remove("kind") {
-        Some(toml::Value::String(s)) => s,
-        Some(v) => return Err(fail(format!("`kind` must be a string, not {v}"))),
-        None => {
-            return Err(fail("`kind` is missing".into())
-                .hint("say what the operation does: kind = \"pocket\""))
-        }
-    };
-    let name = match t.remove("name") {
-        Some(toml::Value::String(s)) => s,
-        Some(v) => return Err(fail(format!("`name` must be a string, not {v}"))),
-        None => format!("{kind} {}", i + 1),
-    };
-    let tool = match t.remove("tool") {
-        Some(toml::Value::Integer(n)) if n >= 0 && n <= u32::MAX as i64 => n as u32,
-        Some(v) => return Err(fail(format!("`tool` must be a tool number, not {v}"))),
-        None => {
-            return Err(
-                fail("`tool` is missing".into()).hint("name the tool by its number: tool = 1")
-            )
-        }
-    };
-    if tools.get(tool).is_none() {
-        let have: Vec<String> = tools.tools.iter().map(|t| t.number.to_string()).collect();
-        return Err(
-            fail(format!("tool {tool} is not defined")).hint(if have.is_empty() {
-                "the job defines no tools: add [[tool]] tables or `tools = \"library.toml\"`"
-                    .to_string()
-            } else {
-                format!("defined tools: {}", have.join(", "))
-            }),
-        );
+/// Where the parts of a job file start in its text, for error positions.
+struct Source<'a> {
+    text: &'a str,
+    tools: Vec<usize>,
+    stock: Option<usize>,
+    operations: Vec<usize>,
+}
+
+/// Parses job text into its spec and the positions of its parts.
+fn parse_located<'a>(text: &'a str, path: &Path) -> Result<(JobSpec, Source<'a>)> {
+    use serde::de::IgnoredAny;
+    use toml::Spanned;
+    #[derive(Deserialize)]
+    struct Spans {
+        #[serde(default)]
+        tool: Vec<Spanned<IgnoredAny>>,
+        stock: Option<Spanned<IgnoredAny>>,
+        #[serde(default)]
+        operation: Vec<Spanned<toml::Table>>,
     }
-    let feed = take_f64(&mut t, "feed").map_err(fail)?;
-    let plunge_feed = take_f64(&mut t, "plunge_feed").map_err(fail)?;
-    let spindle_rpm = take_f64(&mut t, "spindle_rpm").map_err(fail)?;
-    let coolant = match t.remove("coolant") {
-        None => Coolant::Off,
-        Some(toml::Value::String(s)) => match s.as_str() {
-            "off" | "none" => Coolant::Off,
-            "mist" => Coolant::Mist,
-            "flood" => Coolant::Flood,
-            "both" => Coolant::MistAndFlood,
-            _ => {
-                return Err(fail(format!(
-                    "coolant `{s}` is not off, mist, flood or both"
+    let spans: Spans = toml::from_str(text).map_err(|e| from_toml(e, text, Some(path)))?;
+    // Operations first: their errors say which operation and where it starts.
+    for (i, op) in spans.operation.iter().enumerate() {
+        if let Err(e) = OperationSpec::try_from(op.get_ref().clone()) {
+            let (line, _) = crate::error::line_column(text, op.span().start);
+            let mut err = Error::invalid(format!("operation {}: {}", i + 1, e.message))
+                .at_line(line)
+                .in_file(path);
+            if let Some(h) = e.hint {
+                err = err.hint(h);
+            }
+            return Err(err);
+        }
+    }
+    let spec: JobSpec = toml::from_str(text).map_err(|e| from_toml(e, text, Some(path)))?;
+    let source = Source {
+        text,
+        tools: spans.tool.iter().map(|t| t.span().start).collect(),
+        stock: spans.stock.map(|s| s.span().start),
+        operations: spans.operation.iter().map(|o| o.span().start).collect(),
+    };
+    Ok((spec, source))
+}
+
+/// The stock in setup coordinates; errors are messages the caller locates.
+fn build_stock(
+    spec: Option<&StockSpec>,
+    model_bounds: Option<Aabb3>,
+    setup: &Transform,
+    path: &Path,
+) -> std::result::Result<Stock, String> {
+    let Some(s) = spec else {
+        return model_bounds
+            .map(Stock::Box)
+            .ok_or_else(|| "a job without a model needs a [stock] with min and max".into());
+    };
+    match s.kind.as_str() {
+        "box" => match (s.min, s.max, s.margin) {
+            (Some(a), Some(b), None) => {
+                let (a, b) = (DVec3::from_array(a), DVec3::from_array(b));
+                if !(a.cmplt(b).all()) {
+                    return Err("stock min must be below max on every axis".into());
+                }
+                Ok(Stock::Box(Aabb3::new(a, b)))
+            }
+            (None, None, margin) => {
+                let Some(b) = model_bounds else {
+                    return Err("a box from margins needs a model".into());
+                };
+                let m = DVec3::from_array(margin.unwrap_or([0.0; 3]));
+                if m.cmplt(DVec3::ZERO).any() {
+                    return Err("stock margins must not be negative".into());
+                }
+                Ok(Stock::Box(Aabb3::new(
+                    b.min - DVec3::new(m.x, m.y, 0.0),
+                    b.max + m,
                 )))
             }
+            _ => Err("give a box stock either min and max, or margin".into()),
         },
-        Some(v) => return Err(fail(format!("`coolant` must be a string, not {v}"))),
-    };
-    Ok(Operation {
-        kind,
-        name,
-        tool,
-        feed,
-        plunge_feed,
-        spindle_rpm,
-        coolant,
-        params: t,
-        line,
-    })
+        "cylinder" => {
+            let (Some(d), Some(h)) = (s.diameter, s.height) else {
+                return Err("a cylinder stock needs diameter and height".into());
+            };
+            if !(d > 0.0 && h > 0.0) {
+                return Err("cylinder diameter and height must be positive".into());
+            }
+            let c = s
+                .center
+                .map(DVec2::from_array)
+                .or(model_bounds.map(|b| b.center().truncate()))
+                .unwrap_or(DVec2::ZERO);
+            let z0 = s.z_min.or(model_bounds.map(|b| b.min.z)).unwrap_or(0.0);
+            Ok(Stock::Cylinder {
+                center: c,
+                radius: d / 2.0,
+                z_min: z0,
+                z_max: z0 + h,
+            })
+        }
+        "mesh" => {
+            let Some(file) = &s.file else {
+                return Err("a mesh stock needs `file`".into());
+            };
+            let mut m = geom::load_mesh(&relative(path, file), 1.0).map_err(|e| e.to_string())?;
+            m.transform(&setup.matrix);
+            Ok(Stock::Mesh(m))
+        }
+        other => Err(format!("stock kind `{other}` is not box, cylinder or mesh")),
+    }
 }

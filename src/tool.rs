@@ -301,7 +301,7 @@ pub struct Tool {
 }
 
 /// A tool as written in a library or job file.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ToolSpec {
     pub number: u32,

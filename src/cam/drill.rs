@@ -247,6 +247,11 @@ pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     let mut report = OperationReport::default();
     let point_len = cutter.profile_height();
     let breakthrough = p.breakthrough.unwrap_or(point_len + 0.5);
+    if !(breakthrough.is_finite() && breakthrough >= 0.0) {
+        return Err(Error::invalid(format!(
+            "`breakthrough` must be >= 0, not {breakthrough}"
+        )));
+    }
     let stock_top = ctx.stock.top();
     // (position, top, bottom of the tip)
     let mut holes: Vec<(DVec2, f64, f64)> = Vec::new();

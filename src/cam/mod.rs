@@ -11,6 +11,7 @@ pub mod linking;
 pub mod pocket;
 pub mod profile;
 pub mod raster;
+pub mod schema;
 pub mod waterline;
 pub mod zlevel;
 

@@ -127,6 +127,11 @@ pub fn pocket(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
         }
         _ => return Err(Error::invalid("the pocket bottom must be below its top")),
     };
+    if let Some(h) = p.helix_radius.filter(|h| !(h.is_finite() && *h > 0.0)) {
+        return Err(Error::invalid(format!(
+            "`helix_radius` must be positive, not {h}"
+        )));
+    }
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
     let mut stepover = p.stepover.unwrap_or(ctx.tool.cutting.stepover);
     for (name, v) in [

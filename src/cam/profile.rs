@@ -181,7 +181,23 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
     if p.stock_to_leave.is_nan() || p.stock_to_leave < 0.0 {
         return Err(Error::invalid("`stock_to_leave` must not be negative"));
     }
-    let lead = p.lead_radius.unwrap_or(r).max(0.0);
+    for (name, v) in [
+        ("lead_radius", p.lead_radius),
+        ("tab_spacing", p.tab_spacing),
+    ] {
+        let least = if name == "tab_spacing" {
+            f64::MIN_POSITIVE
+        } else {
+            0.0
+        };
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= least)) {
+            return Err(Error::invalid(format!(
+                "`{name}` must be {}, not {v}",
+                if least > 0.0 { "positive" } else { ">= 0" }
+            )));
+        }
+    }
+    let lead = p.lead_radius.unwrap_or(r);
     let depth = top - bottom;
     let mut want_tabs = p.tabs > 0 || p.tab_spacing.is_some();
     if want_tabs && p.tab_height >= depth - 1e-9 {

@@ -90,6 +90,11 @@ pub fn zlevel(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
     if bottom >= top {
         return Err(Error::invalid("the z-level bottom must be below its top"));
     }
+    if let Some(h) = p.helix_radius.filter(|h| !(h.is_finite() && *h > 0.0)) {
+        return Err(Error::invalid(format!(
+            "`helix_radius` must be positive, not {h}"
+        )));
+    }
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
     let stepover = p.stepover.unwrap_or(ctx.tool.cutting.stepover);
     for (name, v) in [
@@ -102,6 +107,9 @@ pub fn zlevel(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
                 "`{name}` must be positive, not {v}"
             )));
         }
+    }
+    if p.ramp_angle >= 45.0 {
+        return Err(Error::invalid("`ramp_angle` must be below 45 degrees"));
     }
     if p.stock_to_leave.is_nan()
         || p.stock_to_leave < 0.0

@@ -3,6 +3,8 @@
 //!
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
+pub mod editor;
+pub mod file_dialog;
 pub mod view;
 pub mod workspace;
 
@@ -20,6 +22,8 @@ pub struct Workstation {
     pub refit: bool,
     /// The simulation picture uploaded as a texture, made when a simulation arrives.
     sim_texture: Option<egui::TextureHandle>,
+    /// The job editor and its file dialog.
+    pub editor: editor::EditorPanel,
 }
 
 impl Workstation {
@@ -38,6 +42,7 @@ impl Workstation {
             show_stock: true,
             refit: true,
             sim_texture: None,
+            editor: Default::default(),
         }
     }
 
@@ -46,7 +51,7 @@ impl Workstation {
         if self.ws.poll() {
             self.refit = true;
         }
-        if self.ws.running.is_some() {
+        if self.ws.running.is_some() || self.ws.regenerating() {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(100));
         }
@@ -65,7 +70,11 @@ impl Workstation {
             .resizable(true)
             .default_size(300.0)
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| self.job_panel(ui));
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    self.job_panel(ui);
+                    ui.separator();
+                    self.editor.show(ui, &mut self.ws);
+                });
             });
         egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
     }

@@ -1,16 +1,24 @@
 //! What the workstation holds: the loaded job, its results, the derived geometry for the
 //! view, messages, and the background work in flight (with progress and cancel).
 
+use super::editor::Change;
 use super::view::{self, PathRun};
 use crate::geom::validate::{self, MeshReport};
 use crate::geom::{Aabb3, DVec3};
-use crate::job::{Job, JobOutput};
+use crate::job::{Job, JobOutput, JobSpec, OperationCache};
 use crate::post::Posted;
 use crate::progress::Progress;
 use crate::sim::render::Image;
 use crate::sim::{output::SimReport, render, SimConfig, SimTools};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, Receiver};
+use std::time::{Duration, Instant};
+
+/// How long edits settle before the job regenerates (a drag sends many edits).
+pub const REGENERATE_DELAY: Duration = Duration::from_millis(250);
+
+/// What the background work of a regeneration is called.
+const REGENERATING: &str = "regenerating";
 
 /// How serious a message is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,8 +30,17 @@ pub enum Level {
 
 /// What background work hands back.
 pub enum Finished {
-    Ran(crate::Result<JobOutput>),
+    /// The job rebuilt from the edited spec (when that succeeded) and its run, with the
+    /// operation results to reuse next time.
+    Regenerated(Box<Regenerated>),
     Simulated(crate::Result<Box<SimOutcome>>),
+}
+
+/// The result of regenerating the edited job.
+pub struct Regenerated {
+    pub job: Option<Job>,
+    pub result: crate::Result<JobOutput>,
+    pub cache: OperationCache,
 }
 
 /// A finished simulation: its report and a picture of the cut stock.
@@ -59,6 +76,18 @@ pub struct Workspace {
     pub simulation: Option<SimOutcome>,
     /// Simulation cell size (mm).
     pub sim_resolution: f64,
+    /// The job as edited in the window; `job` is built from it.
+    pub spec: Option<JobSpec>,
+    /// Where the edited job is saved; its relative file names are read from its folder.
+    pub spec_path: PathBuf,
+    /// The spec has edits that are not saved.
+    pub unsaved: bool,
+    /// Operations the last regeneration ran (the others were reused).
+    pub last_regenerated: Vec<usize>,
+    /// Operation results reused when the job regenerates.
+    cache: OperationCache,
+    /// An edit waits for regeneration, to start at this time.
+    regenerate_at: Option<Instant>,
 }
 
 impl Workspace {
@@ -94,6 +123,11 @@ impl Workspace {
                         job.machine.name
                     ),
                 );
+                self.spec = Some(job.spec.clone());
+                self.spec_path = path;
+                self.unsaved = false;
+                self.cache = OperationCache::default();
+                self.regenerate_at = None;
                 self.job = Some(job);
                 self.set_output(None);
             }
@@ -101,16 +135,108 @@ impl Workspace {
         }
     }
 
-    /// Starts running the job's operations on a background thread.
+    /// Opens the job file `path` (as [`Workspace::load`] does with the job field).
+    pub fn open_job(&mut self, path: &Path) {
+        self.job_path = path.display().to_string();
+        self.load();
+    }
+
+    /// Takes note of edits to `spec`: they are unsaved, and the job regenerates once the
+    /// edits settle, running only the operations they affect (a regeneration in flight
+    /// is cancelled and started again).
+    pub fn edited(&mut self, changes: &[Change]) {
+        if changes.is_empty() || self.spec.is_none() {
+            return;
+        }
+        self.unsaved = true;
+        self.regenerate_at = Some(Instant::now() + REGENERATE_DELAY);
+        if let Some(bg) = &self.running {
+            if bg.what == REGENERATING {
+                bg.progress.cancel();
+            }
+        }
+    }
+
+    /// True while an edit waits for its regeneration or a regeneration runs.
+    pub fn regenerating(&self) -> bool {
+        self.regenerate_at.is_some()
+            || self
+                .running
+                .as_ref()
+                .is_some_and(|b| b.what == REGENERATING)
+    }
+
+    /// Sets the model file of the edited job, named relative to the job's folder when it
+    /// is inside it.
+    pub fn set_model(&mut self, model: &Path) {
+        let dir = crate::job::spec::base_dir(&self.spec_path);
+        let dir = dir.canonicalize().unwrap_or(dir);
+        let name = match model.strip_prefix(&dir) {
+            Ok(rel) => rel.display().to_string(),
+            Err(_) => model.display().to_string(),
+        };
+        if let Some(spec) = &mut self.spec {
+            spec.model = Some(name);
+            self.edited(&[Change::Shared]);
+        }
+    }
+
+    /// Saves the edited job to its file.
+    pub fn save(&mut self) {
+        let path = self.spec_path.clone();
+        self.save_to(&path);
+    }
+
+    /// Saves the edited job as `path`, which becomes its file; relative file names are
+    /// rewritten so the saved job names the same model and tools.
+    pub fn save_as(&mut self, path: &Path) {
+        if let Some(spec) = &self.spec {
+            let rebased = spec.rebased(&self.spec_path, path);
+            self.spec = Some(rebased);
+            self.spec_path = path.to_path_buf();
+            self.job_path = path.display().to_string();
+            self.save_to(path);
+        }
+    }
+
+    fn save_to(&mut self, path: &Path) {
+        let Some(spec) = &self.spec else {
+            self.say(Level::Warning, "load a job first");
+            return;
+        };
+        match spec.save(path) {
+            Ok(()) => {
+                self.unsaved = false;
+                self.say(Level::Info, format!("saved {}", path.display()));
+            }
+            Err(e) => self.say(Level::Error, e.to_string()),
+        }
+    }
+
+    /// Starts running the job's operations on a background thread: the job is built
+    /// from the edited spec, and operations whose inputs did not change since their last
+    /// run are reused.
     pub fn start_run(&mut self) {
-        let Some(job) = self.job.clone() else {
+        let Some(spec) = self.spec.clone() else {
             self.say(Level::Warning, "load a job first");
             return;
         };
         if self.running.is_some() {
             return;
         }
-        self.spawn("running operations", move |p| Finished::Ran(job.run(p)));
+        self.regenerate_at = None;
+        let path = self.spec_path.clone();
+        let mut cache = std::mem::take(&mut self.cache);
+        self.spawn(REGENERATING, move |p| {
+            let (job, result) = match Job::from_spec(&spec, &path) {
+                Ok(job) => {
+                    let result = job.run_cached(&mut cache, p);
+                    (Some(job), result)
+                }
+                Err(e) => (None, Err(e)),
+            };
+            Finished::Regenerated(Box::new(Regenerated { job, result, cache }))
+        });
     }
 
     fn spawn(&mut self, what: &str, work: impl FnOnce(&Progress) -> Finished + Send + 'static) {
@@ -166,6 +292,9 @@ impl Workspace {
 
     /// Collects the result of background work if it has finished; true when it did.
     pub fn poll(&mut self) -> bool {
+        if self.running.is_none() && self.regenerate_at.is_some_and(|t| Instant::now() >= t) {
+            self.start_run();
+        }
         let Some(bg) = &self.running else {
             return false;
         };
@@ -193,32 +322,9 @@ impl Workspace {
                 }
                 true
             }
-            Ok(Finished::Ran(result)) => {
+            Ok(Finished::Regenerated(r)) => {
                 self.running = None;
-                match result {
-                    Ok(out) => {
-                        let l = out.toolpath.lengths(None);
-                        self.say(
-                            Level::Info,
-                            format!(
-                                "{} moves: feed {:.1} mm, rapid {:.1} mm",
-                                out.toolpath.len(),
-                                l.feed,
-                                l.rapid
-                            ),
-                        );
-                        for r in &out.reports {
-                            for w in &r.warnings {
-                                self.say(Level::Warning, format!("{}: {w}", r.name));
-                            }
-                            for u in &r.uncut {
-                                self.say(Level::Warning, format!("{}: not cut: {u}", r.name));
-                            }
-                        }
-                        self.set_output(Some(out));
-                    }
-                    Err(e) => self.say(Level::Error, e.to_string()),
-                }
+                self.regenerated(*r);
                 true
             }
             Err(std::sync::mpsc::TryRecvError::Empty) => false,
@@ -230,9 +336,61 @@ impl Workspace {
         }
     }
 
-    /// Waits for background work to finish (tests and scripted use).
+    /// Takes in a finished regeneration: the new job and its output, or the error.
+    fn regenerated(&mut self, r: Regenerated) {
+        self.cache = r.cache;
+        self.last_regenerated = self.cache.last_run.clone();
+        let cancelled = matches!(&r.result, Err(e) if e.kind == crate::error::ErrorKind::Cancelled);
+        if let Some(job) = r.job {
+            let same_geometry = self
+                .job
+                .as_ref()
+                .is_some_and(|old| same_geometry(&old.spec, &job.spec));
+            if !same_geometry {
+                self.model_report = job.model.as_ref().map(validate::report);
+                self.model_edges = job
+                    .model
+                    .as_ref()
+                    .map(|m| view::feature_edges(m, 30.0))
+                    .unwrap_or_default();
+                self.stock_edges = view::box_edges(&job.stock.bounds());
+            }
+            self.job = Some(job);
+        }
+        match r.result {
+            Ok(out) => {
+                let l = out.toolpath.lengths(None);
+                self.say(
+                    Level::Info,
+                    format!(
+                        "{} moves: feed {:.1} mm, rapid {:.1} mm ({} of {} operations run, the rest unchanged)",
+                        out.toolpath.len(),
+                        l.feed,
+                        l.rapid,
+                        self.last_regenerated.len(),
+                        out.reports.len()
+                    ),
+                );
+                for r in &out.reports {
+                    for w in &r.warnings {
+                        self.say(Level::Warning, format!("{}: {w}", r.name));
+                    }
+                    for u in &r.uncut {
+                        self.say(Level::Warning, format!("{}: not cut: {u}", r.name));
+                    }
+                }
+                self.set_output(Some(out));
+            }
+            // Cancelled for a newer edit: that edit's regeneration follows.
+            Err(_) if cancelled && self.regenerate_at.is_some() => {}
+            Err(e) => self.say(Level::Error, e.to_string()),
+        }
+    }
+
+    /// Waits for background work, and a regeneration an edit asked for, to finish
+    /// (tests and scripted use).
     pub fn wait(&mut self) {
-        while self.running.is_some() {
+        while self.running.is_some() || self.regenerate_at.is_some() {
             if !self.poll() {
                 std::thread::sleep(std::time::Duration::from_millis(5));
             }
@@ -291,8 +449,23 @@ impl Default for Workspace {
             gcode: None,
             simulation: None,
             sim_resolution: 0.25,
+            spec: None,
+            spec_path: PathBuf::new(),
+            unsaved: false,
+            last_regenerated: Vec::new(),
+            cache: OperationCache::default(),
+            regenerate_at: None,
         }
     }
+}
+
+/// True when two specs place the same model and stock (what the view draws of them).
+fn same_geometry(a: &JobSpec, b: &JobSpec) -> bool {
+    a.model == b.model
+        && a.units == b.units
+        && a.setup == b.setup
+        && a.stock == b.stock
+        && a.origin == b.origin
 }
 
 /// "1 h 02 min 03 s" style.
