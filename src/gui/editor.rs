@@ -138,7 +138,7 @@ fn optional_number(
 
 /// A labelled choice among `names`; true when it changed.
 fn choice(ui: &mut egui::Ui, label: &str, v: &mut String, names: &[&str]) -> bool {
-    ui.label(label);
+    let l = ui.label(label);
     let mut changed = false;
     egui::ComboBox::from_id_salt(label)
         .selected_text(v.as_str())
@@ -146,7 +146,9 @@ fn choice(ui: &mut egui::Ui, label: &str, v: &mut String, names: &[&str]) -> boo
             for n in names {
                 changed |= ui.selectable_value(v, n.to_string(), *n).changed();
             }
-        });
+        })
+        .response
+        .labelled_by(l.id);
     ui.end_row();
     changed
 }
@@ -357,13 +359,16 @@ impl Editor {
             self.selected_operation = Some(i);
         }
         ui.horizontal(|ui| {
+            let l = ui.label("New operation");
             egui::ComboBox::from_id_salt("new-operation-kind")
                 .selected_text(self.new_kind)
                 .show_ui(ui, |ui| {
                     for k in crate::cam::known_kinds() {
                         ui.selectable_value(&mut self.new_kind, k, k);
                     }
-                });
+                })
+                .response
+                .labelled_by(l.id);
             if ui.button("Add operation").clicked() {
                 let tool = tools.first().map_or(1, |t| t.0);
                 spec.operation.push(OperationSpec::new(self.new_kind, tool));
@@ -441,7 +446,7 @@ impl Editor {
                     op.name = (!name.trim().is_empty()).then_some(name);
                     changed = true;
                 }
-                ui.label("Tool");
+                let l = ui.label("Tool");
                 let current = tools
                     .iter()
                     .find(|t| t.0 == op.tool)
@@ -456,7 +461,9 @@ impl Editor {
                                 .selectable_value(&mut op.tool, *n, format!("T{n} {name}"))
                                 .changed();
                         }
-                    });
+                    })
+                    .response
+                    .labelled_by(l.id);
                 ui.end_row();
                 for (f, v) in schema::COMMON.iter().zip([
                     &mut op.feed,
@@ -552,14 +559,16 @@ impl Editor {
                     .unwrap_or(default)
                     .to_string();
                 let before = v.clone();
-                ui.label(f.key).on_hover_text(&hover);
+                let l = ui.label(f.key).on_hover_text(&hover);
                 egui::ComboBox::from_id_salt(("parameter", f.key))
                     .selected_text(v.as_str())
                     .show_ui(ui, |ui| {
                         for n in names {
                             ui.selectable_value(&mut v, n.to_string(), *n);
                         }
-                    });
+                    })
+                    .response
+                    .labelled_by(l.id);
                 ui.end_row();
                 if v != before {
                     params.insert(f.key.into(), v.into());
