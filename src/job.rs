@@ -302,9 +302,16 @@ impl Job {
     pub fn run_cached(&self, cache: &mut OperationCache, progress: &Progress) -> Result<JobOutput> {
         cache.last_run.clear();
         let mut runs = Vec::with_capacity(self.operations.len());
+        let all_keys: Vec<OperationKey> = (0..self.operations.len())
+            .map(|i| self.operation_key(i))
+            .collect();
+        let to_run = (0..self.operations.len())
+            .filter(|&i| self.operations[i].enabled)
+            .filter(|&i| cache.entries.iter().all(|(k, _)| *k != all_keys[i]))
+            .count();
+        progress.start(to_run as u64);
         let mut keys = Vec::with_capacity(self.operations.len());
-        for i in 0..self.operations.len() {
-            let key = self.operation_key(i);
+        for (i, key) in all_keys.into_iter().enumerate() {
             if !self.operations[i].enabled {
                 // Kept, so that enabling it again takes its result from the cache.
                 keys.push(key);
@@ -315,6 +322,7 @@ impl Job {
                 Some((_, out)) => out.clone(),
                 None => {
                     let out = self.run_operation(i, progress)?;
+                    progress.advance(1);
                     cache.last_run.push(i);
                     cache.entries.push((key.clone(), out.clone()));
                     out

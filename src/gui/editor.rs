@@ -201,13 +201,15 @@ fn as_f64(v: &toml::Value) -> Option<f64> {
 
 impl Editor {
     /// Draws the editor for `spec`; `base` is the job file's path (for the tool library),
-    /// `tools` the tools operations may use.
+    /// `tools` the tools operations may use, `pending` the edits not yet regenerated
+    /// (the operations they affect are marked).
     pub fn show(
         &mut self,
         ui: &mut egui::Ui,
         spec: &mut JobSpec,
         base: &Path,
         tools: &ToolChoices,
+        pending: &[Change],
     ) -> EditorResponse {
         let mut r = EditorResponse::default();
         egui::CollapsingHeader::new("Job and model")
@@ -220,7 +222,9 @@ impl Editor {
         egui::CollapsingHeader::new("Tools").show(ui, |ui| self.tools_form(ui, spec, base, &mut r));
         egui::CollapsingHeader::new("Operations")
             .default_open(true)
-            .show(ui, |ui| self.operations_form(ui, spec, tools, &mut r));
+            .show(ui, |ui| {
+                self.operations_form(ui, spec, tools, pending, &mut r)
+            });
         r
     }
 
@@ -336,6 +340,7 @@ impl Editor {
         ui: &mut egui::Ui,
         spec: &mut JobSpec,
         tools: &ToolChoices,
+        pending: &[Change],
         r: &mut EditorResponse,
     ) {
         let mut clicked = None;
@@ -344,12 +349,23 @@ impl Editor {
             if !op.enabled {
                 text.push_str(" — disabled");
             }
-            if ui
-                .selectable_label(self.selected_operation == Some(i), text)
-                .clicked()
-            {
-                clicked = Some(i);
-            }
+            let affected = pending.iter().any(|c| match c {
+                Change::Shared => true,
+                Change::Tool(n) => *n == op.tool,
+                Change::Operation(j) => *j == i,
+                Change::Machine | Change::Operations => false,
+            });
+            ui.horizontal(|ui| {
+                if ui
+                    .selectable_label(self.selected_operation == Some(i), text)
+                    .clicked()
+                {
+                    clicked = Some(i);
+                }
+                if affected {
+                    ui.weak("changed, regenerating");
+                }
+            });
         }
         if let Some(i) = clicked {
             if self.selected_operation != Some(i) {
@@ -985,7 +1001,9 @@ impl EditorPanel {
             }
         }
         if let Some(spec) = ws.spec.as_mut() {
-            let r = self.editor.show(ui, spec, &ws.spec_path, &tools);
+            let r = self
+                .editor
+                .show(ui, spec, &ws.spec_path, &tools, &ws.pending);
             if let Some(p) = r.problem {
                 ws.say(Level::Error, p);
             }

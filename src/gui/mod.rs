@@ -190,14 +190,20 @@ impl Workstation {
         ui.separator();
         ui.strong("Operations");
         let reports = self.ws.output.as_ref().map(|o| &o.reports);
+        // A disabled operation has no section: sections count the enabled ones.
+        let mut sections = 0;
         for (i, op) in job.operations.iter().enumerate() {
+            let section = op.enabled.then(|| {
+                sections += 1;
+                sections - 1
+            });
             ui.horizontal(|ui| {
-                if let Some(v) = self.ws.visible.get_mut(i) {
+                if let Some(v) = section.and_then(|s| self.ws.visible.get_mut(s)) {
                     ui.checkbox(v, "")
                         .on_hover_text("show this operation's path");
                 }
                 ui.colored_label(
-                    section_color(i),
+                    section.map_or(egui::Color32::GRAY, section_color),
                     format!("{}  ({}, T{})", op.name, op.kind, op.tool),
                 );
             });

@@ -84,6 +84,8 @@ pub struct Workspace {
     pub unsaved: bool,
     /// Operations the last regeneration ran (the others were reused).
     pub last_regenerated: Vec<usize>,
+    /// Edits not yet regenerated, for the editor to mark.
+    pub pending: Vec<Change>,
     /// Operation results reused when the job regenerates.
     cache: OperationCache,
     /// An edit waits for regeneration, to start at this time.
@@ -128,6 +130,7 @@ impl Workspace {
                 self.unsaved = false;
                 self.cache = OperationCache::default();
                 self.regenerate_at = None;
+                self.pending.clear();
                 self.job = Some(job);
                 self.set_output(None);
             }
@@ -149,6 +152,11 @@ impl Workspace {
             return;
         }
         self.unsaved = true;
+        for c in changes {
+            if !self.pending.contains(c) {
+                self.pending.push(*c);
+            }
+        }
         self.regenerate_at = Some(Instant::now() + REGENERATE_DELAY);
         if let Some(bg) = &self.running {
             if bg.what == REGENERATING {
@@ -379,6 +387,9 @@ impl Workspace {
                         self.say(Level::Warning, format!("{}: not cut: {u}", r.name));
                     }
                 }
+                if self.regenerate_at.is_none() {
+                    self.pending.clear();
+                }
                 self.set_output(Some(out));
             }
             // Cancelled for a newer edit: that edit's regeneration follows.
@@ -453,6 +464,7 @@ impl Default for Workspace {
             spec_path: PathBuf::new(),
             unsaved: false,
             last_regenerated: Vec::new(),
+            pending: Vec::new(),
             cache: OperationCache::default(),
             regenerate_at: None,
         }
