@@ -269,3 +269,45 @@ fn the_dialog_opens_a_job_by_typing_its_path() {
     assert_eq!(h.state().ws.spec_path, path);
     assert!(h.state().ws.job.is_some(), "{:?}", h.state().ws.messages);
 }
+
+#[test]
+fn tool_and_height_edits_regenerate_the_operations_they_affect() {
+    let (mut h, _) = loaded("tools-heights");
+    h.get_by_label("Tool library").click_accesskit();
+    h.run();
+    // The example's tools are in a library file: copy them into the job to edit them.
+    h.get_by_label("Copy library tools into the job")
+        .click_accesskit();
+    h.run();
+    settle(&mut h, "copying the tools");
+    let spec = h.state().ws.spec.as_ref().unwrap();
+    assert_eq!((spec.tools.as_deref(), spec.tool.len()), (None, 2));
+    assert!(h.state().ws.last_regenerated.is_empty(), "the same tools");
+    h.get_by_label("T2 10 mm HSS twist drill").click_accesskit();
+    h.run();
+    h.get_by_label("tool feed").set_value_accesskit(120.0);
+    h.run();
+    settle(&mut h, "the drill's feed");
+    // Only the drilling uses tool 2.
+    assert_eq!(h.state().ws.last_regenerated, [2]);
+    h.get_by_label("Heights and tolerances").click_accesskit();
+    h.run();
+    h.get_by_label("clearance").set_value_accesskit(15.0);
+    h.run();
+    settle(&mut h, "the clearance height");
+    assert_eq!(h.state().ws.last_regenerated, [0, 1, 2, 3]);
+    let tp = &h.state().ws.output.as_ref().unwrap().toolpath;
+    let top = tp
+        .sections
+        .iter()
+        .flat_map(|s| &s.moves)
+        .filter_map(|m| match m {
+            swarf::toolpath::Move::Rapid { to } => Some(to.z),
+            _ => None,
+        })
+        .fold(f64::MIN, f64::max);
+    assert_eq!(
+        top, 15.0,
+        "rapids go up to the new clearance above the stock top"
+    );
+}

@@ -219,8 +219,9 @@ impl Editor {
         egui::CollapsingHeader::new("Stock and origin").show(ui, |ui| stock_form(ui, spec, &mut r));
         egui::CollapsingHeader::new("Heights and tolerances")
             .show(ui, |ui| heights_form(ui, spec, &mut r));
-        egui::CollapsingHeader::new("Tools").show(ui, |ui| self.tools_form(ui, spec, base, &mut r));
-        egui::CollapsingHeader::new("Operations")
+        egui::CollapsingHeader::new("Tool library")
+            .show(ui, |ui| self.tools_form(ui, spec, base, &mut r));
+        egui::CollapsingHeader::new("Job operations")
             .default_open(true)
             .show(ui, |ui| {
                 self.operations_form(ui, spec, tools, pending, &mut r)

@@ -204,18 +204,6 @@ pub struct OperationSpec {
     pub params: toml::Table,
 }
 
-/// The keys of an operation that are not the strategy's own.
-pub const COMMON_OPERATION_KEYS: &[&str] = &[
-    "kind",
-    "name",
-    "tool",
-    "enabled",
-    "feed",
-    "plunge_feed",
-    "spindle_rpm",
-    "coolant",
-];
-
 /// Why an operation table is not an operation, with what to do about it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OperationSpecError {
@@ -394,7 +382,8 @@ impl OperationSpec {
     }
 }
 
-/// Rewrites one relative file name read from `from_dir` so that it reads the same file from `to_dir`.
+/// Rewrites one relative file name read from `from_dir` so that it names the same file
+/// when read from `to_dir`.
 fn rebase_one(file: &mut String, from_dir: &Path, to_dir: &Path) {
     let p = Path::new(file.as_str());
     if p.is_absolute() {
