@@ -3,6 +3,8 @@
 //!
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
+pub mod editor;
+pub mod file_dialog;
 pub mod machine;
 pub mod machine_tab;
 pub mod probe_panel;
@@ -24,6 +26,8 @@ pub struct Workstation {
     pub refit: bool,
     /// The simulation picture uploaded as a texture, made when a simulation arrives.
     sim_texture: Option<egui::TextureHandle>,
+    /// The job editor and its file dialog.
+    pub editor: editor::EditorPanel,
 }
 
 impl Workstation {
@@ -42,6 +46,7 @@ impl Workstation {
             show_stock: true,
             refit: true,
             sim_texture: None,
+            editor: Default::default(),
         }
     }
 
@@ -50,7 +55,7 @@ impl Workstation {
         if self.ws.poll() {
             self.refit = true;
         }
-        if self.ws.running.is_some() {
+        if self.ws.running.is_some() || self.ws.regenerating() {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(100));
         }
@@ -69,7 +74,11 @@ impl Workstation {
             .resizable(true)
             .default_size(300.0)
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| self.job_panel(ui));
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    self.job_panel(ui);
+                    ui.separator();
+                    self.editor.show(ui, &mut self.ws);
+                });
             });
         egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
     }
@@ -185,14 +194,20 @@ impl Workstation {
         ui.separator();
         ui.strong("Operations");
         let reports = self.ws.output.as_ref().map(|o| &o.reports);
+        // A disabled operation has no section: sections count the enabled ones.
+        let mut sections = 0;
         for (i, op) in job.operations.iter().enumerate() {
+            let section = op.enabled.then(|| {
+                sections += 1;
+                sections - 1
+            });
             ui.horizontal(|ui| {
-                if let Some(v) = self.ws.visible.get_mut(i) {
+                if let Some(v) = section.and_then(|s| self.ws.visible.get_mut(s)) {
                     ui.checkbox(v, "")
                         .on_hover_text("show this operation's path");
                 }
                 ui.colored_label(
-                    section_color(i),
+                    section.map_or(egui::Color32::GRAY, section_color),
                     format!("{}  ({}, T{})", op.name, op.kind, op.tool),
                 );
             });
