@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::gcode::{self, Dialect, Options};
-use crate::geom::{self, Aabb3, DVec2, DVec3, Stock};
+use crate::geom::{self, DVec3, Stock};
 use crate::machine::Machine;
 use crate::sim::verify::VerifyConfig;
 use crate::sim::{self, Outcome, SimConfig, SimTools};
@@ -96,47 +96,6 @@ pub struct SimArgs {
     pub reading: super::check::ReadingArgs,
     #[command(flatten)]
     pub options: SimOptions,
-}
-
-/// Parses `--stock`.
-pub fn parse_stock(s: &str) -> Result<Stock> {
-    let expected = |what: &str| {
-        Error::invalid(format!("--stock `{s}`: expected {what}"))
-            .hint("a box is XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX; a cylinder cylinder:CX,CY,R,ZMIN,ZMAX; or a mesh file")
-    };
-    if let Some(rest) = s
-        .strip_prefix("cylinder:")
-        .or_else(|| s.strip_prefix("cyl:"))
-    {
-        let v = geom::parse_numbers::<5>(rest)
-            .ok_or_else(|| expected("five numbers CX,CY,RADIUS,ZMIN,ZMAX"))?;
-        if !(v[2] > 0.0 && v[3] < v[4]) {
-            return Err(Error::invalid(format!(
-                "--stock `{s}`: need a positive radius and ZMIN < ZMAX"
-            )));
-        }
-        return Ok(Stock::Cylinder {
-            center: DVec2::new(v[0], v[1]),
-            radius: v[2],
-            z_min: v[3],
-            z_max: v[4],
-        });
-    }
-    let path = Path::new(s);
-    if path.exists() {
-        let mesh = geom::load_mesh(path, 1.0)?;
-        return Ok(Stock::Mesh(mesh));
-    }
-    let v = geom::parse_numbers::<6>(s).ok_or_else(|| {
-        expected("six numbers XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX (or a mesh file that exists)")
-    })?;
-    let (a, b) = (DVec3::new(v[0], v[1], v[2]), DVec3::new(v[3], v[4], v[5]));
-    if !(a.x < b.x && a.y < b.y && a.z < b.z) {
-        return Err(Error::invalid(format!(
-            "--stock `{s}`: each minimum must be below its maximum"
-        )));
-    }
-    Ok(Stock::Box(Aabb3::new(a, b)))
 }
 
 /// Runs the simulation and writes the pictures and the stock mesh; prints a summary.
@@ -280,7 +239,7 @@ pub fn run(mut a: SimArgs) -> Result<i32> {
                 .hint("give --tool KIND:DIAMETER (e.g. flat:6) or --tools LIBRARY.toml"))
         }
     };
-    let stock = parse_stock(&a.stock)?;
+    let stock = Stock::parse(&a.stock)?;
     let part = a
         .model
         .as_deref()

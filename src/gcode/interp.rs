@@ -577,10 +577,7 @@ impl Interpreter {
     /// A fresh interpreter (modal state as after power-on).
     pub fn new(options: Options) -> Self {
         let rules = Rules::of(options.dialect);
-        let lex = LexRules {
-            strict_comments: !rules.grbl,
-            semicolon_comments: !matches!(options.dialect, Dialect::Fanuc | Dialect::Haas),
-        };
+        let lex = LexRules::of(options.dialect);
         Interpreter {
             state: State::new(&options),
             options,

@@ -10,7 +10,7 @@
 //! The parser does not allocate once its [`Block`] has grown to the longest line: the
 //! caller keeps one block and passes it to every [`parse_line`] call.
 
-use super::{Diagnostic, GrblError};
+use super::{Diagnostic, Dialect, GrblError};
 
 /// One word: a letter and its number.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,6 +71,18 @@ pub struct LexRules {
     pub strict_comments: bool,
     /// `;` starts a comment (everything but Fanuc-family controls).
     pub semicolon_comments: bool,
+}
+
+impl LexRules {
+    /// The rules a controller of `dialect` reads comments by: the Grbl family ends an
+    /// open `(` comment at the end of the line, the others refuse it; the Fanuc family
+    /// has no `;` comments.
+    pub fn of(dialect: Dialect) -> LexRules {
+        LexRules {
+            strict_comments: !dialect.is_grbl(),
+            semicolon_comments: !matches!(dialect, Dialect::Fanuc | Dialect::Haas),
+        }
+    }
 }
 
 const POW10: [f64; 23] = [

@@ -2,6 +2,8 @@
 //! of an earlier job), in work coordinates.
 
 use super::{Aabb3, DVec2, DVec3, Mesh};
+use crate::error::{Error, Result};
+use std::path::Path;
 
 /// The raw material.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,6 +22,48 @@ pub enum Stock {
 }
 
 impl Stock {
+    /// Reads a stock as `swarf sim --stock` takes it: a box
+    /// `XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX`, a cylinder `cylinder:CX,CY,RADIUS,ZMIN,ZMAX`, or
+    /// the path of a mesh file (STL/OBJ) in work coordinates.
+    pub fn parse(s: &str) -> Result<Stock> {
+        let expected = |what: &str| {
+            Error::invalid(format!("stock `{s}`: expected {what}"))
+                .hint("a box is XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX; a cylinder cylinder:CX,CY,R,ZMIN,ZMAX; or a mesh file")
+        };
+        if let Some(rest) = s
+            .strip_prefix("cylinder:")
+            .or_else(|| s.strip_prefix("cyl:"))
+        {
+            let v = super::parse_numbers::<5>(rest)
+                .ok_or_else(|| expected("five numbers CX,CY,RADIUS,ZMIN,ZMAX"))?;
+            if !(v[2] > 0.0 && v[3] < v[4]) {
+                return Err(Error::invalid(format!(
+                    "stock `{s}`: need a positive radius and ZMIN < ZMAX"
+                )));
+            }
+            return Ok(Stock::Cylinder {
+                center: DVec2::new(v[0], v[1]),
+                radius: v[2],
+                z_min: v[3],
+                z_max: v[4],
+            });
+        }
+        let path = Path::new(s);
+        if path.exists() {
+            return Ok(Stock::Mesh(super::load_mesh(path, 1.0)?));
+        }
+        let v = super::parse_numbers::<6>(s).ok_or_else(|| {
+            expected("six numbers XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX (or a mesh file that exists)")
+        })?;
+        let (a, b) = (DVec3::new(v[0], v[1], v[2]), DVec3::new(v[3], v[4], v[5]));
+        if !(a.x < b.x && a.y < b.y && a.z < b.z) {
+            return Err(Error::invalid(format!(
+                "stock `{s}`: each minimum must be below its maximum"
+            )));
+        }
+        Ok(Stock::Box(Aabb3::new(a, b)))
+    }
+
     /// Bounding box of the stock.
     pub fn bounds(&self) -> Aabb3 {
         match self {

@@ -3,6 +3,11 @@
 //!
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
+pub mod gcode_view;
+pub mod playback;
+pub mod program;
+pub mod program_pane;
+pub mod report;
 pub mod view;
 pub mod workspace;
 
@@ -20,6 +25,8 @@ pub struct Workstation {
     pub refit: bool,
     /// The simulation picture uploaded as a texture, made when a simulation arrives.
     sim_texture: Option<egui::TextureHandle>,
+    /// The program (posted or opened), its G-code view, playback and report.
+    pub program: program_pane::ProgramPane,
 }
 
 impl Workstation {
@@ -38,6 +45,7 @@ impl Workstation {
             show_stock: true,
             refit: true,
             sim_texture: None,
+            program: program_pane::ProgramPane::default(),
         }
     }
 
@@ -55,12 +63,10 @@ impl Workstation {
             .resizable(true)
             .default_size(110.0)
             .show(ui, |ui| self.log(ui));
-        if self.ws.gcode.is_some() || self.ws.simulation.is_some() {
-            egui::Panel::right("results")
-                .resizable(true)
-                .default_size(420.0)
-                .show(ui, |ui| self.results(ui));
-        }
+        egui::Panel::right("results")
+            .resizable(true)
+            .default_size(420.0)
+            .show(ui, |ui| self.results(ui));
         egui::Panel::left("job")
             .resizable(true)
             .default_size(300.0)
@@ -92,6 +98,11 @@ impl Workstation {
                 .clicked()
             {
                 self.ws.post();
+                if let (Some(job), Some(posted), Some(post)) =
+                    (&self.ws.job, &self.ws.gcode, &self.ws.gcode_post)
+                {
+                    self.program.show_job_program(job, posted, post);
+                }
             }
             if ui
                 .add_enabled(has_output, egui::Button::new("Simulate"))
@@ -258,18 +269,8 @@ impl Workstation {
                 });
             ui.separator();
         }
-        if let Some(g) = &self.ws.gcode {
-            ui.strong(format!("G-code ({} lines)", g.lines));
-            let lines: Vec<&str> = g.text.lines().collect();
-            let row_h = ui.text_style_height(&egui::TextStyle::Monospace);
-            egui::ScrollArea::both()
-                .auto_shrink([false, false])
-                .show_rows(ui, row_h, lines.len(), |ui, range| {
-                    for line in &lines[range] {
-                        ui.monospace(*line);
-                    }
-                });
-        }
+        ui.strong("Program");
+        self.program.show(ui, None);
     }
 
     fn log(&mut self, ui: &mut egui::Ui) {

@@ -56,6 +56,8 @@ pub struct Workspace {
     pub visible: Vec<bool>,
     /// The program as posted for the job's machine.
     pub gcode: Option<Posted>,
+    /// The post that wrote `gcode`.
+    pub gcode_post: Option<crate::post::Post>,
     pub simulation: Option<SimOutcome>,
     /// Simulation cell size (mm).
     pub sim_resolution: f64,
@@ -143,6 +145,7 @@ impl Workspace {
                     self.say(Level::Info, format!("post: {r}"));
                 }
                 self.gcode = Some(posted);
+                self.gcode_post = Some(post);
             }
             Err(e) => self.say(Level::Error, e.to_string()),
         }
@@ -250,6 +253,7 @@ impl Workspace {
     /// the simulation of the old results are dropped.
     pub fn set_output(&mut self, out: Option<JobOutput>) {
         self.gcode = None;
+        self.gcode_post = None;
         self.simulation = None;
         self.runs = out
             .as_ref()
@@ -289,6 +293,7 @@ impl Default for Workspace {
             stock_edges: Vec::new(),
             visible: Vec::new(),
             gcode: None,
+            gcode_post: None,
             simulation: None,
             sim_resolution: 0.25,
         }

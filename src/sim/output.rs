@@ -12,28 +12,44 @@ use serde::Serialize;
 /// flat bottom at the stock's lowest Z. Empty columns sit at the bottom; undercuts are not
 /// represented (the top of each column is).
 pub fn stock_mesh(sim: &Simulation) -> Mesh {
+    stock_mesh_sampled(sim, 1)
+}
+
+/// The cut stock as [`stock_mesh`] makes it, with a vertex at every `step`-th column in X
+/// and Y (and always at the last one): a mesh about `step²` times smaller, cheap enough to
+/// rebuild at every position of a playback. `step` 0 counts as 1.
+pub fn stock_mesh_sampled(sim: &Simulation, step: usize) -> Mesh {
     let stock = sim.stock();
     let g = stock.grid;
-    let (nx, ny) = (g.nx.max(2), g.ny.max(2));
+    // Cell indices that carry a vertex along one axis: every `step`-th and the last; a
+    // single-cell axis still gets two vertices (its two edges).
+    let samples = |n: usize| -> Vec<usize> {
+        let mut v: Vec<usize> = (0..n).step_by(step.max(1)).collect();
+        if v.last() != Some(&(n - 1)) || v.len() < 2 {
+            v.push(n - 1);
+        }
+        v
+    };
+    let (cols, rows) = (samples(g.nx), samples(g.ny));
+    let (nx, ny) = (cols.len(), rows.len());
     let heights = stock.heights();
     let zb = stock.z_min;
-    let coord = |i: usize, n: usize, gn: usize, o: f64| {
-        if i == 0 {
+    let coord = |k: usize, n: usize, cell: usize, gn: usize, o: f64| {
+        if k == 0 {
             o
-        } else if i == n - 1 {
+        } else if k == n - 1 {
             o + gn as f64 * g.resolution
         } else {
-            o + (i as f64 + 0.5) * g.resolution
+            o + (cell as f64 + 0.5) * g.resolution
         }
     };
     let mut vertices = Vec::with_capacity(nx * ny + 2 * (nx + ny) + 1);
-    for j in 0..ny {
-        for i in 0..nx {
-            let (ci, cj) = (i.min(g.nx - 1), j.min(g.ny - 1));
+    for (j, &cj) in rows.iter().enumerate() {
+        for (i, &ci) in cols.iter().enumerate() {
             let z = heights[cj * g.nx + ci].map(|z| z as f64).unwrap_or(zb);
             vertices.push(DVec3::new(
-                coord(i, nx, g.nx, g.origin.x),
-                coord(j, ny, g.ny, g.origin.y),
+                coord(i, nx, ci, g.nx, g.origin.x),
+                coord(j, ny, cj, g.ny, g.origin.y),
                 z,
             ));
         }
@@ -199,5 +215,56 @@ pub fn report(
         time: time.cloned(),
         simulation_s,
         messages,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Aabb3, Stock};
+    use crate::progress::Progress;
+    use crate::sim::{SimConfig, SimTools};
+    use crate::tool::Cutter;
+    use crate::toolpath::{Section, Toolpath};
+
+    /// A 40 × 30 × 10 block with one 2 mm deep slot across it, cut at 0.5 mm.
+    fn slotted_block() -> Simulation {
+        let mut s = Section::new("slot");
+        s.rapid(DVec3::new(-5.0, 15.0, 5.0));
+        s.linear(DVec3::new(-5.0, 15.0, -2.0), 300.0);
+        s.linear(DVec3::new(45.0, 15.0, -2.0), 600.0);
+        let tp = Toolpath {
+            name: "slot".into(),
+            sections: vec![s],
+        };
+        let stock = Stock::Box(Aabb3::new(
+            DVec3::new(0.0, 0.0, -10.0),
+            DVec3::new(40.0, 30.0, 0.0),
+        ));
+        let cfg = SimConfig {
+            resolution: 0.5,
+            ..Default::default()
+        };
+        let mut sim =
+            Simulation::new(&tp, &SimTools::one(Cutter::flat(6.0)), &stock, &cfg).unwrap();
+        sim.run(&Progress::none()).unwrap();
+        sim
+    }
+
+    #[test]
+    fn a_sampled_stock_mesh_is_closed_smaller_and_near_the_stock_volume() {
+        let sim = slotted_block();
+        let full = stock_mesh(&sim);
+        let coarse = stock_mesh_sampled(&sim, 4);
+        let rep = crate::geom::validate::report(&coarse);
+        assert!(rep.watertight && rep.non_manifold_edges == 0);
+        assert!(coarse.triangles.len() * 10 < full.triangles.len());
+        let (v, expect) = (coarse.volume(), sim.stock().volume());
+        assert!((v - expect).abs() / expect < 0.03, "{v} vs {expect}");
+        // The outline stays the stock's own: sampling never shrinks the block.
+        let b = coarse.bounds();
+        assert_eq!((b.min.x, b.max.x, b.min.y, b.max.y), (0.0, 40.0, 0.0, 30.0));
+        // Step 1 is the full mesh.
+        assert_eq!(stock_mesh_sampled(&sim, 1), full);
     }
 }
