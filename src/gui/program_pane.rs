@@ -151,6 +151,13 @@ impl ProgramPane {
         }
     }
 
+    /// Plays `playback` (a simulation of the program shown) and reports on it.
+    pub fn set_playback(&mut self, playback: Playback) {
+        self.playback = Some(playback);
+        self.picture = None;
+        self.refresh_items();
+    }
+
     /// Collects a finished simulation; true when one arrived.
     pub fn poll(&mut self) -> bool {
         let Some(p) = &mut self.playback else {
