@@ -142,7 +142,7 @@ fn an_opened_nc_file_is_checked_simulated_and_played_back() {
         .build_ui_state(|ui, p: &mut ProgramPane| p.show(ui, None), pane);
     harness.run();
     type_into(&mut harness, "Program file", &path.display().to_string());
-    type_into(&mut harness, "Machine", "grbl-3018");
+    type_into(&mut harness, "Program machine", "grbl-3018");
     harness.get_by_label("Open program").click();
     harness.run();
     {
@@ -151,8 +151,8 @@ fn an_opened_nc_file_is_checked_simulated_and_played_back() {
         assert_eq!(doc.line_count(), 18);
         assert!(doc.lint.is_some(), "checked against the machine");
     }
-    type_into(&mut harness, "Stock", STOCK);
-    type_into(&mut harness, "Tool", "flat:4");
+    type_into(&mut harness, "Program stock", STOCK);
+    type_into(&mut harness, "Program tool", "flat:4");
     harness.get_by_label("Simulate program").click();
     harness.run();
     wait_for_simulation(&mut harness);
@@ -248,4 +248,85 @@ fn a_warning_that_names_a_move_selects_it_in_the_view_and_the_playback() {
         pane.playback.as_ref().unwrap().position(),
         doc.global_index(m).unwrap() + 1
     );
+}
+
+/// A job with a box model and one facing operation, written to a temporary folder.
+fn facing_job() -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("swarf-gui-program-job-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let m = swarf::geom::mesh::box_mesh(
+        swarf::geom::DVec3::ZERO,
+        swarf::geom::DVec3::new(30.0, 20.0, 10.0),
+    );
+    let mut bytes = Vec::new();
+    swarf::geom::stl::write_binary(&m, &mut bytes).unwrap();
+    std::fs::write(d.join("block.stl"), bytes).unwrap();
+    let job = "model = \"block.stl\"\nmachine = \"grbl-3018\"\n[[tool]]\nnumber = 1\nkind = \"flat\"\ndiameter = 6\n\
+               [stock]\nmargin = [2, 2, 1]\n[[operation]]\nkind = \"face\"\ntool = 1\ndepth = 1.0\n";
+    std::fs::write(d.join("job.toml"), job).unwrap();
+    d.join("job.toml")
+}
+
+#[test]
+fn the_posted_job_is_read_back_in_its_dialect_and_simulated_on_the_jobs_stock() {
+    use swarf::gui::Workstation;
+    let mut w = Workstation::new(Some(facing_job()));
+    w.ws.start_run();
+    w.ws.wait();
+    assert!(w.ws.output.is_some(), "{:?}", w.ws.messages);
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1400.0, 900.0))
+        .build_ui_state(|ui, w: &mut Workstation| w.show(ui), w);
+    harness.run();
+    harness.get_by_label("Post G-code").click();
+    harness.run();
+    {
+        let w = harness.state();
+        let doc = w.program.doc.as_ref().expect("the posted program is shown");
+        let posted = w.ws.gcode.as_ref().unwrap();
+        assert_eq!(doc.text(), posted.text);
+        assert_eq!(doc.reading.dialect, swarf::gcode::Dialect::Grbl);
+        assert_eq!(doc.error_count(), 0, "{:?}", doc.findings);
+        // Every feed line (G1 written, or modal: only coordinates) maps to its move and
+        // back; comment lines map to none.
+        let mut feeds = 0;
+        for line in 1..=doc.line_count() {
+            let text = doc.line(line).unwrap();
+            if text.starts_with("G1") || text.starts_with(['X', 'Y', 'Z']) {
+                let m = doc.move_of_line(line).expect("a G1 line moves");
+                assert_eq!(doc.line_of_move(m), Some(line));
+                feeds += 1;
+            } else if text.starts_with('(') {
+                assert_eq!(doc.move_of_line(line), None, "{text}");
+            }
+        }
+        assert!(feeds > 5, "{feeds}");
+    }
+    // Simulated on the job's own stock (no stock field is asked for).
+    assert!(harness.query_by_label("Program stock").is_none());
+    harness.get_by_label("Simulate program").click();
+    let t0 = Instant::now();
+    while !harness
+        .state()
+        .program
+        .playback
+        .as_ref()
+        .is_some_and(|p| p.is_ready() || p.error().is_some())
+    {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no simulation");
+        harness.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    harness.run();
+    let p = harness.state().program.playback.as_ref().unwrap();
+    let r = p.report().expect("simulated");
+    // Facing 1 mm off a 34 × 24 stock removes about 816 mm³, and gouges were checked
+    // against the job's model.
+    assert!(
+        (r.removed_volume_mm3 - 816.0).abs() < 0.1 * 816.0,
+        "{}",
+        r.removed_volume_mm3
+    );
+    assert!(r.gouges.checked && r.time_s.is_some());
+    assert!(harness.query_by_label("Play").is_some());
 }

@@ -272,7 +272,7 @@ impl ProgramPane {
             let r = ui
                 .add(egui::TextEdit::singleline(&mut self.form.path).desired_width(200.0))
                 .labelled_by(label.id);
-            let label = ui.label("Machine");
+            let label = ui.label("Program machine");
             ui.add(egui::TextEdit::singleline(&mut self.form.machine).desired_width(80.0))
                 .labelled_by(label.id)
                 .on_hover_text("machine id or file; empty: read leniently, check nothing");
@@ -286,18 +286,18 @@ impl ProgramPane {
     fn simulate_row(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             if self.job_setup.is_none() {
-                let label = ui.label("Stock");
+                let label = ui.label("Program stock");
                 ui.add(egui::TextEdit::singleline(&mut self.form.stock).desired_width(140.0))
                     .labelled_by(label.id)
                     .on_hover_text(
                         "XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX, cylinder:CX,CY,R,ZMIN,ZMAX or a mesh file",
                     );
-                let label = ui.label("Tool");
+                let label = ui.label("Program tool");
                 ui.add(egui::TextEdit::singleline(&mut self.form.tool).desired_width(70.0))
                     .labelled_by(label.id)
                     .on_hover_text("flat:6, ball:3, bull:6:1, vbit:6:90, drill:3");
             }
-            let label = ui.label("Cell");
+            let label = ui.label("Program cell");
             ui.add(
                 egui::DragValue::new(&mut self.form.resolution)
                     .range(0.02..=5.0)
