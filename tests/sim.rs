@@ -339,6 +339,13 @@ fn parallel_runs_are_deterministic_and_playback_rewinds() {
     play.run_to(20, &pr).unwrap(); // back
     assert_eq!(play.stock().heights(), at20);
     assert_eq!(&play.records()[..20], &fresh.records()[..20]);
+    // A jump forward past checkpoints starts from the last one before the target and
+    // gives the stock of a straight run.
+    let later = play.moves().len() * 2 / 3;
+    play.run_to(later, &pr).unwrap();
+    fresh.run_to(later, &pr).unwrap();
+    assert_eq!(play.stock().heights(), fresh.stock().heights());
+    assert_eq!(play.records(), fresh.records());
 }
 
 #[test]

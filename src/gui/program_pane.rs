@@ -15,6 +15,9 @@ use crate::post::{Post, Posted};
 use crate::sim::SimTools;
 use crate::tool::Cutter;
 
+/// How often the stock picture is remade while playing.
+const PICTURE_WHILE_PLAYING: std::time::Duration = std::time::Duration::from_millis(300);
+
 /// The fields of the pane, as `swarf check` and `swarf sim` take them.
 #[derive(Debug, Clone)]
 pub struct ProgramForm {
@@ -55,7 +58,8 @@ pub struct ProgramPane {
     selected_move: Option<MoveRef>,
     /// The last thing that went wrong, or what was done.
     pub message: Option<(Severity, String)>,
-    picture: Option<(usize, egui::TextureHandle)>,
+    /// The stock picture: the position it shows, its texture, when it was made.
+    picture: Option<(usize, egui::TextureHandle, std::time::Instant)>,
 }
 
 impl ProgramPane {
@@ -394,15 +398,23 @@ impl ProgramPane {
             return;
         };
         let position = p.position();
-        if self.picture.as_ref().map(|(at, _)| *at) != Some(position) {
+        // While playing, the picture (tens of ms on a large stock) follows a few times a
+        // second; the head itself moves every frame.
+        let stale = match &self.picture {
+            None => true,
+            Some((at, _, made)) => {
+                *at != position && (!p.is_playing() || made.elapsed() >= PICTURE_WHILE_PLAYING)
+            }
+        };
+        if stale {
             let img = crate::sim::render::render(sim.stock(), None, 160);
             let img = egui::ColorImage::from_rgb([img.width, img.height], &img.pixels);
             let tex = ui
                 .ctx()
                 .load_texture("stock-at-position", img, egui::TextureOptions::LINEAR);
-            self.picture = Some((position, tex));
+            self.picture = Some((position, tex, std::time::Instant::now()));
         }
-        if let Some((_, tex)) = &self.picture {
+        if let Some((_, tex, _)) = &self.picture {
             let w = ui.available_width().min(tex.size()[0] as f32);
             let h = w * tex.size()[1] as f32 / tex.size()[0].max(1) as f32;
             ui.image((tex.id(), egui::vec2(w, h)));

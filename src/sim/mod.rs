@@ -626,12 +626,17 @@ impl Simulation {
         self.run_to(self.moves.len(), progress)
     }
 
-    /// Plays the program up to (not including) move `target`, forward from where it is or,
-    /// for an earlier move, back from the nearest checkpoint.
+    /// Plays the program up to (not including) move `target`: from the nearest checkpoint
+    /// at or before it when that is further on than the stock is (always for an earlier
+    /// move), else forward from where it is.
     pub fn run_to(&mut self, target: usize, progress: &Progress) -> Result<()> {
         let target_sweep = self.sweeps.partition_point(|s| (s.mv as usize) < target);
-        if target_sweep < self.applied || self.dirty {
-            self.restore(target_sweep.min(self.applied));
+        let checkpoint_ahead = self
+            .checkpoints
+            .iter()
+            .any(|c| c.applied > self.applied && c.applied <= target_sweep);
+        if target_sweep < self.applied || self.dirty || checkpoint_ahead {
+            self.restore(target_sweep);
         }
         progress.start((target_sweep - self.applied) as u64);
         let every = self.config.checkpoint_every;
