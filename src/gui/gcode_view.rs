@@ -309,7 +309,9 @@ impl GcodeView {
         let from = self.selected.unwrap_or(1) as isize;
         let line = (from + step).clamp(1, lines as isize) as usize;
         self.selected = Some(line);
-        if !self.shown.contains(&(line - 1)) || line - 1 + 1 >= self.shown.end {
+        // The last row laid out is only partly in view.
+        let row = line - 1;
+        if row < self.shown.start || row + 2 > self.shown.end {
             self.scroll_to = Some(line);
         }
         Some(line)

@@ -207,9 +207,15 @@ impl ProgramPane {
         self.selected_move
     }
 
-    /// Selects line `line`: its move, and the playback right after that move.
+    /// Selects line `line` (scrolling the view to it): its move, and the playback right
+    /// after that move.
     pub fn select_line(&mut self, line: usize) {
         self.view.select(line);
+        self.follow_line(line);
+    }
+
+    /// Links the move and the playback to line `line`, selected in the view.
+    fn follow_line(&mut self, line: usize) {
         let m = self.doc.as_ref().and_then(|d| d.move_of_line(line));
         self.selected_move = m;
         if let Some(m) = m {
@@ -266,7 +272,7 @@ impl ProgramPane {
                 _ => {}
             }
         } else if let Some(l) = line {
-            self.select_line(l);
+            self.follow_line(l);
         }
     }
 
