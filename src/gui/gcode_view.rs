@@ -219,8 +219,12 @@ impl GcodeView {
             for k in rows {
                 let number = k + 1;
                 let text = doc.line(number).unwrap_or("");
+                let tokens = classify(text, rules, &mut self.block);
+                let galley = ui.fonts_mut(|f| f.layout_job(layout_line(text, &tokens, &font)));
+                // Long lines widen the row, so the view scrolls sideways to them.
+                let row_w = width.max(gutter + galley.size().x + 8.0);
                 let (rect, response) =
-                    ui.allocate_exact_size(egui::vec2(width, row_h), Sense::click());
+                    ui.allocate_exact_size(egui::vec2(row_w, row_h), Sense::click());
                 let selected = self.selected == Some(number);
                 response.widget_info(|| {
                     egui::WidgetInfo::selected(
@@ -259,8 +263,6 @@ impl GcodeView {
                     font.clone(),
                     gutter_color,
                 );
-                let tokens = classify(text, rules, &mut self.block);
-                let galley = ui.fonts_mut(|f| f.layout_job(layout_line(text, &tokens, &font)));
                 painter.galley(rect.left_top() + egui::vec2(gutter, 0.0), galley, PLAIN);
                 if !findings.is_empty() {
                     let tip: Vec<String> = findings.iter().map(|d| d.to_string()).collect();
