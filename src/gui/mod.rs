@@ -4,6 +4,7 @@
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
 pub mod gcode_view;
+pub mod machine;
 pub mod playback;
 pub mod program;
 pub mod program_pane;
