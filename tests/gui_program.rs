@@ -144,6 +144,17 @@ fn an_opened_nc_file_is_checked_simulated_and_played_back() {
     type_into(&mut harness, "Program file", &path.display().to_string());
     type_into(&mut harness, "Program machine", "grbl-3018");
     harness.get_by_label("Open program").click();
+    harness.step();
+    // The file is read and checked on a worker.
+    let t0 = Instant::now();
+    while harness.state().is_opening() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the file was not read"
+        );
+        harness.step();
+        std::thread::sleep(Duration::from_millis(5));
+    }
     harness.run();
     {
         let doc = harness.state().doc.as_ref().expect("opened");
@@ -329,4 +340,21 @@ fn the_posted_job_is_read_back_in_its_dialect_and_simulated_on_the_jobs_stock() 
     );
     assert!(r.gouges.checked && r.time_s.is_some());
     assert!(harness.query_by_label("Play").is_some());
+}
+
+#[test]
+fn a_missing_file_or_machine_is_a_message_not_a_failure() {
+    use swarf::gcode::Severity;
+    let mut pane = ProgramPane::default();
+    pane.form.path = "/no/such/program.nc".into();
+    pane.open_file();
+    pane.wait();
+    assert!(pane.doc.is_none());
+    assert!(
+        matches!(&pane.message, Some((Severity::Error, m)) if m.contains("/no/such/program.nc"))
+    );
+    pane.form.machine = "no-such-machine".into();
+    pane.open_file();
+    assert!(!pane.is_opening());
+    assert!(matches!(&pane.message, Some((Severity::Error, m)) if m.contains("no-such-machine")));
 }

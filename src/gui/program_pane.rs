@@ -14,6 +14,7 @@ use crate::machine::Machine;
 use crate::post::{Post, Posted};
 use crate::sim::SimTools;
 use crate::tool::Cutter;
+use std::sync::mpsc::{channel, Receiver, TryRecvError};
 
 /// How often the stock picture is remade while playing.
 const PICTURE_WHILE_PLAYING: std::time::Duration = std::time::Duration::from_millis(300);
@@ -60,18 +61,54 @@ pub struct ProgramPane {
     pub message: Option<(Severity, String)>,
     /// The stock picture: the position it shows, its texture, when it was made.
     picture: Option<(usize, egui::TextureHandle, std::time::Instant)>,
+    /// A file being read and checked on a worker: its path and the result to come.
+    opening: Option<(String, Receiver<Result<ProgramDoc>>)>,
 }
 
 impl ProgramPane {
-    /// Opens the file in the form, read for the form's machine.
+    /// Starts reading and checking the file in the form, for the form's machine, on a
+    /// worker (a program of a million lines takes a second); [`ProgramPane::poll`] shows
+    /// it when it is read.
     pub fn open_file(&mut self) {
-        let result = self
-            .reading()
-            .and_then(|r| ProgramDoc::open(std::path::Path::new(self.form.path.trim()), &r));
+        let reading = match self.reading() {
+            Ok(r) => r,
+            Err(e) => {
+                self.message = Some((Severity::Error, e.to_string()));
+                return;
+            }
+        };
+        let path = self.form.path.trim().to_string();
+        let (tx, rx) = channel();
+        let p = path.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(ProgramDoc::open(std::path::Path::new(&p), &reading));
+        });
+        self.opening = Some((path, rx));
+    }
+
+    /// True while a file is being read.
+    pub fn is_opening(&self) -> bool {
+        self.opening.is_some()
+    }
+
+    /// Shows the file being read once it is.
+    fn poll_opening(&mut self) -> bool {
+        let Some((path, rx)) = &self.opening else {
+            return false;
+        };
+        let result = match rx.try_recv() {
+            Ok(r) => r,
+            Err(TryRecvError::Empty) => return false,
+            Err(TryRecvError::Disconnected) => Err(crate::Error::invalid(format!(
+                "reading {path} stopped without a result"
+            ))),
+        };
+        self.opening = None;
         match result {
             Ok(doc) => self.set_doc(doc, None),
             Err(e) => self.message = Some((Severity::Error, e.to_string())),
         }
+        true
     }
 
     /// Shows the program posted from `job` by `post`, simulated on the job's own stock,
@@ -162,8 +199,11 @@ impl ProgramPane {
         self.refresh_items();
     }
 
-    /// Collects a finished simulation; true when one arrived.
+    /// Collects a file read or a simulation finished on a worker; true when one arrived.
     pub fn poll(&mut self) -> bool {
+        if self.poll_opening() {
+            return true;
+        }
         let Some(p) = &mut self.playback else {
             return false;
         };
@@ -177,8 +217,13 @@ impl ProgramPane {
         true
     }
 
-    /// Waits for the simulation (tests and scripted use).
+    /// Waits for the file being read and the simulation (tests and scripted use).
     pub fn wait(&mut self) {
+        while self.is_opening() {
+            if !self.poll() {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+        }
         while self
             .playback
             .as_ref()
@@ -287,8 +332,18 @@ impl ProgramPane {
                 .labelled_by(label.id)
                 .on_hover_text("machine id or file; empty: read leniently, check nothing");
             let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-            if ui.button("Open program").clicked() || enter {
+            let idle = !self.is_opening();
+            if ui
+                .add_enabled(idle, egui::Button::new("Open program"))
+                .clicked()
+                || (enter && idle)
+            {
                 self.open_file();
+            }
+            if !idle {
+                ui.spinner();
+                ui.ctx()
+                    .request_repaint_after(std::time::Duration::from_millis(50));
             }
         });
     }
