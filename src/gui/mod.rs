@@ -3,16 +3,22 @@
 //!
 //! Only this module knows egui. Everything it shows comes through `job` and the canon.
 
+pub mod gl;
+pub mod scene;
 pub mod view;
 pub mod workspace;
 
-use view::{section_color, Camera, RAPID};
+use std::sync::Arc;
+use view::{section_color, Camera, View3d};
 use workspace::{Level, Workspace};
 
 /// The window's state: the workspace and how it is looked at.
 pub struct Workstation {
     pub ws: Workspace,
-    pub camera: Camera,
+    /// The 3D view of the model, stock and toolpath.
+    pub view: View3d,
+    /// The workspace's `loads` and `outputs` the view was last given.
+    view_synced: (u64, u64),
     pub show_rapids: bool,
     pub show_model: bool,
     pub show_stock: bool,
@@ -32,7 +38,8 @@ impl Workstation {
         }
         Workstation {
             ws,
-            camera: Camera::isometric(),
+            view: View3d::new(),
+            view_synced: (u64::MAX, u64::MAX),
             show_rapids: true,
             show_model: true,
             show_stock: true,
@@ -131,7 +138,7 @@ impl Workstation {
                 ("Front", Camera::front()),
             ] {
                 if ui.button(name).clicked() {
-                    self.camera = cam;
+                    self.view.camera = cam;
                     self.refit = true;
                 }
             }
@@ -288,89 +295,41 @@ impl Workstation {
     }
 
     fn viewport(&mut self, ui: &mut egui::Ui) {
-        let (response, painter) =
-            ui.allocate_painter(ui.available_size(), egui::Sense::click_and_drag());
-        let rect = response.rect;
+        self.sync_view();
         if self.refit {
-            self.camera.fit(&self.ws.bounds(), rect);
+            self.view.fit();
             self.refit = false;
         }
-        if response.dragged_by(egui::PointerButton::Primary) {
-            self.camera.orbit(response.drag_delta());
+        self.view.show_rapids = self.show_rapids;
+        self.view.show_model = self.show_model;
+        self.view.show_stock = self.show_stock;
+        self.view.set_section_visibility(&self.ws.visible);
+        // A click selects the move in the view; the G-code pane follows `view.selected()`.
+        self.view.show(ui);
+    }
+
+    /// Hands the view what changed in the workspace since the last frame: the model and
+    /// stock on a load, the toolpath on new results.
+    fn sync_view(&mut self) {
+        let (loads, outputs) = (self.ws.loads, self.ws.outputs);
+        if self.view_synced.0 != loads {
+            let job = self.ws.job.as_ref();
+            self.view
+                .set_model(job.and_then(|j| j.model.clone()).map(Arc::new));
+            self.view
+                .set_stock(job.map(|j| scene::StockShape::Box(j.stock.bounds())));
         }
-        if response.dragged_by(egui::PointerButton::Secondary)
-            || response.dragged_by(egui::PointerButton::Middle)
-        {
-            self.camera.pan(response.drag_delta());
-        }
-        if response.double_clicked() {
-            self.refit = true;
-        }
-        if response.hovered() {
-            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
-            if scroll != 0.0 {
-                self.camera.zoom((scroll as f64 * 0.002).exp());
-            }
-        }
-        painter.rect_filled(rect, 0.0, egui::Color32::from_gray(24));
-        let cam = self.camera;
-        let seg = |p: &egui::Painter, e: &[crate::geom::DVec3; 2], stroke: egui::Stroke| {
-            p.line_segment([cam.project(e[0], rect), cam.project(e[1], rect)], stroke);
-        };
-        if self.show_stock {
-            for e in &self.ws.stock_edges {
-                seg(
-                    &painter,
-                    e,
-                    egui::Stroke::new(1.0, egui::Color32::from_gray(110)),
-                );
-            }
-        }
-        if self.show_model {
-            for e in &self.ws.model_edges {
-                seg(
-                    &painter,
-                    e,
-                    egui::Stroke::new(1.0, egui::Color32::from_gray(170)),
-                );
-            }
-        }
-        for run in &self.ws.runs {
-            if !self.ws.visible.get(run.section).copied().unwrap_or(true)
-                || (run.rapid && !self.show_rapids)
-            {
-                continue;
-            }
-            let pts: Vec<egui::Pos2> = run.points.iter().map(|&p| cam.project(p, rect)).collect();
-            if run.rapid {
-                painter.extend(egui::Shape::dashed_line(&pts, RAPID, 4.0, 3.0));
-            } else {
-                painter.add(egui::Shape::line(
-                    pts,
-                    egui::Stroke::new(1.3, section_color(run.section)),
-                ));
-            }
-        }
-        // Work origin axes.
-        let o = cam.project(crate::geom::DVec3::ZERO, rect);
-        let len = 15.0 / cam.scale;
-        for (axis, color) in [
-            (crate::geom::DVec3::X, egui::Color32::RED),
-            (crate::geom::DVec3::Y, egui::Color32::GREEN),
-            (crate::geom::DVec3::Z, egui::Color32::from_rgb(80, 140, 255)),
-        ] {
-            painter.line_segment(
-                [o, cam.project(axis * len, rect)],
-                egui::Stroke::new(2.0, color),
+        if self.view_synced.1 != outputs {
+            self.view.set_toolpath(
+                self.ws
+                    .output
+                    .as_ref()
+                    .map(|o| Arc::new(o.toolpath.clone())),
             );
+            self.view.set_selected(None);
+            self.view.set_playback(None);
         }
-        painter.text(
-            rect.left_bottom() + egui::vec2(8.0, -8.0),
-            egui::Align2::LEFT_BOTTOM,
-            "drag: orbit   right-drag: pan   scroll: zoom   double-click: fit",
-            egui::FontId::proportional(11.0),
-            egui::Color32::from_gray(140),
-        );
+        self.view_synced = (loads, outputs);
     }
 }
 
@@ -387,6 +346,7 @@ pub fn run(job: Option<std::path::PathBuf>, run_at_start: bool) -> crate::Result
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 800.0])
             .with_title("swarf"),
+        depth_buffer: gl::DEPTH_BITS,
         ..Default::default()
     };
     eframe::run_native(
@@ -550,6 +510,12 @@ mod tests {
             6
         );
         assert!(out.shapes.len() > 10);
+        // The view builds the path on its worker: one plunge and four feeds in one move
+        // group each, the rapid at the start has no length.
+        w.view.wait();
+        let path = w.view.path_geometry().expect("the view has the toolpath");
+        assert_eq!(path.move_count(), 6);
+        assert_eq!(path.segments.len(), 5);
         // The shapes tessellate into triangles, as a renderer would draw them.
         let meshes = ctx.tessellate(out.shapes, out.pixels_per_point);
         assert!(!meshes.is_empty());

@@ -1,10 +1,18 @@
-//! The 3D view: an orbiting orthographic camera and the geometry it draws (toolpath runs,
-//! stock box, model feature edges), kept as plain data so it is computed once per load
-//! and tested without a window.
+//! The 3D view: an orbiting orthographic camera with its GPU matrices, the [`View3d`]
+//! widget (inputs, orbit/pan/zoom/fit, picking, the paint callback of `gui::gl` over the
+//! geometry `gui::scene` builds), and the older line helpers (toolpath runs, stock box,
+//! model feature edges).
 
-use crate::geom::{Aabb3, DVec3, Mesh};
+use super::gl::{Frame, Renderer};
+use super::scene::{
+    highlight_vertices, marker_vertices, LineVertex, Marker, MoveKind, Part, PathGeometry,
+    ShadedMesh, StockGeometry, StockShape,
+};
+use crate::geom::{Aabb3, DMat4, DVec3, Mesh};
 use crate::toolpath::Toolpath;
 use egui::{Color32, Pos2, Rect, Stroke, Vec2};
+use glam::DMat3;
+use std::sync::{Arc, Mutex};
 
 /// An orthographic camera orbiting a target point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -132,6 +140,61 @@ impl Camera {
     pub fn zoom(&mut self, factor: f64) {
         self.scale = (self.scale * factor).clamp(1e-3, 1e4);
     }
+
+    /// The rotation from work to view coordinates (the linear part of [`Camera::to_view`]):
+    /// its rows are the screen's right, up and towards-the-viewer directions in work
+    /// coordinates.
+    pub fn rotation(&self) -> DMat3 {
+        let (sy, cy) = self.yaw.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        DMat3::from_cols(
+            DVec3::new(cy, -sy * cp, sy * sp),
+            DVec3::new(sy, cy * cp, -cy * sp),
+            DVec3::new(0.0, sp, cp),
+        )
+    }
+
+    /// The direction from the scene towards the viewer, in work coordinates.
+    pub fn towards_viewer(&self) -> DVec3 {
+        self.rotation().row(2)
+    }
+
+    /// The work-to-view transform (rotation about the target) as a matrix, for shading.
+    pub fn view_matrix(&self) -> DMat4 {
+        let r = DMat4::from_mat3(self.rotation());
+        r * DMat4::from_translation(-self.target)
+    }
+
+    /// The work-to-clip transform for a viewport of `size` points: the same picture as
+    /// [`Camera::project`], with OpenGL's depth running from −1 (nearest) to +1 over
+    /// `depth` mm either side of the target.
+    pub fn view_projection(&self, size: Vec2, depth: f64) -> DMat4 {
+        let w = (size.x as f64).max(1.0);
+        let h = (size.y as f64).max(1.0);
+        let projection = DMat4::from_scale(DVec3::new(
+            2.0 * self.scale / w,
+            2.0 * self.scale / h,
+            -1.0 / depth.max(1e-6),
+        ));
+        projection * self.view_matrix()
+    }
+
+    /// The line of sight through screen point `at` of a view of `rect`: a work point on it
+    /// (in the target's view plane) and the direction towards the viewer.
+    pub fn ray(&self, at: Pos2, rect: Rect) -> (DVec3, DVec3) {
+        let r = self.rotation();
+        let c = rect.center();
+        let dx = (at.x - c.x) as f64 / self.scale;
+        let dy = -(at.y - c.y) as f64 / self.scale;
+        (self.target + r.row(0) * dx + r.row(1) * dy, r.row(2))
+    }
+}
+
+/// One move of a toolpath: `index` into `sections[section].moves`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct MoveRef {
+    pub section: usize,
+    pub index: usize,
 }
 
 /// A run of toolpath points drawn with one stroke.
@@ -240,6 +303,403 @@ pub const RAPID: Stroke = Stroke {
     width: 1.0,
     color: Color32::from_rgb(229, 57, 53),
 };
+
+/// Where the live tool is, drawn as a small cutter (streaming).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolGlyph {
+    /// The tool tip in work coordinates.
+    pub tip: DVec3,
+    pub diameter: f64,
+    /// Height of the drawn cutter above the tip.
+    pub length: f64,
+}
+
+/// How far (points) from a move a click still picks it.
+pub const PICK_RADIUS: f32 = 5.0;
+
+/// The 3D view: model and stock shaded, the toolpath as GPU line buffers coloured by
+/// section and move kind, markers, the selected move, playback and the live tool.
+///
+/// Each setter only records its input; the geometry is built on a worker thread once per
+/// change and uploaded once; a frame changes only uniforms. Without a GL context (tests)
+/// the view handles input and picking and draws nothing.
+pub struct View3d {
+    pub camera: Camera,
+    pub show_model: bool,
+    pub show_stock: bool,
+    pub show_rapids: bool,
+    /// Hide the moves after the playback position instead of dimming them.
+    pub hide_after_playback: bool,
+    /// Arcs and helices are drawn as chords within this (mm).
+    tolerance: f64,
+    model: Part<ShadedMesh>,
+    stock: Part<StockGeometry>,
+    path: Part<PathGeometry>,
+    toolpath: Option<Arc<Toolpath>>,
+    markers: Part<Vec<LineVertex>>,
+    visible: Vec<bool>,
+    selected: Option<MoveRef>,
+    /// The selected move's line pairs, with the (selection, path revision) they show.
+    highlight: Option<(u64, Arc<Vec<LineVertex>>)>,
+    highlight_key: Option<(MoveRef, u64)>,
+    highlight_revision: u64,
+    playback: Option<MoveRef>,
+    tool: Option<ToolGlyph>,
+    refit: bool,
+    renderer: Arc<Mutex<Renderer>>,
+}
+
+impl Default for View3d {
+    fn default() -> Self {
+        View3d::new()
+    }
+}
+
+impl View3d {
+    /// An empty view looking isometrically.
+    pub fn new() -> Self {
+        View3d {
+            camera: Camera::isometric(),
+            show_model: true,
+            show_stock: true,
+            show_rapids: true,
+            hide_after_playback: false,
+            tolerance: 0.01,
+            model: Part::default(),
+            stock: Part::default(),
+            path: Part::default(),
+            toolpath: None,
+            markers: Part::default(),
+            visible: Vec::new(),
+            selected: None,
+            highlight: None,
+            highlight_key: None,
+            highlight_revision: 0,
+            playback: None,
+            tool: None,
+            refit: true,
+            renderer: Arc::new(Mutex::new(Renderer::default())),
+        }
+    }
+
+    /// The part model, shaded.
+    pub fn set_model(&mut self, mesh: Option<Arc<Mesh>>) {
+        self.model.change(move || mesh.map(|m| ShadedMesh::new(&m)));
+    }
+
+    /// The stock: a box drawn as edges, or a mesh (simulated stock) shaded.
+    pub fn set_stock(&mut self, stock: Option<StockShape>) {
+        self.stock
+            .change(move || stock.map(|s| StockGeometry::new(&s)));
+    }
+
+    /// The toolpath. The selection and playback position are kept if still in it.
+    pub fn set_toolpath(&mut self, toolpath: Option<Arc<Toolpath>>) {
+        self.toolpath = toolpath.clone();
+        let tolerance = self.tolerance;
+        self.path
+            .change(move || toolpath.map(|tp| PathGeometry::new(&tp, tolerance)));
+    }
+
+    /// Arcs and helices are drawn as chords deviating at most `mm` (rebuilds the toolpath).
+    pub fn set_tolerance(&mut self, mm: f64) {
+        if mm > 0.0 && mm != self.tolerance {
+            self.tolerance = mm;
+            self.set_toolpath(self.toolpath.clone());
+        }
+    }
+
+    /// Which sections are drawn and pickable; sections past the end of `visible` are.
+    pub fn set_section_visibility(&mut self, visible: &[bool]) {
+        if self.visible != visible {
+            self.visible = visible.to_vec();
+        }
+    }
+
+    /// Points to mark: gouges, leftovers, rapid collisions.
+    pub fn set_markers(&mut self, markers: Vec<Marker>) {
+        self.markers.change(move || Some(marker_vertices(&markers)));
+    }
+
+    /// The move drawn highlighted.
+    pub fn set_selected(&mut self, selected: Option<MoveRef>) {
+        self.selected = selected;
+    }
+
+    /// The selected move.
+    pub fn selected(&self) -> Option<MoveRef> {
+        self.selected
+    }
+
+    /// The playback position: the moves after it are dimmed (or hidden), `None` shows all.
+    pub fn set_playback(&mut self, at: Option<MoveRef>) {
+        self.playback = at;
+    }
+
+    /// The live tool position, or `None` to draw no tool.
+    pub fn set_tool(&mut self, tool: Option<ToolGlyph>) {
+        self.tool = tool;
+    }
+
+    /// Fits the view to everything in it on the next frame (and once the geometry being
+    /// built arrives).
+    pub fn fit(&mut self) {
+        self.refit = true;
+    }
+
+    /// True while geometry for the latest inputs is still being built.
+    pub fn building(&self) -> bool {
+        self.model.building()
+            || self.stock.building()
+            || self.path.building()
+            || self.markers.building()
+    }
+
+    /// Collects finished geometry and starts builds for changed inputs; true when new
+    /// geometry arrived. `show` calls it every frame.
+    pub fn update(&mut self) -> bool {
+        let mut arrived = self.model.update();
+        arrived |= self.stock.update();
+        arrived |= self.path.update();
+        arrived |= self.markers.update();
+        arrived
+    }
+
+    /// Blocks until the geometry for the current inputs is built (tests, benchmarks).
+    pub fn wait(&mut self) {
+        self.update();
+        while self.building() {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            self.update();
+        }
+    }
+
+    /// The toolpath geometry as built (for tests and tools).
+    pub fn path_geometry(&self) -> Option<&PathGeometry> {
+        self.path.get().map(|(_, p)| &**p)
+    }
+
+    /// Why the GPU side cannot draw, if it refused something.
+    pub fn gpu_error(&self) -> Option<String> {
+        self.renderer
+            .lock()
+            .ok()
+            .and_then(|r| r.error().map(str::to_owned))
+    }
+
+    /// Bounds of what the view holds.
+    pub fn bounds(&self) -> Aabb3 {
+        let mut b = Aabb3::EMPTY;
+        if let Some((_, m)) = self.model.get() {
+            b = b.union(&m.bounds);
+        }
+        if let Some((_, s)) = self.stock.get() {
+            b = b.union(&s.bounds());
+        }
+        if let Some((_, p)) = self.path.get() {
+            b = b.union(&p.bounds);
+        }
+        if let Some(t) = &self.tool {
+            b.grow(t.tip);
+        }
+        b
+    }
+
+    fn section_visible(&self, section: usize) -> bool {
+        self.visible.get(section).copied().unwrap_or(true)
+    }
+
+    /// The walk-order ordinal of the playback position (moves past it are "after").
+    fn playback_ordinal(&self, path: &PathGeometry) -> Option<u32> {
+        self.playback.map(|m| {
+            path.ordinal(m).unwrap_or_else(|| {
+                // A position past the end of its section counts as its last move.
+                let s = m.section.min(path.section_starts.len().saturating_sub(2));
+                path.section_starts[s + 1].saturating_sub(1)
+            })
+        })
+    }
+
+    /// The move under screen point `at` of a view of `rect`, among the moves drawn.
+    pub fn pick(&self, at: Pos2, rect: Rect) -> Option<MoveRef> {
+        let (_, path) = self.path.get()?;
+        let playback = self.playback_ordinal(path).unwrap_or(u32::MAX);
+        let o = path.pick(&self.camera, rect, at, PICK_RADIUS, |s| {
+            (self.show_rapids || s.kind != MoveKind::Rapid)
+                && !(self.hide_after_playback && s.ordinal > playback)
+                && self.section_visible(path.section_of(s.ordinal))
+        })?;
+        path.move_ref(o)
+    }
+
+    /// Keeps the selected move's line pairs in step with the selection and the toolpath.
+    fn update_highlight(&mut self) {
+        let key = match (self.selected, self.path.get()) {
+            (Some(m), Some((rev, _))) => Some((m, rev)),
+            _ => None,
+        };
+        if key == self.highlight_key {
+            return;
+        }
+        self.highlight_key = key;
+        self.highlight = None;
+        if let (Some(m), Some((_, path))) = (self.selected, self.path.get()) {
+            if let Some(o) = path.ordinal(m) {
+                self.highlight_revision += 1;
+                self.highlight = Some((
+                    self.highlight_revision,
+                    Arc::new(highlight_vertices(path, o)),
+                ));
+            }
+        }
+    }
+
+    /// How far either side of the target the depth range reaches (mm).
+    fn depth_range(&self) -> f64 {
+        let b = self.bounds();
+        if b.is_empty() {
+            return 100.0;
+        }
+        (b.size().length() * 0.5 + self.camera.target.distance(b.center())) * 1.05 + 1.0
+    }
+
+    /// What the GPU draws this frame in a view of `rect`.
+    fn frame(&self, rect: Rect) -> Frame {
+        let mut frame = Frame {
+            view_projection: self
+                .camera
+                .view_projection(rect.size(), self.depth_range())
+                .as_mat4(),
+            view: self.camera.view_matrix().as_mat4(),
+            points_per_mm: self.camera.scale as f32,
+            playback: f32::MAX,
+            hide_after_playback: self.hide_after_playback,
+            ..Default::default()
+        };
+        if self.show_model {
+            frame.model = self.model.get().map(|(r, m)| (r, m.clone()));
+        }
+        if self.show_stock {
+            frame.stock = self.stock.get().map(|(r, s)| (r, s.clone()));
+        }
+        if let Some((rev, path)) = self.path.get() {
+            for kind in MoveKind::ALL {
+                if kind != MoveKind::Rapid || self.show_rapids {
+                    frame.path_ranges[kind.index()] =
+                        path.draw_ranges(kind, |s| self.section_visible(s));
+                }
+            }
+            if let Some(o) = self.playback_ordinal(path) {
+                frame.playback = o as f32;
+            }
+            frame.path = Some((rev, path.clone()));
+        }
+        frame.markers = self.markers.get().map(|(r, m)| (r, m.clone()));
+        frame.highlight = self.highlight.clone();
+        frame.tool = self.tool.map(|t| {
+            let r = (t.diameter * 0.5).max(0.05);
+            (DMat4::from_translation(t.tip) * DMat4::from_scale(DVec3::new(r, r, t.length.max(r))))
+                .as_mat4()
+        });
+        frame
+    }
+
+    /// Draws the view in the space left in `ui` and handles orbit (drag), pan (right or
+    /// middle drag), zoom (scroll) and fit (double-click). A click selects the move under
+    /// it, which is returned.
+    pub fn show(&mut self, ui: &mut egui::Ui) -> Option<MoveRef> {
+        self.update();
+        let building = self.building();
+        if building {
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(30));
+        }
+        let (response, painter) =
+            ui.allocate_painter(ui.available_size(), egui::Sense::click_and_drag());
+        let rect = response.rect;
+        if self.refit {
+            let b = self.bounds();
+            if !b.is_empty() {
+                self.camera.fit(&b, rect);
+                // Stay ready to fit again while geometry is still on its way.
+                self.refit = building;
+            }
+        }
+        if response.dragged_by(egui::PointerButton::Primary) {
+            self.camera.orbit(response.drag_delta());
+        }
+        if response.dragged_by(egui::PointerButton::Secondary)
+            || response.dragged_by(egui::PointerButton::Middle)
+        {
+            self.camera.pan(response.drag_delta());
+        }
+        if response.double_clicked() {
+            self.refit = true;
+        }
+        if response.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                self.camera.zoom((scroll as f64 * 0.002).exp());
+            }
+        }
+        let mut clicked = None;
+        if response.clicked() {
+            if let Some(at) = response.interact_pointer_pos() {
+                clicked = self.pick(at, rect);
+                if clicked.is_some() {
+                    self.selected = clicked;
+                }
+            }
+        }
+        self.update_highlight();
+
+        painter.rect_filled(rect, 0.0, Color32::from_gray(24));
+        painter.add(egui::PaintCallback {
+            rect,
+            callback: Arc::new(Renderer::callback(self.renderer.clone(), self.frame(rect))),
+        });
+        self.paint_overlay(&painter, rect, building);
+        clicked
+    }
+
+    /// The work axes, the hint line and the state of the view, drawn over the 3D.
+    fn paint_overlay(&self, painter: &egui::Painter, rect: Rect, building: bool) {
+        let origin = self.camera.project(DVec3::ZERO, rect);
+        let len = 15.0 / self.camera.scale;
+        for (axis, color) in [
+            (DVec3::X, Color32::RED),
+            (DVec3::Y, Color32::GREEN),
+            (DVec3::Z, Color32::from_rgb(80, 140, 255)),
+        ] {
+            painter.line_segment(
+                [origin, self.camera.project(axis * len, rect)],
+                Stroke::new(2.0, color),
+            );
+        }
+        let font = egui::FontId::proportional(11.0);
+        painter.text(
+            rect.left_bottom() + Vec2::new(8.0, -8.0),
+            egui::Align2::LEFT_BOTTOM,
+            "drag: orbit   right-drag: pan   scroll: zoom   double-click: fit   click: select a move",
+            font.clone(),
+            Color32::from_gray(140),
+        );
+        let status = match self.gpu_error() {
+            Some(e) => Some((e, Color32::from_rgb(229, 57, 53))),
+            None if building => Some(("building the view…".to_owned(), Color32::from_gray(160))),
+            None => None,
+        };
+        if let Some((text, color)) = status {
+            painter.text(
+                rect.left_top() + Vec2::new(8.0, 8.0),
+                egui::Align2::LEFT_TOP,
+                text,
+                font,
+                color,
+            );
+        }
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -59,6 +59,9 @@ pub struct Workspace {
     pub simulation: Option<SimOutcome>,
     /// Simulation cell size (mm).
     pub sim_resolution: f64,
+    /// Counts jobs loaded and results replaced, so views know when to rebuild.
+    pub loads: u64,
+    pub outputs: u64,
 }
 
 impl Workspace {
@@ -95,6 +98,7 @@ impl Workspace {
                     ),
                 );
                 self.job = Some(job);
+                self.loads += 1;
                 self.set_output(None);
             }
             Err(e) => self.say(Level::Error, e.to_string()),
@@ -257,6 +261,7 @@ impl Workspace {
             .unwrap_or_default();
         self.visible = vec![true; out.as_ref().map_or(0, |o| o.toolpath.sections.len())];
         self.output = out;
+        self.outputs += 1;
     }
 
     /// Bounds of everything drawn.
@@ -291,6 +296,8 @@ impl Default for Workspace {
             gcode: None,
             simulation: None,
             sim_resolution: 0.25,
+            loads: 0,
+            outputs: 0,
         }
     }
 }
