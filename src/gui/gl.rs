@@ -5,7 +5,7 @@
 //! The window must be created with a depth buffer (`NativeOptions::depth_buffer`, see
 //! [`DEPTH_BITS`]); without one the view is drawn in painter's order.
 
-use super::scene::{LineVertex, MeshVertex, MoveKind, PathGeometry, ShadedMesh, StockGeometry};
+use super::scene::{LineVertex, MoveKind, PathGeometry, ShadedMesh, StockGeometry};
 use eframe::egui_glow;
 use eframe::glow::{self, HasContext};
 use glam::Mat4;
@@ -45,6 +45,8 @@ pub struct Frame {
     pub tool: Option<Mat4>,
 }
 
+/// The view's background (cleared inside the view's clip rectangle).
+const BACKGROUND: [f32; 4] = [24.0 / 255.0, 24.0 / 255.0, 24.0 / 255.0, 1.0];
 /// Model colour.
 const MODEL_COLOR: [f32; 4] = [0.72, 0.74, 0.78, 1.0];
 /// Shaded stock colour.
@@ -82,11 +84,17 @@ struct Slot {
 struct Buffer {
     vao: glow::VertexArray,
     vbo: glow::Buffer,
+    /// Triangle indices, for meshes.
+    ebo: Option<glow::Buffer>,
 }
 
 struct Programs {
     mesh: Program,
-    line: Program,
+    /// Lines without dashes or hidden parts: no fragment is discarded, so the depth test
+    /// runs before the shader.
+    solid: Program,
+    /// Lines and points that discard fragments: dashes, hidden playback, round points.
+    cut: Program,
     /// OpenGL ES (no `PROGRAM_POINT_SIZE` switch there).
     embedded: bool,
 }
@@ -113,20 +121,22 @@ uniform mat4 u_mvp;
 uniform mat4 u_view;
 uniform mat4 u_model;
 in vec3 a_pos;
-in vec3 a_normal;
-out vec3 v_normal;
+out vec3 v_view_pos;
 void main() {
-    gl_Position = u_mvp * u_model * vec4(a_pos, 1.0);
-    v_normal = mat3(u_view) * mat3(u_model) * a_normal;
+    vec4 p = u_model * vec4(a_pos, 1.0);
+    gl_Position = u_mvp * p;
+    v_view_pos = (u_view * p).xyz;
 }
 "#;
 
+// The face normal from the screen-space derivatives of the view position: flat shading
+// with shared vertices.
 const MESH_FRAGMENT: &str = r#"
 uniform vec4 u_color;
-in vec3 v_normal;
+in vec3 v_view_pos;
 out vec4 out_color;
 void main() {
-    vec3 n = normalize(v_normal);
+    vec3 n = normalize(cross(dFdx(v_view_pos), dFdy(v_view_pos)));
     float lambert = abs(dot(n, normalize(vec3(0.35, 0.45, 1.0))));
     out_color = vec4(u_color.rgb * (0.25 + 0.75 * lambert), 1.0);
 }
@@ -134,8 +144,6 @@ void main() {
 
 const LINE_VERTEX: &str = r#"
 uniform mat4 u_mvp;
-uniform float u_playback;
-uniform float u_hide_after;
 uniform float u_bias;
 uniform float u_point_size;
 in vec3 a_pos;
@@ -144,45 +152,64 @@ in float a_ordinal;
 in vec4 a_color;
 out vec4 v_color;
 out float v_dist;
+out float v_ordinal;
 void main() {
     gl_Position = u_mvp * vec4(a_pos, 1.0);
     gl_Position.z -= u_bias;
     v_color = a_color;
     v_dist = a_dist;
-    if (a_ordinal > u_playback + 0.5) {
-        if (u_hide_after > 0.5) {
-            gl_Position = vec4(2.0, 2.0, 2.0, 1.0);
-        }
-        v_color = vec4(a_color.rgb * 0.3 + 0.08, 1.0);
-    }
+    v_ordinal = a_ordinal;
     gl_PointSize = u_point_size;
 }
 "#;
 
+// The playback cut-off is tested per fragment: a simplified line standing for many moves
+// is cut where the ordinal interpolated along it passes the playback position.
 const LINE_FRAGMENT: &str = r#"
 uniform float u_dash;
 uniform float u_round;
+uniform float u_playback;
+uniform float u_hide_after;
 in vec4 v_color;
 in float v_dist;
+in float v_ordinal;
 out vec4 out_color;
 void main() {
+    vec4 color = v_color;
+    if (v_ordinal > u_playback + 0.5) {
+        color = vec4(v_color.rgb * 0.3 + 0.08, 1.0);
+    }
+#ifdef CUTS
     if (u_dash > 0.0 && fract(v_dist / u_dash) > 0.55) {
+        discard;
+    }
+    if (u_hide_after > 0.5 && v_ordinal > u_playback + 0.5) {
         discard;
     }
     if (u_round > 0.5 && length(gl_PointCoord - vec2(0.5)) > 0.5) {
         discard;
     }
-    out_color = v_color;
+#endif
+    out_color = color;
 }
 "#;
 
-const MESH_ATTRIBUTES: &[&str] = &["a_pos", "a_normal"];
+const MESH_ATTRIBUTES: &[&str] = &["a_pos"];
 const LINE_ATTRIBUTES: &[&str] = &["a_pos", "a_dist", "a_ordinal", "a_color"];
+const LINE_UNIFORMS: &[&str] = &[
+    "u_mvp",
+    "u_playback",
+    "u_hide_after",
+    "u_bias",
+    "u_point_size",
+    "u_dash",
+    "u_round",
+];
 
 /// The bytes of a slice of plain vertex structs.
 fn vertex_bytes<T: Copy>(v: &[T]) -> &[u8] {
-    // SAFETY: only used with `LineVertex` and `MeshVertex`, `repr(C)` structs of f32 and
-    // u8 fields without padding; any byte pattern of them may be read.
+    // SAFETY: only used with `LineVertex` (a `repr(C)` struct of f32 and u8 fields without
+    // padding), `[f32; 3]` and `u32`; any byte pattern of them may be read.
     unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) }
 }
 
@@ -254,7 +281,7 @@ impl Programs {
                     MESH_ATTRIBUTES,
                     &["u_mvp", "u_view", "u_model", "u_color"],
                 )?,
-                line: compile(
+                solid: compile(
                     gl,
                     &header,
                     [
@@ -262,15 +289,17 @@ impl Programs {
                         (glow::FRAGMENT_SHADER, LINE_FRAGMENT),
                     ],
                     LINE_ATTRIBUTES,
-                    &[
-                        "u_mvp",
-                        "u_playback",
-                        "u_hide_after",
-                        "u_bias",
-                        "u_point_size",
-                        "u_dash",
-                        "u_round",
+                    LINE_UNIFORMS,
+                )?,
+                cut: compile(
+                    gl,
+                    &format!("{header}#define CUTS\n"),
+                    [
+                        (glow::VERTEX_SHADER, LINE_VERTEX),
+                        (glow::FRAGMENT_SHADER, LINE_FRAGMENT),
                     ],
+                    LINE_ATTRIBUTES,
+                    LINE_UNIFORMS,
                 )?,
                 embedded: version.is_embedded(),
             })
@@ -293,11 +322,12 @@ impl Slot {
         gl: &glow::Context,
         revision: u64,
         vertices: &[T],
+        indices: Option<&[u32]>,
         layout: Layout,
     ) -> Result<&Buffer, String> {
         if self.buffer.is_none() || self.revision != revision {
             self.release(gl);
-            self.buffer = Some(unsafe { upload(gl, vertex_bytes(vertices), layout) }?);
+            self.buffer = Some(unsafe { upload(gl, vertex_bytes(vertices), indices, layout) }?);
             self.revision = revision;
         }
         self.buffer.as_ref().ok_or_else(String::new)
@@ -308,25 +338,43 @@ impl Slot {
             unsafe {
                 gl.delete_vertex_array(b.vao);
                 gl.delete_buffer(b.vbo);
+                if let Some(ebo) = b.ebo {
+                    gl.delete_buffer(ebo);
+                }
             }
         }
     }
 }
 
-unsafe fn upload(gl: &glow::Context, bytes: &[u8], layout: Layout) -> Result<Buffer, String> {
+unsafe fn upload(
+    gl: &glow::Context,
+    bytes: &[u8],
+    indices: Option<&[u32]>,
+    layout: Layout,
+) -> Result<Buffer, String> {
     unsafe {
         let vao = gl.create_vertex_array()?;
         let vbo = gl.create_buffer()?;
         gl.bind_vertex_array(Some(vao));
         gl.bind_buffer(glow::ARRAY_BUFFER, Some(vbo));
         gl.buffer_data_u8_slice(glow::ARRAY_BUFFER, bytes, glow::STATIC_DRAW);
+        let ebo = match indices {
+            Some(indices) => {
+                let ebo = gl.create_buffer()?;
+                gl.bind_buffer(glow::ELEMENT_ARRAY_BUFFER, Some(ebo));
+                gl.buffer_data_u8_slice(
+                    glow::ELEMENT_ARRAY_BUFFER,
+                    vertex_bytes(indices),
+                    glow::STATIC_DRAW,
+                );
+                Some(ebo)
+            }
+            None => None,
+        };
         match layout {
             Layout::Mesh => {
-                let stride = std::mem::size_of::<MeshVertex>() as i32;
                 gl.enable_vertex_attrib_array(0);
-                gl.vertex_attrib_pointer_f32(0, 3, glow::FLOAT, false, stride, 0);
-                gl.enable_vertex_attrib_array(1);
-                gl.vertex_attrib_pointer_f32(1, 3, glow::FLOAT, false, stride, 12);
+                gl.vertex_attrib_pointer_f32(0, 3, glow::FLOAT, false, 12, 0);
             }
             Layout::Line => {
                 let stride = std::mem::size_of::<LineVertex>() as i32;
@@ -342,7 +390,7 @@ unsafe fn upload(gl: &glow::Context, bytes: &[u8], layout: Layout) -> Result<Buf
         }
         gl.bind_vertex_array(None);
         gl.bind_buffer(glow::ARRAY_BUFFER, None);
-        Ok(Buffer { vao, vbo })
+        Ok(Buffer { vao, vbo, ebo })
     }
 }
 
@@ -408,7 +456,9 @@ impl Renderer {
             gl.depth_func(glow::LEQUAL);
             gl.depth_mask(true);
             gl.clear_depth_f32(1.0);
-            gl.clear(glow::DEPTH_BUFFER_BIT);
+            let [r, g, b, a] = BACKGROUND;
+            gl.clear_color(r, g, b, a);
+            gl.clear(glow::COLOR_BUFFER_BIT | glow::DEPTH_BUFFER_BIT);
             gl.disable(glow::BLEND);
             if !embedded {
                 gl.enable(glow::PROGRAM_POINT_SIZE);
@@ -422,9 +472,19 @@ impl Renderer {
         mesh.set_mat4(gl, "u_view", &frame.view);
         mesh.set_mat4(gl, "u_model", &Mat4::IDENTITY);
         let shade = |slot: &mut Slot, revision: u64, m: &ShadedMesh, color: [f32; 4]| {
-            let b = slot.sync(gl, revision, &m.vertices, Layout::Mesh)?;
+            let b = slot.sync(gl, revision, &m.positions, Some(&m.indices), Layout::Mesh)?;
             mesh.set_vec4(gl, "u_color", color);
-            draw(gl, b, glow::TRIANGLES, 0..m.vertices.len() as u32);
+            if !m.indices.is_empty() {
+                unsafe {
+                    gl.bind_vertex_array(Some(b.vao));
+                    gl.draw_elements(
+                        glow::TRIANGLES,
+                        m.indices.len() as i32,
+                        glow::UNSIGNED_INT,
+                        0,
+                    );
+                }
+            }
             Ok::<(), String>(())
         };
         if let Some((rev, m)) = &frame.model {
@@ -441,55 +501,57 @@ impl Renderer {
         }
 
         // Lines and points.
-        let line = &programs.line;
-        unsafe { gl.use_program(Some(line.program)) };
-        line.set_mat4(gl, "u_mvp", &frame.view_projection);
-        line.set_f32(gl, "u_bias", LINE_DEPTH_BIAS);
-        line.set_f32(gl, "u_playback", f32::MAX);
-        line.set_f32(gl, "u_hide_after", 0.0);
-        line.set_f32(gl, "u_point_size", 1.0);
-        line.set_f32(gl, "u_dash", 0.0);
-        line.set_f32(gl, "u_round", 0.0);
-        if let Some((rev, stock)) = &frame.stock {
-            if let StockGeometry::Edges(v) = &**stock {
-                let b = self.stock.sync(gl, *rev, v, Layout::Line)?;
-                draw(gl, b, glow::LINES, 0..v.len() as u32);
-            }
+        let (solid, cut) = (&programs.solid, &programs.cut);
+        for p in [solid, cut] {
+            unsafe { gl.use_program(Some(p.program)) };
+            p.set_mat4(gl, "u_mvp", &frame.view_projection);
+            p.set_f32(gl, "u_bias", LINE_DEPTH_BIAS);
+            p.set_f32(gl, "u_playback", frame.playback);
+            p.set_f32(gl, "u_hide_after", f32::from(frame.hide_after_playback));
+            p.set_f32(gl, "u_point_size", 1.0);
+            p.set_f32(gl, "u_dash", 0.0);
+            p.set_f32(gl, "u_round", 0.0);
         }
+        // `cut` is in use.
         if let Some((rev, path)) = &frame.path {
-            {
-                let b = self.path.sync(gl, *rev, &path.vertices, Layout::Line)?;
-                line.set_f32(gl, "u_playback", frame.playback);
-                line.set_f32(gl, "u_hide_after", f32::from(frame.hide_after_playback));
-                for kind in MoveKind::ALL {
-                    let dash = if kind == MoveKind::Rapid {
-                        DASH_POINTS / frame.points_per_mm.max(1e-6)
-                    } else {
-                        0.0
-                    };
-                    line.set_f32(gl, "u_dash", dash);
-                    for r in &frame.path_ranges[kind.index()] {
-                        draw(gl, b, glow::LINES, r.clone());
-                    }
+            let b = self
+                .path
+                .sync(gl, *rev, &path.vertices, None, Layout::Line)?;
+            let dash = DASH_POINTS / frame.points_per_mm.max(1e-6);
+            cut.set_f32(gl, "u_dash", dash);
+            for r in &frame.path_ranges[MoveKind::Rapid.index()] {
+                draw(gl, b, glow::LINES, r.clone());
+            }
+            cut.set_f32(gl, "u_dash", 0.0);
+            if !frame.hide_after_playback {
+                unsafe { gl.use_program(Some(solid.program)) };
+            }
+            for kind in [MoveKind::Feed, MoveKind::Plunge] {
+                for r in &frame.path_ranges[kind.index()] {
+                    draw(gl, b, glow::LINES, r.clone());
                 }
-                line.set_f32(gl, "u_dash", 0.0);
-                line.set_f32(gl, "u_playback", f32::MAX);
-                line.set_f32(gl, "u_hide_after", 0.0);
             }
         }
         if let Some((rev, v)) = &frame.markers {
-            {
-                let b = self.markers.sync(gl, *rev, v, Layout::Line)?;
-                line.set_f32(gl, "u_point_size", MARKER_SIZE);
-                line.set_f32(gl, "u_round", 1.0);
-                line.set_f32(gl, "u_bias", 4.0 * LINE_DEPTH_BIAS);
-                draw(gl, b, glow::POINTS, 0..v.len() as u32);
-                line.set_f32(gl, "u_round", 0.0);
-                line.set_f32(gl, "u_bias", LINE_DEPTH_BIAS);
+            let b = self.markers.sync(gl, *rev, v, None, Layout::Line)?;
+            unsafe { gl.use_program(Some(cut.program)) };
+            cut.set_f32(gl, "u_playback", f32::MAX);
+            cut.set_f32(gl, "u_point_size", MARKER_SIZE);
+            cut.set_f32(gl, "u_round", 1.0);
+            cut.set_f32(gl, "u_bias", 4.0 * LINE_DEPTH_BIAS);
+            draw(gl, b, glow::POINTS, 0..v.len() as u32);
+        }
+        // Stock edges and the selected move are never dimmed.
+        unsafe { gl.use_program(Some(solid.program)) };
+        solid.set_f32(gl, "u_playback", f32::MAX);
+        if let Some((rev, stock)) = &frame.stock {
+            if let StockGeometry::Edges(v) = &**stock {
+                let b = self.stock.sync(gl, *rev, v, None, Layout::Line)?;
+                draw(gl, b, glow::LINES, 0..v.len() as u32);
             }
         }
         if let Some((rev, v)) = &frame.highlight {
-            let b = self.highlight.sync(gl, *rev, v, Layout::Line)?;
+            let b = self.highlight.sync(gl, *rev, v, None, Layout::Line)?;
             unsafe { gl.disable(glow::DEPTH_TEST) };
             draw(gl, b, glow::LINES, 0..v.len() as u32);
         }

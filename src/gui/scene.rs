@@ -26,14 +26,6 @@ pub struct LineVertex {
     pub color: [u8; 4],
 }
 
-/// A vertex of the shaded triangle buffers (24 bytes): position and face normal.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct MeshVertex {
-    pub position: [f32; 3],
-    pub normal: [f32; 3],
-}
-
 /// How a piece of the toolpath moves; each kind is one draw call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MoveKind {
@@ -91,33 +83,28 @@ fn f32x3(p: DVec3) -> [f32; 3] {
     p.as_vec3().to_array()
 }
 
-/// Triangles ready to shade: three vertices each, with the face normal.
+/// Triangles ready to shade: shared vertex positions and three indices a triangle. The
+/// shader finds each face's normal itself, so vertices stay shared.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ShadedMesh {
-    pub vertices: Vec<MeshVertex>,
+    pub positions: Vec<[f32; 3]>,
+    pub indices: Vec<u32>,
     pub bounds: Aabb3,
 }
 
 impl ShadedMesh {
-    /// The triangles of `mesh` with flat normals (degenerate triangles are left out).
+    /// The triangles of `mesh` (those with an index out of range are left out).
     pub fn new(mesh: &Mesh) -> ShadedMesh {
-        let mut vertices = Vec::with_capacity(mesh.triangles.len() * 3);
-        for corners in mesh.triangle_corners() {
-            let n = (corners[1] - corners[0]).cross(corners[2] - corners[0]);
-            let len = n.length();
-            if len <= 0.0 || !len.is_finite() {
-                continue;
-            }
-            let normal = f32x3(n / len);
-            for c in corners {
-                vertices.push(MeshVertex {
-                    position: f32x3(c),
-                    normal,
-                });
-            }
-        }
+        let n = mesh.vertices.len() as u32;
         ShadedMesh {
-            vertices,
+            positions: mesh.vertices.iter().map(|&p| f32x3(p)).collect(),
+            indices: mesh
+                .triangles
+                .iter()
+                .filter(|t| t.iter().all(|&i| i < n))
+                .flatten()
+                .copied()
+                .collect(),
             bounds: mesh.bounds(),
         }
     }
@@ -191,10 +178,11 @@ pub struct PathSegment {
 /// The toolpath for the GPU and for picking.
 #[derive(Debug, Clone, Default)]
 pub struct PathGeometry {
-    /// Line pairs (two vertices a segment), grouped by kind, then by section.
+    /// Line pairs (two vertices a segment) of every level, each level grouped by kind,
+    /// then by section.
     pub vertices: Vec<LineVertex>,
-    /// `ranges[kind.index()][section]`: that group's vertices.
-    pub ranges: [Vec<Range<u32>>; 3],
+    /// The full path first, then copies simplified to [`LEVEL_TOLERANCES`].
+    pub levels: Vec<Level>,
     /// The ordinal of each section's first move, and the move count at the end.
     pub section_starts: Vec<u32>,
     /// Every segment in program order.
@@ -267,17 +255,31 @@ impl PathGeometry {
         }
         section_starts.push(ordinal);
         move_segments.push(segments.len() as u32);
-        let mut vertices = Vec::with_capacity(groups.iter().map(Vec::len).sum());
-        let mut ranges: [Vec<Range<u32>>; 3] = Default::default();
-        for (g, group) in groups.into_iter().enumerate() {
-            let start = vertices.len() as u32;
-            vertices.extend(group);
-            ranges[g / sections.max(1)].push(start..vertices.len() as u32);
+        let mut vertices: Vec<LineVertex> =
+            Vec::with_capacity(groups.iter().map(Vec::len).sum::<usize>() * 11 / 10);
+        let mut levels: Vec<Level> = Vec::with_capacity(LEVEL_TOLERANCES.len() + 1);
+        for tolerance in std::iter::once(0.0).chain(LEVEL_TOLERANCES) {
+            let mut ranges: [Vec<Range<u32>>; 3] = Default::default();
+            for (g, group) in groups.iter().enumerate() {
+                let (kind, section) = (g / sections, g % sections);
+                let start = vertices.len() as u32;
+                if tolerance == 0.0 {
+                    vertices.extend_from_slice(group);
+                } else if kind == MoveKind::Rapid.index() {
+                    // Rapids are few and dashed by their own length: always in full.
+                    ranges[kind].push(levels[0].ranges[kind][section].clone());
+                    continue;
+                } else {
+                    simplify_pairs(group, tolerance, &mut vertices);
+                }
+                ranges[kind].push(start..vertices.len() as u32);
+            }
+            levels.push(Level { tolerance, ranges });
         }
         let index = SegmentIndex::new(&segments);
         PathGeometry {
             vertices,
-            ranges,
+            levels,
             section_starts,
             segments,
             move_segments,
@@ -327,11 +329,28 @@ impl PathGeometry {
             .saturating_sub(1)
     }
 
-    /// The vertex ranges to draw for `kind`: the visible sections' groups, with adjacent
-    /// ones merged (all sections visible is one range).
-    pub fn draw_ranges(&self, kind: MoveKind, visible: impl Fn(usize) -> bool) -> Vec<Range<u32>> {
+    /// The coarsest level whose simplification stays within `max_error` points on screen
+    /// at `points_per_mm`.
+    pub fn level_for(&self, points_per_mm: f64, max_error: f64) -> usize {
+        self.levels
+            .iter()
+            .rposition(|l| l.tolerance * points_per_mm <= max_error)
+            .unwrap_or(0)
+    }
+
+    /// The vertex ranges of `level` to draw for `kind`: the visible sections' groups, with
+    /// adjacent ones merged (all sections visible is one range).
+    pub fn draw_ranges(
+        &self,
+        kind: MoveKind,
+        level: usize,
+        visible: impl Fn(usize) -> bool,
+    ) -> Vec<Range<u32>> {
         let mut out: Vec<Range<u32>> = Vec::new();
-        for (section, r) in self.ranges[kind.index()].iter().enumerate() {
+        let Some(level) = self.levels.get(level) else {
+            return out;
+        };
+        for (section, r) in level.ranges[kind.index()].iter().enumerate() {
             if r.is_empty() || !visible(section) {
                 continue;
             }
@@ -379,6 +398,95 @@ impl PathGeometry {
         });
         best.map(|(_, _, o)| o)
     }
+}
+
+/// Chord tolerances (mm) of the simplified copies of the feeds and plunges, drawn when
+/// the full path has many segments to a pixel.
+pub const LEVEL_TOLERANCES: [f64; 4] = [0.02, 0.08, 0.32, 1.28];
+
+/// One level of detail of the path.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Level {
+    /// How far (mm) the simplified lines may leave the path; 0 for the full path.
+    pub tolerance: f64,
+    /// `ranges[kind.index()][section]`: that group's vertices in `PathGeometry::vertices`.
+    pub ranges: [Vec<Range<u32>>; 3],
+}
+
+/// Appends `pairs` (line pairs in path order) simplified to `tolerance`: runs of pairs
+/// that join end to start become polylines thinned by Douglas–Peucker. A simplified
+/// line's ends keep the ordinals of the first and last moves it stands for.
+fn simplify_pairs(pairs: &[LineVertex], tolerance: f64, out: &mut Vec<LineVertex>) {
+    let n = pairs.len() / 2;
+    let start_of = |k: usize| &pairs[2 * k];
+    let end_of = |k: usize| &pairs[2 * k + 1];
+    let mut keep = Vec::new();
+    let mut stack = Vec::new();
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n && start_of(j).position == end_of(j - 1).position {
+            j += 1;
+        }
+        // Points 0..=j-i: the run's start, then the end of each of its segments.
+        let point = |m: usize| {
+            let v = if m == 0 {
+                start_of(i)
+            } else {
+                end_of(i + m - 1)
+            };
+            Vec3::from_array(v.position)
+        };
+        let last = j - i;
+        keep.clear();
+        keep.resize(last + 1, false);
+        keep[0] = true;
+        keep[last] = true;
+        stack.clear();
+        stack.push((0, last));
+        while let Some((a, b)) = stack.pop() {
+            let (pa, pb) = (point(a), point(b));
+            let mut worst = (0.0f32, a);
+            for m in a + 1..b {
+                let d = distance_to_line_segment(point(m), pa, pb);
+                if d > worst.0 {
+                    worst = (d, m);
+                }
+            }
+            if worst.0 as f64 > tolerance {
+                keep[worst.1] = true;
+                stack.push((a, worst.1));
+                stack.push((worst.1, b));
+            }
+        }
+        let mut from = 0;
+        for to in 1..=last {
+            if keep[to] {
+                out.push(LineVertex {
+                    distance: 0.0,
+                    ..*start_of(i + from)
+                });
+                out.push(LineVertex {
+                    distance: 0.0,
+                    ..*end_of(i + to - 1)
+                });
+                from = to;
+            }
+        }
+        i = j;
+    }
+}
+
+/// Distance from `p` to the segment `a`–`b` in space.
+fn distance_to_line_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let ab = b - a;
+    let len2 = ab.length_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + ab * t).distance(p)
 }
 
 /// Distance from `p` to the segment `a`–`b` on screen, and the parameter of the nearest point.
@@ -702,7 +810,7 @@ mod tests {
     }
 
     fn count(path: &PathGeometry, kind: MoveKind) -> u32 {
-        path.ranges[kind.index()]
+        path.levels[0].ranges[kind.index()]
             .iter()
             .map(|r| r.len() as u32)
             .sum()
@@ -726,9 +834,16 @@ mod tests {
         )
         .segments_for(0.01) as u32;
         assert_eq!(count(&path, MoveKind::Feed), 2 * (4 + arc_chords));
-        assert_eq!(path.vertices.len() as u32, 2 * (2 + 2 + 4 + arc_chords));
-        for kind in MoveKind::ALL {
-            for (section, r) in path.ranges[kind.index()].iter().enumerate() {
+        assert_eq!(path.segments.len() as u32, 2 + 2 + 4 + arc_chords);
+        // The full level comes first; the simplified ones follow in the same buffer.
+        let full_end = path.levels[0].ranges[2].last().unwrap().end;
+        assert_eq!(full_end, 2 * (2 + 2 + 4 + arc_chords));
+        assert!(path.vertices.len() as u32 > full_end);
+        for (kind, level) in MoveKind::ALL
+            .into_iter()
+            .flat_map(|k| path.levels.iter().map(move |l| (k, l)))
+        {
+            for (section, r) in level.ranges[kind.index()].iter().enumerate() {
                 for v in &path.vertices[r.start as usize..r.end as usize] {
                     assert_eq!(
                         v.color,
@@ -758,7 +873,7 @@ mod tests {
             sections: vec![s],
         };
         let path = PathGeometry::new(&tp, 0.01);
-        let r = path.ranges[MoveKind::Rapid.index()][0].clone();
+        let r = path.levels[0].ranges[MoveKind::Rapid.index()][0].clone();
         let d: Vec<(f32, f32)> = path.vertices[r.start as usize..r.end as usize]
             .iter()
             .map(|v| (v.distance, v.ordinal))
@@ -843,11 +958,14 @@ mod tests {
     #[test]
     fn hidden_sections_leave_their_ranges_out() {
         let path = PathGeometry::new(&square_path(), 0.01);
-        let all = path.draw_ranges(MoveKind::Feed, |_| true);
+        let all = path.draw_ranges(MoveKind::Feed, 0, |_| true);
         assert_eq!(all.len(), 1, "one draw call when everything shows");
-        let second = path.draw_ranges(MoveKind::Feed, |s| s == 1);
-        assert_eq!(second, vec![path.ranges[MoveKind::Feed.index()][1].clone()]);
-        assert!(path.draw_ranges(MoveKind::Feed, |_| false).is_empty());
+        let second = path.draw_ranges(MoveKind::Feed, 0, |s| s == 1);
+        assert_eq!(
+            second,
+            vec![path.levels[0].ranges[MoveKind::Feed.index()][1].clone()]
+        );
+        assert!(path.draw_ranges(MoveKind::Feed, 0, |_| false).is_empty());
     }
 
     fn view() -> (Camera, Rect) {
@@ -964,18 +1082,58 @@ mod tests {
     }
 
     #[test]
-    fn shaded_meshes_have_three_vertices_a_triangle_and_unit_normals() {
+    fn simplified_levels_stay_within_their_tolerance_and_keep_ordinals() {
+        let tp = wave_raster(12, 300);
+        let path = PathGeometry::new(&tp, 0.01);
+        let full = &path.levels[0].ranges[MoveKind::Feed.index()][0];
+        for level in &path.levels[1..] {
+            let r = level.ranges[MoveKind::Feed.index()][0].clone();
+            let lines = &path.vertices[r.start as usize..r.end as usize];
+            assert!(
+                lines.len() < full.len() as usize / 4,
+                "{} lines",
+                lines.len()
+            );
+            let pieces: Vec<(Vec3, Vec3, f32, f32)> = lines
+                .chunks(2)
+                .map(|p| {
+                    (
+                        Vec3::from_array(p[0].position),
+                        Vec3::from_array(p[1].position),
+                        p[0].ordinal,
+                        p[1].ordinal,
+                    )
+                })
+                .collect();
+            for s in path.segments.iter().filter(|s| s.kind == MoveKind::Feed) {
+                // Some simplified line standing for this move passes within the tolerance.
+                let o = s.ordinal as f32;
+                let near = pieces
+                    .iter()
+                    .filter(|p| p.2 <= o && o <= p.3)
+                    .map(|p| distance_to_line_segment(s.b, p.0, p.1))
+                    .fold(f32::INFINITY, f32::min);
+                assert!(
+                    near <= level.tolerance as f32 + 1e-5,
+                    "{near} > {}",
+                    level.tolerance
+                );
+            }
+        }
+        // The coarsest level that errs by at most a point: 0.08 mm at 10 points per mm.
+        assert_eq!(path.levels[path.level_for(10.0, 1.0)].tolerance, 0.08);
+        assert_eq!(path.level_for(1000.0, 1.0), 0, "close up, the full path");
+    }
+
+    #[test]
+    fn shaded_meshes_share_vertices_and_drop_bad_triangles() {
         let m = crate::geom::mesh::box_mesh(DVec3::ZERO, DVec3::new(2.0, 3.0, 4.0));
         let s = ShadedMesh::new(&m);
-        assert_eq!(s.vertices.len(), 36);
-        for v in &s.vertices {
-            let n = Vec3::from_array(v.normal);
-            assert!((n.length() - 1.0).abs() < 1e-6);
-            // A box's faces point along one axis.
-            assert!(n.abs().max_element() > 0.999);
-        }
+        assert_eq!((s.positions.len(), s.indices.len()), (8, 36));
+        let bad = Mesh::new(m.vertices.clone(), vec![[0, 1, 2], [0, 1, 99]]);
+        assert_eq!(ShadedMesh::new(&bad).indices, vec![0, 1, 2]);
         let c = unit_cylinder(16);
-        assert_eq!(c.vertices.len(), 16 * 4 * 3);
+        assert_eq!(c.indices.len(), 16 * 4 * 3);
         assert!((c.bounds.max.z - 1.0).abs() < 1e-12 && (c.bounds.max.x - 1.0).abs() < 1e-12);
     }
 

@@ -317,6 +317,10 @@ pub struct ToolGlyph {
 /// How far (points) from a move a click still picks it.
 pub const PICK_RADIUS: f32 = 5.0;
 
+/// How far (points) a simplified copy of the path may stray on screen: dense paths are
+/// drawn from the coarsest level of detail within this (lines are one pixel wide).
+pub const MAX_SIMPLIFICATION: f64 = 1.0;
+
 /// The 3D view: model and stock shaded, the toolpath as GPU line buffers coloured by
 /// section and move kind, markers, the selected move, playback and the live tool.
 ///
@@ -346,6 +350,8 @@ pub struct View3d {
     playback: Option<MoveRef>,
     tool: Option<ToolGlyph>,
     refit: bool,
+    /// Where the view was drawn last.
+    rect: Option<Rect>,
     renderer: Arc<Mutex<Renderer>>,
 }
 
@@ -378,6 +384,7 @@ impl View3d {
             playback: None,
             tool: None,
             refit: true,
+            rect: None,
             renderer: Arc::new(Mutex::new(Renderer::default())),
         }
     }
@@ -472,6 +479,12 @@ impl View3d {
             std::thread::sleep(std::time::Duration::from_millis(2));
             self.update();
         }
+    }
+
+    /// Where the view was drawn in the last frame (screen positions of work points are
+    /// `self.camera.project(p, rect)`).
+    pub fn rect(&self) -> Option<Rect> {
+        self.rect
     }
 
     /// The toolpath geometry as built (for tests and tools).
@@ -583,10 +596,11 @@ impl View3d {
             frame.stock = self.stock.get().map(|(r, s)| (r, s.clone()));
         }
         if let Some((rev, path)) = self.path.get() {
+            let level = path.level_for(self.camera.scale, MAX_SIMPLIFICATION);
             for kind in MoveKind::ALL {
                 if kind != MoveKind::Rapid || self.show_rapids {
                     frame.path_ranges[kind.index()] =
-                        path.draw_ranges(kind, |s| self.section_visible(s));
+                        path.draw_ranges(kind, level, |s| self.section_visible(s));
                 }
             }
             if let Some(o) = self.playback_ordinal(path) {
@@ -617,6 +631,7 @@ impl View3d {
         let (response, painter) =
             ui.allocate_painter(ui.available_size(), egui::Sense::click_and_drag());
         let rect = response.rect;
+        self.rect = Some(rect);
         if self.refit {
             let b = self.bounds();
             if !b.is_empty() {
@@ -653,7 +668,7 @@ impl View3d {
         }
         self.update_highlight();
 
-        painter.rect_filled(rect, 0.0, Color32::from_gray(24));
+        // The callback clears its rectangle to the background itself.
         painter.add(egui::PaintCallback {
             rect,
             callback: Arc::new(Renderer::callback(self.renderer.clone(), self.frame(rect))),
@@ -786,6 +801,195 @@ mod tests {
         for p in &feed.points[1..] {
             assert!((p.truncate().length() - 10.0).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn the_gpu_matrix_puts_points_where_project_does() {
+        let rect = Rect::from_min_size(Pos2::new(30.0, 20.0), Vec2::new(640.0, 480.0));
+        let depth = 200.0;
+        for cam in [
+            Camera::isometric(),
+            Camera::top(),
+            Camera::front(),
+            Camera {
+                yaw: 0.7,
+                pitch: 2.1,
+                scale: 3.5,
+                target: DVec3::new(5.0, -3.0, 2.0),
+            },
+        ] {
+            let m = cam.view_projection(rect.size(), depth);
+            for p in [
+                DVec3::new(0.0, 0.0, 0.0),
+                DVec3::new(40.0, -10.0, 5.0),
+                DVec3::new(-7.0, 22.0, -13.0),
+            ] {
+                let clip = m * p.extend(1.0);
+                assert!((clip.w - 1.0).abs() < 1e-12, "orthographic: w stays 1");
+                let pixel = Pos2::new(
+                    rect.min.x + ((clip.x + 1.0) * 0.5) as f32 * rect.width(),
+                    rect.min.y + ((1.0 - clip.y) * 0.5) as f32 * rect.height(),
+                );
+                assert!(
+                    (pixel - cam.project(p, rect)).length() < 1e-3,
+                    "{cam:?} {p}"
+                );
+                // Depth: towards the viewer is nearer (smaller), within [-1, 1] here.
+                let nearer = m * (p + cam.towards_viewer()).extend(1.0);
+                assert!(nearer.z < clip.z && clip.z.abs() < 1.0);
+            }
+        }
+        // A known point: the top view at 2 px/mm maps (10, 0, 0) to x = +0.4 in clip space.
+        let top = Camera {
+            scale: 2.0,
+            ..Camera::top()
+        };
+        let clip = top.view_projection(Vec2::new(100.0, 100.0), 50.0)
+            * DVec3::new(10.0, 0.0, 25.0).extend(1.0);
+        assert!(
+            (clip.x - 0.4).abs() < 1e-12 && clip.y.abs() < 1e-12 && (clip.z + 0.5).abs() < 1e-12
+        );
+    }
+
+    #[test]
+    fn the_line_of_sight_runs_through_the_clicked_pixel() {
+        let rect = Rect::from_min_size(Pos2::ZERO, Vec2::new(300.0, 200.0));
+        let cam = Camera {
+            target: DVec3::new(1.0, 2.0, 3.0),
+            ..Camera::isometric()
+        };
+        let at = Pos2::new(211.0, 47.0);
+        let (origin, towards) = cam.ray(at, rect);
+        for t in [-50.0, 0.0, 80.0] {
+            assert!((cam.project(origin + towards * t, rect) - at).length() < 1e-3);
+        }
+        assert!((towards.length() - 1.0).abs() < 1e-12);
+    }
+
+    fn square() -> Arc<Toolpath> {
+        let mut s = Section::new("square");
+        s.rapid(DVec3::new(0.0, 0.0, 5.0));
+        s.linear(DVec3::new(0.0, 0.0, -1.0), 100.0);
+        for p in [[40.0, 0.0], [40.0, 30.0], [0.0, 30.0], [0.0, 0.0]] {
+            s.linear(DVec3::new(p[0], p[1], -1.0), 500.0);
+        }
+        s.rapid(DVec3::new(0.0, 0.0, 5.0));
+        let mut t = Section::new("again");
+        t.linear(DVec3::new(20.0, 15.0, -1.0), 100.0);
+        Arc::new(Toolpath {
+            name: "t".into(),
+            sections: vec![s, t],
+        })
+    }
+
+    #[test]
+    fn the_frame_carries_playback_visibility_and_the_selection() {
+        let mut view = View3d::new();
+        view.set_toolpath(Some(square()));
+        view.wait();
+        let rect = Rect::from_min_size(Pos2::ZERO, Vec2::new(400.0, 300.0));
+        let frame = view.frame(rect);
+        assert_eq!(
+            frame.playback,
+            f32::MAX,
+            "no playback: everything is before it"
+        );
+        assert!(!frame.path_ranges[MoveKind::Rapid.index()].is_empty());
+        view.set_playback(Some(MoveRef {
+            section: 0,
+            index: 3,
+        }));
+        view.hide_after_playback = true;
+        view.show_rapids = false;
+        view.set_section_visibility(&[true, false]);
+        let frame = view.frame(rect);
+        assert_eq!(frame.playback, 3.0);
+        assert!(frame.hide_after_playback);
+        assert!(frame.path_ranges[MoveKind::Rapid.index()].is_empty());
+        let path = view.path_geometry().unwrap();
+        // Section 1's feed is not among the ranges drawn.
+        let drawn: u32 = frame.path_ranges[MoveKind::Feed.index()]
+            .iter()
+            .map(|r| r.len() as u32)
+            .sum();
+        assert_eq!(drawn, 2 * 4);
+        assert_eq!(path.move_count(), 8);
+        // A position past a section's end counts as its last move.
+        view.set_playback(Some(MoveRef {
+            section: 0,
+            index: 99,
+        }));
+        assert_eq!(view.frame(rect).playback, 6.0);
+        // The selected move's line pairs are made for it alone.
+        view.set_selected(Some(MoveRef {
+            section: 0,
+            index: 2,
+        }));
+        view.update_highlight();
+        let (_, h) = view.frame(rect).highlight.expect("highlighted");
+        let ends: Vec<[f32; 3]> = h.iter().map(|v| v.position).collect();
+        assert_eq!(ends, vec![[0.0, 0.0, -1.0], [40.0, 0.0, -1.0]]);
+    }
+
+    /// A click at `at` in the harness, as the pointer does it.
+    fn click(harness: &mut egui_kittest::Harness<'_, View3d>, at: Pos2) {
+        for pressed in [true, false] {
+            harness
+                .input_mut()
+                .events
+                .push(egui::Event::PointerMoved(at));
+            harness.input_mut().events.push(egui::Event::PointerButton {
+                pos: at,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: egui::Modifiers::NONE,
+            });
+            harness.step();
+        }
+        harness.run();
+    }
+
+    #[test]
+    fn clicking_a_move_in_the_window_selects_it() {
+        let mut view = View3d::new();
+        view.set_toolpath(Some(square()));
+        view.camera = Camera::top();
+        view.wait();
+        let mut harness = egui_kittest::Harness::builder()
+            .with_size(Vec2::new(500.0, 400.0))
+            .build_ui_state(
+                |ui, v: &mut View3d| {
+                    v.show(ui);
+                },
+                view,
+            );
+        harness.run();
+        let at = {
+            let v = harness.state();
+            let rect = v.rect().expect("drawn");
+            v.camera.project(DVec3::new(40.0, 15.0, -1.0), rect) + Vec2::new(-2.0, 1.0)
+        };
+        click(&mut harness, at);
+        assert_eq!(
+            harness.state().selected(),
+            Some(MoveRef {
+                section: 0,
+                index: 3
+            })
+        );
+        // Far from every move a click selects nothing new.
+        let corner = harness.state().rect().unwrap().left_top() + Vec2::new(3.0, 3.0);
+        click(&mut harness, corner);
+        assert_eq!(harness.state().selected().map(|m| m.index), Some(3));
+        // Once the playback hides that move, it cannot be picked.
+        harness.state_mut().hide_after_playback = true;
+        harness.state_mut().set_playback(Some(MoveRef {
+            section: 0,
+            index: 1,
+        }));
+        harness.state_mut().set_selected(None);
+        click(&mut harness, at);
+        assert_eq!(harness.state().selected(), None);
     }
 
     #[test]
