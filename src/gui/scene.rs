@@ -460,8 +460,8 @@ fn simplify_pairs(pairs: &[LineVertex], tolerance: f64, out: &mut Vec<LineVertex
             }
         }
         let mut from = 0;
-        for to in 1..=last {
-            if keep[to] {
+        for (to, &kept) in keep.iter().enumerate().skip(1) {
+            if kept {
                 out.push(LineVertex {
                     distance: 0.0,
                     ..*start_of(i + from)
@@ -1089,11 +1089,7 @@ mod tests {
         for level in &path.levels[1..] {
             let r = level.ranges[MoveKind::Feed.index()][0].clone();
             let lines = &path.vertices[r.start as usize..r.end as usize];
-            assert!(
-                lines.len() < full.len() as usize / 4,
-                "{} lines",
-                lines.len()
-            );
+            assert!(lines.len() < full.len() / 4, "{} lines", lines.len());
             let pieces: Vec<(Vec3, Vec3, f32, f32)> = lines
                 .chunks(2)
                 .map(|p| {
