@@ -402,7 +402,7 @@ impl PathGeometry {
 
 /// Chord tolerances (mm) of the simplified copies of the feeds and plunges, drawn when
 /// the full path has many segments to a pixel.
-pub const LEVEL_TOLERANCES: [f64; 4] = [0.02, 0.08, 0.32, 1.28];
+pub const LEVEL_TOLERANCES: [f64; 7] = [0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28];
 
 /// One level of detail of the path.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -1118,6 +1118,7 @@ mod tests {
         }
         // The coarsest level that errs by at most a point: 0.08 mm at 10 points per mm.
         assert_eq!(path.levels[path.level_for(10.0, 1.0)].tolerance, 0.08);
+        assert_eq!(path.levels[path.level_for(5.0, 1.0)].tolerance, 0.16);
         assert_eq!(path.level_for(1000.0, 1.0), 0, "close up, the full path");
     }
 
