@@ -1,18 +1,20 @@
 //! Frame time of the 3D view: a window showing a 500,000-move finishing raster over a wavy
 //! surface (the surface as a shaded model of about 5,000 triangles, the stock as a box, one
-//! move selected, the last quarter after the playback position) orbits the camera a little
-//! every frame and prints the frames per second (median and worst frame).
+//! move selected, the last quarter after the playback position, a dozen markers and the
+//! live tool) orbits the camera a little every frame and prints the frames per second
+//! (median and worst frame).
 //!
 //! Needs a display; on a machine without one, under Xvfb with Mesa's software renderer:
 //! `Xvfb :99 & DISPLAY=:99 cargo bench --profile dev --bench gui_frames`.
 //! `SWARF_FRAMES_SHOT=view.png` also saves the last frame as a picture;
-//! `SWARF_FRAMES_MODEL=200` draws a finer model (80,000 triangles).
+//! `SWARF_FRAMES_MODEL=200` draws a finer model (80,000 triangles);
+//! `SWARF_FRAMES_ZOOM=20` orbits zoomed in twenty times from the fitted view.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarf::geom::{extrude::heightfield_block, Aabb3, DVec3};
-use swarf::gui::scene::StockShape;
-use swarf::gui::view::{MoveRef, View3d};
+use swarf::gui::scene::{Marker, StockShape};
+use swarf::gui::view::{MoveRef, ToolGlyph, View3d};
 use swarf::toolpath::{Section, Toolpath};
 
 /// Frames measured after the geometry is on the GPU.
@@ -68,6 +70,7 @@ struct Bench {
     frames: Vec<Duration>,
     summary: Arc<Mutex<Option<Summary>>>,
     shot: Option<String>,
+    zoom: f64,
 }
 
 impl eframe::App for Bench {
@@ -77,6 +80,10 @@ impl eframe::App for Bench {
             self.view.update();
         } else {
             self.ready_frames += 1;
+            if self.ready_frames == 2 {
+                // The first frame fitted the view; zoom in from there if asked.
+                self.view.camera.zoom(self.zoom);
+            }
         }
         if self.ready_frames > WARM_UP {
             if let Some(last) = self.last {
@@ -146,6 +153,23 @@ fn main() {
         section: 0,
         index: moves * 3 / 4,
     }));
+    // A few gouge-like marks and the live tool, as while streaming.
+    view.set_markers(
+        (0..12)
+            .map(|k| {
+                let (x, y) = (8.0 * k as f64, 50.0 + 20.0 * (k as f64).sin());
+                Marker {
+                    position: DVec3::new(x, y, surface(x, y)),
+                    color: egui::Color32::from_rgb(255, 60, 200),
+                }
+            })
+            .collect(),
+    );
+    view.set_tool(Some(ToolGlyph {
+        tip: DVec3::new(50.0, 50.0, surface(50.0, 50.0)),
+        diameter: 6.0,
+        length: 15.0,
+    }));
     let built = Instant::now();
     view.wait();
     let build_time = built.elapsed();
@@ -178,6 +202,10 @@ fn main() {
         },
         ..Default::default()
     };
+    let zoom = std::env::var("SWARF_FRAMES_ZOOM")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1.0);
     let bench = Bench {
         view,
         ready_frames: 0,
@@ -185,6 +213,7 @@ fn main() {
         frames: Vec::new(),
         summary: summary.clone(),
         shot: std::env::var("SWARF_FRAMES_SHOT").ok(),
+        zoom,
     };
     if let Err(e) = eframe::run_native(
         "swarf-frame-bench",
@@ -218,8 +247,8 @@ fn main() {
         build_time.as_secs_f64()
     );
     println!(
-        "gui_frames: {} orbiting frames at 1280x800: median {median:.1} ms ({:.1} fps), \
-         mean {mean:.1} ms ({:.1} fps), worst {worst:.1} ms",
+        "gui_frames: {} orbiting frames at 1280x800, zoom {zoom}: median {median:.1} ms \
+         ({:.1} fps), mean {mean:.1} ms ({:.1} fps), worst {worst:.1} ms",
         ms.len(),
         1e3 / median,
         1e3 / mean
