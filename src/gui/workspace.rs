@@ -92,6 +92,9 @@ pub struct Workspace {
     cache: OperationCache,
     /// An edit waits for regeneration, to start at this time.
     regenerate_at: Option<Instant>,
+    /// Counts jobs loaded and results replaced, so views know when to rebuild.
+    pub loads: u64,
+    pub outputs: u64,
 }
 
 impl Workspace {
@@ -134,6 +137,7 @@ impl Workspace {
                 self.regenerate_at = None;
                 self.pending.clear();
                 self.job = Some(job);
+                self.loads += 1;
                 self.set_output(None);
             }
             Err(e) => self.say(Level::Error, e.to_string()),
@@ -365,6 +369,7 @@ impl Workspace {
                     .map(|m| view::feature_edges(m, 30.0))
                     .unwrap_or_default();
                 self.stock_edges = view::box_edges(&job.stock.bounds());
+                self.loads += 1;
             }
             self.job = Some(job);
         }
@@ -430,6 +435,7 @@ impl Workspace {
             .unwrap_or_default();
         self.visible = vec![true; out.as_ref().map_or(0, |o| o.toolpath.sections.len())];
         self.output = out;
+        self.outputs += 1;
     }
 
     /// Bounds of everything drawn.
@@ -472,6 +478,8 @@ impl Default for Workspace {
             pending: Vec::new(),
             cache: OperationCache::default(),
             regenerate_at: None,
+            loads: 0,
+            outputs: 0,
         }
     }
 }
