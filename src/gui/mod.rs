@@ -19,28 +19,49 @@ pub mod stream_panel;
 pub mod view;
 pub mod workspace;
 
+use machine_tab::{MachineTab, ProgramRef};
 use std::sync::Arc;
-use view::{section_color, Camera, View3d};
+use view::{section_color, Camera, MoveRef, ToolGlyph, View3d};
 use workspace::{Level, Workspace};
 
-/// The window's state: the workspace and how it is looked at.
+/// What the left side of the window shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeftTab {
+    /// The job and its editor.
+    Job,
+    /// The machine: connection, DRO, jog, MDI, settings, stream, probes.
+    Machine,
+}
+
+/// What the 3D view was last given, so each input is handed over once per change.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Synced {
+    loads: u64,
+    /// The toolpath's source: the program pane's generation, or the job's outputs.
+    toolpath: (u64, u64),
+    /// The playback shown: program generation and position.
+    playback: Option<(u64, usize)>,
+    selected: Option<MoveRef>,
+}
+
+/// The window's state: the workspace, the machine, the program and how they are shown.
 pub struct Workstation {
     pub ws: Workspace,
     /// The 3D view of the model, stock and toolpath.
     pub view: View3d,
-    /// The workspace's `loads` and `outputs` the view was last given.
-    view_synced: (u64, u64),
+    synced: Synced,
     pub show_rapids: bool,
     pub show_model: bool,
     pub show_stock: bool,
     /// Fit the view to the contents on the next frame.
     pub refit: bool,
-    /// The simulation picture uploaded as a texture, made when a simulation arrives.
-    sim_texture: Option<egui::TextureHandle>,
     /// The job editor and its file dialog.
     pub editor: editor::EditorPanel,
     /// The program (posted or opened), its G-code view, playback and report.
     pub program: program_pane::ProgramPane,
+    /// The machine tab.
+    pub machine: MachineTab,
+    pub left: LeftTab,
 }
 
 impl Workstation {
@@ -54,14 +75,20 @@ impl Workstation {
         Workstation {
             ws,
             view: View3d::new(),
-            view_synced: (u64::MAX, u64::MAX),
+            synced: Synced {
+                loads: u64::MAX,
+                toolpath: (u64::MAX, u64::MAX),
+                playback: None,
+                selected: None,
+            },
             show_rapids: true,
             show_model: true,
             show_stock: true,
             refit: true,
-            sim_texture: None,
             editor: Default::default(),
             program: program_pane::ProgramPane::default(),
+            machine: MachineTab::default(),
+            left: LeftTab::Job,
         }
     }
 
@@ -70,6 +97,17 @@ impl Workstation {
         if self.ws.poll() {
             self.refit = true;
         }
+        self.follow_job_output();
+        if let Some(path) = self.editor.opened_gcode.take() {
+            self.program.form.path = path.display().to_string();
+            self.program.open_file();
+        }
+        let program = self.program.doc.as_ref().map(|d| ProgramRef {
+            generation: self.program.generation,
+            name: &d.name,
+            text: d.text(),
+        });
+        self.machine.poll(ui.ctx(), program);
         if self.ws.running.is_some() || self.ws.regenerating() {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(100));
@@ -79,21 +117,56 @@ impl Workstation {
             .resizable(true)
             .default_size(110.0)
             .show(ui, |ui| self.log(ui));
-        egui::Panel::right("results")
+        egui::Panel::right("program")
             .resizable(true)
             .default_size(420.0)
-            .show(ui, |ui| self.results(ui));
-        egui::Panel::left("job")
-            .resizable(true)
-            .default_size(300.0)
             .show(ui, |ui| {
-                egui::ScrollArea::vertical().show(ui, |ui| {
-                    self.job_panel(ui);
-                    ui.separator();
-                    self.editor.show(ui, &mut self.ws);
+                let line = self.machine.current_line();
+                self.program.show(ui, line);
+            });
+        egui::Panel::left("side")
+            .resizable(true)
+            .default_size(330.0)
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.left, LeftTab::Job, "Job");
+                    ui.selectable_value(&mut self.left, LeftTab::Machine, "Machine");
                 });
+                ui.separator();
+                match self.left {
+                    LeftTab::Job => {
+                        egui::ScrollArea::vertical().show(ui, |ui| {
+                            self.job_panel(ui);
+                            ui.separator();
+                            self.editor.show(ui, &mut self.ws);
+                        });
+                    }
+                    LeftTab::Machine => self.machine.show(ui),
+                }
             });
         egui::CentralPanel::default().show(ui, |ui| self.viewport(ui));
+    }
+
+    /// A new job output is posted at once and shown in the program pane, unless the pane
+    /// shows a program opened from a file.
+    fn follow_job_output(&mut self) {
+        if self.synced.toolpath.1 == self.ws.outputs {
+            return;
+        }
+        let posted_already = self.ws.gcode.is_some();
+        if self.ws.output.is_some() && !posted_already && (self.program.from_job || self.program.doc.is_none()) {
+            self.post_job();
+        }
+    }
+
+    /// Posts the job's toolpath and shows the program.
+    fn post_job(&mut self) {
+        self.ws.post();
+        if let (Some(job), Some(posted), Some(post)) =
+            (&self.ws.job, &self.ws.gcode, &self.ws.gcode_post)
+        {
+            self.program.show_job_program(job, posted, post);
+        }
     }
 
     fn toolbar(&mut self, ui: &mut egui::Ui) {
@@ -117,28 +190,8 @@ impl Workstation {
                 .add_enabled(has_output, egui::Button::new("Post G-code"))
                 .clicked()
             {
-                self.ws.post();
-                if let (Some(job), Some(posted), Some(post)) =
-                    (&self.ws.job, &self.ws.gcode, &self.ws.gcode_post)
-                {
-                    self.program.show_job_program(job, posted, post);
-                }
+                self.post_job();
             }
-            if ui
-                .add_enabled(has_output, egui::Button::new("Simulate"))
-                .clicked()
-            {
-                self.sim_texture = None;
-                self.ws.start_simulation();
-            }
-            let res = ui.label("at");
-            ui.add(
-                egui::DragValue::new(&mut self.ws.sim_resolution)
-                    .range(0.02..=5.0)
-                    .speed(0.01)
-                    .suffix(" mm"),
-            )
-            .labelled_by(res.id);
             if let Some(bg) = &self.ws.running {
                 let (done, total) = bg.progress.position();
                 let f = if total > 0 {
@@ -241,64 +294,6 @@ impl Workstation {
         }
     }
 
-    fn results(&mut self, ui: &mut egui::Ui) {
-        if let Some(sim) = &self.ws.simulation {
-            ui.strong("Simulation");
-            let tex = self.sim_texture.get_or_insert_with(|| {
-                let img = egui::ColorImage::from_rgb(
-                    [sim.image.width, sim.image.height],
-                    &sim.image.pixels,
-                );
-                ui.ctx()
-                    .load_texture("simulation", img, egui::TextureOptions::LINEAR)
-            });
-            let w = ui.available_width();
-            let h = w * sim.image.height as f32 / sim.image.width.max(1) as f32;
-            ui.image((tex.id(), egui::vec2(w, h)));
-            let r = &sim.report;
-            egui::Grid::new("sim-report")
-                .num_columns(2)
-                .striped(true)
-                .show(ui, |ui| {
-                    let mut row = |k: &str, v: String| {
-                        ui.label(k);
-                        ui.label(v);
-                        ui.end_row();
-                    };
-                    row("Resolution", format!("{} mm", r.resolution_mm));
-                    row(
-                        "Removed",
-                        format!(
-                            "{:.0} mm³ of {:.0}",
-                            r.removed_volume_mm3, r.stock_volume_mm3
-                        ),
-                    );
-                    row("Rapid collisions", r.rapid_collisions.len().to_string());
-                    row("Plunges", r.plunges.len().to_string());
-                    row("Shank contacts", r.shank_contacts.len().to_string());
-                    row(
-                        "Gouges",
-                        format!(
-                            "{} (deepest {:.3} mm)",
-                            r.gouges.count, r.gouges.max_depth_mm
-                        ),
-                    );
-                    row(
-                        "Cycle time",
-                        r.time_s.map_or("?".into(), workspace::format_duration),
-                    );
-                    row(
-                        "Naive time",
-                        r.naive_time_s
-                            .map_or("?".into(), workspace::format_duration),
-                    );
-                });
-            ui.separator();
-        }
-        ui.strong("Program");
-        self.program.show(ui, None);
-    }
-
     fn log(&mut self, ui: &mut egui::Ui) {
         egui::ScrollArea::vertical()
             .stick_to_bottom(true)
@@ -323,33 +318,107 @@ impl Workstation {
         self.view.show_rapids = self.show_rapids;
         self.view.show_model = self.show_model;
         self.view.show_stock = self.show_stock;
-        self.view.set_section_visibility(&self.ws.visible);
-        // A click selects the move in the view; the G-code pane follows `view.selected()`.
-        self.view.show(ui);
+        if let Some(m) = self.view.show(ui) {
+            // A click on a move selects its line and moves the playback there.
+            self.program.select_move(m);
+            self.synced.selected = Some(m);
+        }
     }
 
-    /// Hands the view what changed in the workspace since the last frame: the model and
-    /// stock on a load, the toolpath on new results.
+    /// Hands the view what changed since the last frame: model and stock on a load; the
+    /// program's toolpath (or the job's, before it is posted); the selected move; the
+    /// playback position with the stock at that moment and its markers; the live tool.
     fn sync_view(&mut self) {
-        let (loads, outputs) = (self.ws.loads, self.ws.outputs);
-        if self.view_synced.0 != loads {
+        if self.synced.loads != self.ws.loads {
             let job = self.ws.job.as_ref();
             self.view
                 .set_model(job.and_then(|j| j.model.clone()).map(Arc::new));
             self.view
                 .set_stock(job.map(|j| scene::StockShape::Box(j.stock.bounds())));
+            self.synced.loads = self.ws.loads;
+            self.synced.playback = None;
         }
-        if self.view_synced.1 != outputs {
-            self.view.set_toolpath(
-                self.ws
-                    .output
-                    .as_ref()
-                    .map(|o| Arc::new(o.toolpath.clone())),
-            );
+        let source = match &self.program.doc {
+            Some(_) => (self.program.generation, 0),
+            None => (0, self.ws.outputs),
+        };
+        if self.synced.toolpath != source {
+            let toolpath = match &self.program.doc {
+                Some(doc) => Some(Arc::new(doc.toolpath.clone())),
+                None => self.ws.output.as_ref().map(|o| Arc::new(o.toolpath.clone())),
+            };
+            self.view.set_toolpath(toolpath);
             self.view.set_selected(None);
             self.view.set_playback(None);
+            self.view.set_markers(Vec::new());
+            self.synced.toolpath = source;
+            self.synced.selected = None;
+            self.synced.playback = None;
+            self.refit = true;
         }
-        self.view_synced = (loads, outputs);
+        // Per-operation visibility applies to the job's own sections.
+        if self.program.doc.is_none() {
+            self.view.set_section_visibility(&self.ws.visible);
+        } else {
+            let n = self.program.doc.as_ref().map_or(0, |d| d.toolpath.sections.len());
+            self.view.set_section_visibility(&vec![true; n]);
+        }
+        let selected = self.program.selected_move();
+        if selected != self.synced.selected {
+            self.view.set_selected(selected);
+            self.synced.selected = selected;
+        }
+        self.sync_playback();
+        let tool = self.machine.tool_position().map(|tip| ToolGlyph {
+            tip,
+            diameter: 6.0,
+            length: 20.0,
+        });
+        self.view.set_tool(tool);
+    }
+
+    /// The playback's stock and markers, and the moves after its position dimmed.
+    fn sync_playback(&mut self) {
+        let (Some(doc), Some(p)) = (&self.program.doc, &self.program.playback) else {
+            return;
+        };
+        if !p.is_ready() {
+            return;
+        }
+        let key = (self.program.generation, p.position());
+        if self.synced.playback == Some(key) {
+            return;
+        }
+        if self.synced.playback.map(|k| k.0) != Some(key.0) {
+            self.view.set_markers(
+                p.markers()
+                    .iter()
+                    .map(|m| scene::Marker {
+                        position: m.position,
+                        color: marker_color(m.kind),
+                    })
+                    .collect(),
+            );
+        }
+        if let Some(mesh) = p.stock_mesh() {
+            self.view
+                .set_stock(Some(scene::StockShape::Mesh(Arc::new(mesh.clone()))));
+        }
+        let at = p.position().checked_sub(1).and_then(|k| doc.move_at(k));
+        self.view.set_playback(at);
+        self.synced.playback = Some(key);
+    }
+}
+
+/// The colour a simulation finding is marked with in the 3D view.
+fn marker_color(kind: playback::MarkerKind) -> egui::Color32 {
+    use playback::MarkerKind as K;
+    match kind {
+        K::Gouge => egui::Color32::from_rgb(229, 57, 53),
+        K::Leftover => egui::Color32::from_rgb(255, 213, 79),
+        K::RapidCollision => egui::Color32::from_rgb(255, 64, 129),
+        K::Plunge => egui::Color32::from_rgb(255, 152, 0),
+        K::ShankContact | K::HolderContact => egui::Color32::from_rgb(171, 71, 188),
     }
 }
 
@@ -479,20 +548,28 @@ mod tests {
         w.ws.start_run();
         w.ws.wait();
         assert!(w.ws.output.is_some(), "{:?}", w.ws.messages);
-        w.ws.post();
+        // The next frame posts the new output and shows it in the program pane.
+        frame(&mut w, &ctx);
         let g = w.ws.gcode.as_ref().expect("posted");
         assert!(g.text.contains("G1") && g.text.contains("M3"));
-        w.ws.sim_resolution = 0.5;
-        w.ws.start_simulation();
-        w.ws.wait();
-        let sim = w.ws.simulation.as_ref().expect("simulated");
+        let doc = w.program.doc.as_ref().expect("the posted program is shown");
+        assert!(w.program.from_job && doc.move_count() > 10);
+        w.program.form.resolution = 0.5;
+        w.program.start_simulation();
+        w.program.wait();
+        let p = w.program.playback.as_ref().expect("simulated");
+        let r = p.report().expect("a report");
         // Facing 1 mm off a 34 × 24 stock removes about 34 × 24 × 1 mm³.
-        let removed = sim.report.removed_volume_mm3;
+        let removed = r.removed_volume_mm3;
         assert!((removed - 816.0).abs() < 0.1 * 816.0, "{removed}");
-        assert_eq!(sim.report.rapid_collisions.len(), 0);
+        assert_eq!(r.rapid_collisions.len(), 0);
         let out = frame(&mut w, &ctx);
         assert!(out.shapes.len() > 20);
-        assert!(w.sim_texture.is_some());
+        // The view was handed the stock at the playback position.
+        assert_eq!(
+            w.synced.playback,
+            Some((w.program.generation, p.position()))
+        );
     }
 
     #[test]

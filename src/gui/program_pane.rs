@@ -63,6 +63,10 @@ pub struct ProgramPane {
     picture: Option<(usize, egui::TextureHandle, std::time::Instant)>,
     /// A file being read and checked on a worker: its path and the result to come.
     opening: Option<(String, Receiver<Result<ProgramDoc>>)>,
+    /// Counts the programs shown, so the 3D view and the machine know when it changed.
+    pub generation: u64,
+    /// True when the program shown is the job's own (posted), not an opened file.
+    pub from_job: bool,
 }
 
 impl ProgramPane {
@@ -142,6 +146,8 @@ impl ProgramPane {
         );
         self.message = Some((Severity::Warning, summary)).filter(|_| doc.error_count() > 0);
         self.doc = Some(doc);
+        self.generation += 1;
+        self.from_job = job_setup.is_some();
         self.job_setup = job_setup;
         self.playback = None;
         self.picture = None;

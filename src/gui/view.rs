@@ -190,78 +190,7 @@ impl Camera {
     }
 }
 
-/// One move of a toolpath: `index` into `sections[section].moves`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct MoveRef {
-    pub section: usize,
-    pub index: usize,
-}
-
-/// A run of toolpath points drawn with one stroke.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PathRun {
-    pub section: usize,
-    pub rapid: bool,
-    pub points: Vec<DVec3>,
-}
-
-/// Splits a toolpath into runs of rapids and feeds per section, arcs sampled to
-/// `tolerance`. A run starts where the previous one ended, so the path is continuous.
-pub fn path_runs(tp: &Toolpath, tolerance: f64) -> Vec<PathRun> {
-    let mut runs: Vec<PathRun> = Vec::new();
-    let mut pos = tp.first_position().unwrap_or(DVec3::ZERO);
-    let mut buf = Vec::new();
-    for st in tp.walk(None) {
-        buf.clear();
-        crate::toolpath::sample_move(st.from, st.mv, tolerance, &mut buf);
-        for &(p, rapid) in &buf {
-            match runs.last_mut() {
-                Some(r) if r.section == st.section && r.rapid == rapid => r.points.push(p),
-                _ => runs.push(PathRun {
-                    section: st.section,
-                    rapid,
-                    points: vec![pos, p],
-                }),
-            }
-            pos = p;
-        }
-    }
-    runs
-}
-
-/// Edges of `mesh` where the faces meet at more than `angle_deg`, and boundary edges:
-/// the lines that show a part's shape without drawing every triangle.
-pub fn feature_edges(mesh: &Mesh, angle_deg: f64) -> Vec<[DVec3; 2]> {
-    let normals = mesh.face_normals();
-    let mut edges: Vec<(u64, u32)> = Vec::with_capacity(mesh.triangles.len() * 3);
-    for (i, t) in mesh.triangles.iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            edges.push((((a.min(b) as u64) << 32) | a.max(b) as u64, i as u32));
-        }
-    }
-    edges.sort_unstable();
-    let cos_limit = angle_deg.to_radians().cos();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < edges.len() {
-        let mut j = i + 1;
-        while j < edges.len() && edges[j].0 == edges[i].0 {
-            j += 1;
-        }
-        let sharp = j - i != 2
-            || normals[edges[i].1 as usize].dot(normals[edges[i + 1].1 as usize]) < cos_limit;
-        if sharp {
-            let (a, b) = (
-                (edges[i].0 >> 32) as usize,
-                (edges[i].0 & 0xffff_ffff) as usize,
-            );
-            out.push([mesh.vertices[a], mesh.vertices[b]]);
-        }
-        i = j;
-    }
-    out
-}
+pub use super::program::MoveRef;
 
 /// The twelve edges of a box.
 pub fn box_edges(b: &Aabb3) -> Vec<[DVec3; 2]> {
@@ -773,37 +702,6 @@ mod tests {
     }
 
     #[test]
-    fn runs_split_rapids_from_feeds_and_sample_arcs() {
-        let mut s = Section::new("a");
-        s.rapid(DVec3::new(10.0, 0.0, 5.0));
-        s.linear(DVec3::new(10.0, 0.0, 0.0), 100.0);
-        s.push(Move::Arc {
-            to: DVec3::new(10.0, 0.0, 0.0),
-            center: DVec3::ZERO,
-            plane: Plane::XY,
-            dir: ArcDir::Ccw,
-            extra_turns: 0,
-            feed: 100.0,
-        });
-        s.rapid(DVec3::new(10.0, 0.0, 5.0));
-        let tp = Toolpath {
-            name: "t".into(),
-            sections: vec![s],
-        };
-        let runs = path_runs(&tp, 0.01);
-        assert_eq!(
-            runs.iter().map(|r| r.rapid).collect::<Vec<_>>(),
-            vec![true, false, true]
-        );
-        // The full circle of radius 10 is sampled finely and stays on the circle.
-        let feed = &runs[1];
-        assert!(feed.points.len() > 50);
-        for p in &feed.points[1..] {
-            assert!((p.truncate().length() - 10.0).abs() < 1e-9);
-        }
-    }
-
-    #[test]
     fn the_gpu_matrix_puts_points_where_project_does() {
         let rect = Rect::from_min_size(Pos2::new(30.0, 20.0), Vec2::new(640.0, 480.0));
         let depth = 200.0;
@@ -990,11 +888,5 @@ mod tests {
         harness.state_mut().set_selected(None);
         click(&mut harness, at);
         assert_eq!(harness.state().selected(), None);
-    }
-
-    #[test]
-    fn a_box_has_twelve_feature_edges() {
-        let m = crate::geom::mesh::box_mesh(DVec3::ZERO, DVec3::ONE);
-        assert_eq!(feature_edges(&m, 30.0).len(), 12);
     }
 }

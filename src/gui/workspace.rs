@@ -1,15 +1,11 @@
-//! What the workstation holds: the loaded job, its results, the derived geometry for the
-//! view, messages, and the background work in flight (with progress and cancel).
+//! What the workstation holds: the loaded job and its edited spec, its results, messages,
+//! and the background work in flight (with progress and cancel).
 
 use super::editor::Change;
-use super::view::{self, PathRun};
 use crate::geom::validate::{self, MeshReport};
-use crate::geom::{Aabb3, DVec3};
 use crate::job::{Job, JobOutput, JobSpec, OperationCache};
 use crate::post::Posted;
 use crate::progress::Progress;
-use crate::sim::render::Image;
-use crate::sim::{output::SimReport, render, SimConfig, SimTools};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
@@ -33,7 +29,6 @@ pub enum Finished {
     /// The job rebuilt from the edited spec (when that succeeded) and its run, with the
     /// operation results to reuse next time.
     Regenerated(Box<Regenerated>),
-    Simulated(crate::Result<Box<SimOutcome>>),
 }
 
 /// The result of regenerating the edited job.
@@ -41,12 +36,6 @@ pub struct Regenerated {
     pub job: Option<Job>,
     pub result: crate::Result<JobOutput>,
     pub cache: OperationCache,
-}
-
-/// A finished simulation: its report and a picture of the cut stock.
-pub struct SimOutcome {
-    pub report: SimReport,
-    pub image: Image,
 }
 
 /// Work running on another thread.
@@ -65,19 +54,12 @@ pub struct Workspace {
     pub output: Option<JobOutput>,
     pub messages: Vec<(Level, String)>,
     pub running: Option<Background>,
-    /// Geometry derived once per load or run, for drawing.
-    pub runs: Vec<PathRun>,
-    pub model_edges: Vec<[DVec3; 2]>,
-    pub stock_edges: Vec<[DVec3; 2]>,
     /// Per section: drawn or hidden.
     pub visible: Vec<bool>,
     /// The program as posted for the job's machine.
     pub gcode: Option<Posted>,
     /// The post that wrote `gcode`.
     pub gcode_post: Option<crate::post::Post>,
-    pub simulation: Option<SimOutcome>,
-    /// Simulation cell size (mm).
-    pub sim_resolution: f64,
     /// The job as edited in the window; `job` is built from it.
     pub spec: Option<JobSpec>,
     /// Where the edited job is saved; its relative file names are read from its folder.
@@ -110,12 +92,6 @@ impl Workspace {
         match Job::load(&path) {
             Ok(job) => {
                 self.model_report = job.model.as_ref().map(validate::report);
-                self.model_edges = job
-                    .model
-                    .as_ref()
-                    .map(|m| view::feature_edges(m, 30.0))
-                    .unwrap_or_default();
-                self.stock_edges = view::box_edges(&job.stock.bounds());
                 if let Some(r) = &self.model_report {
                     for w in r.warnings.clone() {
                         self.say(Level::Warning, format!("model: {w}"));
@@ -289,22 +265,6 @@ impl Workspace {
         }
     }
 
-    /// Starts simulating the toolpath on the job's stock, verified against the model.
-    pub fn start_simulation(&mut self) {
-        let (Some(job), Some(out)) = (self.job.clone(), &self.output) else {
-            self.say(Level::Warning, "run the operations first");
-            return;
-        };
-        if self.running.is_some() {
-            return;
-        }
-        let tp = out.toolpath.clone();
-        let resolution = self.sim_resolution;
-        self.spawn("simulating", move |p| {
-            Finished::Simulated(simulate(&job, &tp, resolution, p))
-        });
-    }
-
     /// Collects the result of background work if it has finished; true when it did.
     pub fn poll(&mut self) -> bool {
         if self.running.is_none() && self.regenerate_at.is_some_and(|t| Instant::now() >= t) {
@@ -314,29 +274,6 @@ impl Workspace {
             return false;
         };
         match bg.rx.try_recv() {
-            Ok(Finished::Simulated(result)) => {
-                self.running = None;
-                match result {
-                    Ok(s) => {
-                        let r = &s.report;
-                        self.say(
-                            Level::Info,
-                            format!(
-                                "simulated at {} mm: removed {:.0} mm³, {} rapid collisions, {} plunges, {} gouges, time {}",
-                                r.resolution_mm,
-                                r.removed_volume_mm3,
-                                r.rapid_collisions.len(),
-                                r.plunges.len(),
-                                r.gouges.count,
-                                r.time_s.map_or("?".into(), format_duration)
-                            ),
-                        );
-                        self.simulation = Some(*s);
-                    }
-                    Err(e) => self.say(Level::Error, e.to_string()),
-                }
-                true
-            }
             Ok(Finished::Regenerated(r)) => {
                 self.running = None;
                 self.regenerated(*r);
@@ -363,12 +300,6 @@ impl Workspace {
                 .is_some_and(|old| same_geometry(&old.spec, &job.spec));
             if !same_geometry {
                 self.model_report = job.model.as_ref().map(validate::report);
-                self.model_edges = job
-                    .model
-                    .as_ref()
-                    .map(|m| view::feature_edges(m, 30.0))
-                    .unwrap_or_default();
-                self.stock_edges = view::box_edges(&job.stock.bounds());
                 self.loads += 1;
             }
             self.job = Some(job);
@@ -428,29 +359,9 @@ impl Workspace {
     pub fn set_output(&mut self, out: Option<JobOutput>) {
         self.gcode = None;
         self.gcode_post = None;
-        self.simulation = None;
-        self.runs = out
-            .as_ref()
-            .map(|o| view::path_runs(&o.toolpath, 0.02))
-            .unwrap_or_default();
         self.visible = vec![true; out.as_ref().map_or(0, |o| o.toolpath.sections.len())];
         self.output = out;
         self.outputs += 1;
-    }
-
-    /// Bounds of everything drawn.
-    pub fn bounds(&self) -> Aabb3 {
-        let mut b = Aabb3::EMPTY;
-        for e in self.stock_edges.iter().chain(&self.model_edges) {
-            b.grow(e[0]);
-            b.grow(e[1]);
-        }
-        for r in &self.runs {
-            for &p in &r.points {
-                b.grow(p);
-            }
-        }
-        b
     }
 }
 
@@ -463,14 +374,9 @@ impl Default for Workspace {
             output: None,
             messages: Vec::new(),
             running: None,
-            runs: Vec::new(),
-            model_edges: Vec::new(),
-            stock_edges: Vec::new(),
             visible: Vec::new(),
             gcode: None,
             gcode_post: None,
-            simulation: None,
-            sim_resolution: 0.25,
             spec: None,
             spec_path: PathBuf::new(),
             unsaved: false,
@@ -504,32 +410,4 @@ pub fn format_duration(s: f64) -> String {
     } else {
         format!("{sec} s")
     }
-}
-
-/// Simulates `tp` on the job's stock at `resolution`, verifies it against the model and
-/// estimates the cycle time on the job's machine.
-fn simulate(
-    job: &Job,
-    tp: &crate::toolpath::Toolpath,
-    resolution: f64,
-    p: &Progress,
-) -> crate::Result<Box<SimOutcome>> {
-    let cfg = SimConfig {
-        resolution,
-        ..Default::default()
-    };
-    let out = crate::sim::run_program(
-        &job.name,
-        tp,
-        &SimTools::library(&job.tools),
-        &job.stock,
-        Some(&job.machine),
-        job.model.as_ref(),
-        &cfg,
-        &Default::default(),
-        p,
-    )?;
-    let image = render::render(out.sim.stock(), out.verification.as_ref(), 360);
-    let report = out.report;
-    Ok(Box::new(SimOutcome { report, image }))
 }
