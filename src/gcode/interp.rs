@@ -223,7 +223,7 @@ impl State {
 
     /// Offset from the program's work coordinates of the moment to canon (without the
     /// tool length offset, which moves the tip, not the frame).
-    fn shift(&self, base: DVec3) -> DVec3 {
+    pub(crate) fn shift(&self, base: DVec3) -> DVec3 {
         let g92 = if self.g92_active {
             self.g92
         } else {
@@ -636,8 +636,63 @@ impl Interpreter {
         let len = out.len();
         let r = self.run_line(line_number, text, &mut block, out);
         self.block = block;
+        self.finish_line(r, len, out)
+    }
+
+    /// Interprets one line unless it uses the parameter and control language
+    /// ([`Block::language`]): then nothing changes and `Ok(false)` says the front end
+    /// (`gcode::ngc`) must read it. The LinuxCNC and Fanuc front end's fast path.
+    pub(crate) fn plain_line_into(
+        &mut self,
+        line_number: u32,
+        text: &str,
+        out: &mut Vec<Move>,
+    ) -> R<bool> {
+        let mut block = std::mem::take(&mut self.block);
+        let len = out.len();
+        let text = text.strip_suffix('\r').unwrap_or(text);
+        let parsed = parse_line(text, line_number, self.lex, &mut block);
+        let r = if block.language {
+            Ok(false)
+        } else {
+            match parsed {
+                Ok(()) => self
+                    .run_block(line_number, text, &block, out)
+                    .map(|()| true),
+                Err(d) => Err(d),
+            }
+        };
+        self.block = block;
+        self.finish_line(r, len, out)
+    }
+
+    /// Interprets a block the front end has read itself (words with their values
+    /// computed, comments as byte ranges of `text`).
+    pub(crate) fn block_into(
+        &mut self,
+        line_number: u32,
+        text: &str,
+        block: &Block,
+        out: &mut Vec<Move>,
+    ) -> R<()> {
+        let len = out.len();
+        let r = self.run_block(line_number, text, block, out);
+        self.finish_line(r, len, out)
+    }
+
+    /// The lexer's rules for this dialect.
+    pub(crate) fn lex_rules(&self) -> LexRules {
+        self.lex
+    }
+
+    /// Lines starting with `/` are skipped (the switch is on and the controller has one).
+    pub(crate) fn skips_block_delete(&self) -> bool {
+        self.options.block_delete && self.rules.block_delete_switch
+    }
+
+    fn finish_line<T>(&self, r: R<T>, len: usize, out: &mut Vec<Move>) -> R<T> {
         match r {
-            Ok(()) => Ok(()),
+            Ok(v) => Ok(v),
             Err(mut d) => {
                 out.truncate(len);
                 if !self.rules.grbl {
@@ -657,6 +712,10 @@ impl Interpreter {
             }
             return Err(d);
         }
+        self.run_block(ln, text, block, out)
+    }
+
+    fn run_block(&mut self, ln: u32, text: &str, block: &Block, out: &mut Vec<Move>) -> R<()> {
         if block.system {
             return Err(Diagnostic::error(
                 ln,

@@ -41,6 +41,11 @@ pub struct Block {
     pub system: bool,
     /// Characters that are neither blanks nor comments (what Grbl keeps in its line buffer).
     pub code_chars: u32,
+    /// The line uses the parameter and control language (a `#`, a `[`, an O word, a
+    /// keyword, an M98/M99 call, or a `(DEBUG,` / `(PRINT,` / `(MSG,` comment): the
+    /// LinuxCNC and Fanuc front end (`gcode::ngc`) reads it instead. Set even when the
+    /// parse fails, so a caller can tell "not plain G-code" from "wrong".
+    pub language: bool,
 }
 
 impl Block {
@@ -52,6 +57,7 @@ impl Block {
         self.percent = false;
         self.system = false;
         self.code_chars = 0;
+        self.language = false;
     }
     /// True when the line holds no words.
     pub fn is_empty(&self) -> bool {
@@ -141,6 +147,9 @@ pub fn parse_line(
                 }
                 j += 1;
             }
+            if is_message_comment(&b[start + 1..j.min(n)]) {
+                block.language = true;
+            }
             if j >= n && rules.strict_comments {
                 return Err(err(
                     start,
@@ -167,6 +176,7 @@ pub fn parse_line(
         }
         let letter = c.to_ascii_uppercase();
         if !letter.is_ascii_uppercase() {
+            block.language |= c == b'#' || c == b'[';
             let what = match c {
                 b'#' => "parameters (`#`) are not supported".to_string(),
                 b'[' => "expressions (`[...]`) are not supported".to_string(),
@@ -221,6 +231,9 @@ pub fn parse_line(
             i += 1;
         }
         if digits == 0 {
+            // `X#1`, `X[..]`, `o<name>`, or a keyword such as `GOTO` or `sub`.
+            block.language |=
+                i < n && matches!(b[i], b'#' | b'[' | b'<' | b'a'..=b'z' | b'A'..=b'Z');
             return Err(err(
                 word_at,
                 format!("`{}` has no number after it", letter as char),
@@ -246,6 +259,7 @@ pub fn parse_line(
         if neg {
             value = -value;
         }
+        block.language |= letter == b'O' || (letter == b'M' && (value == 98.0 || value == 99.0));
         block.words.push(Word {
             letter,
             value,
@@ -254,6 +268,15 @@ pub fn parse_line(
         });
     }
     Ok(())
+}
+
+/// The comment text starts with `DEBUG,`, `PRINT,` or `MSG,` (any case, blanks before
+/// it allowed): a message the LinuxCNC and Fanuc front end shows.
+pub fn is_message_comment(text: &[u8]) -> bool {
+    let t = text.trim_ascii_start();
+    ["DEBUG,", "PRINT,", "MSG,"]
+        .iter()
+        .any(|k| t.len() >= k.len() && t[..k.len()].eq_ignore_ascii_case(k.as_bytes()))
 }
 
 #[cfg(test)]

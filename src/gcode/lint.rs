@@ -9,7 +9,7 @@
 //! interpreter, CAMotics and the senders' viewers count them, so the first move's length
 //! is in the totals.
 
-use super::{Diagnostic, Dialect, Interpreter, Options, Severity};
+use super::{ngc, Diagnostic, Dialect, Interpreter, Options, Severity};
 use crate::error::{Error, Result};
 use crate::geom::Aabb3;
 use crate::machine::Machine;
@@ -87,6 +87,9 @@ pub struct LintReport {
     /// Errors and warnings in line order (at most `max_findings` of them).
     pub errors: Vec<Finding>,
     pub warnings: Vec<Finding>,
+    /// Messages the program shows (`(DEBUG,…)`, `(PRINT,…)`, `(MSG,…)`), at most
+    /// `max_findings` of them.
+    pub messages: Vec<Finding>,
 }
 
 impl LintReport {
@@ -112,6 +115,12 @@ impl Lint<'_> {
         let (count, list) = match d.severity {
             Severity::Error => (&mut self.r.error_count, &mut self.r.errors),
             Severity::Warning => (&mut self.r.warning_count, &mut self.r.warnings),
+            Severity::Info => {
+                if self.r.messages.len() < self.o.max_findings {
+                    self.r.messages.push(d);
+                }
+                return;
+            }
         };
         *count += 1;
         if list.len() < self.o.max_findings {
@@ -303,6 +312,7 @@ pub fn check_reader<R: BufRead>(mut reader: R, o: &LintOptions) -> Result<LintRe
             warning_count: 0,
             errors: Vec::new(),
             warnings: Vec::new(),
+            messages: Vec::new(),
         },
         bounds: Aabb3::EMPTY,
         past: [[None; 2]; 3],
@@ -311,6 +321,7 @@ pub fn check_reader<R: BufRead>(mut reader: R, o: &LintOptions) -> Result<LintRe
     };
     let mut buf = Vec::with_capacity(256);
     let mut moves = Vec::with_capacity(16);
+    let language = ngc::flavor_of(o.dialect).is_some();
     loop {
         buf.clear();
         let n = reader
@@ -344,24 +355,59 @@ pub fn check_reader<R: BufRead>(mut reader: R, o: &LintOptions) -> Result<LintRe
         }
         let from = interp.state().position;
         moves.clear();
-        if let Err(d) = interp.line_into(ln, line, &mut moves) {
+        if language {
+            match interp.plain_line_into(ln, line, &mut moves) {
+                Ok(true) => {}
+                Ok(false) => {
+                    // The language from here on: the rest of the program is read into
+                    // memory, as its loops and calls jump about in it. (Lines before
+                    // this one were streamed and are gone: a GOTO or M99 back to them
+                    // cannot be followed here.)
+                    let mut rest = line.to_string();
+                    rest.push('\n');
+                    reader
+                        .read_to_string(&mut rest)
+                        .map_err(|e| Error::new(crate::ErrorKind::Io, e.to_string()))?;
+                    lint.r.lines += rest.lines().count() - 1;
+                    ngc::run(&mut interp, &rest, ln, 0, &mut lint);
+                    break;
+                }
+                Err(d) => lint.push(d),
+            }
+        } else if let Err(d) = interp.line_into(ln, line, &mut moves) {
             lint.push(d);
         }
         for w in interp.take_warnings() {
             lint.push(w);
         }
+        lint.moves_of(ln, from, &moves);
+    }
+    Ok(lint.finish())
+}
+
+impl Lint<'_> {
+    /// The moves of line `ln`, the tool at `from` before them.
+    fn moves_of(&mut self, ln: u32, from: DVec3, moves: &[Move]) {
         let mut p = from;
-        for m in &moves {
-            if lint.r.first_target.is_none() {
-                lint.r.first_target = m.target().map(|t| t.to_array());
+        for m in moves {
+            if self.r.first_target.is_none() {
+                self.r.first_target = m.target().map(|t| t.to_array());
             }
-            lint.on_move(ln, p, m);
+            self.on_move(ln, p, m);
             if let Some(t) = m.target() {
                 p = t;
             }
         }
     }
-    Ok(lint.finish())
+}
+
+impl ngc::Sink for Lint<'_> {
+    fn block(&mut self, line: u32, from: DVec3, moves: &[Move]) {
+        self.moves_of(line, from, moves);
+    }
+    fn diagnostic(&mut self, d: Diagnostic) {
+        self.push(d);
+    }
 }
 
 #[cfg(test)]

@@ -49,6 +49,7 @@
 mod interp;
 pub mod lex;
 pub mod lint;
+pub mod ngc;
 
 pub use interp::{
     format_number, Distance, FeedMode, Interpreter, Motion, RetractMode, State, Units,
@@ -155,6 +156,8 @@ pub enum GrblError {
 pub enum Severity {
     Error,
     Warning,
+    /// A message the program shows (`(DEBUG,…)`, `(PRINT,…)`, `(MSG,…)`).
+    Info,
 }
 
 /// A finding about one line: where, what, and for the Grbl dialects Grbl's error number.
@@ -213,6 +216,7 @@ impl std::fmt::Display for Diagnostic {
         let sev = match self.severity {
             Severity::Error => "error",
             Severity::Warning => "warning",
+            Severity::Info => "info",
         };
         write!(f, "line {}, column {}: {sev}", self.line, self.column)?;
         if let Some(c) = self.code {
@@ -252,6 +256,14 @@ pub struct Options {
     pub g83_clearance: f64,
     /// Carry comments into canon as [`Move::Comment`].
     pub comments: bool,
+    /// Most blocks a program may execute (LinuxCNC and Fanuc dialects, where loops and
+    /// calls repeat lines): past it the program stops with an error naming the loop's
+    /// line. 100 million by default.
+    pub max_blocks: u64,
+    /// Directories searched, in order, for `name.ngc` when a program calls a subroutine
+    /// `o<name> call` it does not define (LinuxCNC's `SUBROUTINE_PATH`). Empty by default:
+    /// such a call is an error that names this option.
+    pub subroutine_path: Vec<std::path::PathBuf>,
 }
 
 /// LinuxCNC's peck distance for G73 and G83: 0.010 in (`G83_RAPID_DELTA` in
@@ -274,6 +286,8 @@ impl Options {
             g73_retract: LINUXCNC_PECK_DELTA,
             g83_clearance: LINUXCNC_PECK_DELTA,
             comments: true,
+            max_blocks: 100_000_000,
+            subroutine_path: Vec::new(),
         }
     }
 }
@@ -309,34 +323,53 @@ impl Interpreted {
 }
 
 /// Interprets a whole program. Rejected lines are reported and skipped (the state stays
-/// as it was before them); the rest of the program is still read.
+/// as it was before them); the rest of the program is still read. In the LinuxCNC and
+/// Fanuc dialects parameters, expressions, O-words and macro B run through [`ngc`] from
+/// the first line that uses them.
 pub fn interpret(text: &str, options: &Options) -> crate::Result<Interpreted> {
     let mut interp = Interpreter::new(options.clone());
-    let mut tp = Toolpath::new("program");
-    let mut section = Section::new("program");
-    let mut diagnostics = Vec::new();
-    let mut moves = Vec::new();
+    let mut sink = Sections {
+        tp: Toolpath::new("program"),
+        section: Section::new("program"),
+        diagnostics: Vec::new(),
+    };
     let mut lines = 0;
-    for (i, line) in text.lines().enumerate() {
-        lines = i + 1;
-        let n = (i + 1) as u32;
-        moves.clear();
-        if let Err(d) = interp.line_into(n, line, &mut moves) {
-            diagnostics.push(d);
-        }
-        diagnostics.append(&mut interp.take_warnings());
-        for m in moves.drain(..) {
-            if let Move::ToolChange { number } = m {
-                if !section.moves.is_empty() {
-                    tp.sections.push(std::mem::take(&mut section));
+    let mut moves = Vec::new();
+    if ngc::flavor_of(options.dialect).is_some() {
+        for line in text.split_inclusive('\n') {
+            let n = lines as u32 + 1;
+            let body = line.strip_suffix('\n').unwrap_or(line);
+            moves.clear();
+            match interp.plain_line_into(n, body, &mut moves) {
+                Ok(true) => {}
+                Ok(false) => {
+                    ngc::run(&mut interp, text, 1, lines, &mut sink);
+                    lines = text.lines().count();
+                    break;
                 }
-                section.name = format!("T{number}");
-                section.tool = Some(number);
+                Err(d) => sink.diagnostics.push(d),
             }
-            section.moves.push(m);
-            section.source_lines.push(n);
+            lines += 1;
+            sink.diagnostics.append(&mut interp.take_warnings());
+            sink.push(n, moves.drain(..));
+        }
+    } else {
+        for (i, line) in text.lines().enumerate() {
+            lines = i + 1;
+            let n = (i + 1) as u32;
+            moves.clear();
+            if let Err(d) = interp.line_into(n, line, &mut moves) {
+                sink.diagnostics.push(d);
+            }
+            sink.diagnostics.append(&mut interp.take_warnings());
+            sink.push(n, moves.drain(..));
         }
     }
+    let Sections {
+        mut tp,
+        section,
+        diagnostics,
+    } = sink;
     if !section.moves.is_empty() || tp.sections.is_empty() {
         tp.sections.push(section);
     }
@@ -347,4 +380,36 @@ pub fn interpret(text: &str, options: &Options) -> crate::Result<Interpreted> {
         state: interp.state().clone(),
         start: options.start,
     })
+}
+
+/// Canon gathered into one section per tool.
+struct Sections {
+    tp: Toolpath,
+    section: Section,
+    diagnostics: Vec<Diagnostic>,
+}
+
+impl Sections {
+    fn push(&mut self, n: u32, moves: impl IntoIterator<Item = Move>) {
+        for m in moves {
+            if let Move::ToolChange { number } = m {
+                if !self.section.moves.is_empty() {
+                    self.tp.sections.push(std::mem::take(&mut self.section));
+                }
+                self.section.name = format!("T{number}");
+                self.section.tool = Some(number);
+            }
+            self.section.moves.push(m);
+            self.section.source_lines.push(n);
+        }
+    }
+}
+
+impl ngc::Sink for Sections {
+    fn block(&mut self, line: u32, _from: DVec3, moves: &[Move]) {
+        self.push(line, moves.iter().cloned());
+    }
+    fn diagnostic(&mut self, d: Diagnostic) {
+        self.diagnostics.push(d);
+    }
 }
