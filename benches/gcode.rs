@@ -1,10 +1,14 @@
-//! G-code throughput: parse + interpret typical CAM output on one core, and `swarf
-//! check` (streamed lint) of a generated 1-million-line file.
+//! G-code throughput: parse + interpret typical CAM output on one core (line by line, and
+//! as a whole program in the LinuxCNC dialect, whose language front end must leave plain
+//! programs as fast), `swarf check` (streamed lint) of a generated 1-million-line file,
+//! and a 10-million-iteration O-word loop.
 //!
 //! `cargo bench --no-default-features --bench gcode`
 
 use std::io::Write;
-use swarf::gcode::{check_reader, Dialect, Interpreter, LintOptions, Options};
+use swarf::gcode::{
+    check_reader, interpret, ngc, Diagnostic, Dialect, Interpreter, LintOptions, Options,
+};
 use swarf::machine::Machine;
 
 fn main() {
@@ -54,6 +58,15 @@ fn body(s: &mut String, from: usize, to: usize) {
 #[divan::bench(sample_count = 10)]
 fn parse_and_interpret(bencher: divan::Bencher) {
     let text = program(200_000);
+    let lines = || {
+        let mut interp = Interpreter::new(Options::new(Dialect::Generic));
+        let mut moves = Vec::with_capacity(8);
+        for (i, line) in text.lines().enumerate() {
+            moves.clear();
+            let _ = interp.line_into(i as u32 + 1, line, &mut moves);
+        }
+    };
+    cpu_rate("parse_and_interpret", text.len(), lines);
     bencher
         .counter(divan::counter::BytesCount::new(text.len()))
         .bench(|| {
@@ -67,6 +80,87 @@ fn parse_and_interpret(bencher: divan::Bencher) {
             }
             divan::black_box(n)
         });
+}
+
+#[divan::bench(sample_count = 10)]
+fn interpret_plain_program_linuxcnc(bencher: divan::Bencher) {
+    let text = program(200_000);
+    let o = Options::new(Dialect::LinuxCnc);
+    cpu_rate("interpret_plain_program_linuxcnc", text.len(), || {
+        divan::black_box(interpret(&text, &o).unwrap());
+    });
+    bencher
+        .counter(divan::counter::BytesCount::new(text.len()))
+        .bench(|| divan::black_box(interpret(&text, &o).unwrap().toolpath.sections.len()));
+}
+
+/// Counts the moves and keeps nothing, as a streaming caller does.
+#[derive(Default)]
+struct Count {
+    moves: usize,
+    errors: usize,
+}
+
+impl ngc::Sink for Count {
+    fn block(&mut self, _line: u32, _from: swarf::geom::DVec3, moves: &[swarf::toolpath::Move]) {
+        self.moves += moves.len();
+    }
+    fn diagnostic(&mut self, d: Diagnostic) {
+        self.errors += d.is_error() as usize;
+    }
+}
+
+#[divan::bench(sample_count = 3)]
+fn while_loop_ten_million_iterations(bencher: divan::Bencher) {
+    // 10 million passes of a move and an assignment: 30 million blocks.
+    let text = "G21 G90 F1000\n#1 = 0\no100 while [#1 LT 10000000]\n  G1 X[#1 MOD 10]\n  \
+                #1 = [#1 + 1]\no100 endwhile\nM2\n";
+    let before = vm_hwm_kb();
+    let t = cpu_seconds();
+    let runs = std::sync::atomic::AtomicUsize::new(0);
+    bencher.bench(|| {
+        runs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let mut interp = Interpreter::new(Options::new(Dialect::LinuxCnc));
+        let mut sink = Count::default();
+        ngc::run(&mut interp, text, 1, 0, &mut sink);
+        assert_eq!((sink.moves, sink.errors), (10_000_000, 0));
+        divan::black_box(sink.moves)
+    });
+    eprintln!(
+        "10-million-pass loop: {:.1} s CPU a run; peak RSS {} MB before the runs, {} MB after",
+        (cpu_seconds() - t) / runs.into_inner().max(1) as f64,
+        before / 1024,
+        vm_hwm_kb() / 1024
+    );
+}
+
+/// CPU seconds this process has used (user + system): a figure that a loaded, shared
+/// machine disturbs less than wall time.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills the struct it is given.
+    let u = unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut u);
+        u
+    };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// Best CPU time of three runs of `f`, printed as MB/s of `bytes`.
+fn cpu_rate(name: &str, bytes: usize, mut f: impl FnMut()) {
+    let best = (0..3)
+        .map(|_| {
+            let t = cpu_seconds();
+            f();
+            cpu_seconds() - t
+        })
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "{name}: best CPU time {:.1} ms, {:.1} MB/s",
+        best * 1e3,
+        bytes as f64 / best / 1e6
+    );
 }
 
 fn vm_hwm_kb() -> u64 {

@@ -91,6 +91,9 @@ pub fn run(a: CheckArgs) -> crate::Result<i32> {
         for w in &r.warnings {
             show(w, "warning");
         }
+        for m in &r.messages {
+            show(m, "info");
+        }
         let bbox = r.bbox.map_or("nothing moves".to_string(), |b| {
             format!(
                 "X {:.3}..{:.3} Y {:.3}..{:.3} Z {:.3}..{:.3}",

@@ -5,7 +5,9 @@
 //! (`1`, `-1.`, `+.5`, `0001.2500`), parenthesised comments anywhere in the line and a
 //! semicolon comment to its end, block delete `/`, N and O words, `%` lines, lower case,
 //! and spaces or tabs anywhere inside a word (`G 0 1 X 1 0 . 5`) as LinuxCNC and Grbl
-//! allow. Parameters and expressions (`#1`, `[1+2]`) are rejected with their column.
+//! allow. Parameters and expressions (`#1`, `[1+2]`) are rejected with their column, and
+//! such lines are marked [`Block::language`] for the LinuxCNC / Fanuc front end
+//! (`gcode::ngc`), which reads them itself.
 //!
 //! The parser does not allocate once its [`Block`] has grown to the longest line: the
 //! caller keeps one block and passes it to every [`parse_line`] call.

@@ -28,6 +28,15 @@
 //! [`interpret`] reads a whole text into a [`Toolpath`] (one section per tool, with
 //! `source_lines` filled) plus every diagnostic with line and column.
 //!
+//! # The LinuxCNC language and Fanuc macro B
+//! In the LinuxCNC and Fanuc dialects, [`interpret`] and [`check_reader`] run parameters,
+//! expressions, O-word subroutines and loops, `M98`/`M99` subprograms and Fanuc's `IF …
+//! GOTO` / `WHILE … DOm` through the front end in [`ngc`], from the first line that uses
+//! them; plain lines keep the interpreter's own path. [`Options::max_blocks`] stops a
+//! program that never ends; [`Options::subroutine_path`] is where `o<name> call` finds
+//! `name.ngc`. Messages (`(DEBUG,…)`, `(PRINT,…)`, `(MSG,…)`) are [`Severity::Info`]
+//! diagnostics.
+//!
 //! # Lint
 //! [`check_reader`] streams a program through the interpreter and checks it against a
 //! [`crate::machine::Machine`] (`swarf check`).

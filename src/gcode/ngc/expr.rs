@@ -185,43 +185,76 @@ impl<'a> Cursor<'a> {
     fn number(&mut self) -> R<(f64, bool)> {
         self.skip_blanks();
         let start = self.i;
-        let mut s = String::new();
+        // Digits gathered without blanks; no allocation (this runs in every loop pass).
+        let mut buf = [0u8; 48];
+        let mut len = 0;
         let mut point = false;
         let mut digits = 0;
         while self.i < self.b.len() {
             let c = self.b[self.i];
             match c {
                 b' ' | b'\t' => {}
-                b'-' | b'+' if s.is_empty() => s.push(c as char),
-                b'.' if !point => {
-                    point = true;
-                    s.push('.');
-                }
-                b'0'..=b'9' => {
-                    digits += 1;
-                    s.push(c as char);
-                }
+                b'-' | b'+' if len == 0 => {}
+                b'.' if !point => point = true,
+                b'0'..=b'9' => digits += 1,
                 _ => break,
+            }
+            if !matches!(c, b' ' | b'\t') {
+                if len == buf.len() {
+                    return Err(self.err(start, "number too long"));
+                }
+                buf[len] = c;
+                len += 1;
             }
             self.i += 1;
         }
         if digits == 0 {
             self.i = start;
-            let what = self
-                .b
-                .get(start)
-                .map_or("the end of the line".to_string(), |c| {
-                    format!(
-                        "`{}`",
-                        self.text[start..].chars().next().unwrap_or(*c as char)
-                    )
-                });
+            let what = self.text[start..]
+                .chars()
+                .next()
+                .map_or("the end of the line".to_string(), |c| format!("`{c}`"));
             return Err(self.err(start, format!("expected a value, found {what}")));
         }
-        s.parse::<f64>()
+        let digits_only = &buf[..len];
+        if let Some(v) = short_number(digits_only) {
+            return Ok((v, point));
+        }
+        std::str::from_utf8(digits_only)
+            .ok()
+            .and_then(|t| t.parse::<f64>().ok())
             .map(|v| (v, point))
-            .map_err(|_| self.err(start, "bad number"))
+            .ok_or_else(|| self.err(start, "bad number"))
     }
+}
+
+/// A number of at most 15 significant digits, read as the lexer reads words (mantissa
+/// over a power of ten, exact for such numbers); `None` for longer ones.
+fn short_number(b: &[u8]) -> Option<f64> {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let (neg, digits) = match b.first() {
+        Some(b'-') => (true, &b[1..]),
+        Some(b'+') => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let mut mant: u64 = 0;
+    let mut count = 0;
+    let mut frac = None;
+    for (i, &c) in digits.iter().enumerate() {
+        if c == b'.' {
+            frac = Some(digits.len() - i - 1);
+            continue;
+        }
+        mant = mant * 10 + (c - b'0') as u64;
+        count += 1;
+        if count > 15 {
+            return None;
+        }
+    }
+    let v = mant as f64 / POW10[frac.unwrap_or(0)];
+    Some(if neg { -v } else { v })
 }
 
 /// A parameter reference after its `#`.
@@ -606,7 +639,7 @@ pub(crate) fn read_line(
             }
             let end = close.unwrap_or(text.len());
             block.comments.push((at + 1, end, cur.col_at(at)));
-            if is_message_comment(text[at + 1..end].as_bytes()) {
+            if is_message_comment(&text.as_bytes()[at + 1..end]) {
                 extras
                     .messages
                     .push((cur.col_at(at), message(&text[at + 1..end], line, ctx)));

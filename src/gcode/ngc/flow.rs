@@ -18,7 +18,8 @@ use std::collections::HashMap;
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub(crate) enum Label {
     Num(u32),
-    Name(String),
+    /// Shared: control lines are copied out of the index each time they run.
+    Name(std::rc::Rc<str>),
 }
 
 impl std::fmt::Display for Label {
@@ -620,7 +621,7 @@ fn classify(
         Some(b'<') => match line[j + 1..].find('>') {
             Some(e) => {
                 let name = normalise_name(&line[j + 1..j + 1 + e]);
-                (Label::Name(name), j + 2 + e)
+                (Label::Name(name.into()), j + 2 + e)
             }
             None => {
                 return Some((

@@ -223,9 +223,11 @@ impl<'t> Runner<'t> {
                 ));
                 return;
             }
-            let step = match self.units[unit].ctl(pc).cloned() {
-                Some(c) => self.control(interp, unit, pc, c, sink),
-                None => self.ordinary(interp, unit, pc, sink),
+            let step = if self.units[unit].ctl_of[pc] == 0 {
+                self.ordinary(interp, unit, pc, sink)
+            } else {
+                let c = self.units[unit].ctl(pc).cloned().expect("a control line");
+                self.control(interp, unit, pc, c, sink)
             };
             match step {
                 Step::Next => pc += 1,
@@ -940,15 +942,7 @@ impl<'t> Runner<'t> {
                 Some(Ctl::Sub { end }) if *end != usize::MAX => i = end + 1,
                 Some(Ctl::ProgramStart(_)) => return,
                 Some(_) => {
-                    sink.diagnostic(Diagnostic::warning(
-                        u.line_number(i),
-                        1,
-                        format!(
-                            "not run: the program ended before this line, and {:?} reads \
-                             nothing after its end",
-                            interp.options().dialect
-                        ),
-                    ));
+                    sink.diagnostic(not_run(u.line_number(i), interp));
                     return;
                 }
                 None => {
@@ -961,13 +955,29 @@ impl<'t> Runner<'t> {
                         return;
                     }
                     self.moves.clear();
-                    let _ = interp.plain_line_into(u.line_number(i), text, &mut self.moves);
-                    for w in interp.take_warnings() {
-                        sink.diagnostic(w);
+                    match interp.plain_line_into(u.line_number(i), text, &mut self.moves) {
+                        Ok(false) => sink.diagnostic(not_run(u.line_number(i), interp)),
+                        _ => {
+                            for w in interp.take_warnings() {
+                                sink.diagnostic(w);
+                            }
+                        }
                     }
                     return;
                 }
             }
         }
     }
+}
+
+/// The warning on the first line after the program's end.
+fn not_run(line: u32, interp: &Interpreter) -> Diagnostic {
+    Diagnostic::warning(
+        line,
+        1,
+        format!(
+            "not run: the program ended before this line, and {:?} reads nothing after its end",
+            interp.options().dialect
+        ),
+    )
 }

@@ -44,6 +44,9 @@ fn axis(v: DVec3, i: u32) -> f64 {
 
 impl SystemParameters for Interpreter {
     fn system_numbered(&self, n: u32) -> Option<f64> {
+        if n < 4000 {
+            return None;
+        }
         let s = self.state();
         let scale = s.units.scale();
         let machine_pos = s.position + self.options().work_offsets[0] + DVec3::Z * s.tool_length;
