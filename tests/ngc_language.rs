@@ -309,6 +309,12 @@ fn fanuc_m98_subprogram_three_times_and_if_goto() {
         "#1=0\nN10 G91 G01 X1. F100.\n#1=#1+1\nIF [#1 LT 3] GOTO 10\nG90\nM30\n",
     );
     assert_eq!(r.state.position.x, 3.0);
+    // IF … THEN sets a variable when the condition holds; AND is bitwise on 1/0.
+    let r = clean(
+        Dialect::Fanuc,
+        "#1=1\nIF [[#1 EQ 1] AND [2 GT 1]] THEN #2=5\nIF [#1 EQ 2] THEN #3=7\nG0 X#2 Y#3\nM30\n",
+    );
+    assert_eq!((r.state.position.x, r.state.position.y), (5.0, 0.0));
     // LinuxCNC runs numbered programs too (o-code.adoc's full example: #1 ends at 5.25).
     let r = clean(
         Dialect::LinuxCnc,

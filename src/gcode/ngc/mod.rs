@@ -561,7 +561,7 @@ impl<'t> Runner<'t> {
         if first.starts_with('/') && interp.skips_block_delete() {
             return Step::Next;
         }
-        match self.control_step(interp, unit, i, &c, sink) {
+        match self.control_step(interp, unit, i, &c) {
             Ok(s) => s,
             Err(d) => {
                 self.report(unit, i, d, sink);
@@ -576,7 +576,6 @@ impl<'t> Runner<'t> {
         unit: usize,
         i: usize,
         c: &flow::CtlLine,
-        sink: &mut dyn Sink,
     ) -> Result<Step, Diagnostic> {
         let ln = self.units[unit].line_number(i);
         let err = |m: String| Diagnostic::error(ln, 1, m);
@@ -675,7 +674,7 @@ impl<'t> Runner<'t> {
                 let n = self.jump_number(interp, unit, i, c.rest)?;
                 self.goto(unit, i, n)?
             }
-            Ctl::If1 => self.fanuc_if(interp, unit, i, c.rest, sink)?,
+            Ctl::If1 => self.fanuc_if(interp, unit, i, c.rest)?,
         })
     }
 
@@ -869,7 +868,6 @@ impl<'t> Runner<'t> {
         unit: usize,
         i: usize,
         rest: usize,
-        sink: &mut dyn Sink,
     ) -> Result<Step, Diagnostic> {
         let ln = self.units[unit].line_number(i);
         let (cond, after) = match self.value_after(interp, unit, i, rest)? {
@@ -919,7 +917,6 @@ impl<'t> Runner<'t> {
                     Target::Named(name) => self.params.set_named(&name, a.value),
                 }
             }
-            let _ = sink;
             return Ok(Step::Next);
         }
         Err(Diagnostic::error(
