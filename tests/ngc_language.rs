@@ -242,6 +242,16 @@ fn do_while_with_continue_and_messages() {
         .find(|d| d.severity == Severity::Info)
         .unwrap();
     assert_eq!((debug.line, debug.column), (3, 3));
+    // Only a line's last comment is active; `;` comments count; MSG is not expanded;
+    // a message comes before the line's motion (order of execution), so X is still 0.
+    let r = clean(
+        Dialect::LinuxCnc,
+        "#<_d> = 6\n(debug,#<_d>)(foo)\n(foo)(print,d=#<_d>)\nG0 X1 ;debug, x=#5420\n(msg,#<_d>)\n",
+    );
+    assert_eq!(
+        infos(&r),
+        ["PRINT: d=6.000000", "DEBUG: x=0.000000", "MSG: #<_d>"]
+    );
 }
 
 #[test]

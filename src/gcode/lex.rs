@@ -166,6 +166,7 @@ pub fn parse_line(
             continue;
         }
         if c == b';' && rules.semicolon_comments {
+            block.language |= is_message_comment(&b[i + 1..]);
             block.comments.push((i + 1, n, column_of(line, i, ascii)));
             break;
         }

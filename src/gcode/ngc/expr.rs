@@ -638,17 +638,12 @@ pub(crate) fn read_line(
                 }
             }
             let end = close.unwrap_or(text.len());
-            block.comments.push((at + 1, end, cur.col_at(at)));
-            if is_message_comment(&text.as_bytes()[at + 1..end]) {
-                extras
-                    .messages
-                    .push((cur.col_at(at), message(&text[at + 1..end], line, ctx)));
-            }
+            comment(&mut cur, at, end, block, extras, ctx);
             cur.i = (end + 1).min(text.len());
             continue;
         }
         if c == b';' && rules.semicolon_comments {
-            block.comments.push((at + 1, text.len(), cur.col_at(at)));
+            comment(&mut cur, at, text.len(), block, extras, ctx);
             break;
         }
         if block.percent {
@@ -712,6 +707,27 @@ pub(crate) fn read_line(
         });
     }
     Ok(())
+}
+
+/// A comment from byte `at` (its delimiter) to `end`. Only the last comment of a line is
+/// an active one (LinuxCNC `overview.adoc`, "Comments": a plain comment after
+/// `(debug,…)` disables it).
+fn comment(
+    cur: &mut Cursor,
+    at: usize,
+    end: usize,
+    block: &mut Block,
+    extras: &mut LineExtras,
+    ctx: &Ctx,
+) {
+    let text = cur.text;
+    block.comments.push((at + 1, end, cur.col_at(at)));
+    extras.messages.clear();
+    if is_message_comment(&text.as_bytes()[at + 1..end]) {
+        extras
+            .messages
+            .push((cur.col_at(at), message(&text[at + 1..end], cur.line, ctx)));
+    }
 }
 
 /// A message comment's text after its keyword, with `#n` and `#<name>` replaced by their
