@@ -14,6 +14,9 @@ use super::params::normalise_name;
 use std::borrow::Cow;
 use std::collections::HashMap;
 
+/// Mark of an ordinary line that uses the language (no lexer attempt next time).
+pub(crate) const LANGUAGE: u32 = u32::MAX;
+
 /// An O-word label: `o100` or `o<name>`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub(crate) enum Label {
@@ -109,7 +112,8 @@ pub(crate) struct Unit<'t> {
     pub text: Cow<'t, str>,
     /// Byte range of each line (without its line ending).
     pub lines: Vec<(u32, u32)>,
-    /// Per line: 0, or 1 + the index of its entry in `ctls`.
+    /// Per line: 0, 1 + the index of its entry in `ctls`, or [`LANGUAGE`] for an
+    /// ordinary line already found to need the front end's reading.
     pub ctl_of: Vec<u32>,
     pub ctls: Vec<CtlLine>,
     /// `o… sub` lines by label.
@@ -133,7 +137,7 @@ impl<'t> Unit<'t> {
     /// The control entry of line `i`.
     pub fn ctl(&self, i: usize) -> Option<&CtlLine> {
         match self.ctl_of[i] {
-            0 => None,
+            0 | LANGUAGE => None,
             k => Some(&self.ctls[k as usize - 1]),
         }
     }
@@ -244,7 +248,7 @@ impl<'t> Unit<'t> {
 
     fn rest_of(&self, i: usize) -> usize {
         match self.ctl_of[i] {
-            0 => 0,
+            0 | LANGUAGE => 0,
             k => self.ctls[k as usize - 1].rest,
         }
     }

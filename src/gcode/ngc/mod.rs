@@ -223,7 +223,7 @@ impl<'t> Runner<'t> {
                 ));
                 return;
             }
-            let step = if self.units[unit].ctl_of[pc] == 0 {
+            let step = if matches!(self.units[unit].ctl_of[pc], 0 | flow::LANGUAGE) {
                 self.ordinary(interp, unit, pc, sink)
             } else {
                 let c = self.units[unit].ctl(pc).cloned().expect("a control line");
@@ -313,10 +313,15 @@ impl<'t> Runner<'t> {
         let from = interp.state().position;
         self.moves.clear();
         let mut moves = std::mem::take(&mut self.moves);
-        let r = {
+        let r = if self.units[unit].ctl_of[i] == flow::LANGUAGE {
+            Ok(false)
+        } else {
             let text = self.units[unit].line(i);
             interp.plain_line_into(ln, text, &mut moves)
         };
+        if matches!(r, Ok(false)) {
+            self.units[unit].ctl_of[i] = flow::LANGUAGE;
+        }
         let step = match r {
             Ok(true) => Step::Next,
             Ok(false) => match self.language_line(interp, unit, i, &mut moves, sink) {
