@@ -5,7 +5,9 @@
 //! (`1`, `-1.`, `+.5`, `0001.2500`), parenthesised comments anywhere in the line and a
 //! semicolon comment to its end, block delete `/`, N and O words, `%` lines, lower case,
 //! and spaces or tabs anywhere inside a word (`G 0 1 X 1 0 . 5`) as LinuxCNC and Grbl
-//! allow. Parameters and expressions (`#1`, `[1+2]`) are rejected with their column.
+//! allow. Parameters and expressions (`#1`, `[1+2]`) are rejected with their column, and
+//! such lines are marked [`Block::language`] for the LinuxCNC / Fanuc front end
+//! (`gcode::ngc`), which reads them itself.
 //!
 //! The parser does not allocate once its [`Block`] has grown to the longest line: the
 //! caller keeps one block and passes it to every [`parse_line`] call.
@@ -41,6 +43,11 @@ pub struct Block {
     pub system: bool,
     /// Characters that are neither blanks nor comments (what Grbl keeps in its line buffer).
     pub code_chars: u32,
+    /// The line uses the parameter and control language (a `#`, a `[`, an O word, a
+    /// keyword, an M98/M99 call, or a `(DEBUG,` / `(PRINT,` / `(MSG,` comment): the
+    /// LinuxCNC and Fanuc front end (`gcode::ngc`) reads it instead. Set even when the
+    /// parse fails, so a caller can tell "not plain G-code" from "wrong".
+    pub language: bool,
 }
 
 impl Block {
@@ -52,6 +59,7 @@ impl Block {
         self.percent = false;
         self.system = false;
         self.code_chars = 0;
+        self.language = false;
     }
     /// True when the line holds no words.
     pub fn is_empty(&self) -> bool {
@@ -153,6 +161,9 @@ pub fn parse_line(
                 }
                 j += 1;
             }
+            if is_message_comment(&b[start + 1..j.min(n)]) {
+                block.language = true;
+            }
             if j >= n && rules.strict_comments {
                 return Err(err(
                     start,
@@ -167,6 +178,7 @@ pub fn parse_line(
             continue;
         }
         if c == b';' && rules.semicolon_comments {
+            block.language |= is_message_comment(&b[i + 1..]);
             block.comments.push((i + 1, n, column_of(line, i, ascii)));
             break;
         }
@@ -179,6 +191,7 @@ pub fn parse_line(
         }
         let letter = c.to_ascii_uppercase();
         if !letter.is_ascii_uppercase() {
+            block.language |= c == b'#' || c == b'[';
             let what = match c {
                 b'#' => "parameters (`#`) are not supported".to_string(),
                 b'[' => "expressions (`[...]`) are not supported".to_string(),
@@ -233,6 +246,9 @@ pub fn parse_line(
             i += 1;
         }
         if digits == 0 {
+            // `X#1`, `X[..]`, `o<name>`, or a keyword such as `GOTO` or `sub`.
+            block.language |=
+                i < n && matches!(b[i], b'#' | b'[' | b'<' | b'a'..=b'z' | b'A'..=b'Z');
             return Err(err(
                 word_at,
                 format!("`{}` has no number after it", letter as char),
@@ -258,6 +274,7 @@ pub fn parse_line(
         if neg {
             value = -value;
         }
+        block.language |= letter == b'O' || (letter == b'M' && (value == 98.0 || value == 99.0));
         block.words.push(Word {
             letter,
             value,
@@ -266,6 +283,15 @@ pub fn parse_line(
         });
     }
     Ok(())
+}
+
+/// The comment text starts with `DEBUG,`, `PRINT,` or `MSG,` (any case, blanks before
+/// it allowed): a message the LinuxCNC and Fanuc front end shows.
+pub fn is_message_comment(text: &[u8]) -> bool {
+    let t = text.trim_ascii_start();
+    ["DEBUG,", "PRINT,", "MSG,"]
+        .iter()
+        .any(|k| t.len() >= k.len() && t[..k.len()].eq_ignore_ascii_case(k.as_bytes()))
 }
 
 #[cfg(test)]
