@@ -317,3 +317,39 @@ fn feed_hold_decelerates_to_rest_then_waits_for_cycle_start() {
         r.g.position()
     );
 }
+
+#[test]
+fn m0_pauses_after_the_buffer_empties_and_m1_is_ignored() {
+    // gcode.c: M0 sets PROGRAM_FLOW_PAUSED; the line's execution waits for the planner to
+    // empty (protocol_buffer_synchronize), then raises a feed hold at rest: Hold:0 until
+    // cycle start. Grbl 1.1 has no optional stop: M1 is read and ignored.
+    let mut r = rig_in(St::Idle);
+    assert_eq!(r.answer("G0X10Y10"), "ok");
+    r.run(30.0);
+    assert_eq!(r.g.state(), MachineState::Idle);
+    assert_eq!(r.answer("G1X20F600"), "ok");
+    // M0's answer comes only once the move before it has finished (1 s at 600 mm/min).
+    let out = r.send(b"M0\n");
+    assert!(!out.iter().any(|l| l == "ok"), "{out:?}");
+    assert_eq!(r.g.state(), MachineState::Run);
+    let out = r.run(2.0);
+    assert!(out.iter().any(|l| l == "ok"), "{out:?}");
+    assert_eq!(r.g.state(), MachineState::Hold(0));
+    // Lines sent while paused are taken but do not move until cycle start.
+    assert_eq!(r.answer("G1X30"), "ok");
+    let paused_at = r.g.tip();
+    r.run(1.0);
+    assert_eq!(r.g.tip(), paused_at, "held still");
+    r.send(b"~");
+    r.run(3.0);
+    assert_eq!(r.g.state(), MachineState::Idle);
+    // Work X30 is machine X−270.
+    assert!(
+        (r.g.position().x - (-270.0)).abs() < 1e-9,
+        "{}",
+        r.g.position()
+    );
+    // M1 does not stop.
+    assert_eq!(r.answer("M1"), "ok");
+    assert_eq!(r.g.state(), MachineState::Idle);
+}

@@ -163,6 +163,7 @@ pub fn run(a: DemoArgs) -> Result<i32> {
         pf.program.clone(),
         &opts,
         pf.planned_s / a.speed,
+        true,
     )?;
     let (moves, t) = emu.with(|g| {
         let end = g.log().last().map_or(0.0, |m| m.end_time);

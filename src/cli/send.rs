@@ -218,7 +218,7 @@ pub fn run(a: SendArgs) -> Result<i32> {
         program_path: Some(file.clone()),
         ..Default::default()
     };
-    let summary = stream_interactive(&mut link, program.clone(), &opts, pf.planned_s)?;
+    let summary = stream_interactive(&mut link, program.clone(), &opts, pf.planned_s, false)?;
     print_summary(&summary, &program, &journal);
     Ok(exit_code(&summary))
 }
@@ -252,12 +252,51 @@ fn level_for_send(
     Ok(lev.text)
 }
 
-/// Streams on a worker thread while this thread draws progress and watches Ctrl-C.
+/// The source line of the program pause the controller is in: the last `M0` among the
+/// lines answered (the lines after it are answered while it waits, a few at most).
+fn pause_line(program: &Program, acked: usize) -> usize {
+    let is_pause = |t: &str| {
+        let t = t.to_ascii_uppercase();
+        t.split(|c: char| !c.is_ascii_alphanumeric() && c != '.')
+            .any(|w| w == "M0" || w == "M00")
+    };
+    let answered = &program.lines[..acked.min(program.lines.len())];
+    answered
+        .iter()
+        .rev()
+        .take(64)
+        .find(|l| is_pause(&l.text))
+        .or(answered.last())
+        .map_or(0, |l| l.source_line)
+}
+
+/// Asks the operator at a pause: true to go on (Enter), false to stop (`stop`, or no
+/// input at all).
+fn operator_goes_on(bar: Option<&indicatif::ProgressBar>, what: &str) -> bool {
+    let ask = || {
+        eprint!("\n{what}, then press Enter (or type `stop`): ");
+        let _ = std::io::stderr().flush();
+        let mut answer = String::new();
+        let n = std::io::stdin().lock().read_line(&mut answer).unwrap_or(0);
+        (n, answer)
+    };
+    let (n, answer) = match bar {
+        Some(b) => b.suspend(ask),
+        None => ask(),
+    };
+    n > 0 && !answer.trim().eq_ignore_ascii_case("stop")
+}
+
+/// Streams `program` on a worker thread while this thread draws progress and watches
+/// Ctrl-C (a hold); the operator is asked at each
+/// tool change and program pause; with `simulated_operator` (the demo) pauses are resumed
+/// at once.
 pub(crate) fn stream_interactive(
     link: &mut SerialLink,
     program: Program,
     opts: &StreamOptions,
     planned_s: f64,
+    simulated_operator: bool,
 ) -> Result<Summary> {
     catch_interrupt();
     let (ctx, crx) = mpsc::channel::<Command>();
@@ -285,21 +324,25 @@ pub(crate) fn stream_interactive(
                     Event::ToolChange { idx, tool } => {
                         // The machine is at rest with everything before the M6 done.
                         let line = core.program().lines[*idx].source_line;
-                        let ask = || {
-                            eprint!(
-                                "\nline {line}: tool change — fit tool T{tool}, set its length, then press Enter (or type `stop`): "
-                            );
-                            let _ = std::io::stderr().flush();
-                            let mut answer = String::new();
-                            let n = std::io::stdin().lock().read_line(&mut answer).unwrap_or(0);
-                            (n, answer)
-                        };
-                        let (n, answer) = match &bar {
-                            Some(b) => b.suspend(ask),
-                            None => ask(),
-                        };
-                        let go = n > 0 && !answer.trim().eq_ignore_ascii_case("stop");
+                        let go = operator_goes_on(
+                            bar.as_ref(),
+                            &format!("line {line}: tool change — fit tool T{tool}, set its length"),
+                        );
                         let _ = tool_ctx.send(if go { Command::Continue } else { Command::Stop });
+                    }
+                    Event::Paused => {
+                        // The program's M0 (or the machine's hold button): cycle start goes on.
+                        let line = pause_line(core.program(), core.acked());
+                        let go = if simulated_operator {
+                            eprintln!("\nline {line}: program paused (M0); the simulated operator resumes");
+                            true
+                        } else {
+                            operator_goes_on(
+                                bar.as_ref(),
+                                &format!("line {line}: program paused (M0) — do what it asks"),
+                            )
+                        };
+                        let _ = tool_ctx.send(if go { Command::Resume } else { Command::Stop });
                     }
                     _ => {}
                 }

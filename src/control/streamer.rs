@@ -175,6 +175,10 @@ pub enum Event {
         idx: usize,
         tool: u32,
     },
+    /// The controller holds at rest although the operator did not ask for it: a program
+    /// pause (`M0`) or a hold from the machine's own button. Cycle start
+    /// ([`Command::Resume`]) goes on.
+    Paused,
     Finished(Outcome),
 }
 
@@ -236,6 +240,10 @@ pub struct StreamCore {
     splitter: LineSplitter,
     status: StatusTracker,
     status_after_answer: bool,
+    /// The operator asked for a hold (and has not resumed since).
+    operator_hold: bool,
+    /// [`Event::Paused`] was reported for the pause the machine is in.
+    pause_reported: bool,
     last_poll: f64,
     last_answer: f64,
     last_rx: f64,
@@ -268,6 +276,8 @@ impl StreamCore {
             splitter: LineSplitter::default(),
             status: StatusTracker::default(),
             status_after_answer: false,
+            operator_hold: false,
+            pause_reported: false,
             last_poll: f64::NEG_INFINITY,
             last_answer: 0.0,
             last_rx: 0.0,
@@ -348,8 +358,14 @@ impl StreamCore {
     /// An operator command.
     pub fn command(&mut self, now: f64, cmd: Command) {
         match cmd {
-            Command::Hold => self.urgent.push(realtime::FEED_HOLD),
-            Command::Resume => self.urgent.push(realtime::CYCLE_START),
+            Command::Hold => {
+                self.operator_hold = true;
+                self.urgent.push(realtime::FEED_HOLD);
+            }
+            Command::Resume => {
+                self.operator_hold = false;
+                self.urgent.push(realtime::CYCLE_START);
+            }
             Command::Realtime(b) => self.urgent.push(b),
             Command::Continue => {
                 if let Phase::ToolChange { idx } = self.phase {
@@ -573,6 +589,13 @@ impl StreamCore {
             self.events.push(Event::Executed { count: certain });
         }
         self.events.push(Event::Status(s));
+        let paused = state == MachineState::Hold(0)
+            && !self.operator_hold
+            && matches!(self.phase, Phase::Streaming | Phase::Draining);
+        if paused && !self.pause_reported {
+            self.events.push(Event::Paused);
+        }
+        self.pause_reported = paused;
         match self.phase.clone() {
             Phase::Hello { .. } => match state {
                 MachineState::Idle | MachineState::Check => self.setup_step(now, 0),

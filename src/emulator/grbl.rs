@@ -740,6 +740,20 @@ impl Grbl {
                     if needs_sync(mv) && !self.motion_idle() {
                         break;
                     }
+                    if let Move::Stop { optional } = mv {
+                        // gcode.c: M0 (program pause) waits for the buffer to empty, then
+                        // holds as a feed hold at rest does (Hold:0) until cycle start; Grbl
+                        // has no optional stop, M1 is read and ignored; check mode skips it.
+                        if !self.motion_idle() {
+                            break;
+                        }
+                        let pause = !optional && !self.check_mode;
+                        queue.pop_front();
+                        if pause {
+                            self.state = MachineState::Hold(0);
+                        }
+                        continue;
+                    }
                     if let Move::Probe { .. } = mv {
                         // motion_control.c `mc_probe_cycle`: sync, check the input, then
                         // move until it changes.

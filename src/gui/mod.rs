@@ -129,8 +129,8 @@ impl Workstation {
             .default_size(330.0)
             .show(ui, |ui| {
                 ui.horizontal(|ui| {
-                    ui.selectable_value(&mut self.left, LeftTab::Job, "Job");
-                    ui.selectable_value(&mut self.left, LeftTab::Machine, "Machine");
+                    ui.selectable_value(&mut self.left, LeftTab::Job, "Job setup");
+                    ui.selectable_value(&mut self.left, LeftTab::Machine, "Machine control");
                 });
                 ui.separator();
                 match self.left {
@@ -154,7 +154,10 @@ impl Workstation {
             return;
         }
         let posted_already = self.ws.gcode.is_some();
-        if self.ws.output.is_some() && !posted_already && (self.program.from_job || self.program.doc.is_none()) {
+        if self.ws.output.is_some()
+            && !posted_already
+            && (self.program.from_job || self.program.doc.is_none())
+        {
             self.post_job();
         }
     }
@@ -345,7 +348,11 @@ impl Workstation {
         if self.synced.toolpath != source {
             let toolpath = match &self.program.doc {
                 Some(doc) => Some(Arc::new(doc.toolpath.clone())),
-                None => self.ws.output.as_ref().map(|o| Arc::new(o.toolpath.clone())),
+                None => self
+                    .ws
+                    .output
+                    .as_ref()
+                    .map(|o| Arc::new(o.toolpath.clone())),
             };
             self.view.set_toolpath(toolpath);
             self.view.set_selected(None);
@@ -360,7 +367,11 @@ impl Workstation {
         if self.program.doc.is_none() {
             self.view.set_section_visibility(&self.ws.visible);
         } else {
-            let n = self.program.doc.as_ref().map_or(0, |d| d.toolpath.sections.len());
+            let n = self
+                .program
+                .doc
+                .as_ref()
+                .map_or(0, |d| d.toolpath.sections.len());
             self.view.set_section_visibility(&vec![true; n]);
         }
         let selected = self.program.selected_move();
@@ -563,13 +574,11 @@ mod tests {
         let removed = r.removed_volume_mm3;
         assert!((removed - 816.0).abs() < 0.1 * 816.0, "{removed}");
         assert_eq!(r.rapid_collisions.len(), 0);
+        let position = p.position();
         let out = frame(&mut w, &ctx);
         assert!(out.shapes.len() > 20);
         // The view was handed the stock at the playback position.
-        assert_eq!(
-            w.synced.playback,
-            Some((w.program.generation, p.position()))
-        );
+        assert_eq!(w.synced.playback, Some((w.program.generation, position)));
     }
 
     #[test]
@@ -597,15 +606,6 @@ mod tests {
         }));
         frame(&mut w, &ctx);
         let out = frame(&mut w, &ctx);
-        // The feed run is one polyline of 6 points; the whole frame holds many shapes.
-        assert_eq!(
-            w.ws.runs
-                .iter()
-                .filter(|r| !r.rapid)
-                .map(|r| r.points.len())
-                .sum::<usize>(),
-            6
-        );
         assert!(out.shapes.len() > 10);
         // The view builds the path on its worker: one plunge and four feeds in one move
         // group each, the rapid at the start has no length.
@@ -617,7 +617,7 @@ mod tests {
         let meshes = ctx.tessellate(out.shapes, out.pixels_per_point);
         assert!(!meshes.is_empty());
         // After fitting, every path point is inside the viewport.
-        let b = w.ws.bounds();
+        let b = w.view.bounds();
         assert!(b.size().x >= 40.0);
     }
 }

@@ -62,6 +62,7 @@ pub fn severity_color(s: Severity) -> Color32 {
     match s {
         Severity::Error => Color32::from_rgb(229, 57, 53),
         Severity::Warning => Color32::from_rgb(255, 167, 38),
+        Severity::Info => Color32::from_rgb(144, 202, 249),
     }
 }
 

@@ -118,6 +118,8 @@ struct Run {
     /// True once the machine was seen holding during this stream.
     held: bool,
     tool_change: Option<ToolChangePause>,
+    /// The controller paused by itself (the program's `M0`), waiting for Resume.
+    paused: bool,
     outcome: Option<StreamOutcome>,
 }
 
@@ -256,6 +258,13 @@ impl StreamPanel {
             .map(|t| t.tool)
     }
 
+    /// True while the program waits at a pause of its own (`M0`) for Resume.
+    pub fn is_paused(&self) -> bool {
+        self.run
+            .as_ref()
+            .is_some_and(|r| r.paused && r.outcome.is_none())
+    }
+
     /// The source line (1-based) running now, for the G-code view to highlight: the first
     /// line not certainly executed (the `M6` line while paused there); `None` when no
     /// stream runs.
@@ -326,6 +335,7 @@ impl StreamPanel {
             state: None,
             held: false,
             tool_change: None,
+            paused: false,
             outcome: None,
         });
         Ok(())
@@ -333,6 +343,9 @@ impl StreamPanel {
 
     /// Sends `command` to the running stream.
     pub fn command(&mut self, session: &SessionHandle, command: Command) -> Result<()> {
+        if let Some(run) = self.run.as_mut() {
+            run.paused &= command != Command::Resume;
+        }
         session.send(Request::StreamCommand(command)).map(|_| ())
     }
 
@@ -537,6 +550,12 @@ impl StreamPanel {
         if let Some(s) = state {
             ui.label(format!("Machine {s}"));
         }
+        if self.is_paused() {
+            ui.colored_label(
+                egui::Color32::from_rgb(255, 167, 38),
+                "Program paused (M0): do what the program asks, then Resume stream",
+            );
+        }
         if let Some(l) = self.current_line() {
             ui.label(format!("Running line {l}"));
         }
@@ -623,6 +642,7 @@ enum ToolChoice {
 fn on_stream_event(run: &mut Run, program: &Program, event: &Event) {
     match event {
         Event::Executed { count } => run.progressed(*count),
+        Event::Paused => run.paused = true,
         Event::Status(s) => run.set_state(s.state),
         Event::ToolChange { idx, tool } => {
             run.progressed(*idx);

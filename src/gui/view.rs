@@ -648,7 +648,7 @@ impl View3d {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::toolpath::{ArcDir, Move, Plane, Section};
+    use crate::toolpath::Section;
 
     #[test]
     fn top_view_maps_x_right_and_y_up() {
