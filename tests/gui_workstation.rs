@@ -166,8 +166,13 @@ fn a_whole_job_from_the_job_file_to_the_finished_stream_on_the_simulated_machine
             break;
         }
         if state(w) == Some(MachineState::Hold(0)) {
-            // An M0 of the program: the tool change is done, resume.
-            h.run();
+            // An M0 of the program: the stream says so; the tool change is done, resume.
+            wait_for(&mut h, 10, "the pause notice", |w| {
+                w.machine.stream.as_ref().is_some_and(|s| s.is_paused())
+            });
+            assert!(h
+                .query_by_label("Program paused (M0): do what the program asks, then Resume stream")
+                .is_some());
             h.get_by_label("Resume stream").click();
             pauses += 1;
             wait_for(&mut h, 10, "the program to go on", |w| {

@@ -380,10 +380,17 @@ impl Workstation {
             self.synced.selected = selected;
         }
         self.sync_playback();
+        // The live tool, drawn as the job's tool of that number (the controller's `$G`
+        // says which), or as a 6 mm cutter when the job does not know it.
+        let cutter = self.machine.panel.live().and_then(|l| {
+            let n = l.parser.as_ref().and_then(|p| p.tool())?;
+            let tools = &self.ws.job.as_ref()?.tools;
+            tools.get(n).map(|t| t.cutter.clone())
+        });
         let tool = self.machine.tool_position().map(|tip| ToolGlyph {
             tip,
-            diameter: 6.0,
-            length: 20.0,
+            diameter: cutter.as_ref().map_or(6.0, |c| c.diameter),
+            length: cutter.as_ref().map_or(20.0, |c| c.flute_length.max(5.0)),
         });
         self.view.set_tool(tool);
     }
