@@ -119,7 +119,7 @@ impl Workstation {
             .show(ui, |ui| self.log(ui));
         egui::Panel::right("program")
             .resizable(true)
-            .default_size(420.0)
+            .default_size(380.0)
             .show(ui, |ui| {
                 let line = self.machine.current_line();
                 self.program.show(ui, line);
