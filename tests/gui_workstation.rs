@@ -83,6 +83,24 @@ fn a_whole_job_from_the_job_file_to_the_finished_stream_on_the_simulated_machine
         "the job changes tools"
     );
     let lines = doc.line_count();
+    // The posted program keeps the job's operations apart (coloured by operation in 3D).
+    let sections: Vec<&str> = doc
+        .toolpath
+        .sections
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect();
+    let operations: Vec<&str> = h
+        .state()
+        .ws
+        .job
+        .as_ref()
+        .unwrap()
+        .operations
+        .iter()
+        .map(|o| o.name.as_str())
+        .collect();
+    assert_eq!(sections, operations);
     // The G-code view lists the program by line; the 3D view was given its toolpath.
     assert!(h.query_by_label("line 1").is_some());
     h.state_mut().view.wait();

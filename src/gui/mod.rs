@@ -363,16 +363,14 @@ impl Workstation {
             self.synced.playback = None;
             self.refit = true;
         }
-        // Per-operation visibility applies to the job's own sections.
-        if self.program.doc.is_none() {
-            self.view.set_section_visibility(&self.ws.visible);
-        } else {
-            let n = self
-                .program
-                .doc
-                .as_ref()
-                .map_or(0, |d| d.toolpath.sections.len());
-            self.view.set_section_visibility(&vec![true; n]);
+        // The job panel's per-operation visibility applies to the job's sections, which a
+        // posted program of the job has too (one per operation).
+        let sections = self.program.doc.as_ref().map(|d| d.toolpath.sections.len());
+        match sections {
+            Some(n) if !(self.program.from_job && n == self.ws.visible.len()) => {
+                self.view.set_section_visibility(&vec![true; n])
+            }
+            _ => self.view.set_section_visibility(&self.ws.visible),
         }
         let selected = self.program.selected_move();
         if selected != self.synced.selected {

@@ -10,7 +10,7 @@ use crate::gcode::{self, check_reader, Diagnostic, Dialect, LintOptions, LintRep
 use crate::geom::DVec3;
 use crate::machine::Machine;
 use crate::post::{Post, Posted};
-use crate::toolpath::{Move, Toolpath};
+use crate::toolpath::{Move, Section, Toolpath};
 use std::ops::Range;
 use std::path::Path;
 
@@ -103,6 +103,17 @@ pub struct ProgramDoc {
 impl ProgramDoc {
     /// Reads `text` as `reading` says: interprets it into canon and checks it.
     pub fn from_text(name: &str, text: String, reading: &Reading) -> Result<ProgramDoc> {
+        Self::read(name, text, reading, None)
+    }
+
+    /// [`ProgramDoc::from_text`], the canon cut into the sections that begin at the given
+    /// lines (a post's operations) instead of one per tool.
+    fn read(
+        name: &str,
+        text: String,
+        reading: &Reading,
+        sections: Option<(&[usize], &[String])>,
+    ) -> Result<ProgramDoc> {
         let lines = line_ranges(&text);
         let mut options = Options::new(reading.dialect);
         options.start = reading.start;
@@ -129,7 +140,10 @@ impl ProgramDoc {
             }
             None => (read.diagnostics, None),
         };
-        let toolpath = read.toolpath;
+        let toolpath = match sections {
+            Some((starts, names)) => resection(read.toolpath, starts, names),
+            None => read.toolpath,
+        };
         let mut line_move = vec![NO_MOVE; lines.len()];
         let mut section_starts = Vec::with_capacity(toolpath.sections.len());
         let mut global = 0usize;
@@ -164,7 +178,8 @@ impl ProgramDoc {
         machine: &Machine,
     ) -> Result<ProgramDoc> {
         let reading = Reading::for_machine(machine.clone(), Some(post));
-        ProgramDoc::from_text(name, posted.text.clone(), &reading)
+        let sections = (&posted.section_lines[..], &posted.section_names[..]);
+        ProgramDoc::read(name, posted.text.clone(), &reading, Some(sections))
     }
 
     /// Reads the G-code file at `path` (any program, not only swarf's own).
@@ -267,9 +282,102 @@ fn line_ranges(text: &str) -> Vec<Range<usize>> {
     out
 }
 
+/// `tp` (one section per tool, as the interpreter reads it) cut into sections that begin
+/// at source lines `starts`, named `names`; what comes before the first start joins the
+/// first section. Each section keeps the tool its first move was cut with.
+fn resection(tp: Toolpath, starts: &[usize], names: &[String]) -> Toolpath {
+    if starts.is_empty() {
+        return tp;
+    }
+    let mut out: Vec<Section> = names.iter().map(Section::new).collect();
+    out.resize_with(starts.len(), Section::default);
+    for s in tp.sections {
+        for (m, line) in s.moves.into_iter().zip(s.source_lines) {
+            let k = starts
+                .partition_point(|&l| l <= line as usize)
+                .saturating_sub(1);
+            let section = &mut out[k];
+            if section.moves.is_empty() {
+                section.tool = s.tool;
+                section.tool_description.clone_from(&s.tool_description);
+            }
+            section.moves.push(m);
+            section.source_lines.push(line);
+        }
+    }
+    out.retain(|s| !s.moves.is_empty());
+    Toolpath {
+        name: tp.name,
+        sections: out,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_posted_program_has_one_section_per_operation_even_with_one_tool() {
+        // Two operations with the same tool: the interpreter alone sees one tool section,
+        // the posted program's section lines give back both, by name and move.
+        let mut tp = Toolpath::new("two");
+        for (name, y) in [("first", 0.0), ("second", 10.0)] {
+            let mut s = Section::new(name);
+            s.tool = Some(1);
+            s.rapid(DVec3::new(0.0, y, 5.0));
+            s.linear(DVec3::new(0.0, y, -1.0), 300.0);
+            s.linear(DVec3::new(20.0, y, -1.0), 600.0);
+            s.rapid(DVec3::new(20.0, y, 5.0));
+            tp.sections.push(s);
+        }
+        let machine = Machine::load("grbl-3018").unwrap();
+        let post = Post::load(&machine.default_post).unwrap();
+        let ctx = crate::post::PostContext {
+            program: "two".into(),
+            machine: Some(&machine),
+            date: Some("2026-12-17".into()),
+            estimated_time_s: None,
+        };
+        let posted = crate::post::write(&tp, &post, &ctx).unwrap();
+        assert_eq!(posted.section_lines.len(), 2);
+        let doc = ProgramDoc::from_posted("two", &posted, &post, &machine).unwrap();
+        let names: Vec<&str> = doc
+            .toolpath
+            .sections
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect();
+        assert_eq!(names, ["first", "second"]);
+        // The second operation's feed along Y10 is in the second section, and its line
+        // maps to that move and back.
+        let line = (1..=doc.line_count())
+            .find(|&l| {
+                doc.line(l)
+                    .is_some_and(|t| t.contains("X20 Y10") || t.contains("Y10"))
+            })
+            .expect("a line of the second operation");
+        assert!(
+            line >= posted.section_lines[1],
+            "{line} {:?}",
+            posted.section_lines
+        );
+        let m = doc.move_of_line(line).expect("its move");
+        assert_eq!(m.section, 1);
+        assert_eq!(doc.line_of_move(m), Some(line));
+        // Each section holds its own operation's two feed moves.
+        for (k, y) in [(0, 0.0), (1, 10.0)] {
+            let feeds: Vec<DVec3> = doc.toolpath.sections[k]
+                .moves
+                .iter()
+                .filter_map(|m| match m {
+                    Move::Linear { to, .. } => Some(*to),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(feeds.len(), 2, "section {k}: {feeds:?}");
+            assert!(feeds.iter().all(|p| (p.y - y).abs() < 1e-9), "{feeds:?}");
+        }
+    }
 
     const SQUARE: &str = "%\n\
         (a square, 2 mm deep)\n\

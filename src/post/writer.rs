@@ -42,12 +42,18 @@ pub struct Posted {
     pub canon: Vec<Move>,
     /// Lines of text.
     pub lines: usize,
+    /// The 1-based line where each section of the toolpath begins (its first line in the
+    /// body), so a reader of `text` can tell the operations apart.
+    pub section_lines: Vec<usize>,
+    /// The name of each section (the operation's), in the same order.
+    pub section_names: Vec<String>,
 }
 
 /// Posts `tp` with `post`.
 pub fn write(tp: &Toolpath, post: &Post, ctx: &PostContext) -> Result<Posted> {
     let mut w = Writer::new(&post.def, tp, ctx);
     for s in &tp.sections {
+        w.section_starts.push(w.body.len());
         for m in &s.moves {
             w.emit(m)?;
         }
@@ -75,6 +81,8 @@ struct Writer<'a> {
     words: Vec<(u8, String)>,
     canon: Vec<Move>,
     rewrites: Vec<(String, usize)>,
+    /// `body` length when each toolpath section began.
+    section_starts: Vec<usize>,
     /// Canon position (of the output, after rewrites).
     pos: Option<DVec3>,
     /// Position of the input canon, and whether a retract of the post left it.
@@ -160,6 +168,7 @@ impl<'a> Writer<'a> {
             words: Vec::new(),
             canon: Vec::new(),
             rewrites: Vec::new(),
+            section_starts: Vec::new(),
             pos: None,
             input_pos: None,
             displaced: false,
@@ -976,9 +985,19 @@ impl<'a> Writer<'a> {
             lines += 1;
         }
         let mut n = def.lines.number_start;
-        for (kind, line) in header.iter().chain(&body).chain(&footer) {
+        // Body index of each section's first line → its line in the text.
+        let mut section_lines = Vec::with_capacity(self.section_starts.len());
+        let body_at = |i: usize| i.checked_sub(header.len()).filter(|&b| b < body.len());
+        for (i, (kind, line)) in header.iter().chain(&body).chain(&footer).enumerate() {
             if line.is_empty() {
                 continue;
+            }
+            if let Some(b) = body_at(i) {
+                while section_lines.len() < self.section_starts.len()
+                    && self.section_starts[section_lines.len()] <= b
+                {
+                    section_lines.push(lines + 1);
+                }
             }
             let start = text.len();
             if def.lines.numbers && *kind == Kind::Code {
@@ -1010,11 +1029,17 @@ impl<'a> Writer<'a> {
             text.push_str(eol);
             lines += 1;
         }
+        // Sections that wrote nothing of their own begin where the footer does.
+        while section_lines.len() < self.section_starts.len() {
+            section_lines.push(lines + 1);
+        }
         Ok(Posted {
             text,
             rewrites,
             canon: self.canon,
             lines,
+            section_lines,
+            section_names: tp.sections.iter().map(|s| s.name.clone()).collect(),
         })
     }
 }
