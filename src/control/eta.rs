@@ -9,7 +9,7 @@
 //! ask), so the figure is the planner's own at that override rather than a scaled guess.
 
 use crate::machine::Machine;
-use crate::sim::planner::{Planner, PlannerConfig};
+use crate::sim::planner::{plan_blocks, PlannerConfig};
 use crate::toolpath::Toolpath;
 use glam::DVec3;
 use std::collections::HashMap;
@@ -30,32 +30,21 @@ impl LineTimes {
     /// records when the last block of each source line ends. Canon without source lines
     /// (not read from G-code) counts as line 0.
     pub fn plan(toolpath: &Toolpath, cfg: &PlannerConfig, start: Option<DVec3>) -> LineTimes {
-        let mut planner = Planner::with_config(cfg.clone());
-        planner.set_position(
-            start
-                .or_else(|| toolpath.first_position())
-                .unwrap_or(DVec3::ZERO),
-        );
+        let start = start
+            .or_else(|| toolpath.first_position())
+            .unwrap_or(DVec3::ZERO);
         let mut ends: Vec<(usize, f64)> = Vec::new();
-        let mut record = |planner: &mut Planner| {
-            for b in planner.drain() {
-                let line = b.tag as usize;
-                match ends.last_mut() {
-                    Some((l, t)) if *l == line => *t = t.max(b.end_time),
-                    _ => ends.push((line, b.end_time)),
-                }
-            }
+        let line_of = |section: usize, i: usize| {
+            let lines = &toolpath.sections[section].source_lines;
+            u64::from(lines.get(i).copied().unwrap_or(0))
         };
-        for section in &toolpath.sections {
-            for (i, m) in section.moves.iter().enumerate() {
-                let line = section.source_lines.get(i).copied().unwrap_or(0);
-                planner.push(m, u64::from(line));
-                record(&mut planner);
+        let total = plan_blocks(toolpath, cfg, start, line_of, |b| {
+            let line = b.tag as usize;
+            match ends.last_mut() {
+                Some((l, t)) if *l == line => *t = t.max(b.end_time),
+                _ => ends.push((line, b.end_time)),
             }
-        }
-        planner.flush();
-        record(&mut planner);
-        let total = planner.clock();
+        });
         // Source lines run in order; keep the table sorted and its times monotone even if
         // a program's canon came out of order.
         ends.sort_by_key(|&(l, _)| l);

@@ -986,6 +986,29 @@ pub fn estimate(toolpath: &Toolpath, machine: &Machine) -> TimeEstimate {
     estimate_with(toolpath, &PlannerConfig::from_machine(machine), None)
 }
 
+/// Plans `toolpath` with `cfg` from `start`, each move tagged `tag(section, index)`, and
+/// hands every executed block to `on_block` in order; returns the planner's clock at the
+/// end (the program's time, s).
+pub fn plan_blocks(
+    toolpath: &Toolpath,
+    cfg: &PlannerConfig,
+    start: DVec3,
+    tag: impl Fn(usize, usize) -> u64,
+    mut on_block: impl FnMut(ExecutedBlock),
+) -> f64 {
+    let mut p = Planner::with_config(cfg.clone());
+    p.set_position(start);
+    for (si, s) in toolpath.sections.iter().enumerate() {
+        for (i, m) in s.moves.iter().enumerate() {
+            p.push(m, tag(si, i));
+            p.drain().for_each(&mut on_block);
+        }
+    }
+    p.flush();
+    p.drain().for_each(&mut on_block);
+    p.clock()
+}
+
 /// Estimates the run time with explicit planner parameters, from `start` (`None`: the
 /// first motion target). The naive time uses the slowest axis rate for rapids.
 pub fn estimate_with(
@@ -993,11 +1016,9 @@ pub fn estimate_with(
     cfg: &PlannerConfig,
     start: Option<DVec3>,
 ) -> TimeEstimate {
-    let mut p = Planner::with_config(cfg.clone());
     let start = start
         .or_else(|| toolpath.first_position())
         .unwrap_or(DVec3::ZERO);
-    p.set_position(start);
     let mut est = TimeEstimate {
         section_time_s: vec![0.0; toolpath.sections.len()],
         ..Default::default()
@@ -1020,19 +1041,13 @@ pub fn estimate_with(
             *s += dt;
         }
     };
-    for (si, s) in toolpath.sections.iter().enumerate() {
-        for m in &s.moves {
-            p.push(m, si as u64);
-            for b in p.drain() {
-                account(&mut est, b);
-            }
-        }
-    }
-    p.flush();
-    for b in p.drain() {
-        account(&mut est, b);
-    }
-    est.time_s = p.clock();
+    est.time_s = plan_blocks(
+        toolpath,
+        cfg,
+        start,
+        |section, _| section as u64,
+        |b| account(&mut est, b),
+    );
     let rapid = cfg.max_rate.x.min(cfg.max_rate.y).min(cfg.max_rate.z);
     est.naive_time_s = toolpath.naive_time(Some(start), rapid);
     est
