@@ -327,6 +327,31 @@ pub struct ToolSpec {
 }
 
 impl ToolSpec {
+    /// A tool of `kind` and `diameter` numbered `number`, everything else left to the
+    /// defaults of its kind.
+    pub fn new(number: u32, kind: &str, diameter: f64) -> ToolSpec {
+        ToolSpec {
+            number,
+            name: None,
+            kind: kind.into(),
+            diameter,
+            corner_radius: None,
+            angle: None,
+            tip_diameter: None,
+            flute_length: None,
+            shank_diameter: None,
+            stick_out: None,
+            holder_diameter: None,
+            holder_length: None,
+            flutes: None,
+            feed: None,
+            plunge_feed: None,
+            spindle_rpm: None,
+            stepover: None,
+            stepdown: None,
+        }
+    }
+
     /// Validates the spec and turns it into a [`Tool`].
     pub fn build(&self) -> Result<Tool> {
         let shape = match self.kind.to_ascii_lowercase().as_str() {

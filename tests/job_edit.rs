@@ -417,26 +417,7 @@ fn common_keys_have_schema_entries_and_are_checked() {
         assert_eq!(f.min, Limit::Exclusive(0.0));
     }
     // A tool spec writes only what it says.
-    let t = ToolSpec {
-        number: 3,
-        name: None,
-        kind: "ball".into(),
-        diameter: 3.0,
-        corner_radius: None,
-        angle: None,
-        tip_diameter: None,
-        flute_length: None,
-        shank_diameter: None,
-        stick_out: None,
-        holder_diameter: None,
-        holder_length: None,
-        flutes: None,
-        feed: None,
-        plunge_feed: None,
-        spindle_rpm: None,
-        stepover: None,
-        stepdown: None,
-    };
+    let t = ToolSpec::new(3, "ball", 3.0);
     let text = toml::to_string(&t).unwrap();
     assert_eq!(text.lines().count(), 3, "{text}");
 }

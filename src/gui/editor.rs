@@ -672,24 +672,8 @@ impl Editor {
 /// A new flat end mill numbered `number`.
 fn new_tool(number: u32) -> ToolSpec {
     ToolSpec {
-        number,
         name: Some(format!("tool {number}")),
-        kind: "flat".into(),
-        diameter: 6.0,
-        corner_radius: None,
-        angle: None,
-        tip_diameter: None,
-        flute_length: None,
-        shank_diameter: None,
-        stick_out: None,
-        holder_diameter: None,
-        holder_length: None,
-        flutes: None,
-        feed: None,
-        plunge_feed: None,
-        spindle_rpm: None,
-        stepover: None,
-        stepdown: None,
+        ..ToolSpec::new(number, "flat", 6.0)
     }
 }
 

@@ -62,6 +62,8 @@ pub struct Workstation {
     /// The machine tab.
     pub machine: MachineTab,
     pub left: LeftTab,
+    /// The workspace's `outputs` last posted (or tried).
+    posted_output: u64,
 }
 
 impl Workstation {
@@ -89,6 +91,7 @@ impl Workstation {
             program: program_pane::ProgramPane::default(),
             machine: MachineTab::default(),
             left: LeftTab::Job,
+            posted_output: 0,
         }
     }
 
@@ -150,14 +153,12 @@ impl Workstation {
     /// A new job output is posted at once and shown in the program pane, unless the pane
     /// shows a program opened from a file.
     fn follow_job_output(&mut self) {
-        if self.synced.toolpath.1 == self.ws.outputs {
+        // Once per output: a post that fails says so once, not every frame.
+        if self.posted_output == self.ws.outputs {
             return;
         }
-        let posted_already = self.ws.gcode.is_some();
-        if self.ws.output.is_some()
-            && !posted_already
-            && (self.program.from_job || self.program.doc.is_none())
-        {
+        self.posted_output = self.ws.outputs;
+        if self.ws.output.is_some() && (self.program.from_job || self.program.doc.is_none()) {
             self.post_job();
         }
     }
@@ -380,15 +381,16 @@ impl Workstation {
         self.sync_playback();
         // The live tool, drawn as the job's tool of that number (the controller's `$G`
         // says which), or as a 6 mm cutter when the job does not know it.
-        let cutter = self.machine.panel.live().and_then(|l| {
+        let live = self.machine.panel.live();
+        let cutter = live.as_ref().and_then(|l| {
             let n = l.parser.as_ref().and_then(|p| p.tool())?;
             let tools = &self.ws.job.as_ref()?.tools;
-            tools.get(n).map(|t| t.cutter.clone())
+            tools.get(n).map(|t| &t.cutter)
         });
-        let tool = self.machine.tool_position().map(|tip| ToolGlyph {
+        let tool = live.as_ref().and_then(|l| l.wpos()).map(|tip| ToolGlyph {
             tip,
-            diameter: cutter.as_ref().map_or(6.0, |c| c.diameter),
-            length: cutter.as_ref().map_or(20.0, |c| c.flute_length.max(5.0)),
+            diameter: cutter.map_or(6.0, |c| c.diameter),
+            length: cutter.map_or(20.0, |c| c.flute_length.max(5.0)),
         });
         self.view.set_tool(tool);
     }
