@@ -12,8 +12,10 @@ pub struct ProgramLine {
     /// The text to send, without its `\n`.
     pub text: String,
     /// True when the line may put motion in the planner (axis words, arcs, homing
-    /// returns): used to bound how many lines the planner still holds. Erring towards
-    /// `true` only makes the "certainly executed" estimate more cautious.
+    /// returns): used to bound how many lines the planner still holds. Counting back from
+    /// the last answered line, each such line takes one planner slot, so a line marked
+    /// here that adds no block would let an earlier motion count as done: mark only what
+    /// can add blocks.
     pub motion: bool,
     /// Seconds of dwell the line asks for (`G4 P…`): the controller stays silent that long.
     pub dwell_s: f64,
@@ -50,14 +52,14 @@ impl ProgramLine {
             // Axis words and arcs; spindle starts, dwells and tool changes, which a
             // planner may hold as delays; homing returns.
             text.contains(['X', 'Y', 'Z', 'I', 'J', 'K', 'R', 'S'])
-                || text.contains("G28")
-                || text.contains("G30")
-                || text.contains("M3")
-                || text.contains("M4")
-                || text.contains("M6")
-                || has_g(&text, 4)
+                || has_word(&text, 'G', 28)
+                || has_word(&text, 'G', 30)
+                || has_word(&text, 'M', 3)
+                || has_word(&text, 'M', 4)
+                || has_word(&text, 'M', 6)
+                || has_word(&text, 'G', 4)
         };
-        let dwell_s = if !is_dollar && has_g(&text, 4) {
+        let dwell_s = if !is_dollar && has_word(&text, 'G', 4) {
             word_value(&text, 'P').unwrap_or(0.0).max(0.0)
         } else {
             0.0
@@ -149,30 +151,6 @@ fn word_spans(text: &str, letter: char) -> impl Iterator<Item = (usize, usize, f
     })
 }
 
-/// True when `text` holds the G word `G<n>` (exactly, so `G4` is not `G40`).
-fn has_g(text: &str, n: u32) -> bool {
-    let b = text.as_bytes();
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == b'G' {
-            let start = i + 1;
-            let mut j = start;
-            while j < b.len() && (b[j].is_ascii_digit() || b[j] == b'.') {
-                j += 1;
-            }
-            if let Ok(v) = text[start..j].parse::<f64>() {
-                if (v - n as f64).abs() < 1e-9 {
-                    return true;
-                }
-            }
-            i = j.max(i + 1);
-        } else {
-            i += 1;
-        }
-    }
-    false
-}
-
 impl Program {
     /// Cleans every line of `text`, dropping those left empty.
     pub fn from_text(text: &str) -> Program {
@@ -243,6 +221,10 @@ mod tests {
         assert_eq!(p.lines[2].dwell_s, 0.5);
         assert_eq!(p.lines[4].dwell_s, 0.0);
         assert!(p.lines[5].motion);
+        // Words, not text: M30 ends the program and adds no block; G28.1 only stores.
+        let q = Program::from_text("M30\nM3\nG28.1\nG28\nM6T2\n");
+        let motion: Vec<bool> = q.lines.iter().map(|l| l.motion).collect();
+        assert_eq!(motion, [false, true, false, true, true]);
     }
 
     #[test]
