@@ -353,30 +353,7 @@ fn plan_face(
 
 /// Which nodes of the grid lie in `domain` (scan lines over its flattened loops).
 fn rasterise(domain: &Region, origin: DVec2, h: f64, nx: usize, ny: usize) -> Vec<bool> {
-    let polys = domain.to_polylines(0.05 * h);
-    let mut inside = vec![false; nx * ny];
-    let mut xs = Vec::new();
-    for j in 0..ny {
-        let y = origin.y + j as f64 * h;
-        xs.clear();
-        for pl in &polys {
-            for k in 0..pl.len() {
-                let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
-                if (a.y <= y) != (b.y <= y) {
-                    xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
-                }
-            }
-        }
-        xs.sort_by(f64::total_cmp);
-        for pair in xs.chunks_exact(2) {
-            let i0 = ((pair[0] - origin.x) / h).ceil().max(0.0) as usize;
-            let i1 = (((pair[1] - origin.x) / h).floor() + 1.0).clamp(0.0, nx as f64) as usize;
-            for i in i0..i1 {
-                inside[j * nx + i] = true;
-            }
-        }
-    }
-    inside
+    crate::geom::scanline::nodes_inside(&domain.to_polylines(0.05 * h), origin, h, nx, ny)
 }
 
 /// Lines and arcs through `pl` within `tol` as a pass at Z 0.

@@ -348,18 +348,10 @@ fn zigzag_rows(domain: &Region, z: f64, stepover: f64, angle: f64, tol: f64) -> 
     let n = ((y1 - y0) / stepover).ceil().max(1.0) as usize;
     let h = (y1 - y0) / n as f64;
     let mut rows = Vec::new();
+    let mut xs = Vec::new();
     for j in 0..n {
         let y = y0 + (j as f64 + 0.5) * h;
-        let mut xs = Vec::new();
-        for pl in &polys {
-            for k in 0..pl.len() {
-                let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
-                if (a.y <= y) != (b.y <= y) {
-                    xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
-                }
-            }
-        }
-        xs.sort_by(f64::total_cmp);
+        crate::geom::scanline::crossings(&polys, y, &mut xs);
         for pair in xs.chunks_exact(2) {
             if pair[1] - pair[0] > 1e-6 {
                 let a = rot.rotate(DVec2::new(pair[0], y)).extend(z);

@@ -114,39 +114,13 @@ fn band(spans: &[crate::sim::dexel::Span], lo: f64, hi: f64) -> f64 {
 /// The cells of `grid` whose centres lie inside `region` (even-odd along each row of
 /// centres), row by row.
 pub fn mask(region: &Region, grid: &crate::sim::Grid, tolerance: f64) -> Vec<bool> {
-    let mut out = vec![false; grid.cells()];
     if region.is_empty() {
-        return out;
+        return vec![false; grid.cells()];
     }
     let polys = region.to_polylines(tolerance);
     let h = grid.resolution;
-    let mut xs: Vec<f64> = Vec::new();
-    for j in 0..grid.ny {
-        let y = grid.origin.y + (j as f64 + 0.5) * h;
-        xs.clear();
-        for p in &polys {
-            for k in 0..p.len() {
-                let (a, b) = (p[k], p[(k + 1) % p.len()]);
-                // Half-open in y, so a vertex on the row counts once.
-                if (a.y <= y) != (b.y <= y) {
-                    xs.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
-                }
-            }
-        }
-        xs.sort_by(f64::total_cmp);
-        for pair in xs.chunks_exact(2) {
-            let i0 = ((pair[0] - grid.origin.x) / h - 0.5).ceil().max(0.0) as usize;
-            let i1 = ((pair[1] - grid.origin.x) / h - 0.5).floor();
-            if i1 < 0.0 {
-                continue;
-            }
-            let i1 = (i1 as usize).min(grid.nx.saturating_sub(1));
-            for i in i0..=i1 {
-                out[j * grid.nx + i] = true;
-            }
-        }
-    }
-    out
+    let centre = grid.origin + DVec2::splat(0.5 * h);
+    crate::geom::scanline::nodes_inside(&polys, centre, h, grid.nx, grid.ny)
 }
 
 /// The union of the flagged cells' squares, one rectangle per run of a row.

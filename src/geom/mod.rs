@@ -11,6 +11,7 @@ pub mod generate;
 pub mod mesh;
 pub mod obj;
 pub mod region;
+pub mod scanline;
 pub mod silhouette;
 pub mod slice;
 pub mod stl;
