@@ -67,6 +67,9 @@ pub struct ErrorData {
     pub location: Location,
     pub message: String,
     pub hint: Option<String>,
+    /// The setting (dotted TOML key, `z.max_rate`, `chip_load[2]`) the error is about,
+    /// for a caller holding the file's text to turn into its line ([`Error::locate_key`]).
+    pub key: Option<String>,
 }
 
 /// An error with its location and an optional hint on how to fix it. Boxed, so that
@@ -98,6 +101,7 @@ impl Error {
             location: Location::default(),
             message: message.into(),
             hint: None,
+            key: None,
         }))
     }
     /// Malformed input.
@@ -132,6 +136,21 @@ impl Error {
         self
     }
     /// Sets the 1-based line.
+    /// Names the setting the error is about (see [`ErrorData::key`]).
+    pub fn at_key(mut self, key: impl Into<String>) -> Self {
+        self.key = Some(key.into());
+        self
+    }
+    /// Gives the error the line of its setting in the TOML `text`, when it names one that
+    /// is there and has no line yet.
+    pub fn locate_key(mut self, text: &str) -> Self {
+        if self.location.line.is_none() {
+            if let Some(line) = self.key.as_deref().and_then(|k| toml_key_line(text, k)) {
+                self.location.line = Some(line);
+            }
+        }
+        self
+    }
     pub fn at_line(mut self, line: usize) -> Self {
         self.location.line = Some(line);
         self
@@ -229,9 +248,55 @@ pub fn from_toml(err: toml::de::Error, text: &str, path: Option<&Path>) -> Error
     e
 }
 
+/// The 1-based line where the value of `key` (dotted, with `[i]` for an array element:
+/// `x.max_rate`, `chip_load[2]`) starts in the TOML `text`, if the text parses and holds it.
+pub fn toml_key_line(text: &str, key: &str) -> Option<usize> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut span = root.span();
+    let mut value: Option<&DeValue> = None;
+    let mut table = root.get_ref();
+    for part in key.split('.') {
+        let (name, index) = match part.split_once('[') {
+            Some((n, i)) => (n, Some(i.trim_end_matches(']').parse::<usize>().ok()?)),
+            None => (part, None),
+        };
+        if let Some(v) = value {
+            table = match v {
+                DeValue::Table(t) => t,
+                _ => return None,
+            };
+        }
+        let (_, v) = table.iter().find(|(k, _)| k.get_ref() == name)?;
+        span = v.span();
+        let mut v = v.get_ref();
+        if let Some(i) = index {
+            let DeValue::Array(a) = v else { return None };
+            let e = a.get(i)?;
+            span = e.span();
+            v = e.get_ref();
+        }
+        value = Some(v);
+    }
+    Some(text.get(..span.start)?.matches('\n').count() + 1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_settings_key_gives_its_line() {
+        let text = "name = \"m\"\ncurve = [\n  [1.0, 2.0],\n  [3.0, 0.0],\n]\n\n[x]\nmin = -1\nmax_rate = -5 # bad\n";
+        assert_eq!(toml_key_line(text, "name"), Some(1));
+        assert_eq!(toml_key_line(text, "x.max_rate"), Some(9));
+        assert_eq!(toml_key_line(text, "curve[1]"), Some(4));
+        assert_eq!(toml_key_line(text, "x.nothing"), None);
+        assert_eq!(toml_key_line(text, "curve[7]"), None);
+        assert_eq!(toml_key_line("not = [toml", "not"), None);
+        let e = Error::invalid("bad").at_key("x.max_rate").locate_key(text);
+        assert_eq!(e.location.line, Some(9));
+    }
 
     #[test]
     fn line_column_counts_from_one() {

@@ -119,9 +119,12 @@ impl Machine {
         if m.id.is_empty() {
             m.id = id.to_string();
         }
-        m.validate().map_err(|e| match path {
-            Some(p) => e.in_file(p),
-            None => e,
+        m.validate().map_err(|e| {
+            let e = e.locate_key(text);
+            match path {
+                Some(p) => e.in_file(p),
+                None => e,
+            }
         })?;
         Ok(m)
     }
@@ -143,48 +146,56 @@ impl Machine {
         Err(crate::error::not_named("machine", name_or_path, BUILTIN))
     }
 
-    /// Checks that limits are consistent.
+    /// Checks that limits are consistent; an error names the setting it is about
+    /// ([`Error::at_key`]).
     pub fn validate(&self) -> Result<()> {
         for (axis, a) in [("x", &self.x), ("y", &self.y), ("z", &self.z)] {
             if !(a.min.is_finite() && a.max.is_finite() && a.min < a.max) {
                 return Err(Error::invalid(format!(
                     "axis {axis}: min ({}) must be below max ({})",
                     a.min, a.max
-                )));
+                ))
+                .at_key(format!("{axis}.max")));
             }
-            let positive = |v: f64| v.is_finite() && v > 0.0;
-            if !(positive(a.max_rate) && positive(a.acceleration)) {
-                return Err(Error::invalid(format!(
-                    "axis {axis}: max_rate ({}) and acceleration ({}) must be positive numbers",
-                    a.max_rate, a.acceleration
-                )));
+            for (name, v) in [("max_rate", a.max_rate), ("acceleration", a.acceleration)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(Error::invalid(format!(
+                        "axis {axis}: {name} must be a positive number, not {v}"
+                    ))
+                    .at_key(format!("{axis}.{name}")));
+                }
             }
         }
         if !(self.max_feed.is_finite() && self.max_feed > 0.0) {
             return Err(Error::invalid(format!(
                 "max_feed must be a positive number, not {}",
                 self.max_feed
-            )));
+            ))
+            .at_key("max_feed"));
         }
         if !(self.junction_deviation.is_finite() && self.junction_deviation >= 0.0) {
             return Err(Error::invalid(format!(
                 "junction_deviation must be a number of 0 or more, not {}",
                 self.junction_deviation
-            )));
+            ))
+            .at_key("junction_deviation"));
         }
         if !(self.spindle.min_rpm >= 0.0
             && self.spindle.max_rpm.is_finite()
             && self.spindle.max_rpm >= self.spindle.min_rpm)
         {
-            return Err(Error::invalid("spindle: need 0 <= min_rpm <= max_rpm"));
+            return Err(
+                Error::invalid("spindle: need 0 <= min_rpm <= max_rpm").at_key("spindle.max_rpm")
+            );
         }
         let time = |what: &str, t: f64| {
             if t.is_finite() && t >= 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(format!(
-                    "{what} is a time of 0 s or more, not {t}"
-                )))
+                Err(
+                    Error::invalid(format!("{what} is a time of 0 s or more, not {t}"))
+                        .at_key(what),
+                )
             }
         };
         time("spindle.spin_up_s", self.spindle.spin_up_s)?;
@@ -192,10 +203,16 @@ impl Machine {
             time("tool_changer.change_time_s", c.change_time_s)?;
         }
         if let Some(s) = &self.serial {
-            if s.baud == 0 || s.rx_buffer == 0 || s.planner_blocks == 0 || s.max_line_length == 0 {
-                return Err(Error::invalid(
-                    "serial: baud, rx_buffer, planner_blocks and max_line_length must be above 0",
-                ));
+            for (name, v) in [
+                ("baud", s.baud as usize),
+                ("rx_buffer", s.rx_buffer),
+                ("planner_blocks", s.planner_blocks),
+                ("max_line_length", s.max_line_length),
+            ] {
+                if v == 0 {
+                    return Err(Error::invalid(format!("serial: {name} must be above 0"))
+                        .at_key(format!("serial.{name}")));
+                }
             }
         }
         Ok(())

@@ -68,9 +68,12 @@ impl Material {
         if m.id.is_empty() {
             m.id = id.to_string();
         }
-        m.validate().map_err(|e| match path {
-            Some(p) => e.in_file(p),
-            None => e,
+        m.validate().map_err(|e| {
+            let e = e.locate_key(text);
+            match path {
+                Some(p) => e.in_file(p),
+                None => e,
+            }
         })?;
         Ok(m)
     }
@@ -102,9 +105,10 @@ impl Material {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(format!(
-                    "`{name}` must be positive, not {v}"
-                )))
+                Err(
+                    Error::invalid(format!("`{name}` must be positive, not {v}"))
+                        .at_key(name.split(' ').next().unwrap_or(name)),
+                )
             }
         };
         positive("surface_speed.carbide", self.surface_speed.carbide)?;
@@ -114,17 +118,19 @@ impl Material {
             return Err(Error::invalid(format!(
                 "`plunge_factor` is a fraction of the feed (at most 1), not {}",
                 self.plunge_factor
-            )));
+            ))
+            .at_key("plunge_factor"));
         }
         if self.max_flutes == 0 {
-            return Err(Error::invalid("`max_flutes` must be at least 1"));
+            return Err(Error::invalid("`max_flutes` must be at least 1").at_key("max_flutes"));
         }
         for (name, table) in [
             ("chip_load", &self.chip_load),
             ("drill_feed_per_rev", &self.drill_feed_per_rev),
         ] {
             if table.is_empty() {
-                return Err(Error::invalid(format!("`{name}` needs at least one point")));
+                return Err(Error::invalid(format!("`{name}` needs at least one point"))
+                    .at_key(name.to_string()));
             }
             for (i, [d, v]) in table.iter().enumerate() {
                 positive(&format!("{name}[{i}] diameter"), *d)?;
@@ -133,7 +139,8 @@ impl Material {
                     return Err(Error::invalid(format!(
                         "`{name}`: diameters must rise, but {d} follows {}",
                         table[i - 1][0]
-                    )));
+                    ))
+                    .at_key(format!("{name}[{i}]")));
                 }
             }
         }
