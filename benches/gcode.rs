@@ -25,7 +25,11 @@ fn program(lines: usize) -> String {
     s
 }
 
-/// Lines `from..to` of the program body.
+/// Lines `from..to` of the program body. Every arc is sound: a clockwise half circle
+/// from the point the line before ended at (as written, to three decimals) around the
+/// centre I-0.25 J0.25 away, so it ends diametrically opposite, 0.5 left and 0.5 up. (The
+/// earlier generator's arcs ended off their circle, so every 50th line was rejected and
+/// the benchmark partly measured the formatting of that error message.)
 fn body(s: &mut String, from: usize, to: usize) {
     let mut i = from;
     while i < to {
@@ -37,13 +41,17 @@ fn body(s: &mut String, from: usize, to: usize) {
                 t.cos() * 40.0,
                 -t.sin().abs()
             )),
-            25 => s.push_str(&format!(
-                "G2 X{:.3} Y{:.3} I{:.3} J{:.3} F1200\n",
-                t.sin() * 40.0,
-                t.cos() * 40.0 + 0.5,
-                -0.25,
-                0.25
-            )),
+            25 => {
+                // Line 24 of the 50 is an ordinary G1: its end as written starts the arc.
+                let (x, y) = written_xy(i - 1);
+                s.push_str(&format!(
+                    "G2 X{:.3} Y{:.3} I{:.3} J{:.3} F1200\n",
+                    x - 0.5,
+                    y + 0.5,
+                    -0.25,
+                    0.25
+                ))
+            }
             _ => s.push_str(&format!(
                 "G1 X{:.3} Y{:.3} Z{:.3}\n",
                 t.sin() * 40.0,
@@ -55,16 +63,29 @@ fn body(s: &mut String, from: usize, to: usize) {
     }
 }
 
+/// X and Y of body line `i` (an ordinary G1) as the program writes them.
+fn written_xy(i: usize) -> (f64, f64) {
+    let t = i as f64 * 0.013;
+    let w = |v: f64| format!("{v:.3}").parse::<f64>().unwrap();
+    (w(t.sin() * 40.0), w(t.cos() * 40.0))
+}
+
 #[divan::bench(sample_count = 10)]
 fn parse_and_interpret(bencher: divan::Bencher) {
     let text = program(200_000);
     let lines = || {
         let mut interp = Interpreter::new(Options::new(Dialect::Generic));
         let mut moves = Vec::with_capacity(8);
+        let mut errors = 0;
         for (i, line) in text.lines().enumerate() {
             moves.clear();
-            let _ = interp.line_into(i as u32 + 1, line, &mut moves);
+            errors += interp.line_into(i as u32 + 1, line, &mut moves).is_err() as usize;
         }
+        // A rejected line would measure the formatting of its diagnostic instead.
+        assert_eq!(
+            errors, 0,
+            "the benchmark's program has lines the interpreter rejects"
+        );
     };
     cpu_rate("parse_and_interpret", text.len(), lines);
     bencher
@@ -86,6 +107,8 @@ fn parse_and_interpret(bencher: divan::Bencher) {
 fn interpret_plain_program_linuxcnc(bencher: divan::Bencher) {
     let text = program(200_000);
     let o = Options::new(Dialect::LinuxCnc);
+    let r = interpret(&text, &o).unwrap();
+    assert!(r.diagnostics.is_empty(), "{:?}", &r.diagnostics[..1]);
     cpu_rate("interpret_plain_program_linuxcnc", text.len(), || {
         divan::black_box(interpret(&text, &o).unwrap());
     });

@@ -170,6 +170,72 @@ impl State {
         }
     }
 
+    /// `*self = src.clone()` in place, with no temporary state copied over (the
+    /// interpreter does this once a block).
+    fn copy_from(&mut self, src: &State) {
+        // Destructured, so that a field added to `State` must be added here too.
+        let State {
+            position,
+            motion,
+            plane,
+            units,
+            distance,
+            arc_distance,
+            feed_mode,
+            feed,
+            work_offset,
+            work_offsets,
+            g92,
+            g92_active,
+            tool_length,
+            cutter,
+            tool,
+            selected_tool,
+            spindle,
+            spindle_rpm,
+            mist,
+            flood,
+            retract,
+            cycle_r,
+            cycle_z,
+            cycle_q,
+            cycle_p,
+            home,
+            ended,
+            spline,
+        } = src;
+        self.position = *position;
+        self.motion = *motion;
+        self.plane = *plane;
+        self.units = *units;
+        self.distance = *distance;
+        self.arc_distance = *arc_distance;
+        self.feed_mode = *feed_mode;
+        self.feed = *feed;
+        self.work_offset = *work_offset;
+        self.work_offsets = *work_offsets;
+        self.g92 = *g92;
+        self.g92_active = *g92_active;
+        self.tool_length = *tool_length;
+        self.cutter = *cutter;
+        self.tool = *tool;
+        self.selected_tool = *selected_tool;
+        self.spindle = *spindle;
+        self.spindle_rpm = *spindle_rpm;
+        self.mist = *mist;
+        self.flood = *flood;
+        self.retract = *retract;
+        self.cycle_r = *cycle_r;
+        self.cycle_z = *cycle_z;
+        self.cycle_q = *cycle_q;
+        self.cycle_p = *cycle_p;
+        self.home = *home;
+        self.ended = *ended;
+        let super::spline::SplineState { last_g5_pq, nurbs } = spline;
+        self.spline.last_g5_pq = *last_g5_pq;
+        self.spline.nurbs.clone_from(nurbs);
+    }
+
     /// The coolant state as canon.
     pub fn coolant(&self) -> Coolant {
         match (self.mist, self.flood) {
@@ -556,6 +622,9 @@ struct Gathered {
     m_coolant2: Option<u16>,
     /// Value words by letter (A = 0).
     vals: [Option<Val>; 26],
+    /// Bit `i` set: letter `A + i` was put into `vals` (it may have been taken since), so
+    /// the check for unused words visits only the letters the block has.
+    present: u32,
     motion_code_col: Option<u32>,
     /// The N word (read by the Grbl dialect, which checks its range).
     n: Option<Val>,
@@ -570,6 +639,7 @@ impl Gathered {
             m: [None; M_GROUPS],
             m_coolant2: None,
             vals: [None; 26],
+            present: 0,
             motion_code_col: None,
             n: None,
             axis_command: grbl::AxisCommand::None,
@@ -581,6 +651,11 @@ impl Gathered {
     /// Takes a word out of the block (it counts as used).
     fn take(&mut self, l: u8) -> Option<Val> {
         self.vals[(l - b'A') as usize].take()
+    }
+    /// Puts value word `l` into the block (the caller has checked it is not there yet).
+    fn put(&mut self, l: u8, v: Val) {
+        self.vals[(l - b'A') as usize] = Some(v);
+        self.present |= 1 << (l - b'A');
     }
     fn has_axes(&self) -> bool {
         self.vals[(b'X' - b'A') as usize].is_some()
@@ -602,7 +677,10 @@ pub struct Interpreter {
     options: Options,
     rules: Rules,
     lex: LexRules,
-    state: State,
+    state: Box<State>,
+    /// The state a block runs on before it is accepted (see `run_block`), kept between
+    /// lines so that no line allocates it.
+    spare: Option<Box<State>>,
     block: Block,
     warnings: Vec<Diagnostic>,
     warned_rotary: bool,
@@ -628,7 +706,8 @@ impl Interpreter {
         let rules = Rules::of(options.dialect);
         let lex = LexRules::of(options.dialect);
         Interpreter {
-            state: State::new(&options),
+            state: Box::new(State::new(&options)),
+            spare: None,
             options,
             rules,
             lex,
@@ -657,7 +736,7 @@ impl Interpreter {
 
     /// Replaces the modal state (a sender resuming after a reconnect).
     pub fn set_state(&mut self, state: State) {
-        self.state = state;
+        *self.state = state;
     }
 
     /// Machine coordinates of canon point `p` (with the frame's origin).
@@ -788,7 +867,7 @@ impl Interpreter {
         if let Err(d) = parse_line(text, ln, self.lex, block) {
             // Grbl reads word by word: a fault in a word before the bad character wins.
             if self.rules.grbl && !block.system && !block.percent {
-                self.gather_grbl(ln, block)?;
+                self.gather_grbl(ln, block, &mut Gathered::empty())?;
             }
             return Err(d);
         }
@@ -885,16 +964,47 @@ impl Interpreter {
                 ));
             }
         }
-        let mut g = self.gather(ln, block)?;
+        let mut g = Gathered::empty();
+        self.gather(ln, block, &mut g)?;
         if self.rules.grbl {
             self.grbl_step3(ln, &g, &self.state)?;
         }
-        let mut s = self.state.clone();
-        self.execute(ln, &mut g, &mut s, out)?;
+        // The block runs on the spare copy of the state, which becomes the state when the
+        // block is accepted: two boxes change places instead of the large state being
+        // copied out and back.
+        let mut s = match self.spare.take() {
+            Some(mut s) => {
+                s.copy_from(&self.state);
+                s
+            }
+            None => self.state.clone(),
+        };
+        let r = self.run_gathered(ln, &mut g, &mut s, len, out);
+        if r.is_ok() {
+            std::mem::swap(&mut self.state, &mut s);
+        }
+        self.spare = Some(s);
+        r
+    }
+
+    /// Executes a gathered block on `s` (a copy of the state); what follows the
+    /// execution: unused words, the program's end, cutter compensation.
+    fn run_gathered(
+        &mut self,
+        ln: u32,
+        g: &mut Gathered,
+        s: &mut State,
+        len: usize,
+        out: &mut Vec<Move>,
+    ) -> R<()> {
+        self.execute(ln, g, s, out)?;
         let ends = !self.state.ended && s.ended;
         // Words nobody used.
-        for (i, v) in g.vals.iter().enumerate() {
-            if let Some(v) = v {
+        let mut present = g.present;
+        while present != 0 {
+            let i = present.trailing_zeros() as usize;
+            present &= present - 1;
+            if let Some(v) = g.vals[i] {
                 let l = (b'A' + i as u8) as char;
                 let msg = format!("`{l}` is not used by any command in this block");
                 if self.rules.grbl {
@@ -911,9 +1021,8 @@ impl Interpreter {
             self.ended_at = Some((ln, by));
         }
         if !self.comp.idle() || s.cutter.is_some() {
-            self.compensate(ln, &s, len, out)?;
+            self.compensate(ln, s, len, out)?;
         }
-        self.state = s;
         Ok(())
     }
 
@@ -941,14 +1050,12 @@ impl Interpreter {
         Ok(())
     }
 
-    // Inlined into `run_line`: returned by value, the large `Gathered` was copied per
-    // line, which cost 12 % of parse + interpret throughput (benches/gcode.rs).
-    #[inline(always)]
-    fn gather(&mut self, ln: u32, block: &Block) -> R<Gathered> {
+    /// Sorts the block's words into `g`, which comes in empty (filled in place: the large
+    /// `Gathered` returned by value was copied twice a line).
+    fn gather(&mut self, ln: u32, block: &Block, g: &mut Gathered) -> R<()> {
         if self.rules.grbl {
-            return self.gather_grbl(ln, block);
+            return self.gather_grbl(ln, block, g);
         }
-        let mut g = Gathered::empty();
         for w in &block.words {
             let col = w.column;
             match w.letter {
@@ -1127,8 +1234,7 @@ impl Interpreter {
                             ),
                         ));
                     }
-                    let slot = &mut g.vals[(l - b'A') as usize];
-                    if slot.is_some() {
+                    if g.val(l).is_some() {
                         return Err(Diagnostic::error(
                             ln,
                             col,
@@ -1136,11 +1242,14 @@ impl Interpreter {
                         )
                         .with_code(GrblError::WordRepeated));
                     }
-                    *slot = Some(Val {
-                        v: w.value,
-                        col,
-                        point: w.has_point,
-                    });
+                    g.put(
+                        l,
+                        Val {
+                            v: w.value,
+                            col,
+                            point: w.has_point,
+                        },
+                    );
                 }
             }
         }
@@ -1160,7 +1269,7 @@ impl Interpreter {
                 }
             }
         }
-        Ok(g)
+        Ok(())
     }
 
     /// A length word in mm.
@@ -2270,5 +2379,105 @@ impl Interpreter {
             s.position = DVec3::new(x, y, end_z);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gcode::spline::NurbsBlock;
+
+    /// A state with every field away from its power-on value.
+    fn busy_state() -> State {
+        let mut s = State::new(&Options::new(Dialect::LinuxCnc));
+        s.position = DVec3::new(1.0, 2.0, 3.0);
+        s.motion = Motion::Cycle(830);
+        s.plane = Plane::YZ;
+        s.units = Units::Inch;
+        s.distance = Distance::Incremental;
+        s.arc_distance = Distance::Absolute;
+        s.feed_mode = FeedMode::InverseTime;
+        s.feed = Some(250.0);
+        s.work_offset = 7;
+        s.work_offsets[7] = DVec3::new(-4.0, 5.0, -6.0);
+        s.g92 = DVec3::new(0.5, 0.0, -0.5);
+        s.g92_active = true;
+        s.tool_length = 12.5;
+        s.cutter = Some(CutterMode {
+            side: CompSide::Right,
+            radius: 3.0,
+        });
+        s.tool = Some(4);
+        s.selected_tool = Some(5);
+        s.spindle = Some(SpindleDir::Ccw);
+        s.spindle_rpm = 9000.0;
+        s.mist = true;
+        s.flood = true;
+        s.retract = RetractMode::RPlane;
+        s.cycle_r = Some(1.0);
+        s.cycle_z = Some(-2.0);
+        s.cycle_q = Some(0.5);
+        s.cycle_p = Some(0.25);
+        s.home = [DVec3::new(7.0, 8.0, 9.0), DVec3::new(-1.0, -2.0, -3.0)];
+        s.ended = true;
+        s.spline.last_g5_pq = Some(DVec2::new(1.0, -1.0));
+        s.spline.nurbs = Some(NurbsBlock {
+            points: vec![DVec2::ZERO, DVec2::new(1.0, 2.0), DVec2::new(3.0, 1.0)],
+            weights: vec![1.0, 2.0, 1.0],
+            order: 3,
+            line: 17,
+        });
+        s
+    }
+
+    #[test]
+    fn copy_from_gives_the_clone() {
+        let busy = busy_state();
+        let fresh = State::new(&Options::new(Dialect::Generic));
+        assert_ne!(busy, fresh);
+        // Into a fresh state, back into a busy one, and with an open NURBS block of
+        // another length on both sides.
+        let mut s = fresh.clone();
+        s.copy_from(&busy);
+        assert_eq!(s, busy);
+        s.copy_from(&fresh);
+        assert_eq!(s, fresh);
+        let mut other = busy.clone();
+        if let Some(n) = &mut other.spline.nurbs {
+            n.points.truncate(1);
+            n.weights.truncate(1);
+        }
+        s = busy.clone();
+        s.copy_from(&other);
+        assert_eq!(s, other);
+    }
+
+    #[test]
+    fn a_rejected_line_leaves_the_state_and_the_next_line_runs() {
+        let mut i = Interpreter::new(Options::new(Dialect::Generic));
+        i.line(1, "G21 G90 G1 X1 Y0 F100").unwrap();
+        let before = i.state().clone();
+        // The end is 2 mm from the centre, the start 1 mm: refused, nothing changes.
+        assert!(i.line(2, "G91 G2 X3 Y0 I1 J0 F50").is_err());
+        assert_eq!(*i.state(), before);
+        let m = i.line(3, "X2").unwrap();
+        assert_eq!(
+            m,
+            vec![Move::Linear {
+                to: DVec3::new(2.0, 0.0, 0.0),
+                feed: 100.0
+            }]
+        );
+        assert_eq!(i.state().position, DVec3::new(2.0, 0.0, 0.0));
+        assert_eq!(i.state().feed, Some(100.0));
+    }
+
+    #[test]
+    fn unused_words_warned_in_letter_order() {
+        let mut i = Interpreter::new(Options::new(Dialect::Generic));
+        i.line(1, "G0 X1 Q2 K3 L4").unwrap();
+        let cols: Vec<u32> = i.take_warnings().iter().map(|w| w.column).collect();
+        // K (column 10), L (13), Q (7): by letter, not by column.
+        assert_eq!(cols, vec![10, 13, 7]);
     }
 }

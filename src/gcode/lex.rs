@@ -206,45 +206,52 @@ pub fn parse_line(
             return Err(err(i, what, GrblError::ExpectedCommandLetter));
         }
         let word_at = i;
-        block.code_chars += 1;
         i += 1;
-        // The number: blanks allowed anywhere inside it.
-        let mut neg = false;
-        let mut seen_sign = false;
+        // The number: blanks allowed anywhere inside it, a sign only before its digits
+        // and point. Digits run in a tight loop; what Grbl would keep of the word (its
+        // characters but the blanks) is counted once, after it.
+        let num_start = i;
+        let mut blanks = 0u32;
+        while i < n && is_blank(b[i]) {
+            blanks += 1;
+            i += 1;
+        }
+        let neg = i < n && b[i] == b'-';
+        if i < n && (b[i] == b'-' || b[i] == b'+') {
+            i += 1;
+        }
         let mut mant: u64 = 0;
         let mut digits = 0u32;
         let mut frac = 0u32;
         let mut point = false;
-        let mut overflow = false;
-        let num_start = i;
-        while i < n {
-            let d = b[i];
-            if is_blank(d) {
+        loop {
+            // A run of digits. Past 19 digits the mantissa is wrong but unused: the
+            // value is then read from the text.
+            let run = i;
+            while i < n && b[i].is_ascii_digit() {
+                mant = mant.wrapping_mul(10).wrapping_add((b[i] - b'0') as u64);
                 i += 1;
-                continue;
             }
-            match d {
-                b'-' | b'+' if !seen_sign && digits == 0 && !point => {
-                    seen_sign = true;
-                    neg = d == b'-';
-                }
-                b'.' if !point => point = true,
-                b'0'..=b'9' => {
-                    if digits < 19 {
-                        mant = mant * 10 + (d - b'0') as u64;
-                        if point {
-                            frac += 1;
-                        }
-                    } else {
-                        overflow = true;
-                    }
-                    digits += 1;
-                }
-                _ => break,
+            let run = (i - run) as u32;
+            digits += run;
+            if point {
+                frac += run;
             }
-            block.code_chars += 1;
+            if i >= n {
+                break;
+            }
+            let d = b[i];
+            if d == b'.' && !point {
+                point = true;
+            } else if is_blank(d) {
+                blanks += 1;
+            } else {
+                break;
+            }
             i += 1;
         }
+        block.code_chars += (i - word_at) as u32 - blanks;
+        let overflow = digits > 19;
         if digits == 0 {
             // `X#1`, `X[..]`, `o<name>`, or a keyword such as `GOTO` or `sub`.
             block.language |=
@@ -255,7 +262,10 @@ pub fn parse_line(
                 GrblError::BadNumberFormat,
             ));
         }
-        let mut value = if !overflow && (frac as usize) < POW10.len() {
+        let mut value = if !overflow && frac == 0 {
+            mant as f64
+        } else if !overflow && (frac as usize) < POW10.len() {
+            // Both exact below 2^53: one correctly rounded division.
             mant as f64 / POW10[frac as usize]
         } else {
             let s: String = line[num_start..i]
@@ -274,9 +284,11 @@ pub fn parse_line(
         if neg {
             value = -value;
         }
-        block.language |= letter == b'O'
-            || (letter == b'M' && (value == 98.0 || value == 99.0))
-            || (letter == b'G' && value == 65.0);
+        if matches!(letter, b'O' | b'M' | b'G') {
+            block.language |= letter == b'O'
+                || (letter == b'M' && (value == 98.0 || value == 99.0))
+                || (letter == b'G' && value == 65.0);
+        }
         block.words.push(Word {
             letter,
             value,
@@ -377,8 +389,117 @@ mod tests {
     }
 
     #[test]
+    fn signs_only_before_the_digits_and_point() {
+        let r = LexRules {
+            strict_comments: true,
+            semicolon_comments: true,
+        };
+        let mut b = Block::default();
+        assert_eq!(parse("X - 5").words[0].value, -5.0);
+        assert_eq!(parse("X+ .5").words[0].value, 0.5);
+        let b2 = parse("X - 1 . 5 Y2");
+        assert_eq!((b2.words[0].value, b2.words[1].value), (-1.5, 2.0));
+        // Letter, sign, digits and point count; the blanks inside the number do not.
+        assert_eq!(b2.code_chars, 7);
+        // A second sign, a sign after the point or the digits: the number ends there.
+        for (line, col) in [("X-+5", 1), ("X.-5", 1), ("X5-", 3), ("X1.2.3", 5)] {
+            let e = parse_line(line, 1, r, &mut b).unwrap_err();
+            assert_eq!(e.column, col, "{line}");
+        }
+        // What was read before the fault stays in the block.
+        assert!(parse_line("G1 X5-", 1, r, &mut b).is_err());
+        assert_eq!(b.words.len(), 2);
+        assert_eq!(b.code_chars, 4);
+    }
+
+    /// A word as the generator writes it and what it must read as.
+    #[derive(Debug, Clone)]
+    struct Written {
+        text: String,
+        letter: u8,
+        value: f64,
+        has_point: bool,
+        code_chars: u32,
+    }
+
+    /// Words of every legal number form, blanks anywhere inside; at most 15 digits, so
+    /// the value is the correctly rounded one `str::parse` gives.
+    fn written_word() -> impl proptest::strategy::Strategy<Value = Written> {
+        use proptest::prelude::*;
+        (
+            prop::sample::select(b"GXYZIJKFSgxyz".to_vec()),
+            prop::sample::select(vec!["", "-", "+"]),
+            "[0-9]{0,8}",
+            proptest::option::of("[0-9]{0,7}"),
+            prop::collection::vec(0..4usize, 0..4),
+        )
+            .prop_filter("a number needs a digit", |(_, _, int, frac, _)| {
+                !int.is_empty() || frac.as_ref().is_some_and(|f| !f.is_empty())
+            })
+            .prop_map(|(letter, sign, int, frac, blanks)| {
+                let num = match &frac {
+                    Some(f) => format!("{sign}{int}.{f}"),
+                    None => format!("{sign}{int}"),
+                };
+                let mut value: f64 = format!("0{}", num.trim_start_matches(['-', '+']))
+                    .parse()
+                    .unwrap();
+                if sign == "-" {
+                    value = -value;
+                }
+                // Blanks after the letter and between the number's characters.
+                let mut text = String::from(letter as char);
+                for (k, c) in num.chars().enumerate() {
+                    for (j, &at) in blanks.iter().enumerate() {
+                        if at == k {
+                            text.push(if j % 2 == 0 { ' ' } else { '\t' });
+                        }
+                    }
+                    text.push(c);
+                }
+                Written {
+                    code_chars: 1 + num.len() as u32,
+                    text,
+                    letter: letter.to_ascii_uppercase(),
+                    value,
+                    has_point: frac.is_some(),
+                }
+            })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn random_lines_read_as_written(
+            words in proptest::collection::vec(written_word(), 0..6),
+            gaps in proptest::collection::vec(0..3usize, 6),
+        ) {
+            let mut line = String::new();
+            let mut columns = Vec::new();
+            for (w, gap) in words.iter().zip(&gaps) {
+                // A word ends at the next letter: blanks between words are optional.
+                line.push_str(&" ".repeat(*gap));
+                columns.push(line.len() as u32 + 1);
+                line.push_str(&w.text);
+            }
+            let b = parse(&line);
+            proptest::prop_assert_eq!(b.words.len(), words.len());
+            for ((got, w), col) in b.words.iter().zip(&words).zip(&columns) {
+                proptest::prop_assert_eq!(got.letter, w.letter);
+                proptest::prop_assert_eq!(got.value.to_bits(), w.value.to_bits(), "{}", line);
+                proptest::prop_assert_eq!(got.has_point, w.has_point);
+                proptest::prop_assert_eq!(got.column, *col);
+            }
+            proptest::prop_assert_eq!(b.code_chars, words.iter().map(|w| w.code_chars).sum::<u32>());
+        }
+    }
+
+    #[test]
     fn long_numbers_fall_back_exactly() {
         let b = parse("X12345678901234567890.5");
         assert_eq!(b.words[0].value, 12345678901234567890.5);
+        // 19 digits still fit the integer mantissa (rounded once to f64).
+        let b = parse("X1234567890123456789 Y-9999999999999999999");
+        assert_eq!(b.words[0].value, 1234567890123456789u64 as f64);
+        assert_eq!(b.words[1].value, -(9999999999999999999u64 as f64));
     }
 }

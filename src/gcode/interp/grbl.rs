@@ -162,10 +162,10 @@ fn fail(ln: u32, col: u32, code: GrblError, msg: impl Into<String>) -> Diagnosti
 
 impl Interpreter {
     /// Step 2 of `gc_execute_line`: the words in the order written.
-    pub(super) fn gather_grbl(&mut self, ln: u32, block: &Block) -> R<Gathered> {
+    /// `g` comes in empty and holds the words read before a fault.
+    pub(super) fn gather_grbl(&mut self, ln: u32, block: &Block, g: &mut Gathered) -> R<()> {
         let rules = self.rules;
         let dialect = self.options.dialect;
-        let mut g = Gathered::empty();
         let mut axis = AxisCommand::None;
         for w in &block.words {
             let col = w.column;
@@ -285,6 +285,9 @@ impl Interpreter {
                         col,
                         point: w.has_point,
                     });
+                    if l != b'N' {
+                        g.present |= 1 << (l - b'A');
+                    }
                 }
             }
         }
@@ -292,7 +295,7 @@ impl Interpreter {
             axis = AxisCommand::Motion;
         }
         g.axis_command = axis;
-        Ok(g)
+        Ok(())
     }
 
     /// The checks of step 3 that come before the motion's geometry, in Grbl's order.
