@@ -107,8 +107,11 @@ fn parse_and_interpret(bencher: divan::Bencher) {
 fn interpret_plain_program_linuxcnc(bencher: divan::Bencher) {
     let text = program(200_000);
     let o = Options::new(Dialect::LinuxCnc);
-    let r = interpret(&text, &o).unwrap();
-    assert!(r.diagnostics.is_empty(), "{:?}", &r.diagnostics[..1]);
+    {
+        // Dropped before the runs, so the loop bench's peak RSS does not count it.
+        let r = interpret(&text, &o).unwrap();
+        assert!(r.diagnostics.is_empty(), "{:?}", &r.diagnostics[..1]);
+    }
     cpu_rate("interpret_plain_program_linuxcnc", text.len(), || {
         divan::black_box(interpret(&text, &o).unwrap());
     });
