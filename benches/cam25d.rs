@@ -33,6 +33,7 @@ fn run(kind: &str, model: Option<&Mesh>, stock: &Stock, params: &str) -> usize {
     let top = stock.top();
     let ctx = CamContext {
         model,
+        drawing: None,
         stock,
         tool: &tool,
         feed: 900.0,
@@ -127,6 +128,7 @@ fn adaptive_section(params: &str) -> swarf::toolpath::Section {
     let stock = large_stock();
     let ctx = CamContext {
         model: None,
+        drawing: None,
         stock: &stock,
         tool: &tool,
         feed: 900.0,

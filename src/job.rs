@@ -12,6 +12,7 @@ pub use spec::{
 use crate::cam::{self, CamContext, Heights, OperationOutput, OperationReport, Tolerances};
 use crate::error::{from_toml, Error, Result};
 use crate::feeds::{self, Cut, CuttingConditions, Material};
+use crate::geom::drawing::{Drawing, LoadOptions};
 use crate::geom::transform::{anchor_to_origin, Anchor};
 use crate::geom::{self, Aabb3, DVec2, DVec3, Mesh, Stock, Transform};
 use crate::machine::Machine;
@@ -48,6 +49,9 @@ pub struct Job {
     /// The model in work coordinates, if the job has one.
     pub model: Option<Mesh>,
     pub model_path: Option<PathBuf>,
+    /// The drawing in work coordinates, if the job has one.
+    pub drawing: Option<Drawing>,
+    pub drawing_path: Option<PathBuf>,
     /// Model coordinates (mm) to work coordinates.
     pub setup: Transform,
     /// Stock in work coordinates.
@@ -69,6 +73,34 @@ pub struct Job {
 pub struct JobOutput {
     pub toolpath: Toolpath,
     pub reports: Vec<OperationReport>,
+}
+
+/// The tolerances a spec asks for, defaults where it is silent.
+fn tolerances_of(spec: &JobSpec) -> Tolerances {
+    let d = Tolerances::default();
+    Tolerances {
+        chordal: spec.tolerances.chordal.unwrap_or(d.chordal),
+        arc_fit: spec.tolerances.arc_fit.unwrap_or(d.arc_fit),
+    }
+}
+
+/// A drawing (in mm) placed by the setup: its rotations about Z, mirror and translation
+/// in XY (the drawing lies in the XY plane, so a rotation about X or Y is refused).
+fn place_drawing(d: &Drawing, setup: &Transform, scale: f64, tolerance: f64) -> Result<Drawing> {
+    let m = setup.matrix;
+    let z = m.z_axis.truncate();
+    if (z.x.abs() + z.y.abs()) > 1e-9 * scale.max(1.0) || m.x_axis.z.abs() + m.y_axis.z.abs() > 1e-9 * scale.max(1.0) {
+        return Err(Error::invalid(
+            "a drawing lies in the XY plane: the setup may rotate it about z only",
+        ));
+    }
+    // The setup scales model units to mm; the drawing is in mm already.
+    let a = glam::DAffine2::from_cols(
+        m.x_axis.truncate().truncate() / scale,
+        m.y_axis.truncate().truncate() / scale,
+        m.w_axis.truncate().truncate(),
+    );
+    Ok(d.transformed(&a, tolerance))
 }
 
 fn relative(base: &Path, file: &str) -> PathBuf {
@@ -184,6 +216,28 @@ impl Job {
             }
             None => (None, None),
         };
+        let (mut drawing, drawing_path) = match &spec.drawing {
+            Some(file) => {
+                let p = relative(path, file);
+                let opts = LoadOptions {
+                    tolerance: spec.tolerances.arc_fit.unwrap_or(Tolerances::default().arc_fit),
+                    join_tolerance: spec.tolerances.join.unwrap_or(0.01),
+                    unitless_scale: scale,
+                    ..Default::default()
+                };
+                if !(opts.tolerance > 0.0 && opts.join_tolerance > 0.0) {
+                    return Err(at(
+                        Error::invalid("tolerances must be positive"),
+                        Some(key("[tolerances]").unwrap_or(0)),
+                    ));
+                }
+                let d = geom::drawing::load(&p, &opts)?;
+                let d = place_drawing(&d, &setup, scale, opts.tolerance)
+                    .map_err(|e| at(e, key("[setup]")))?;
+                (Some(d), Some(p))
+            }
+            None => (None, None),
+        };
 
         let stock_offset = src.and_then(|s| s.stock);
         let stock_err = |m: String| at(Error::invalid(m), stock_offset);
@@ -218,6 +272,12 @@ impl Job {
         stock.translate(shift);
         if let Some(m) = &mut model {
             m.transform(&to_origin.matrix);
+        }
+        if let Some(d) = &mut drawing {
+            *d = d.transformed(
+                &glam::DAffine2::from_translation(shift.truncate()),
+                tolerances_of(spec).arc_fit,
+            );
         }
         let setup = setup.then(&to_origin);
 
@@ -292,6 +352,8 @@ impl Job {
             path: path.to_path_buf(),
             model,
             model_path,
+            drawing,
+            drawing_path,
             setup,
             stock,
             machine,
@@ -493,6 +555,7 @@ impl Job {
         let (feed, plunge_feed, spindle_rpm, _) = self.feeds_of(i);
         CamContext {
             model: self.model.as_ref(),
+            drawing: self.drawing.as_ref(),
             stock: &self.stock,
             tool: self.tool_of(i),
             feed,

@@ -142,6 +142,7 @@ fn run(kind: &str, stock: &Stock, params: &str) -> OperationOutput {
     let progress = Progress::none();
     let ctx = CamContext {
         model: None,
+        drawing: None,
         stock,
         tool: &tool,
         feed: 900.0,

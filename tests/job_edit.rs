@@ -303,6 +303,7 @@ fn base_params(kind: &str) -> &'static str {
         "waterline" => "stepdown = 3.0",
         "zlevel" => "stepdown = 3.0",
         "pencil" => "",
+        "engrave" => "path = [[5.0, 5.0], [25.0, 15.0]]\ndepth = 1.0",
         _ => panic!("no base for {kind}"),
     }
 }
@@ -316,6 +317,14 @@ impl Runner {
         let dir = tmp_dir("schema");
         let (mut spec, path) = box_job(&dir);
         spec.operation.push(OperationSpec::new("face", 1));
+        // A drawing for the keys that pick geometry from one (`layer`, `color`): on layer
+        // CUT in colour 1, a 20 × 10 outline with a D6 circle inside it.
+        let mut dxf = String::from("0\nSECTION\n2\nENTITIES\n");
+        dxf += "0\nLWPOLYLINE\n8\nCUT\n62\n1\n90\n4\n70\n1\n10\n5\n20\n5\n10\n25\n20\n5\n10\n25\n20\n15\n10\n5\n20\n15\n";
+        dxf += "0\nCIRCLE\n8\nCUT\n62\n1\n10\n15\n20\n10\n30\n0\n40\n3\n";
+        dxf += "0\nENDSEC\n0\nEOF\n";
+        std::fs::write(dir.join("box.dxf"), dxf).unwrap();
+        spec.drawing = Some("box.dxf".into());
         Runner {
             job: Job::from_spec(&spec, &path).unwrap(),
         }

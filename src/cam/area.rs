@@ -10,8 +10,15 @@
 //!
 //! and optional islands: `islands = [[[x, y], ...], ...]` (polygons) and
 //! `island_circles = [[cx, cy, r], ...]`.
+//!
+//! Geometry from the job's drawing ([`Selection`]): an operation's `layer` (a name or a
+//! list of names) and `color` (an ACI number, `"#rrggbb"`, or a list of them) pick the
+//! shapes it takes; an operation that gives either, or that has no `region` in a job with
+//! a drawing and no model, takes its geometry from the drawing. Closed shapes nest into a
+//! region (a shape inside another is an island); open chains serve `engrave` only.
 
 use crate::error::{Error, Result};
+use crate::geom::drawing::{Color, Drawing, Shape};
 use crate::geom::region::{Contour, Region};
 use crate::geom::slice::{SliceIndex, SliceOptions};
 use crate::geom::{DVec2, Mesh};
@@ -145,6 +152,146 @@ impl AreaSpec {
             return Err(Error::invalid("the region is empty"));
         }
         Ok(region)
+    }
+}
+
+/// One name or several.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum OneOrMany<T> {
+    One(T),
+    Many(Vec<T>),
+}
+
+impl<T> OneOrMany<T> {
+    fn items(&self) -> &[T] {
+        match self {
+            OneOrMany::One(t) => std::slice::from_ref(t),
+            OneOrMany::Many(v) => v,
+        }
+    }
+}
+
+/// A colour as an operation names it: an ACI number or `"#rrggbb"`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum ColorSpec {
+    Index(i64),
+    Hex(String),
+}
+
+impl ColorSpec {
+    /// True when a shape of colour `c` has this colour (an ACI 1–7 also matches its RGB).
+    fn matches(&self, c: Option<Color>) -> Result<bool> {
+        let Some(c) = c else { return Ok(false) };
+        match self {
+            ColorSpec::Index(i) => Ok(c == Color::Aci(*i as u8) && (1..=255).contains(i)),
+            ColorSpec::Hex(h) => {
+                let hex = h.trim_start_matches('#');
+                let v = u32::from_str_radix(hex, 16)
+                    .ok()
+                    .filter(|_| hex.len() == 6)
+                    .ok_or_else(|| {
+                        Error::invalid(format!("color `{h}` is not an ACI number or #rrggbb"))
+                    })?;
+                let rgb = [(v >> 16) as u8, (v >> 8) as u8, v as u8];
+                Ok(c.rgb() == Some(rgb))
+            }
+        }
+    }
+}
+
+/// Which shapes of the drawing an operation takes (`layer`, `color`).
+#[derive(Debug, Clone, Default)]
+pub struct Selection {
+    pub layer: Option<OneOrMany<String>>,
+    pub color: Option<OneOrMany<ColorSpec>>,
+}
+
+impl Selection {
+    /// True when the operation names a layer or colour.
+    pub fn is_set(&self) -> bool {
+        self.layer.is_some() || self.color.is_some()
+    }
+
+    /// Whether the operation takes its geometry from the drawing: it names a layer or
+    /// colour, or it gives no region and the job has a drawing but no model.
+    pub fn applies(&self, ctx: &super::CamContext, has_region: bool) -> bool {
+        self.is_set() || (!has_region && ctx.drawing.is_some() && ctx.model.is_none())
+    }
+
+    /// The selected shapes: an error when the job has no drawing or nothing matches
+    /// (naming the layers the drawing has).
+    pub fn shapes<'a>(&self, drawing: Option<&'a Drawing>) -> Result<Vec<&'a Shape>> {
+        let Some(d) = drawing else {
+            return Err(Error::invalid("`layer` and `color` pick geometry from a drawing, and the job has none")
+                .hint("name one in the job: drawing = \"part.dxf\""));
+        };
+        let mut out = Vec::new();
+        for s in &d.shapes {
+            let layer_ok = self
+                .layer
+                .as_ref()
+                .is_none_or(|l| l.items().iter().any(|n| n.eq_ignore_ascii_case(&s.layer)));
+            let mut color_ok = self.color.is_none();
+            for c in self.color.iter().flat_map(|c| c.items()) {
+                color_ok |= c.matches(s.color)?;
+            }
+            if layer_ok && color_ok {
+                out.push(s);
+            }
+        }
+        if out.is_empty() {
+            return Err(Error::invalid(format!(
+                "no shape of the drawing is on {}",
+                self.describe()
+            ))
+            .hint(format!("the drawing's layers: {}", d.layers().join(", "))));
+        }
+        Ok(out)
+    }
+
+    /// The closed shapes of the selection as one region (islands by nesting).
+    pub fn region(&self, ctx: &super::CamContext, warnings: &mut Vec<String>) -> Result<Region> {
+        let shapes = self.shapes(ctx.drawing)?;
+        let open = shapes.iter().filter(|s| !s.closed).count();
+        if open > 0 {
+            warnings.push(format!(
+                "{open} open chain(s) on {} left out: only closed shapes bound an area",
+                self.describe()
+            ));
+        }
+        let r = Drawing::region(&shapes, ctx.tolerances.chordal, warnings);
+        if r.is_empty() {
+            return Err(Error::invalid(format!(
+                "the drawing has no closed shape on {}",
+                self.describe()
+            )));
+        }
+        Ok(r)
+    }
+
+    fn describe(&self) -> String {
+        let mut parts = Vec::new();
+        if let Some(l) = &self.layer {
+            parts.push(format!("layer {}", l.items().join(", ")));
+        }
+        if let Some(c) = &self.color {
+            let names: Vec<String> = c
+                .items()
+                .iter()
+                .map(|c| match c {
+                    ColorSpec::Index(i) => i.to_string(),
+                    ColorSpec::Hex(h) => h.clone(),
+                })
+                .collect();
+            parts.push(format!("color {}", names.join(", ")));
+        }
+        if parts.is_empty() {
+            "any layer".into()
+        } else {
+            parts.join(" and ")
+        }
     }
 }
 

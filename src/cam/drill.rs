@@ -4,7 +4,11 @@
 //!
 //! Job parameters (`kind = "drill"`):
 //! - `points` (list of `[x, y]`): holes at these positions; needs `depth` or `bottom`.
-//! - `find` (bool): find holes in the model (default: true when `points` is absent).
+//! - `layer` / `color` (see [`crate::cam::area::Selection`]): holes at the centres of the
+//!   drawing's circles there, of diameter `diameter_min`..`diameter_max` (any when
+//!   neither is given); needs `depth` or `bottom`.
+//! - `find` (bool): find holes in the model (default: true when neither `points` nor a
+//!   drawing gives them).
 //! - `diameter_min`, `diameter_max` (mm): diameter range of holes to find; default the
 //!   tool diameter ± 0.5 mm.
 //! - `depth` (mm below `top`) or `bottom` (absolute Z): bottom of given holes (the tip).
@@ -19,6 +23,7 @@
 //! - `return_to`: `"clearance"` (G98, default: back to the retract plane of the job between
 //!   holes) or `"r_plane"` (G99: stay at 1 mm above the hole top).
 
+use super::area::{ColorSpec, OneOrMany, Selection};
 use super::linking::{order_points, LinkParams, Linker};
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
@@ -31,6 +36,9 @@ use std::collections::HashMap;
 #[serde(deny_unknown_fields)]
 struct DrillParams {
     points: Option<Vec<[f64; 2]>>,
+    layer: Option<OneOrMany<String>>,
+    color: Option<OneOrMany<ColorSpec>>,
+
     find: Option<bool>,
     diameter_min: Option<f64>,
     diameter_max: Option<f64>,
@@ -240,6 +248,54 @@ fn vertical_hits(mesh: &Mesh, p: DVec2) -> Vec<f64> {
     out
 }
 
+/// The centres of the selected circles of the drawing whose diameter lies within
+/// `diameter_min`..`diameter_max` (any diameter when neither is given).
+fn drawing_circles(
+    ctx: &CamContext,
+    sel: &Selection,
+    p: &DrillParams,
+    report: &mut OperationReport,
+) -> Result<Vec<[f64; 2]>> {
+    let (dmin, dmax) = (
+        p.diameter_min.unwrap_or(0.0),
+        p.diameter_max.unwrap_or(f64::INFINITY),
+    );
+    if dmax < dmin {
+        return Err(Error::invalid("diameter_max is below diameter_min"));
+    }
+    let mut pts = Vec::new();
+    let mut other = 0;
+    for s in sel.shapes(ctx.drawing)? {
+        match s.circle {
+            Some((c, r)) if (dmin..=dmax).contains(&(2.0 * r)) => {
+                let d = ctx.tool.cutter.diameter;
+                if (2.0 * r - d).abs() > 0.05 {
+                    report.warnings.push(format!(
+                        "circle D{:.3} at ({:.3}, {:.3}) ({}) drilled with a D{d} tool",
+                        2.0 * r,
+                        c.x,
+                        c.y,
+                        s.source
+                    ));
+                }
+                pts.push([c.x, c.y]);
+            }
+            _ => other += 1,
+        }
+    }
+    if other > 0 {
+        report.warnings.push(format!(
+            "{other} selected shape(s) are not circles of diameter {dmin}..{dmax} mm: not drilled"
+        ));
+    }
+    if pts.is_empty() {
+        report
+            .uncut
+            .push(format!("no circle of diameter {dmin}..{dmax} mm in the selection"));
+    }
+    Ok(pts)
+}
+
 /// The `drill` strategy.
 pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     let p: DrillParams = params(table)?;
@@ -255,7 +311,22 @@ pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     let stock_top = ctx.stock.top();
     // (position, top, bottom of the tip)
     let mut holes: Vec<(DVec2, f64, f64)> = Vec::new();
-    if let Some(points) = &p.points {
+    let sel = Selection {
+        layer: p.layer.clone(),
+        color: p.color.clone(),
+    };
+    if sel.is_set() && p.points.is_some() {
+        return Err(Error::invalid(
+            "give `points` or a drawing's `layer`/`color`, not both",
+        ));
+    }
+    let from_drawing = sel.applies(ctx, p.points.is_some());
+    let points = if from_drawing {
+        Some(drawing_circles(ctx, &sel, &p, &mut report)?)
+    } else {
+        p.points.clone()
+    };
+    if let Some(points) = &points {
         let top = p.top.unwrap_or(stock_top);
         let bottom = match (p.depth, p.bottom) {
             (Some(d), None) if d > 0.0 => top - d,
@@ -277,7 +348,7 @@ pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
             holes.push((DVec2::from_array(*q), top, bottom));
         }
     }
-    if p.find.unwrap_or(p.points.is_none()) {
+    if p.find.unwrap_or(points.is_none()) {
         let Some(mesh) = ctx.model else {
             return Err(Error::invalid("finding holes needs a model in the job")
                 .hint("give the holes as `points = [[x, y], ...]`"));

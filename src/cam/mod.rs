@@ -6,6 +6,7 @@
 pub mod adaptive;
 pub mod area;
 pub mod drill;
+pub mod engrave;
 pub mod dropcutter;
 pub mod face;
 pub mod linking;
@@ -58,6 +59,8 @@ impl Default for Tolerances {
 pub struct CamContext<'a> {
     /// The part, if the job has one, in work coordinates.
     pub model: Option<&'a Mesh>,
+    /// The job's 2D drawing, if it has one, in work coordinates.
+    pub drawing: Option<&'a crate::geom::drawing::Drawing>,
     pub stock: &'a Stock,
     pub tool: &'a Tool,
     /// Cutting feed (mm/min), from the operation or the tool.
@@ -128,6 +131,7 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "face" => Some(face::face),
         "pencil" => Some(pencil::pencil),
         "drill" => Some(drill::drill),
+        "engrave" => Some(engrave::engrave),
         "pocket" => Some(pocket::pocket),
         "profile" => Some(profile::profile),
         "raster" => Some(raster::raster),
@@ -143,6 +147,7 @@ pub fn known_kinds() -> Vec<&'static str> {
         "adaptive",
         "face",
         "drill",
+        "engrave",
         "pencil",
         "pocket",
         "profile",

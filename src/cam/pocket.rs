@@ -2,8 +2,10 @@
 //! plus a finishing contour, islands respected, entering by helix or ramp.
 //!
 //! Job parameters (`kind = "pocket"`):
-//! - `region` (table, see [`crate::cam::area`]): the area to clear; without it, the
-//!   pockets of the model at each level (holes of its section, islands kept).
+//! - `region` (table, see [`crate::cam::area`]): the area to clear; or the closed shapes
+//!   of the job's drawing on `layer` / of `color`, shapes inside shapes being islands (see
+//!   [`crate::cam::area::Selection`]); without either, the pockets of the model at each
+//!   level (holes of its section, islands kept).
 //! - `depth` (mm below `top`) or `bottom` (absolute Z): the pocket floor; required.
 //! - `top` (absolute Z): where cutting starts; default the stock top.
 //! - `stepdown`, `stepover` (mm): default the tool's. Contour-parallel rings are never
@@ -26,7 +28,7 @@
 //! What cannot be cut is said in the report: a tool too large for a pocket, areas
 //! narrower than the tool, an entry with no room, a floor below the stock bottom.
 
-use super::area::{fit_arcs, model_pockets, AreaSpec};
+use super::area::{fit_arcs, model_pockets, AreaSpec, ColorSpec, OneOrMany, Selection};
 use super::linking::{levels, CutMap, Entry, InsideDomain, LinkParams, Linker, Pass};
 use super::rest::{RestFinder, RestKeys, RestSource};
 use super::{params, CamContext, OperationOutput, OperationReport};
@@ -41,6 +43,9 @@ use serde::Deserialize;
 #[serde(deny_unknown_fields)]
 struct PocketParams {
     region: Option<AreaSpec>,
+    layer: Option<OneOrMany<String>>,
+    color: Option<OneOrMany<ColorSpec>>,
+
     depth: Option<f64>,
     bottom: Option<f64>,
     top: Option<f64>,
@@ -202,7 +207,19 @@ pub fn pocket_on(
         tolerance: ctx.tolerances.chordal,
         report_leftovers: p.rest == RestSource::None,
     };
+    let sel = Selection {
+        layer: p.layer.clone(),
+        color: p.color.clone(),
+    };
+    if sel.is_set() && p.region.is_some() {
+        return Err(Error::invalid(
+            "give `region` or a drawing's `layer`/`color`, not both",
+        ));
+    }
     let given = match &p.region {
+        _ if sel.applies(ctx, p.region.is_some()) => {
+            Some(sel.region(ctx, &mut report.warnings)?)
+        }
         Some(spec) => Some(fit_arcs(
             &spec.to_region(&mut report.warnings)?,
             ctx.tolerances.arc_fit,

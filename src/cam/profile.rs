@@ -3,7 +3,9 @@
 //!
 //! Job parameters (`kind = "profile"`):
 //! - the boundary: `region` (table, see [`crate::cam::area`]), or `slice_z` (the model's
-//!   section just below that Z), or by default the model's silhouette seen from above.
+//!   section just below that Z), or the closed shapes of the job's drawing on `layer` /
+//!   of `color` (see [`crate::cam::area::Selection`]), or by default the model's
+//!   silhouette seen from above.
 //! - `side`: `"outside"` (default: around the outer loops), `"inside"` (inside the holes
 //!   of the boundary, or inside its outer loops when it has no holes) or `"on"`.
 //! - `depth` (mm below `top`) or `bottom` (absolute Z); `top` default the stock top.
@@ -22,7 +24,7 @@
 //!   bottom, default 1.5), `tab_ramp_angle` (degrees, default 30: tabs are trapezoids).
 //!   Tabs go only on straight or arc edges long enough to hold the whole tab.
 
-use super::area::{fit_arcs, slice_notes, slice_options, AreaSpec};
+use super::area::{fit_arcs, slice_notes, slice_options, AreaSpec, ColorSpec, OneOrMany, Selection};
 use super::linking::{levels, AlwaysRetract, Entry, LinkParams, Linker, Pass, Seg};
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
@@ -36,6 +38,9 @@ use serde::Deserialize;
 struct ProfileParams {
     region: Option<AreaSpec>,
     slice_z: Option<f64>,
+    layer: Option<OneOrMany<String>>,
+    color: Option<OneOrMany<ColorSpec>>,
+
     #[serde(default)]
     side: Side,
     depth: Option<f64>,
@@ -120,8 +125,20 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
     let r = ctx.tool.cutter.radius();
     let mut report = OperationReport::default();
     let top = p.top.unwrap_or(ctx.stock.top());
-    let boundary = if let Some(spec) = &p.region {
-        spec.to_region(&mut report.warnings)?
+    let sel = Selection {
+        layer: p.layer.clone(),
+        color: p.color.clone(),
+    };
+    if sel.is_set() && (p.region.is_some() || p.slice_z.is_some()) {
+        return Err(Error::invalid(
+            "give `region`, `slice_z` or a drawing's `layer`/`color`, not more than one",
+        ));
+    }
+    let from_drawing = sel.applies(ctx, p.region.is_some() || p.slice_z.is_some());
+    let boundary = if from_drawing {
+        sel.region(ctx, &mut report.warnings)?
+    } else if let Some(spec) = &p.region {
+        fit_arcs(&spec.to_region(&mut report.warnings)?, ctx.tolerances.arc_fit)
     } else {
         let Some(mesh) = ctx.model else {
             return Err(
@@ -136,7 +153,7 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
                 rep.boundary_edges
             ));
         }
-        match p.slice_z {
+        let boundary = match p.slice_z {
             Some(z) => {
                 let idx = crate::geom::slice::SliceIndex::new(mesh);
                 let level = idx.slice(z, &slice_options(ctx.tolerances.chordal));
@@ -144,15 +161,15 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
                 level.region
             }
             None => crate::geom::silhouette::silhouette(mesh),
-        }
+        };
+        fit_arcs(&boundary, ctx.tolerances.arc_fit)
     };
-    let boundary = fit_arcs(&boundary, ctx.tolerances.arc_fit);
     let floor = match (p.depth, p.bottom) {
         (Some(d), None) if d > 0.0 => top - d,
         (None, Some(b)) if b < top => b,
         (Some(_), Some(_)) => return Err(Error::invalid("give `depth` or `bottom`, not both")),
         (None, None) => match ctx.model {
-            Some(m) if p.region.is_none() => m.bounds().min.z,
+            Some(m) if p.region.is_none() && !from_drawing => m.bounds().min.z,
             _ => return Err(Error::invalid("a profile needs `depth` or `bottom`")),
         },
         _ => return Err(Error::invalid("the profile bottom must be below its top")),

@@ -169,6 +169,18 @@ const REGION: &str = "the area, as a table: rectangle = [x0, y0, x1, y1] (with c
 circle = [x, y, r] or polygon = [[x, y], …], with islands and island_circles";
 const REGION_EXAMPLE: &str = "{ rectangle = [5.0, 5.0, 25.0, 15.0] }";
 
+const LAYER_DOC: &str = "the drawing's layer (or list of layers) to take shapes from";
+const COLOR_DOC: &str =
+    "the drawing's colour to take shapes of: ACI number, \"#rrggbb\", or a list";
+const LAYER: Field = Field::new("layer", Unit::Toml, LAYER_DOC)
+    .derived("every layer, when the job has a drawing and no model")
+    .conflicts(&["region"])
+    .example("\"CUT\"");
+const COLOR: Field = Field::new("color", Unit::Toml, COLOR_DOC)
+    .derived("every colour")
+    .conflicts(&["region"])
+    .example("1");
+
 const STEPDOWN: Field = Field::new("stepdown", Unit::Mm, "largest axial step")
     .positive()
     .derived("the tool's step-down");
@@ -280,7 +292,10 @@ const FACE: &[Field] = &[
 const POCKET: &[Field] = &[
     Field::new("region", Unit::Toml, REGION)
         .derived("the model's pockets at each level")
+        .conflicts(&["layer", "color"])
         .example(REGION_EXAMPLE),
+    LAYER,
+    COLOR,
     DEPTH,
     BOTTOM,
     TOP,
@@ -350,7 +365,16 @@ const ADAPTIVE: &[Field] = &[
 const DRILL: &[Field] = &[
     Field::new("points", Unit::Toml, "hole positions [[x, y], …]")
         .derived("none: holes are found in the model")
+        .conflicts(&["layer", "color"])
         .example("[[10.0, 10.0], [20.0, 10.0]]"),
+    Field::new("layer", Unit::Toml, "the drawing's layer (or list) whose circles are drilled")
+        .derived("every layer, when the job has a drawing and no model")
+        .conflicts(&["points"])
+        .example("\"CUT\""),
+    Field::new("color", Unit::Toml, COLOR_DOC)
+        .derived("every colour")
+        .conflicts(&["points"])
+        .example("1"),
     Field::new("find", Unit::Bool, "find holes in the model").derived("true without points"),
     Field::new("diameter_min", Unit::Mm, "smallest hole diameter to find")
         .derived("the tool diameter − 0.5 mm")
@@ -404,7 +428,16 @@ const DRILL: &[Field] = &[
 const PROFILE: &[Field] = &[
     Field::new("region", Unit::Toml, REGION)
         .derived("the model's silhouette")
+        .conflicts(&["layer", "color", "slice_z"])
         .example(REGION_EXAMPLE),
+    Field::new("layer", Unit::Toml, LAYER_DOC)
+        .derived("every layer, when the job has a drawing and no model")
+        .conflicts(&["region", "slice_z"])
+        .example("\"CUT\""),
+    Field::new("color", Unit::Toml, COLOR_DOC)
+        .derived("every colour")
+        .conflicts(&["region", "slice_z"])
+        .example("1"),
     Field::new(
         "slice_z",
         Unit::Mm,
@@ -638,6 +671,28 @@ const ZLEVEL: &[Field] = &[
     REST_RESOLUTION,
 ];
 
+const ENGRAVE: &[Field] = &[
+    Field::new("layer", Unit::Toml, "the drawing's layer (or list) to follow")
+        .derived("every layer")
+        .conflicts(&["path"])
+        .example("\"CUT\""),
+    Field::new("color", Unit::Toml, "the drawing's colour (ACI number, \"#rrggbb\", or a list) to follow")
+        .derived("every colour")
+        .conflicts(&["path"])
+        .example("1"),
+    Field::new("path", Unit::Toml, "a polyline [[x, y], …] to follow instead of the drawing")
+        .derived("the drawing's shapes")
+        .conflicts(&["layer", "color"])
+        .example("[[5.0, 5.0], [25.0, 15.0]]"),
+    DEPTH,
+    BOTTOM,
+    TOP,
+    Field::new("stepdown", Unit::Mm, "largest axial step")
+        .positive()
+        .derived("the whole depth in one pass"),
+    RAMP_ANGLE,
+];
+
 /// The keys every operation may have besides `kind`, `name`, `tool` and `enabled`.
 pub const COMMON: &[Field] = &[
     Field::new("feed", Unit::MmPerMin, "cutting feed")
@@ -658,6 +713,7 @@ pub fn fields(kind: &str) -> &'static [Field] {
         "adaptive" => ADAPTIVE,
         "pocket" => POCKET,
         "drill" => DRILL,
+        "engrave" => ENGRAVE,
         "profile" => PROFILE,
         "raster" => RASTER,
         "waterline" => WATERLINE,

@@ -6,6 +6,7 @@
 pub mod aabb;
 pub mod arcfit;
 pub mod bvh;
+pub mod drawing;
 pub mod extrude;
 pub mod generate;
 pub mod mesh;

@@ -18,7 +18,11 @@ pub struct JobSpec {
     /// The model file (STL or OBJ), relative to the job file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<String>,
-    /// Units of the model: "mm" or "inch".
+    /// A 2D drawing (DXF or SVG), relative to the job file, beside or instead of the
+    /// model: operations take their geometry from it by `layer` and `color`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drawing: Option<String>,
+    /// Units of the model (and of a DXF drawing that does not say): "mm" or "inch".
     #[serde(default = "default_units")]
     pub units: String,
     /// A shipped machine name or a machine TOML file.
@@ -187,6 +191,9 @@ pub struct TolerancesSpec {
     pub chordal: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arc_fit: Option<f64>,
+    /// Ends of a drawing's lines and curves closer than this are joined (default 0.01).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub join: Option<f64>,
 }
 
 /// One `[[operation]]`: the keys every operation shares, and the strategy's own
@@ -430,7 +437,7 @@ impl JobSpec {
         std::fs::write(path, text).map_err(|e| Error::io(path, &e))
     }
 
-    /// The spec with its relative file names (model, tool library, mesh stock) changed
+    /// The spec with its relative file names (model, drawing, tool library, mesh stock) changed
     /// so that a job saved at `to` names the same files as one at `from`.
     pub fn rebased(&self, from: &Path, to: &Path) -> JobSpec {
         let (from_dir, to_dir) = (base_dir(from), base_dir(to));
@@ -438,7 +445,10 @@ impl JobSpec {
         if from_dir == to_dir {
             return s;
         }
-        for f in [s.model.as_mut(), s.tools.as_mut()].into_iter().flatten() {
+        for f in [s.model.as_mut(), s.drawing.as_mut(), s.tools.as_mut()]
+            .into_iter()
+            .flatten()
+        {
             rebase_one(f, &from_dir, &to_dir);
         }
         if let Some(f) = s.stock.as_mut().and_then(|st| st.file.as_mut()) {
