@@ -26,7 +26,11 @@ fn grid_dxf(cells: usize) -> String {
                 a.0, a.1, b.0, b.1
             );
         }
-        s += &format!("0\nCIRCLE\n8\nHOLES\n10\n{}\n20\n{}\n30\n0\n40\n2\n", x + 4.0, y + 4.0);
+        s += &format!(
+            "0\nCIRCLE\n8\nHOLES\n10\n{}\n20\n{}\n30\n0\n40\n2\n",
+            x + 4.0,
+            y + 4.0
+        );
         s += &format!(
             "0\nLWPOLYLINE\n8\nSLOTS\n90\n4\n70\n1\n10\n{}\n20\n{}\n10\n{}\n20\n{}\n42\n1\n10\n{}\n20\n{}\n10\n{}\n20\n{}\n42\n1\n",
             x + 10.0, y, x + 16.0, y, x + 16.0, y + 4.0, x + 10.0, y + 4.0
@@ -39,7 +43,12 @@ fn grid_dxf(cells: usize) -> String {
 static DXF: LazyLock<String> = LazyLock::new(|| grid_dxf(100_000 / PER_CELL + 1));
 
 fn load() -> Drawing {
-    load_bytes(DXF.as_bytes(), Path::new("grid.dxf"), &LoadOptions::default()).unwrap()
+    load_bytes(
+        DXF.as_bytes(),
+        Path::new("grid.dxf"),
+        &LoadOptions::default(),
+    )
+    .unwrap()
 }
 
 fn main() {

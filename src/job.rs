@@ -89,7 +89,9 @@ fn tolerances_of(spec: &JobSpec) -> Tolerances {
 fn place_drawing(d: &Drawing, setup: &Transform, scale: f64, tolerance: f64) -> Result<Drawing> {
     let m = setup.matrix;
     let z = m.z_axis.truncate();
-    if (z.x.abs() + z.y.abs()) > 1e-9 * scale.max(1.0) || m.x_axis.z.abs() + m.y_axis.z.abs() > 1e-9 * scale.max(1.0) {
+    if (z.x.abs() + z.y.abs()) > 1e-9 * scale.max(1.0)
+        || m.x_axis.z.abs() + m.y_axis.z.abs() > 1e-9 * scale.max(1.0)
+    {
         return Err(Error::invalid(
             "a drawing lies in the XY plane: the setup may rotate it about z only",
         ));
@@ -220,7 +222,10 @@ impl Job {
             Some(file) => {
                 let p = relative(path, file);
                 let opts = LoadOptions {
-                    tolerance: spec.tolerances.arc_fit.unwrap_or(Tolerances::default().arc_fit),
+                    tolerance: spec
+                        .tolerances
+                        .arc_fit
+                        .unwrap_or(Tolerances::default().arc_fit),
                     join_tolerance: spec.tolerances.join.unwrap_or(0.01),
                     unitless_scale: scale,
                     ..Default::default()

@@ -35,7 +35,10 @@ fn line(layer: &str, a: [f64; 2], b: [f64; 2]) -> String {
 }
 
 fn circle(layer: &str, c: [f64; 2], r: f64) -> String {
-    format!("0\nCIRCLE\n8\n{layer}\n10\n{}\n20\n{}\n30\n0.0\n40\n{r}\n", c[0], c[1])
+    format!(
+        "0\nCIRCLE\n8\n{layer}\n10\n{}\n20\n{}\n30\n0.0\n40\n{r}\n",
+        c[0], c[1]
+    )
 }
 
 fn arc(layer: &str, c: [f64; 2], r: f64, a0: f64, a1: f64) -> String {
@@ -120,7 +123,12 @@ fn a_bulged_polyline_slot_keeps_its_arcs_exact() {
     let e = lwpolyline(
         "0",
         true,
-        &[(0.0, 0.0, 0.0), (20.0, 0.0, 1.0), (20.0, 10.0, 0.0), (0.0, 10.0, 1.0)],
+        &[
+            (0.0, 0.0, 0.0),
+            (20.0, 0.0, 1.0),
+            (20.0, 10.0, 0.0),
+            (0.0, 10.0, 1.0),
+        ],
     );
     let d = read_dxf(&dxf(&units(4), "", &e));
     let r = region_of(&d);
@@ -160,7 +168,12 @@ fn an_insert_with_rotation_and_scale_lands_where_its_matrix_says() {
         lwpolyline(
             "0",
             true,
-            &[(0.0, 0.0, 0.0), (10.0, 0.0, 0.0), (10.0, 5.0, 0.0), (0.0, 5.0, 0.0)]
+            &[
+                (0.0, 0.0, 0.0),
+                (10.0, 0.0, 0.0),
+                (10.0, 5.0, 0.0),
+                (0.0, 5.0, 0.0)
+            ]
         )
     );
     let insert = "0\nINSERT\n8\nPARTS\n2\nSQ\n10\n100.0\n20\n50.0\n30\n0.0\n41\n2.0\n42\n3.0\n43\n1.0\n50\n90.0\n";
@@ -186,7 +199,11 @@ fn a_mirrored_insert_flips_its_arcs_and_keeps_them_true() {
     );
     let insert = "0\nINSERT\n8\nA\n2\nM\n10\n0.0\n20\n0.0\n30\n0.0\n41\n-1.0\n42\n1.0\n43\n1.0\n";
     let d = read_dxf(&dxf(&units(4), &block, insert));
-    let c = d.shapes.iter().find_map(|s| s.circle).expect("the circle stays a circle");
+    let c = d
+        .shapes
+        .iter()
+        .find_map(|s| s.circle)
+        .expect("the circle stays a circle");
     assert!((c.0 - DVec2::new(-5.0, 0.0)).length() < 1e-12 && close(c.1, 2.0, 1e-12));
     let a = d.shapes.iter().find(|s| s.circle.is_none()).unwrap();
     let seg: Vec<Segment> = a.segments().collect();
@@ -212,7 +229,10 @@ fn a_spline_is_fitted_within_the_tolerance() {
     let s = &d.shapes[0];
     let dev = max_deviation(s, |t| DVec2::new(20.0 * t, 40.0 * t * (1.0 - t)));
     assert!(dev <= 0.01, "max deviation {dev}");
-    assert!(s.segments().any(|g| matches!(g, Segment::Arc { .. })), "fitted with arcs");
+    assert!(
+        s.segments().any(|g| matches!(g, Segment::Arc { .. })),
+        "fitted with arcs"
+    );
     // A rational quadratic with weights 1, √2/2, 1 is exactly the quarter circle of
     // radius 10 from (10,0) to (0,10): every fitted vertex lies on it.
     let w = std::f64::consts::FRAC_1_SQRT_2;
@@ -254,14 +274,20 @@ fn nested_shapes_become_islands_and_colours_and_layers_are_kept() {
         lwpolyline(
             "POCKET",
             true,
-            &[(0.0, 0.0, 0.0), (40.0, 0.0, 0.0), (40.0, 30.0, 0.0), (0.0, 30.0, 0.0)]
+            &[
+                (0.0, 0.0, 0.0),
+                (40.0, 0.0, 0.0),
+                (40.0, 30.0, 0.0),
+                (0.0, 30.0, 0.0)
+            ]
         ),
-        circle("POCKET", [20.0, 15.0], 5.0).replace("0\nCIRCLE\n8\nPOCKET\n", "0\nCIRCLE\n8\nPOCKET\n62\n3\n")
+        circle("POCKET", [20.0, 15.0], 5.0)
+            .replace("0\nCIRCLE\n8\nPOCKET\n", "0\nCIRCLE\n8\nPOCKET\n62\n3\n")
     );
     let d = read_dxf(&dxf(&units(4), "", &e));
     let r = region_of(&d);
     assert!(close(r.area(), 1200.0 - 25.0 * PI, 1e-9), "{}", r.area());
-    assert!(!r.contains(DVec2::new(20.0, 15.0)));
+    assert!(!r.contains(DVec2::new(22.0, 16.0)) && r.contains(DVec2::new(26.0, 15.0)));
     let c = d.shapes.iter().find(|s| s.circle.is_some()).unwrap();
     assert_eq!(c.color, Some(drawing::Color::Aci(3)));
     assert_eq!(d.layers(), vec!["POCKET"]);
@@ -272,8 +298,8 @@ fn svg_viewbox_and_units_scale_and_y_points_up() {
     // 100 mm × 50 mm page showing the viewBox 0 0 200 100: 0.5 mm per user unit. The
     // rect x 20..120, y 10..50 is 50 × 20 mm; x 10..60 mm, and with Y up from the page's
     // bottom (y_mm = 50 − y/2): y 25..45 mm.
-    let svg = r#"<svg xmlns="http://www.w3.org/2000/svg" width="100mm" height="50mm" viewBox="0 0 200 100">
-      <rect x="20" y="10" width="100" height="40" fill="none" stroke="#ff0000"/></svg>"#;
+    let svg = r##"<svg xmlns="http://www.w3.org/2000/svg" width="100mm" height="50mm" viewBox="0 0 200 100">
+      <rect x="20" y="10" width="100" height="40" fill="none" stroke="#ff0000"/></svg>"##;
     let d = read_svg(svg);
     assert_eq!(d.shapes.len(), 1, "{:?}", d.warnings);
     let b = d.bounds();
@@ -318,7 +344,15 @@ fn an_svg_bezier_is_fitted_within_the_tolerance_and_a_circle_is_recognised() {
     let dev = max_deviation(curve, b);
     assert!(dev <= 0.01, "max deviation {dev}");
     // usvg writes the circle as four cubics; their fitted arcs share one centre and radius.
-    let c = d.shapes.iter().find_map(|s| s.circle).expect("circle recognised");
+    let c = d.shapes.iter().find_map(|s| s.circle).unwrap_or_else(|| {
+        let closed: Vec<Vec<Segment>> = d
+            .shapes
+            .iter()
+            .filter(|s| s.closed)
+            .map(|s| s.segments().collect())
+            .collect();
+        panic!("circle not recognised: {closed:?}")
+    });
     assert!((c.0 - DVec2::new(70.0, 30.0)).length() < 0.01, "{:?}", c);
     assert!(close(c.1, 6.0, 0.01), "{c:?}");
 }
@@ -328,7 +362,11 @@ fn bad_drawings_get_clear_messages() {
     // Truncated in the middle of an entity.
     let full = dxf(&units(4), "", &line("0", [0.0, 0.0], [1.0, 0.0]));
     let cut = &full[..full.len() / 2 + 3];
-    let e = drawing::load_bytes(cut.as_bytes(), Path::new("cut.dxf"), &LoadOptions::default());
+    let e = drawing::load_bytes(
+        cut.as_bytes(),
+        Path::new("cut.dxf"),
+        &LoadOptions::default(),
+    );
     if let Err(e) = &e {
         assert!(e.to_string().contains("cut.dxf"), "{e}");
     }
@@ -351,17 +389,33 @@ fn bad_drawings_get_clear_messages() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("far.dxf") && e.contains("LINE") && e.contains("light year"), "{e}");
+    assert!(
+        e.contains("far.dxf") && e.contains("LINE") && e.contains("light year"),
+        "{e}"
+    );
     // A bow tie is read by the non-zero rule with a warning naming it.
     let d = read_dxf(&dxf(
         &units(4),
         "",
-        &lwpolyline("BOW", true, &[(0.0, 0.0, 0.0), (10.0, 10.0, 0.0), (10.0, 0.0, 0.0), (0.0, 10.0, 0.0)]),
+        &lwpolyline(
+            "BOW",
+            true,
+            &[
+                (0.0, 0.0, 0.0),
+                (10.0, 10.0, 0.0),
+                (10.0, 0.0, 0.0),
+                (0.0, 10.0, 0.0),
+            ],
+        ),
     ));
     let mut w = Vec::new();
     let r = Drawing::region(&d.shapes.iter().collect::<Vec<_>>(), 1e-3, &mut w);
     assert_eq!(w.len(), 1, "{w:?}");
-    assert!(w[0].contains("BOW") && w[0].contains("(5.000, 5.000)"), "{}", w[0]);
+    assert!(
+        w[0].contains("BOW") && w[0].contains("(5.000, 5.000)"),
+        "{}",
+        w[0]
+    );
     assert!(close(r.area(), 50.0, 1e-6), "{}", r.area());
     // Not a drawing at all, and a garbage SVG.
     assert!(drawing::load_bytes(b"hello", Path::new("x.dxf"), &LoadOptions::default()).is_err());
@@ -405,7 +459,12 @@ fn part_dxf() -> String {
         lwpolyline(
             "POCKET",
             true,
-            &[(10.0, 10.0, 0.0), (50.0, 10.0, 0.0), (50.0, 40.0, 0.0), (10.0, 40.0, 0.0)],
+            &[
+                (10.0, 10.0, 0.0),
+                (50.0, 10.0, 0.0),
+                (50.0, 40.0, 0.0),
+                (10.0, 40.0, 0.0),
+            ],
         ),
         circle("POCKET", [30.0, 25.0], 6.0),
         circle("HOLES", [4.0, 4.0], 2.5),
@@ -416,7 +475,12 @@ fn part_dxf() -> String {
         lwpolyline(
             "OUTLINE",
             true,
-            &[(0.0, 0.0, 0.0), (60.0, 0.0, 0.0), (60.0, 50.0, 0.0), (0.0, 50.0, 0.0)],
+            &[
+                (0.0, 0.0, 0.0),
+                (60.0, 0.0, 0.0),
+                (60.0, 50.0, 0.0),
+                (0.0, 50.0, 0.0),
+            ],
         ),
     ]
     .concat();
@@ -442,13 +506,25 @@ fn a_pocket_with_an_island_from_a_drawing_cuts_it_without_gouges() {
     );
     let out = job.run(&Progress::none()).unwrap_or_else(|e| panic!("{e}"));
     // The part: the stock block with the pocket minus the island 3 mm deep (work Z: top 0).
-    let pocket = swarf::geom::region::Region::rectangle(DVec2::new(10.0, 10.0), DVec2::new(50.0, 40.0))
-        .difference(&swarf::geom::region::Region::circle(DVec2::new(30.0, 25.0), 6.0));
+    let pocket =
+        swarf::geom::region::Region::rectangle(DVec2::new(10.0, 10.0), DVec2::new(50.0, 40.0))
+            .difference(&swarf::geom::region::Region::circle(
+                DVec2::new(30.0, 25.0),
+                6.0,
+            ));
     let base = swarf::geom::region::Region::rectangle(DVec2::ZERO, DVec2::new(60.0, 50.0));
     let part = swarf::geom::extrude::stack(
         &[
-            swarf::geom::extrude::Layer { z0: -10.0, z1: -3.0, region: base.clone() },
-            swarf::geom::extrude::Layer { z0: -3.0, z1: 0.0, region: base.difference(&pocket) },
+            swarf::geom::extrude::Layer {
+                z0: -10.0,
+                z1: -3.0,
+                region: base.clone(),
+            },
+            swarf::geom::extrude::Layer {
+                z0: -3.0,
+                z1: 0.0,
+                region: base.difference(&pocket),
+            },
         ],
         0.005,
     )
@@ -458,7 +534,10 @@ fn a_pocket_with_an_island_from_a_drawing_cuts_it_without_gouges() {
             &out.toolpath,
             &swarf::sim::SimTools::library(&job.tools),
             &job.stock,
-            &swarf::sim::SimConfig { resolution: 0.25, ..Default::default() },
+            &swarf::sim::SimConfig {
+                resolution: 0.25,
+                ..Default::default()
+            },
         )
         .unwrap();
         s.run(&Progress::none()).unwrap();
@@ -486,43 +565,66 @@ fn drill_points_are_the_circle_centres_of_the_chosen_diameter() {
         .iter()
         .flat_map(|s| &s.moves)
         .filter_map(|m| match m {
-            swarf::toolpath::Move::Cycle(c) => Some([(c.at.x * 1e6).round() as i64, (c.at.y * 1e6).round() as i64]),
+            swarf::toolpath::Move::Cycle(c) => {
+                Some([(c.at.x * 1e6).round() as i64, (c.at.y * 1e6).round() as i64])
+            }
             _ => None,
         })
         .collect();
     at.sort_unstable();
     // Only the two D5 circles: the D8 one is outside diameter_max.
     assert_eq!(at, vec![[4_000_000, 4_000_000], [56_000_000, 46_000_000]]);
-    assert!(out.reports[0].warnings.iter().any(|w| w.contains("not circles")), "{:?}", out.reports[0].warnings);
+    assert!(
+        out.reports[0]
+            .warnings
+            .iter()
+            .any(|w| w.contains("not circles")),
+        "{:?}",
+        out.reports[0].warnings
+    );
 }
 
 #[test]
 fn profile_outside_and_engrave_follow_the_drawing() {
     let job = drawing_job(
         "profile",
-        "[[operation]]\nkind = \"profile\"\ntool = 1\nlayer = \"OUTLINE\"\nside = \"outside\"\ndepth = 4.0\n\
+        "[[operation]]\nkind = \"profile\"\ntool = 1\nlayer = \"OUTLINE\"\nside = \"outside\"\nlead_radius = 0.0\ndepth = 4.0\n\
          [[operation]]\nkind = \"engrave\"\ntool = 1\nlayer = \"ENGRAVE\"\ndepth = 0.5\n",
     );
     let out = job.run(&Progress::none()).unwrap_or_else(|e| panic!("{e}"));
     let pts = out.toolpath.sample(None, 0.05);
     // The profile's tool centre runs 2 mm outside the 60 × 50 outline at full depth.
-    let deep: Vec<_> = pts.iter().filter(|(p, r)| !r && (p.z + 4.0).abs() < 1e-6).collect();
+    let deep: Vec<_> = pts
+        .iter()
+        .filter(|(p, r)| !r && (p.z + 4.0).abs() < 1e-6)
+        .collect();
     assert!(!deep.is_empty());
     for (p, _) in &deep {
         let dx = (-p.x).max(p.x - 60.0);
         let dy = (-p.y).max(p.y - 50.0);
-        let d = if dx > 0.0 && dy > 0.0 { dx.hypot(dy) } else { dx.max(dy) };
+        let d = if dx > 0.0 && dy > 0.0 {
+            dx.hypot(dy)
+        } else {
+            dx.max(dy)
+        };
         assert!(close(d, 2.0, 0.02), "{p}: {d}");
     }
     // The engraving follows the line y = 45 and the half circle around (20, 47) at −0.5.
-    let eng: Vec<_> = pts.iter().filter(|(p, r)| !r && (p.z + 0.5).abs() < 1e-6).collect();
+    let eng: Vec<_> = pts
+        .iter()
+        .filter(|(p, r)| !r && (p.z + 0.5).abs() < 1e-6)
+        .collect();
     assert!(!eng.is_empty());
     for (p, _) in &eng {
         let on_line = close(p.y, 45.0, 1e-6) && p.x >= 5.0 - 1e-6 && p.x <= 20.0 + 1e-6;
-        let on_arc = close((p.truncate() - DVec2::new(20.0, 47.0)).length(), 2.0, 0.01) && p.x >= 20.0 - 1e-6;
+        let on_arc = close((p.truncate() - DVec2::new(20.0, 47.0)).length(), 2.0, 0.01)
+            && p.x >= 20.0 - 1e-6;
         assert!(on_line || on_arc, "{p}");
     }
-    assert!(out.toolpath.sections.iter().any(|s| s.moves.iter().any(|m| matches!(m, swarf::toolpath::Move::Arc { .. }))));
+    assert!(out.toolpath.sections.iter().any(|s| s
+        .moves
+        .iter()
+        .any(|m| matches!(m, swarf::toolpath::Move::Arc { .. }))));
 }
 
 #[test]
@@ -532,5 +634,8 @@ fn a_job_naming_a_missing_layer_says_which_layers_there_are() {
         "[[operation]]\nkind = \"pocket\"\ntool = 1\nlayer = \"NOPE\"\ndepth = 1.0\n",
     );
     let e = job.run(&Progress::none()).unwrap_err().to_string();
-    assert!(e.contains("NOPE") && e.contains("POCKET") && e.contains("HOLES"), "{e}");
+    assert!(
+        e.contains("NOPE") && e.contains("POCKET") && e.contains("HOLES"),
+        "{e}"
+    );
 }

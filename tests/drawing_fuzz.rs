@@ -54,15 +54,47 @@ fn number() -> impl Strategy<Value = String> {
 /// group codes and values.
 fn entity() -> impl Strategy<Value = String> {
     let kind = prop_oneof![
-        Just("LINE"), Just("ARC"), Just("CIRCLE"), Just("LWPOLYLINE"), Just("POLYLINE"),
-        Just("VERTEX"), Just("SEQEND"), Just("SPLINE"), Just("ELLIPSE"), Just("INSERT"),
-        Just("TEXT"), Just("HATCH"), Just("POINT"),
+        Just("LINE"),
+        Just("ARC"),
+        Just("CIRCLE"),
+        Just("LWPOLYLINE"),
+        Just("POLYLINE"),
+        Just("VERTEX"),
+        Just("SEQEND"),
+        Just("SPLINE"),
+        Just("ELLIPSE"),
+        Just("INSERT"),
+        Just("TEXT"),
+        Just("HATCH"),
+        Just("POINT"),
     ];
     let code = prop_oneof![
-        Just(8), Just(10), Just(20), Just(30), Just(11), Just(21), Just(40), Just(41),
-        Just(42), Just(43), Just(44), Just(45), Just(50), Just(51), Just(62), Just(66),
-        Just(70), Just(71), Just(72), Just(73), Just(90), Just(210), Just(220), Just(230),
-        Just(2), Just(5),
+        Just(8),
+        Just(10),
+        Just(20),
+        Just(30),
+        Just(11),
+        Just(21),
+        Just(40),
+        Just(41),
+        Just(42),
+        Just(43),
+        Just(44),
+        Just(45),
+        Just(50),
+        Just(51),
+        Just(62),
+        Just(66),
+        Just(70),
+        Just(71),
+        Just(72),
+        Just(73),
+        Just(90),
+        Just(210),
+        Just(220),
+        Just(230),
+        Just(2),
+        Just(5),
     ];
     (kind, proptest::collection::vec((code, number()), 0..16)).prop_map(|(k, pairs)| {
         let mut s = format!("0\n{k}\n");
@@ -96,17 +128,34 @@ fn dxf_text(blocks: Vec<String>, entities: Vec<String>, insunits: u8) -> String 
 
 fn svg_path() -> impl Strategy<Value = String> {
     let cmd = prop_oneof![
-        Just("M"), Just("m"), Just("L"), Just("l"), Just("H"), Just("h"), Just("V"),
-        Just("v"), Just("C"), Just("c"), Just("S"), Just("s"), Just("Q"), Just("q"),
-        Just("T"), Just("t"), Just("A"), Just("a"), Just("Z"),
+        Just("M"),
+        Just("m"),
+        Just("L"),
+        Just("l"),
+        Just("H"),
+        Just("h"),
+        Just("V"),
+        Just("v"),
+        Just("C"),
+        Just("c"),
+        Just("S"),
+        Just("s"),
+        Just("Q"),
+        Just("q"),
+        Just("T"),
+        Just("t"),
+        Just("A"),
+        Just("a"),
+        Just("Z"),
     ];
-    proptest::collection::vec((cmd, proptest::collection::vec(number(), 0..8)), 0..12)
-        .prop_map(|v| {
+    proptest::collection::vec((cmd, proptest::collection::vec(number(), 0..8)), 0..12).prop_map(
+        |v| {
             v.into_iter()
                 .map(|(c, n)| format!("{c} {}", n.join(" ")))
                 .collect::<Vec<_>>()
                 .join(" ")
-        })
+        },
+    )
 }
 
 fn svg_text(paths: Vec<String>, transform: String, view: String, width: String) -> String {

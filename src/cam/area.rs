@@ -224,8 +224,10 @@ impl Selection {
     /// (naming the layers the drawing has).
     pub fn shapes<'a>(&self, drawing: Option<&'a Drawing>) -> Result<Vec<&'a Shape>> {
         let Some(d) = drawing else {
-            return Err(Error::invalid("`layer` and `color` pick geometry from a drawing, and the job has none")
-                .hint("name one in the job: drawing = \"part.dxf\""));
+            return Err(Error::invalid(
+                "`layer` and `color` pick geometry from a drawing, and the job has none",
+            )
+            .hint("name one in the job: drawing = \"part.dxf\""));
         };
         let mut out = Vec::new();
         for s in &d.shapes {

@@ -289,9 +289,9 @@ fn drawing_circles(
         ));
     }
     if pts.is_empty() {
-        report
-            .uncut
-            .push(format!("no circle of diameter {dmin}..{dmax} mm in the selection"));
+        report.uncut.push(format!(
+            "no circle of diameter {dmin}..{dmax} mm in the selection"
+        ));
     }
     Ok(pts)
 }

@@ -71,13 +71,18 @@ pub fn engrave(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
             if pts.len() < 2 || pts.iter().any(|q| !(q[0].is_finite() && q[1].is_finite())) {
                 return Err(Error::invalid("`path` needs at least two finite points"));
             }
-            let pts: Vec<_> = pts.iter().map(|q| DVec2::from_array(*q).extend(0.0)).collect();
+            let pts: Vec<_> = pts
+                .iter()
+                .map(|q| DVec2::from_array(*q).extend(0.0))
+                .collect();
             vec![Pass::polyline(&pts)]
         }
         None => {
             if ctx.drawing.is_none() {
-                return Err(Error::invalid("engraving needs a `path` or a drawing in the job")
-                    .hint("path = [[0.0, 0.0], [10.0, 0.0]], or drawing = \"part.dxf\""));
+                return Err(
+                    Error::invalid("engraving needs a `path` or a drawing in the job")
+                        .hint("path = [[0.0, 0.0], [10.0, 0.0]], or drawing = \"part.dxf\""),
+                );
             }
             sel.shapes(ctx.drawing)?
                 .iter()
@@ -97,7 +102,9 @@ pub fn engrave(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
     let stepdown = p.stepdown.unwrap_or(top - bottom);
     for (name, v) in [("stepdown", stepdown), ("ramp_angle", p.ramp_angle)] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!("`{name}` must be positive, not {v}")));
+            return Err(Error::invalid(format!(
+                "`{name}` must be positive, not {v}"
+            )));
         }
     }
     if p.ramp_angle >= 45.0 {

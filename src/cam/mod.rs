@@ -6,8 +6,8 @@
 pub mod adaptive;
 pub mod area;
 pub mod drill;
-pub mod engrave;
 pub mod dropcutter;
+pub mod engrave;
 pub mod face;
 pub mod linking;
 pub mod pencil;

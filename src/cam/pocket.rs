@@ -217,9 +217,7 @@ pub fn pocket_on(
         ));
     }
     let given = match &p.region {
-        _ if sel.applies(ctx, p.region.is_some()) => {
-            Some(sel.region(ctx, &mut report.warnings)?)
-        }
+        _ if sel.applies(ctx, p.region.is_some()) => Some(sel.region(ctx, &mut report.warnings)?),
         Some(spec) => Some(fit_arcs(
             &spec.to_region(&mut report.warnings)?,
             ctx.tolerances.arc_fit,

@@ -24,7 +24,9 @@
 //!   bottom, default 1.5), `tab_ramp_angle` (degrees, default 30: tabs are trapezoids).
 //!   Tabs go only on straight or arc edges long enough to hold the whole tab.
 
-use super::area::{fit_arcs, slice_notes, slice_options, AreaSpec, ColorSpec, OneOrMany, Selection};
+use super::area::{
+    fit_arcs, slice_notes, slice_options, AreaSpec, ColorSpec, OneOrMany, Selection,
+};
 use super::linking::{levels, AlwaysRetract, Entry, LinkParams, Linker, Pass, Seg};
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
@@ -138,7 +140,10 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
     let boundary = if from_drawing {
         sel.region(ctx, &mut report.warnings)?
     } else if let Some(spec) = &p.region {
-        fit_arcs(&spec.to_region(&mut report.warnings)?, ctx.tolerances.arc_fit)
+        fit_arcs(
+            &spec.to_region(&mut report.warnings)?,
+            ctx.tolerances.arc_fit,
+        )
     } else {
         let Some(mesh) = ctx.model else {
             return Err(

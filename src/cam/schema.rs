@@ -367,10 +367,14 @@ const DRILL: &[Field] = &[
         .derived("none: holes are found in the model")
         .conflicts(&["layer", "color"])
         .example("[[10.0, 10.0], [20.0, 10.0]]"),
-    Field::new("layer", Unit::Toml, "the drawing's layer (or list) whose circles are drilled")
-        .derived("every layer, when the job has a drawing and no model")
-        .conflicts(&["points"])
-        .example("\"CUT\""),
+    Field::new(
+        "layer",
+        Unit::Toml,
+        "the drawing's layer (or list) whose circles are drilled",
+    )
+    .derived("every layer, when the job has a drawing and no model")
+    .conflicts(&["points"])
+    .example("\"CUT\""),
     Field::new("color", Unit::Toml, COLOR_DOC)
         .derived("every colour")
         .conflicts(&["points"])
@@ -672,18 +676,30 @@ const ZLEVEL: &[Field] = &[
 ];
 
 const ENGRAVE: &[Field] = &[
-    Field::new("layer", Unit::Toml, "the drawing's layer (or list) to follow")
-        .derived("every layer")
-        .conflicts(&["path"])
-        .example("\"CUT\""),
-    Field::new("color", Unit::Toml, "the drawing's colour (ACI number, \"#rrggbb\", or a list) to follow")
-        .derived("every colour")
-        .conflicts(&["path"])
-        .example("1"),
-    Field::new("path", Unit::Toml, "a polyline [[x, y], …] to follow instead of the drawing")
-        .derived("the drawing's shapes")
-        .conflicts(&["layer", "color"])
-        .example("[[5.0, 5.0], [25.0, 15.0]]"),
+    Field::new(
+        "layer",
+        Unit::Toml,
+        "the drawing's layer (or list) to follow",
+    )
+    .derived("every layer")
+    .conflicts(&["path"])
+    .example("\"CUT\""),
+    Field::new(
+        "color",
+        Unit::Toml,
+        "the drawing's colour (ACI number, \"#rrggbb\", or a list) to follow",
+    )
+    .derived("every colour")
+    .conflicts(&["path"])
+    .example("1"),
+    Field::new(
+        "path",
+        Unit::Toml,
+        "a polyline [[x, y], …] to follow instead of the drawing",
+    )
+    .derived("the drawing's shapes")
+    .conflicts(&["layer", "color"])
+    .example("[[5.0, 5.0], [25.0, 15.0]]"),
     DEPTH,
     BOTTOM,
     TOP,

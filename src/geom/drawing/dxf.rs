@@ -77,10 +77,7 @@ pub fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Drawing> {
     let (scale, unit) = unit_scale(d.header.default_drawing_units);
     let units = match scale {
         Some(_) => format!("{unit} ($INSUNITS)"),
-        None => format!(
-            "unitless, read as {} mm per unit",
-            opts.unitless_scale
-        ),
+        None => format!("unitless, read as {} mm per unit", opts.unitless_scale),
     };
     let scale = scale.unwrap_or(opts.unitless_scale);
     let mut r = Reader {
@@ -89,7 +86,10 @@ pub fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Drawing> {
             .layers()
             .filter_map(|l| l.color.index().map(|i| (l.name.clone(), Color::Aci(i))))
             .collect(),
-        blocks: d.blocks().map(|b| (b.name.to_ascii_uppercase(), b)).collect(),
+        blocks: d
+            .blocks()
+            .map(|b| (b.name.to_ascii_uppercase(), b))
+            .collect(),
         pieces: Vec::new(),
         skipped: HashMap::new(),
         warnings: Vec::new(),
@@ -145,7 +145,10 @@ struct Reader<'a> {
 
 fn kind_name(e: &EntityType) -> String {
     let dbg = format!("{e:?}");
-    dbg.split(['(', ' ', '{']).next().unwrap_or("?").to_ascii_uppercase()
+    dbg.split(['(', ' ', '{'])
+        .next()
+        .unwrap_or("?")
+        .to_ascii_uppercase()
 }
 
 fn xy(p: &::dxf::Point) -> DVec2 {
@@ -157,7 +160,7 @@ fn xy(p: &::dxf::Point) -> DVec2 {
 /// OCS X axis (−1, 0, 0) there), `None` otherwise.
 fn ocs(n: &::dxf::Vector) -> Option<DAffine2> {
     let len = (n.x * n.x + n.y * n.y + n.z * n.z).sqrt();
-    if !(len > 0.0) || (n.x.abs() + n.y.abs()) > 1e-9 * len {
+    if !(len.is_finite() && len > 0.0) || (n.x.abs() + n.y.abs()) > 1e-9 * len {
         return None;
     }
     Some(if n.z > 0.0 {
@@ -216,7 +219,7 @@ impl<'a> Reader<'a> {
             )),
             EntityType::Circle(c) => {
                 with_m = plane(&c.normal, self);
-                if !(c.radius > 0.0) {
+                if !(c.radius.is_finite() && c.radius > 0.0) {
                     self.skip(format!("{kind} of no radius"), source.clone());
                 } else {
                     local.push(Shape::circle(xy(&c.center), c.radius, &layer, source.clone()));
@@ -224,7 +227,11 @@ impl<'a> Reader<'a> {
             }
             EntityType::Arc(a) => {
                 with_m = plane(&a.normal, self);
-                if !(a.radius > 0.0) || !a.start_angle.is_finite() || !a.end_angle.is_finite() {
+                if !(a.radius.is_finite()
+                    && a.radius > 0.0
+                    && a.start_angle.is_finite()
+                    && a.end_angle.is_finite())
+                {
                     self.skip(format!("{kind} of no radius"), source.clone());
                 } else {
                     let a0 = a.start_angle.to_radians();
@@ -299,7 +306,10 @@ impl<'a> Reader<'a> {
         let Some(o) = with_m else { return Ok(()) };
         let m = inh.m * o;
         for mut s in local {
-            if s.vertices.iter().any(|v| !(v.p.is_finite() && v.bulge.is_finite())) {
+            if s.vertices
+                .iter()
+                .any(|v| !(v.p.is_finite() && v.bulge.is_finite()))
+            {
                 self.warnings.push(format!(
                     "{} on layer `{layer}` skipped: a coordinate is not a number",
                     s.source
@@ -343,7 +353,8 @@ impl<'a> Reader<'a> {
             )));
         }
         let (sx, sy) = (ins.x_scale_factor, ins.y_scale_factor);
-        if !(sx.is_finite() && sy.is_finite() && sx != 0.0 && sy != 0.0 && ins.rotation.is_finite()) {
+        if !(sx.is_finite() && sy.is_finite() && sx != 0.0 && sy != 0.0 && ins.rotation.is_finite())
+        {
             self.warnings.push(format!(
                 "{source} on layer `{layer}` has a zero or invalid scale or rotation: skipped"
             ));
@@ -352,13 +363,16 @@ impl<'a> Reader<'a> {
         let rot = DMat2::from_angle(ins.rotation.to_radians());
         let (cols, rows) = (ins.column_count.max(1), ins.row_count.max(1));
         if cols as usize * rows as usize > self.opts.max_shapes {
-            return Err(Error::invalid(format!("{source} is an array of {cols} × {rows} inserts")));
+            return Err(Error::invalid(format!(
+                "{source} is an array of {cols} × {rows} inserts"
+            )));
         }
         let base = xy(&block.base_point);
         self.stack.push(key);
         for c in 0..cols {
             for r in 0..rows {
-                let offset = rot * DVec2::new(c as f64 * ins.column_spacing, r as f64 * ins.row_spacing);
+                let offset =
+                    rot * DVec2::new(c as f64 * ins.column_spacing, r as f64 * ins.row_spacing);
                 // location · rotation · scale · (−base point), in the insert's OCS
                 let local = DAffine2::from_translation(xy(&ins.location) + offset)
                     * DAffine2::from_mat2(rot)
@@ -397,7 +411,11 @@ fn spline(s: &::dxf::entities::Spline, tol: f64) -> std::result::Result<Vec<Vert
     }
     let p = p as usize;
     let knots = &s.knot_values;
-    if knots.len() != n + p + 1 || knots.windows(2).any(|w| !(w[1] >= w[0])) {
+    if knots.len() != n + p + 1
+        || knots
+            .windows(2)
+            .any(|w| !(w[0].is_finite() && w[1] >= w[0]))
+    {
         return Err(format!(
             "{} knots for {n} control points of degree {p} (needs {} in order)",
             knots.len(),
@@ -413,13 +431,17 @@ fn spline(s: &::dxf::entities::Spline, tol: f64) -> std::result::Result<Vec<Vert
         return Err("a weight or control point is not a positive finite number".into());
     }
     let (t0, t1) = (knots[p], knots[n]);
-    if !(t1 > t0) {
+    if !(t0.is_finite() && t1 > t0) {
         return Err("its knot range is empty".into());
     }
     let spans = knots[p..=n].windows(2).filter(|k| k[1] > k[0]).count();
     let eval = |t: f64| de_boor(t, p, knots, &cps, &w);
-    fit_curve(&eval, t0, t1, spans * 4, false, tol)
-        .ok_or_else(|| format!("it needs more than {} points to follow within {tol} mm", super::MAX_CURVE_POINTS))
+    fit_curve(&eval, t0, t1, spans * 4, false, tol).ok_or_else(|| {
+        format!(
+            "it needs more than {} points to follow within {tol} mm",
+            super::MAX_CURVE_POINTS
+        )
+    })
 }
 
 /// The point at `t` of the rational B-spline (de Boor's algorithm in homogeneous

@@ -331,7 +331,12 @@ impl Drawing {
     /// The drawing from a loader's raw pieces: zero-length segments dropped, open
     /// pieces of one layer and colour joined within `join_tolerance`, chains whose ends
     /// meet closed, open chains and dropped pieces reported.
-    pub fn from_pieces(pieces: Vec<Shape>, mut warnings: Vec<String>, units: String, join_tolerance: f64) -> Drawing {
+    pub fn from_pieces(
+        pieces: Vec<Shape>,
+        mut warnings: Vec<String>,
+        units: String,
+        join_tolerance: f64,
+    ) -> Drawing {
         let join = join_tolerance.max(1e-9);
         let mut zero = Vec::new();
         let mut kept = Vec::with_capacity(pieces.len());
@@ -341,7 +346,9 @@ impl Drawing {
             if s.vertices.len() < before {
                 zero.push((s.source.clone(), s.layer.clone(), before - s.vertices.len()));
             }
-            if s.vertices.len() < 2 || (s.closed && s.vertices.len() == 2 && s.vertices.iter().all(|v| v.bulge == 0.0)) {
+            if s.vertices.len() < 2
+                || (s.closed && s.vertices.len() == 2 && s.vertices.iter().all(|v| v.bulge == 0.0))
+            {
                 if s.vertices.len() < 2 {
                     continue;
                 }
@@ -351,7 +358,11 @@ impl Drawing {
         }
         if !zero.is_empty() {
             let n: usize = zero.iter().map(|z| z.2).sum();
-            let list: Vec<String> = zero.iter().take(LISTED).map(|(s, l, _)| format!("{s} on layer `{l}`")).collect();
+            let list: Vec<String> = zero
+                .iter()
+                .take(LISTED)
+                .map(|(s, l, _)| format!("{s} on layer `{l}`"))
+                .collect();
             warnings.push(format!(
                 "{n} zero-length segment(s) dropped: {}{}",
                 list.join(", "),
@@ -419,7 +430,11 @@ impl Drawing {
     /// The drawing mapped by `m` (see [`Shape::transformed`]).
     pub fn transformed(&self, m: &DAffine2, tolerance: f64) -> Drawing {
         Drawing {
-            shapes: self.shapes.iter().map(|s| s.transformed(m, tolerance)).collect(),
+            shapes: self
+                .shapes
+                .iter()
+                .map(|s| s.transformed(m, tolerance))
+                .collect(),
             warnings: self.warnings.clone(),
             units: self.units.clone(),
         }
@@ -605,7 +620,11 @@ fn chain(pieces: Vec<Shape>, tol: f64) -> (Vec<Shape>, Vec<usize>) {
                     if used[j] || t.layer != me.layer || t.color != me.color {
                         continue;
                     }
-                    let q = if at_end { t.vertices[t.vertices.len() - 1].p } else { t.vertices[0].p };
+                    let q = if at_end {
+                        t.vertices[t.vertices.len() - 1].p
+                    } else {
+                        t.vertices[0].p
+                    };
                     let d = (q - p).length();
                     if d <= tol && best.is_none_or(|b| d < b.0) {
                         best = Some((d, j, at_end));
@@ -675,8 +694,10 @@ pub fn load_bytes(bytes: &[u8], path: &Path, opts: &LoadOptions) -> Result<Drawi
     let d = match ext.as_str() {
         "dxf" => dxf::read(bytes, opts),
         "svg" => svg::read(bytes, opts),
-        _ => Err(Error::unsupported(format!("`.{ext}` is not a drawing swarf reads"))
-            .hint("drawings are DXF (.dxf) or SVG (.svg)")),
+        _ => Err(
+            Error::unsupported(format!("`.{ext}` is not a drawing swarf reads"))
+                .hint("drawings are DXF (.dxf) or SVG (.svg)"),
+        ),
     }
     .map_err(|e| e.in_file(path))?;
     Ok(d)
@@ -686,7 +707,8 @@ pub fn load_bytes(bytes: &[u8], path: &Path, opts: &LoadOptions) -> Result<Drawi
 pub(crate) fn check_extent(shapes: &[Shape], units: &str) -> Result<()> {
     for s in shapes {
         for v in &s.vertices {
-            if !(v.p.is_finite() && v.bulge.is_finite()) || v.p.abs().max_element() > MAX_COORDINATE {
+            if !(v.p.is_finite() && v.bulge.is_finite()) || v.p.abs().max_element() > MAX_COORDINATE
+            {
                 return Err(Error::invalid(format!(
                     "{} on layer `{}` lies at ({:.6e}, {:.6e}) mm, beyond a kilometre from the origin (units: {units})",
                     s.source, s.layer, v.p.x, v.p.y
@@ -729,20 +751,33 @@ mod tests {
 
     #[test]
     fn a_gap_wider_than_the_tolerance_stays_open_and_is_reported_with_its_ends() {
-        let pieces = vec![line([0.0, 0.0], [5.0, 0.0], "LINE #1"), line([5.1, 0.0], [9.0, 0.0], "LINE #2")];
+        let pieces = vec![
+            line([0.0, 0.0], [5.0, 0.0], "LINE #1"),
+            line([5.1, 0.0], [9.0, 0.0], "LINE #2"),
+        ];
         let d = Drawing::from_pieces(pieces, vec![], "mm".into(), 0.01);
         assert_eq!(d.shapes.len(), 2);
         assert_eq!(d.warnings.len(), 1);
         assert!(d.warnings[0].contains("2 open chain"), "{}", d.warnings[0]);
-        assert!(d.warnings[0].contains("(5.000, 0.000)"), "{}", d.warnings[0]);
+        assert!(
+            d.warnings[0].contains("(5.000, 0.000)"),
+            "{}",
+            d.warnings[0]
+        );
     }
 
     #[test]
     fn reversing_an_open_arc_path_keeps_its_geometry() {
         let s = Shape::new(
             vec![
-                Vertex { p: DVec2::new(1.0, 0.0), bulge: (std::f64::consts::PI / 8.0).tan() },
-                Vertex { p: DVec2::new(0.0, 1.0), bulge: 0.0 },
+                Vertex {
+                    p: DVec2::new(1.0, 0.0),
+                    bulge: (std::f64::consts::PI / 8.0).tan(),
+                },
+                Vertex {
+                    p: DVec2::new(0.0, 1.0),
+                    bulge: 0.0,
+                },
                 Vertex::line(DVec2::new(-1.0, 1.0)),
             ],
             false,

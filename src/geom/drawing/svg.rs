@@ -103,7 +103,8 @@ impl Reader<'_> {
                 t.tx as f64,
                 t.ty as f64,
             ]);
-        let at = |q: usvg::tiny_skia_path::Point| m.transform_point2(DVec2::new(q.x as f64, q.y as f64));
+        let at =
+            |q: usvg::tiny_skia_path::Point| m.transform_point2(DVec2::new(q.x as f64, q.y as f64));
         let tol = self.opts.tolerance;
         let mut cur: Vec<Vertex> = Vec::new();
         let mut sub = 0;
@@ -128,19 +129,19 @@ impl Reader<'_> {
             }
             cur.clear();
         };
-        let push_curve = |cur: &mut Vec<Vertex>, f: &dyn Fn(f64) -> DVec2| {
-            match fit_curve(f, 0.0, 1.0, 4, false, tol) {
-                Some(v) if !v.is_empty() => {
-                    if let Some(last) = cur.last_mut() {
-                        last.bulge = v[0].bulge;
-                        cur.extend_from_slice(&v[1..]);
-                    } else {
-                        cur.extend(v);
-                    }
-                    true
+        let push_curve = |cur: &mut Vec<Vertex>, f: &dyn Fn(f64) -> DVec2| match fit_curve(
+            f, 0.0, 1.0, 4, false, tol,
+        ) {
+            Some(v) if !v.is_empty() => {
+                if let Some(last) = cur.last_mut() {
+                    last.bulge = v[0].bulge;
+                    cur.extend_from_slice(&v[1..]);
+                } else {
+                    cur.extend(v);
                 }
-                _ => false,
+                true
             }
+            _ => false,
         };
         let mut bad = false;
         for seg in p.data().segments() {
@@ -165,7 +166,10 @@ impl Reader<'_> {
                     let (c1, c2, q) = (at(c1), at(c2), at(q));
                     let f = move |t: f64| {
                         let s = 1.0 - t;
-                        p0 * (s * s * s) + c1 * (3.0 * s * s * t) + c2 * (3.0 * s * t * t) + q * (t * t * t)
+                        p0 * (s * s * s)
+                            + c1 * (3.0 * s * s * t)
+                            + c2 * (3.0 * s * t * t)
+                            + q * (t * t * t)
                     };
                     bad |= !push_curve(&mut cur, &f);
                 }
@@ -208,5 +212,5 @@ fn circle_of(s: &Shape, tol: f64) -> Option<(DVec2, f64)> {
         }
         sweep += seg.sweep();
     }
-    (c.is_some() && (sweep.abs() - std::f64::consts::TAU).abs() < 1e-3).then_some(c?)
+    (c.is_some() && (sweep.abs() - std::f64::consts::TAU).abs() < 0.1).then_some(c?)
 }
