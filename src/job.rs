@@ -655,7 +655,7 @@ fn cut_of(op: &Operation, tool: &Tool) -> Cut {
         radius * (1.0 - deg.to_radians().cos())
     } else if matches!(
         op.kind.as_str(),
-        "pocket" | "face" | "zlevel" | "raster" | "waterline" | "adaptive"
+        "pocket" | "face" | "zlevel" | "raster" | "waterline" | "adaptive" | "steep_shallow"
     ) {
         tool.cutting.stepover
     } else {

@@ -301,6 +301,7 @@ fn base_params(kind: &str) -> &'static str {
         "profile" => "depth = 2.0",
         "raster" => "stepover = 2.0\nbounds = [0.0, 0.0, 34.0, 24.0]",
         "waterline" => "stepdown = 3.0",
+        "steep_shallow" => "stepdown = 3.0\nstepover = 2.0",
         "zlevel" => "stepdown = 3.0",
         "pencil" => "",
         _ => panic!("no base for {kind}"),

@@ -15,6 +15,7 @@ pub mod profile;
 pub mod raster;
 pub mod rest;
 pub mod schema;
+pub mod steep_shallow;
 pub mod waterline;
 pub mod zlevel;
 
@@ -92,6 +93,9 @@ pub struct OperationReport {
     /// before it left.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rest: Option<rest::RestReport>,
+    /// What a steep-and-shallow operation covered: its areas, levels, lines and passes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steep_shallow: Option<steep_shallow::SteepShallowReport>,
 }
 
 /// The result of one operation.
@@ -131,6 +135,7 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "pocket" => Some(pocket::pocket),
         "profile" => Some(profile::profile),
         "raster" => Some(raster::raster),
+        "steep_shallow" => Some(steep_shallow::steep_shallow),
         "waterline" => Some(waterline::waterline),
         "zlevel" => Some(zlevel::zlevel),
         _ => None,
@@ -147,6 +152,7 @@ pub fn known_kinds() -> Vec<&'static str> {
         "pocket",
         "profile",
         "raster",
+        "steep_shallow",
         "waterline",
         "zlevel",
     ]

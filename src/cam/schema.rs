@@ -487,15 +487,23 @@ const RASTER: &[Field] = &[
     )
     .positive()
     .derived("the tool's step-over")
-    .conflicts(&["scallop"]),
+    .conflicts(&["scallop", "scallop_height"]),
     Field::new(
         "scallop",
         Unit::Mm,
-        "scallop height that sizes the step-over",
+        "scallop height that sizes the step-over on a flat floor",
     )
     .positive()
     .derived("none")
-    .conflicts(&["stepover"]),
+    .conflicts(&["stepover", "scallop_height"]),
+    Field::new(
+        "scallop_height",
+        Unit::Mm,
+        "constant scallop: lines added where the surface slopes across",
+    )
+    .positive()
+    .derived("none")
+    .conflicts(&["stepover", "scallop"]),
     SAMPLE,
     TOLERANCE,
     Field::new(
@@ -580,6 +588,81 @@ const WATERLINE: &[Field] = &[
     ),
 ];
 
+const STEEP_SHALLOW: &[Field] = &[
+    Field::new(
+        "steep_angle",
+        Unit::Degrees,
+        "steeper than this (from horizontal) is cut by waterline",
+    )
+    .min(Limit::Exclusive(0.0))
+    .max(Limit::Exclusive(90.0))
+    .number(45.0),
+    Field::new("stepdown", Unit::Mm, "distance between waterline levels")
+        .positive()
+        .derived("the tool's step-down")
+        .conflicts(&["scallop_height"]),
+    Field::new("stepover", Unit::Mm, "distance between raster lines")
+        .positive()
+        .derived("the tool's step-over")
+        .conflicts(&["scallop_height"]),
+    Field::new(
+        "scallop_height",
+        Unit::Mm,
+        "scallop height that spaces levels and lines (constant scallop)",
+    )
+    .positive()
+    .derived("none")
+    .conflicts(&["stepdown", "stepover"]),
+    Field::new(
+        "min_stepdown",
+        Unit::Mm,
+        "smallest level step with scallop_height",
+    )
+    .positive()
+    .derived("the wall step / 16"),
+    Field::new(
+        "overlap",
+        Unit::Mm,
+        "how far each area reaches into the other",
+    )
+    .non_negative()
+    .derived("the step-over plus two samples"),
+    Field::new(
+        "angle",
+        Unit::Degrees,
+        "direction of the raster lines from X",
+    )
+    .number(0.0),
+    Field::choice(
+        "pattern",
+        &["zigzag", "one_way"],
+        "every other raster line reversed, or all one way",
+    ),
+    Field::choice(
+        "direction",
+        &["climb", "conventional"],
+        "waterline: material on the cutter's right (climb) or left",
+    ),
+    Field::new(
+        "sample",
+        Unit::Mm,
+        "spacing of the slope grid and the samples",
+    )
+    .positive()
+    .derived("tool radius / 6, at most 0.5 mm"),
+    TOLERANCE,
+    Field::new("stock_to_leave", Unit::Mm, "stock left on the surface")
+        .non_negative()
+        .number(0.0),
+    Field::new(
+        "bounds",
+        Unit::Toml,
+        "a rectangle [xmin, ymin, xmax, ymax] to cut in",
+    )
+    .derived("the model's bounds")
+    .example("[0.0, 0.0, 20.0, 15.0]"),
+];
+
 const PENCIL: &[Field] = &[
     Field::new(
         "sample",
@@ -660,6 +743,7 @@ pub fn fields(kind: &str) -> &'static [Field] {
         "drill" => DRILL,
         "profile" => PROFILE,
         "raster" => RASTER,
+        "steep_shallow" => STEEP_SHALLOW,
         "waterline" => WATERLINE,
         "zlevel" => ZLEVEL,
         "pencil" => PENCIL,

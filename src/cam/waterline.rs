@@ -309,66 +309,21 @@ pub fn waterline(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutpu
     let min_step = p.min_stepdown.unwrap_or(fixed / 16.0).min(fixed);
     let lift = prep.lift;
     let loops_at = |z: f64| level_loops(&surface, z - lift, sample, tol);
-
-    // Levels top-down. With a scallop, the largest step (up to 4× the wall step) whose
-    // loops stay within the wall step of the previous level's, measured along the wall.
-    let mut levels: Vec<(f64, Vec<Vec<DVec2>>)> = Vec::new();
-    let mut z = top - fixed.min(top - bottom).max(0.0);
-    if top - bottom <= 1e-9 {
-        z = bottom;
-    }
-    ctx.progress
-        .start(((top - bottom) / min_step).ceil().max(1.0) as u64);
-    loop {
-        ctx.progress.check()?;
-        let mut loops = loops_at(z);
-        if let (Some(s), Some((prev_z, prev))) = (scallop_step, levels.last()) {
-            let mut dz = (prev_z - z).max(min_step);
-            // The wall step grows about linearly with dz: scale dz down until it fits.
-            for _ in 0..8 {
-                let ws = wall_step(prev, &loops, dz, 4.0 * r);
-                if dz <= min_step + 1e-12 || ws <= s {
-                    break;
-                }
-                dz = (dz * 0.97 * s / ws).clamp(min_step, 0.7 * dz);
-                z = prev_z - dz;
-                loops = loops_at(z);
-            }
-        }
-        ctx.progress.advance(1);
-        levels.push((z, loops));
-        if z <= bottom + 1e-9 {
-            break;
-        }
-        let step = if scallop_step.is_some() {
-            4.0 * fixed
+    let plan = LevelPlan {
+        first: if top - bottom <= 1e-9 {
+            bottom
         } else {
-            fixed
-        };
-        z = (z - step).max(bottom);
-    }
-
-    // Passes: each level's loops, each started at its point nearest to where the cutter
-    // is, turned to the cutting direction.
-    let mut passes = Vec::new();
-    let mut here = DVec2::new(mb.min.x, mb.min.y);
-    let mut n_loops = 0;
-    for (z, loops) in &levels {
-        let mut rest: Vec<Vec<DVec2>> = loops.clone();
-        while !rest.is_empty() {
-            let (k, s) = nearest_start(&rest, here);
-            let mut lp = rest.swap_remove(k);
-            lp.rotate_left(s);
-            if p.direction == Direction::Climb {
-                lp[1..].reverse();
-            }
-            here = lp[0];
-            let mut pts: Vec<DVec3> = lp.iter().map(|q| DVec3::new(q.x, q.y, *z)).collect();
-            pts.push(pts[0]);
-            passes.push(Pass::polyline(&pts));
-            n_loops += 1;
-        }
-    }
+            top - fixed.min(top - bottom)
+        },
+        bottom,
+        fixed,
+        scallop_step,
+        min_step,
+        cap: 4.0 * r,
+    };
+    let levels = plan_levels(&plan, &loops_at, &|_| true, ctx.progress)?;
+    let start = DVec2::new(mb.min.x, mb.min.y);
+    let (passes, n_loops) = level_passes(&levels, p.direction, start, &|_| true);
     let sampler = LineSampler {
         surface,
         lift,
@@ -403,25 +358,151 @@ pub fn waterline(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutpu
     Ok(OperationOutput { section, report })
 }
 
-/// The index of the loop with the point nearest to `p`, and that point's index.
-fn nearest_start(loops: &[Vec<DVec2>], p: DVec2) -> (usize, usize) {
-    let mut best = (f64::INFINITY, 0, 0);
-    for (k, lp) in loops.iter().enumerate() {
-        for (i, q) in lp.iter().enumerate() {
-            let d = q.distance_squared(p);
-            if d < best.0 {
-                best = (d, k, i);
+/// How the levels of a waterline are spaced (absolute tip Z, mm).
+pub(crate) struct LevelPlan {
+    /// The first (highest) level.
+    pub first: f64,
+    /// The last level.
+    pub bottom: f64,
+    /// The step between levels, or with a scallop the wall step.
+    pub fixed: f64,
+    /// With a scallop: the largest step along the wall between two levels.
+    pub scallop_step: Option<f64>,
+    /// The smallest level step with a scallop.
+    pub min_step: f64,
+    /// Loop points farther than this from the previous level's loops start new features
+    /// and are not measured.
+    pub cap: f64,
+}
+
+/// The levels of `plan` top-down with their loops (`loops_at`). With a scallop, each step
+/// is the largest (up to 4× the wall step) whose loops stay within the wall step of the
+/// previous level's, measured along the wall at the loop points where `keep` holds.
+pub(crate) fn plan_levels(
+    plan: &LevelPlan,
+    loops_at: &dyn Fn(f64) -> Vec<Vec<DVec2>>,
+    keep: &dyn Fn(DVec2) -> bool,
+    progress: &crate::progress::Progress,
+) -> Result<Vec<(f64, Vec<Vec<DVec2>>)>> {
+    let (fixed, bottom) = (plan.fixed, plan.bottom);
+    let mut levels: Vec<(f64, Vec<Vec<DVec2>>)> = Vec::new();
+    let mut z = plan.first.max(bottom);
+    progress.start(((z - bottom) / plan.min_step).ceil().max(1.0) as u64);
+    loop {
+        progress.check()?;
+        let mut loops = loops_at(z);
+        if let (Some(s), Some((prev_z, prev))) = (plan.scallop_step, levels.last()) {
+            let mut dz = (prev_z - z).max(plan.min_step);
+            // The wall step grows about linearly with dz: scale dz down until it fits.
+            for _ in 0..8 {
+                let ws = wall_step(prev, &loops, dz, plan.cap, keep);
+                if dz <= plan.min_step + 1e-12 || ws <= s {
+                    break;
+                }
+                dz = (dz * 0.97 * s / ws).clamp(plan.min_step, 0.7 * dz);
+                z = prev_z - dz;
+                loops = loops_at(z);
             }
         }
+        progress.advance(1);
+        levels.push((z, loops));
+        if z <= bottom + 1e-9 {
+            break;
+        }
+        let step = if plan.scallop_step.is_some() {
+            4.0 * fixed
+        } else {
+            fixed
+        };
+        z = (z - step).max(bottom);
     }
-    (best.1, best.2)
+    Ok(levels)
+}
+
+/// The passes of the levels' loops, level by level: each loop turned to the cutting
+/// direction and cut into the runs of its points where `keep` holds (a loop kept whole
+/// stays closed), each level's runs taken nearest first from where the cutter is
+/// (starting at `start`). Also the number of runs.
+pub(crate) fn level_passes(
+    levels: &[(f64, Vec<Vec<DVec2>>)],
+    direction: Direction,
+    start: DVec2,
+    keep: &dyn Fn(DVec2) -> bool,
+) -> (Vec<Pass>, usize) {
+    let mut passes = Vec::new();
+    let mut here = start;
+    for (z, loops) in levels {
+        let mut closed: Vec<Vec<DVec2>> = Vec::new();
+        let mut open: Vec<Vec<DVec2>> = Vec::new();
+        for lp in loops {
+            let mut lp = lp.clone();
+            if direction == Direction::Climb {
+                lp[1..].reverse();
+            }
+            let kept: Vec<bool> = lp.iter().map(|&q| keep(q)).collect();
+            let Some(out) = kept.iter().position(|k| !k) else {
+                closed.push(lp);
+                continue;
+            };
+            // From the first point left out, runs follow one another round the loop.
+            let n = lp.len();
+            let mut run: Vec<DVec2> = Vec::new();
+            for k in 1..=n {
+                let i = (out + k) % n;
+                if kept[i] {
+                    run.push(lp[i]);
+                } else if !run.is_empty() {
+                    open.push(std::mem::take(&mut run));
+                }
+            }
+            if !run.is_empty() {
+                open.push(run);
+            }
+        }
+        open.retain(|r| r.len() >= 2);
+        while !closed.is_empty() || !open.is_empty() {
+            let near = |v: &[Vec<DVec2>], all: bool| -> (f64, usize, usize) {
+                let mut best = (f64::INFINITY, 0, 0);
+                for (k, lp) in v.iter().enumerate() {
+                    let pts = if all { &lp[..] } else { &lp[..1] };
+                    for (i, q) in pts.iter().enumerate() {
+                        let d = q.distance_squared(here);
+                        if d < best.0 {
+                            best = (d, k, i);
+                        }
+                    }
+                }
+                best
+            };
+            let (dc, kc, sc) = near(&closed, true);
+            let (dopen, ko, _) = near(&open, false);
+            let pts: Vec<DVec3> = if dc <= dopen {
+                let mut lp = closed.swap_remove(kc);
+                lp.rotate_left(sc);
+                lp.push(lp[0]);
+                lp.iter().map(|q| q.extend(*z)).collect()
+            } else {
+                open.swap_remove(ko).iter().map(|q| q.extend(*z)).collect()
+            };
+            here = pts.last().expect("runs have points").truncate();
+            passes.push(Pass::polyline(&pts));
+        }
+    }
+    let n = passes.len();
+    (passes, n)
 }
 
 /// The largest step along the wall between two levels `dz` apart: for each point of the
 /// new loops, the hypotenuse of `dz` and its horizontal distance to the old loops.
 /// Points farther than `cap` from every old loop start new features, not walls, and are
 /// left out.
-fn wall_step(old: &[Vec<DVec2>], new: &[Vec<DVec2>], dz: f64, cap: f64) -> f64 {
+fn wall_step(
+    old: &[Vec<DVec2>],
+    new: &[Vec<DVec2>],
+    dz: f64,
+    cap: f64,
+    keep: &dyn Fn(DVec2) -> bool,
+) -> f64 {
     let cell = cap.max(1e-3);
     let key = |q: DVec2| ((q.x / cell).floor() as i64, (q.y / cell).floor() as i64);
     // Each old segment is filed under every cell its box touches.
@@ -438,7 +519,7 @@ fn wall_step(old: &[Vec<DVec2>], new: &[Vec<DVec2>], dz: f64, cap: f64) -> f64 {
         }
     }
     let mut worst: f64 = dz;
-    for q in new.iter().flatten() {
+    for q in new.iter().flatten().filter(|q| keep(**q)) {
         let (kx, ky) = key(*q);
         let mut best = f64::INFINITY;
         for dx in -1..=1 {

@@ -59,6 +59,9 @@ pub fn run(a: RunArgs) -> crate::Result<i32> {
         if let Some(rest) = &r.rest {
             println!("    {}", rest.describe());
         }
+        if let Some(s) = &r.steep_shallow {
+            println!("    {}", s.describe());
+        }
         let feeds_warnings = r.cutting_data.iter().flat_map(|c| &c.warnings);
         for w in r.warnings.iter().chain(feeds_warnings) {
             println!("    warning: {w}");
