@@ -259,6 +259,28 @@ fn steep_and_shallow_leave_no_band_above_the_scallop() {
         "{hi:.4} mm left above the ideal surface at {at} (scallop {h} + {allowance:.4})"
     );
     assert!(lo >= -allowance, "cut {lo:.4} mm below the ideal surface");
+
+    // The measure sees a band: a plain raster at the flat-floor step-over, not refined,
+    // leaves ridges above the scallop on the dome's sides.
+    let plain = run(
+        "raster",
+        &mesh,
+        &stock,
+        &format!("stepover = {w}\nsample = 0.4"),
+    );
+    let mut sim = Simulation::new(
+        &program(&plain),
+        &SimTools::one(tool.cutter.clone()),
+        &stock,
+        &cfg,
+    )
+    .unwrap();
+    sim.run(&Progress::none()).unwrap();
+    let (plain_hi, _, plain_at) = leftover(&sim);
+    assert!(
+        plain_hi > h + allowance,
+        "an unrefined raster leaves only {plain_hi:.4} mm (at {plain_at})"
+    );
 }
 
 /// The mix: no raster pass runs over the dome's steep band (steeper than the threshold,
