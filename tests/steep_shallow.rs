@@ -45,6 +45,7 @@ fn run(kind: &str, mesh: &Mesh, stock: &Stock, params: &str) -> OperationOutput 
     let progress = Progress::none();
     let ctx = CamContext {
         model: Some(mesh),
+        drawing: None,
         stock,
         tool: &tool,
         feed: 1000.0,
