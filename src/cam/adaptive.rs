@@ -147,13 +147,7 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
         (None, None) => engagement_of_stepover(ctx.tool.cutting.stepover.min(r), r),
     };
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
-    for (name, v) in [("stepdown", stepdown), ("ramp_angle", p.ramp_angle)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!(
-                "`{name}` must be positive, not {v}"
-            )));
-        }
-    }
+    super::require_positive(&[("stepdown", stepdown), ("ramp_angle", p.ramp_angle)])?;
     if p.ramp_angle >= 45.0 {
         return Err(Error::invalid("`ramp_angle` must be below 45 degrees"));
     }

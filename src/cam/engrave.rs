@@ -100,13 +100,7 @@ pub fn engrave(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
         _ => return Err(Error::invalid("the engraving bottom must be below its top")),
     };
     let stepdown = p.stepdown.unwrap_or(top - bottom);
-    for (name, v) in [("stepdown", stepdown), ("ramp_angle", p.ramp_angle)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!(
-                "`{name}` must be positive, not {v}"
-            )));
-        }
-    }
+    super::require_positive(&[("stepdown", stepdown), ("ramp_angle", p.ramp_angle)])?;
     if p.ramp_angle >= 45.0 {
         return Err(Error::invalid("`ramp_angle` must be below 45 degrees"));
     }

@@ -77,17 +77,11 @@ pub fn face(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
     let stepover = p.stepover.unwrap_or(ctx.tool.cutting.stepover);
     let overhang = p.overhang.unwrap_or(r + 1.0);
-    for (name, v) in [
+    super::require_positive(&[
         ("depth", p.depth),
         ("stepdown", stepdown),
         ("stepover", stepover),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!(
-                "`{name}` must be positive, not {v}"
-            )));
-        }
-    }
+    ])?;
     if !(overhang.is_finite() && overhang >= 0.0) {
         return Err(Error::invalid(format!(
             "`overhang` must be >= 0, not {overhang}"

@@ -169,3 +169,31 @@ pub fn params<T: DeserializeOwned>(table: &toml::Table) -> Result<T> {
         .try_into()
         .map_err(|e: toml::de::Error| Error::invalid(e.message().trim().to_string()))
 }
+
+/// Each of `values` must be a finite number above 0; the error names the first that is not.
+pub fn require_positive(values: &[(&str, f64)]) -> Result<()> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((name, v)) => Err(Error::invalid(format!(
+            "`{name}` must be positive, not {v}"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The XY area an operation's `bounds = [xmin, ymin, xmax, ymax]` key names, or `whole`
+/// without one.
+pub fn bounds_area(
+    bounds: Option<[f64; 4]>,
+    whole: crate::geom::Aabb2,
+) -> Result<crate::geom::Aabb2> {
+    match bounds {
+        Some([x0, y0, x1, y1]) if x0 < x1 && y0 < y1 => Ok(crate::geom::Aabb2::new(
+            crate::geom::DVec2::new(x0, y0),
+            crate::geom::DVec2::new(x1, y1),
+        )),
+        Some(_) => Err(Error::invalid(
+            "`bounds` is [xmin, ymin, xmax, ymax], min first",
+        )),
+        None => Ok(whole),
+    }
+}

@@ -159,17 +159,11 @@ pub fn pocket_on(
     }
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
     let mut stepover = p.stepover.unwrap_or(ctx.tool.cutting.stepover);
-    for (name, v) in [
+    super::require_positive(&[
         ("stepdown", stepdown),
         ("stepover", stepover),
         ("ramp_angle", p.ramp_angle),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!(
-                "`{name}` must be positive, not {v}"
-            )));
-        }
-    }
+    ])?;
     if p.ramp_angle >= 45.0 {
         return Err(Error::invalid("`ramp_angle` must be below 45 degrees"));
     }

@@ -187,19 +187,13 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
         ));
     }
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
-    for (name, v) in [
+    super::require_positive(&[
         ("stepdown", stepdown),
         ("ramp_angle", p.ramp_angle),
         ("tab_width", p.tab_width),
         ("tab_height", p.tab_height),
         ("tab_ramp_angle", p.tab_ramp_angle),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(format!(
-                "`{name}` must be positive, not {v}"
-            )));
-        }
-    }
+    ])?;
     if p.stock_to_leave.is_nan() || p.stock_to_leave < 0.0 {
         return Err(Error::invalid("`stock_to_leave` must not be negative"));
     }

@@ -326,17 +326,7 @@ pub fn steep_shallow(ctx: &CamContext, table: &toml::Table) -> Result<OperationO
     let min_step = min_stepdown.unwrap_or(wall_step / 16.0).min(wall_step);
     let overlap = p.overlap.unwrap_or(raster_step + 2.0 * sample);
     let mb = prep.mesh.bounds();
-    let area = match p.bounds {
-        Some([x0, y0, x1, y1]) if x0 < x1 && y0 < y1 => {
-            Aabb2::new(DVec2::new(x0, y0), DVec2::new(x1, y1))
-        }
-        Some(_) => {
-            return Err(Error::invalid(
-                "`bounds` is [xmin, ymin, xmax, ymax], min first",
-            ))
-        }
-        None => mb.xy(),
-    };
+    let area = super::bounds_area(p.bounds, mb.xy())?;
     let sampler = LineSampler {
         surface,
         lift: prep.lift,
