@@ -137,8 +137,10 @@ fn an_opened_nc_file_is_checked_simulated_and_played_back() {
     pane.form.stock = String::new();
     pane.form.tool = String::new();
     pane.form.resolution = 0.5;
+    // The playback panel lays its grids out over a few frames once a result arrives.
     let mut harness = Harness::builder()
         .with_size(egui::vec2(900.0, 900.0))
+        .with_max_steps(16)
         .build_ui_state(|ui, p: &mut ProgramPane| p.show(ui, None), pane);
     harness.run();
     type_into(&mut harness, "Program file", &path.display().to_string());
@@ -165,7 +167,9 @@ fn an_opened_nc_file_is_checked_simulated_and_played_back() {
     type_into(&mut harness, "Program stock", STOCK);
     type_into(&mut harness, "Program tool", "flat:4");
     harness.get_by_label("Simulate program").click();
-    harness.run();
+    // The simulation runs on a worker and the pane repaints until it is done: step, then
+    // wait (`run` would fail on a loaded machine, where it outlasts run's step limit).
+    harness.step();
     wait_for_simulation(&mut harness);
     let (end_removed, moves) = {
         let p = harness.state().playback.as_ref().unwrap();
