@@ -200,6 +200,7 @@ fn check_resume(fault: FaultPlan, expect: fn(&Fault) -> bool, same_emulator: boo
         session::expect_ok(&r, "unlock").unwrap();
     }
     let before = moves(&emu2).len();
+    let stopped_at = emu2.with(|g| g.position()) - emulator::runner::default_g54(&m);
     let resumed = resume_program(
         &text,
         st.executed,
@@ -218,8 +219,16 @@ fn check_resume(fault: FaultPlan, expect: fn(&Fault) -> bool, same_emulator: boo
         run2.summary
     );
     let log2: Vec<Move> = moves(&emu2)[before..].to_vec();
-    // The resumed run ends with exactly the canon from the resume point on.
-    let rest = &canon[done_moves..];
+    // The resumed run ends with exactly the canon from the resume point on. A resume at
+    // the very start runs the program from wherever the first run left the tool, so its
+    // canon starts there (its first moves keep the axes they do not name).
+    let from_stop;
+    let rest = if done_moves == 0 {
+        from_stop = canon_of(&text, &m, stopped_at).unwrap();
+        &from_stop[..]
+    } else {
+        &canon[done_moves..]
+    };
     assert!(log2.len() >= rest.len());
     assert_eq!(&log2[log2.len() - rest.len()..], rest);
     // Together the two runs cover the whole toolpath, each move of it at least once.

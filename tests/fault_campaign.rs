@@ -427,21 +427,15 @@ fn rest_of(canon: &[Move], done: usize, text: &str, m: &Machine, at: glam::DVec3
     }
 }
 
-/// Runs of the default campaign that break an invariant today, not yet understood or fixed
-/// (see the branch report): four where the journal calls one line more certainly done than
-/// the machine ran after a rejected line (a line's first byte dropped or replaced), four
-/// where a line end lost on the way joined two lines into one Grbl took, one where a resume
-/// after a held-back answer left the journal at 0 of its lines. Any other failing seed
-/// fails the test, and so does one of these once it passes.
-const KNOWN_BROKEN: [u64; 9] = [
-    104637443836996,
+/// Runs of the default campaign that break an invariant today: four where a line end lost
+/// on the way joined two lines into one block that Grbl took and ran (`X1` + `Y2` is
+/// `X1Y2`). Grbl's protocol has no checksum or line numbers to see this by, so no sender
+/// can; the streamer stops at the answer that goes missing. Any other failing seed fails
+/// the test, and so does one of these once it passes.
+const KNOWN_BROKEN: [u64; 4] = [
     104740966831987,
-    104873688620437,
     105197529784255,
     105492172154614,
-    105741689116900,
-    106224796426858,
-    106439805724147,
     106994582799868,
 ];
 

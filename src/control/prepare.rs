@@ -271,7 +271,10 @@ pub fn resume_program(
         }
     }
     lines.extend(rest);
-    Ok(Program { lines })
+    Ok(Program {
+        lines,
+        starts_at: from,
+    })
 }
 
 /// The first of `lines` that moves by the modal motion mode alone (axis words and no
@@ -370,6 +373,26 @@ mod tests {
             .iter()
             .find(|mv| mv.target().is_some_and(|t| t.x == 30.0));
         assert!(matches!(x30, Some(Move::Rapid { .. })), "{mv:?}");
+    }
+
+    #[test]
+    fn a_resume_past_the_last_line_keeps_the_journal_at_the_end() {
+        // Found by tests/fault_campaign.rs: a job stopped once every line had run but
+        // before its end was seen resumes with nothing of its own left, and its journal
+        // read "0 lines executed" after the resumed run completed.
+        use crate::control::streamer::{StreamConfig, StreamCore};
+        let m = Machine::load("grbl-3018").unwrap();
+        let text = "G21G90\nM3S1000\nG0Z5\nG1X10F100\nM5\nM30\n";
+        let p = resume_program(text, 6, &m, &ResumeOptions::default()).unwrap();
+        assert!(p.lines.iter().all(|l| l.origin.is_none()));
+        assert_eq!(p.starts_at, 6);
+        let core = StreamCore::new(p, StreamConfig::default());
+        assert_eq!(core.executed_origin(), 6);
+        let p = resume_program(text, 3, &m, &ResumeOptions::default()).unwrap();
+        assert_eq!(
+            StreamCore::new(p, StreamConfig::default()).executed_origin(),
+            3
+        );
     }
 
     #[test]

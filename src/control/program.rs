@@ -3,6 +3,9 @@
 //! does to the planner.
 
 use crate::control::protocol::clean_line;
+use crate::gcode;
+use crate::toolpath::Move;
+use glam::DVec3;
 
 /// One line to send.
 #[derive(Debug, Clone, PartialEq)]
@@ -11,12 +14,6 @@ pub struct ProgramLine {
     pub source_line: usize,
     /// The text to send, without its `\n`.
     pub text: String,
-    /// True when the line may put motion in the planner (axis words, arcs, homing
-    /// returns): used to bound how many lines the planner still holds. Counting back from
-    /// the last answered line, each such line takes one planner slot, so a line marked
-    /// here that adds no block would let an earlier motion count as done: mark only what
-    /// can add blocks.
-    pub motion: bool,
     /// Seconds of dwell the line asks for (`G4 P…`): the controller stays silent that long.
     pub dwell_s: f64,
     /// Index of this line in the original program (what the journal records); `None`
@@ -31,6 +28,9 @@ pub struct ProgramLine {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Program {
     pub lines: Vec<ProgramLine>,
+    /// Index in the original program where this one starts (a resume's point; 0 for a
+    /// whole program): what the journal calls executed while none of its own lines is.
+    pub starts_at: usize,
 }
 
 fn word_value(text: &str, letter: char) -> Option<f64> {
@@ -46,19 +46,6 @@ impl ProgramLine {
     /// Classifies a cleaned line.
     pub fn new(source_line: usize, text: String) -> ProgramLine {
         let is_dollar = text.starts_with('$');
-        let motion = if is_dollar {
-            text.starts_with("$J=") || text.starts_with("$H")
-        } else {
-            // Axis words and arcs; spindle starts, dwells and tool changes, which a
-            // planner may hold as delays; homing returns.
-            text.contains(['X', 'Y', 'Z', 'I', 'J', 'K', 'R', 'S'])
-                || has_word(&text, 'G', 28)
-                || has_word(&text, 'G', 30)
-                || has_word(&text, 'M', 3)
-                || has_word(&text, 'M', 4)
-                || has_word(&text, 'M', 6)
-                || has_word(&text, 'G', 4)
-        };
         let dwell_s = if !is_dollar && has_word(&text, 'G', 4) {
             word_value(&text, 'P').unwrap_or(0.0).max(0.0)
         } else {
@@ -72,7 +59,6 @@ impl ProgramLine {
         ProgramLine {
             source_line,
             text,
-            motion,
             dwell_s,
             origin: None,
             tool_change,
@@ -110,7 +96,28 @@ pub fn without_tool_changes(text: &str) -> (String, usize) {
 
 /// True when `text` holds the word `<letter><n>` exactly (`M6`, `M06`, not `M61`).
 fn has_word(text: &str, letter: char, n: u32) -> bool {
-    word_spans(text, letter).any(|(_, _, v)| (v - n as f64).abs() < 1e-9)
+    has_value(text, letter, f64::from(n))
+}
+
+/// True when `text` holds the word `<letter><v>` (`G38.2`).
+fn has_value(text: &str, letter: char, v: f64) -> bool {
+    word_spans(text, letter).any(|(_, _, w)| (w - v).abs() < 1e-9)
+}
+
+/// Smallest axis step (mm) [`Program::certain_blocks`] takes as a sure planner block: at
+/// least one step on any machine with 100 steps per mm or more.
+pub const MIN_CERTAIN_STEP_MM: f64 = 0.01;
+
+/// What places the program's coordinates on the machine: work system, offsets, G92 and
+/// tool length offset.
+fn frame_of(st: &gcode::State) -> (usize, [DVec3; 9], DVec3, bool, f64) {
+    (
+        st.work_offset,
+        st.work_offsets,
+        st.g92,
+        st.g92_active,
+        st.tool_length,
+    )
 }
 
 /// `text` without the words `<letter><n>`.
@@ -167,6 +174,7 @@ impl Program {
     /// Lines given as they are (already clean), numbered 1, 2, ….
     pub fn from_lines<S: AsRef<str>>(lines: &[S]) -> Program {
         Program {
+            starts_at: 0,
             lines: lines
                 .iter()
                 .enumerate()
@@ -177,7 +185,11 @@ impl Program {
         .renumbered()
     }
     fn numbered(lines: Vec<ProgramLine>) -> Program {
-        Program { lines }.renumbered()
+        Program {
+            lines,
+            starts_at: 0,
+        }
+        .renumbered()
     }
     fn renumbered(mut self) -> Program {
         // An M6 without a T word changes to the tool selected last (RS274/NGC).
@@ -192,6 +204,69 @@ impl Program {
             }
         }
         self
+    }
+    /// For each line, true when it certainly puts at least one block in Grbl's planner:
+    /// a straight or arc move that steps at least one axis by [`MIN_CERTAIN_STEP_MM`]
+    /// from a position the program has fixed (read as Grbl 1.1 reads it). This is a lower
+    /// bound for counting back from the last answered line which lines a planner with n
+    /// blocks may still hold, so it must never say true for a line that adds nothing:
+    /// - a move to where the tool already is adds no block (`plan_buffer_line` returns
+    ///   `PLAN_EMPTY_BLOCK` when no axis steps);
+    /// - an axis whose position the program has not yet set (its first absolute word, or
+    ///   any word in G91, or after homing, `$` commands, G28/G30/G38/G53, or a change of
+    ///   coordinate system, G92 or tool length offset — the controller's offsets are its
+    ///   own) moves by an unknown amount;
+    /// - spindle starts, dwells and the like add no block: Grbl waits for the planner to
+    ///   empty before it answers them;
+    /// - a rejected line adds nothing.
+    pub fn certain_blocks(&self) -> Vec<bool> {
+        let mut o = gcode::Options::new(gcode::Dialect::Grbl);
+        o.comments = false;
+        let mut interp = gcode::Interpreter::new(o);
+        let mut known = [false; 3];
+        let mut out = Vec::with_capacity(self.lines.len());
+        let mut moves = Vec::new();
+        for (i, l) in self.lines.iter().enumerate() {
+            if l.text.starts_with('$') {
+                known = [false; 3];
+                out.push(false);
+                continue;
+            }
+            let before = interp.state().position;
+            let frame = frame_of(interp.state());
+            moves.clear();
+            if interp.line_into(i as u32 + 1, &l.text, &mut moves).is_err() {
+                out.push(false);
+                continue;
+            }
+            let st = interp.state();
+            let reframed = frame != frame_of(st)
+                || [28.0, 30.0, 38.2, 38.3, 38.4, 38.5, 53.0]
+                    .into_iter()
+                    .any(|g| has_value(&l.text, 'G', g));
+            let mut adds = false;
+            if !reframed {
+                let mut from = before;
+                for m in &moves {
+                    let to = match m {
+                        Move::Rapid { to } | Move::Linear { to, .. } | Move::Arc { to, .. } => *to,
+                        _ => continue,
+                    };
+                    adds |=
+                        (0..3).any(|a| known[a] && (to[a] - from[a]).abs() >= MIN_CERTAIN_STEP_MM);
+                    from = to;
+                }
+            }
+            if reframed {
+                known = [false; 3];
+            } else if st.distance == gcode::Distance::Absolute {
+                for (a, letter) in ['X', 'Y', 'Z'].into_iter().enumerate() {
+                    known[a] |= word_spans(&l.text, letter).next().is_some();
+                }
+            }
+            out.push(adds);
+        }
+        out
     }
     /// Number of lines.
     pub fn len(&self) -> usize {
@@ -217,14 +292,57 @@ mod tests {
         let t: Vec<_> = p.lines.iter().map(|l| l.text.as_str()).collect();
         assert_eq!(t, ["G21G90", "G0X1Y2", "G4P0.5", "M3S1000", "G40", "$H"]);
         assert_eq!(p.lines[1].source_line, 3);
-        assert!(!p.lines[0].motion && p.lines[1].motion && p.lines[3].motion && !p.lines[4].motion);
         assert_eq!(p.lines[2].dwell_s, 0.5);
         assert_eq!(p.lines[4].dwell_s, 0.0);
-        assert!(p.lines[5].motion);
-        // Words, not text: M30 ends the program and adds no block; G28.1 only stores.
-        let q = Program::from_text("M30\nM3\nG28.1\nG28\nM6T2\n");
-        let motion: Vec<bool> = q.lines.iter().map(|l| l.motion).collect();
-        assert_eq!(motion, [false, true, false, true, true]);
+    }
+
+    fn certain(text: &str) -> Vec<bool> {
+        Program::from_text(text).certain_blocks()
+    }
+
+    #[test]
+    fn a_move_is_a_sure_block_only_from_a_known_position() {
+        // The first word of each axis moves it from where the machine happens to be,
+        // which may be there already; only later words move by a known amount.
+        assert_eq!(
+            certain("G21G90\nG0Z5\nG0X1Y2\nG1X3F100\nG1Y2\nG1Z-1\n"),
+            [false, false, false, true, false, true]
+        );
+        // A move to where the tool is adds no block (planner.c: PLAN_EMPTY_BLOCK), nor
+        // one below a step.
+        assert_eq!(
+            certain("G90X0Y0Z0\nG0Z5\nG0Z5\nG1X0.001F100\nG2X2I1F100\n"),
+            [false, true, false, false, true]
+        );
+        // Spindle, dwell, tool words and rejected lines add nothing.
+        assert_eq!(
+            certain("G90X0Y0Z0\nM3S1000\nG4P0.5\nT2\nG1X1Q7\nM5\n"),
+            [false, false, false, false, false, false]
+        );
+    }
+
+    #[test]
+    fn offsets_homing_and_incremental_words_make_the_position_unknown() {
+        let head = "G90X0Y0Z0\n";
+        for (mid, after) in [
+            ("G28\n", false),
+            ("$H\n", false),
+            ("G55\n", false),
+            ("G92X5\n", false),
+            ("G53G0X5\n", false),
+            ("G38.2Z-5F10\n", false),
+            ("G43.1Z2\n", false),
+            ("G54\n", true),
+            ("M8\n", true),
+        ] {
+            let c = certain(&format!("{head}{mid}G1X1F100\n"));
+            assert_eq!(*c.last().unwrap(), after, "after {mid:?}");
+        }
+        // G91 words move by a known amount, but do not tell where an unknown axis is.
+        assert_eq!(
+            certain("G91\nG1X1F100\nG90\nG1X5\nX6\n"),
+            [false, false, false, false, true]
+        );
     }
 
     #[test]

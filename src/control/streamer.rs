@@ -28,6 +28,12 @@ pub struct StreamConfig {
     pub rx_buffer: usize,
     /// Usable planner blocks assumed until `[OPT:…]` says otherwise.
     pub planner_blocks: usize,
+    /// Planner blocks that may still be moving beyond what `Bf:` counts while the machine
+    /// runs: Grbl's stepper drops a block from the planner once its segments are prepared
+    /// (`stepper.c`, `st_prep_buffer`), and its segment buffer holds 5 of them, each
+    /// possibly the last of another block. A running machine's journal therefore counts
+    /// that many more motion lines as unfinished; a stopped one's `Bf:` is exact.
+    pub prepared_blocks: usize,
     /// Status polling interval (5 Hz by default).
     pub status_interval: f64,
     /// How long the controller may sit idle with its planner empty while lines are still
@@ -58,6 +64,7 @@ impl Default for StreamConfig {
         StreamConfig {
             rx_buffer: 128,
             planner_blocks: 15,
+            prepared_blocks: 5,
             status_interval: 0.2,
             ack_timeout: 2.0,
             handshake_timeout: 3.0,
@@ -242,6 +249,8 @@ enum Phase {
 pub struct StreamCore {
     cfg: StreamConfig,
     program: Program,
+    /// [`Program::certain_blocks`] of `program`.
+    sure_blocks: Vec<bool>,
     rx_buffer: usize,
     planner_blocks: usize,
     phase: Phase,
@@ -279,6 +288,7 @@ impl StreamCore {
             rx_buffer: cfg.rx_buffer,
             planner_blocks: cfg.planner_blocks,
             cfg,
+            sure_blocks: program.certain_blocks(),
             program,
             phase: Phase::Hello { since: f64::NAN },
             next: 0,
@@ -365,7 +375,7 @@ impl StreamCore {
                     .lines
                     .iter()
                     .find_map(|l| l.origin)
-                    .unwrap_or(0)
+                    .unwrap_or(self.program.starts_at)
             })
     }
 
@@ -575,20 +585,39 @@ impl StreamCore {
         };
         // Which lines are certainly done.
         let idle = matches!(state, MachineState::Idle | MachineState::Check);
+        // Motion has stopped in these states, so every block still running is in `Bf:`.
+        let stopped = matches!(
+            state,
+            MachineState::Idle
+                | MachineState::Check
+                | MachineState::Hold(0)
+                | MachineState::Door(0 | 1)
+                | MachineState::Alarm
+                | MachineState::Sleep
+                | MachineState::Tool
+        );
         let in_planner = if idle && planner_empty {
             0
         } else {
-            match s.buffer {
+            let counted = match s.buffer {
                 Some((free, _)) => self.planner_blocks.saturating_sub(free),
                 None => self.planner_blocks,
+            };
+            if stopped {
+                counted
+            } else {
+                counted + self.cfg.prepared_blocks
             }
         };
         let mut certain = self.acked;
         let mut k = in_planner;
+        // A rejected line left the controller's position where it was, so from it on the
+        // program's own idea of where each move starts (which says which lines surely add
+        // a block) no longer holds.
+        let first_rejected = self.rejected.iter().map(|&(i, _)| i).min();
         while k > 0 && certain > 0 {
             certain -= 1;
-            let rejected = self.rejected.iter().any(|&(i, _)| i == certain);
-            if self.program.lines[certain].motion && !rejected {
+            if self.sure_blocks[certain] && first_rejected.is_none_or(|f| certain < f) {
                 k -= 1;
             }
         }

@@ -7,6 +7,13 @@ use crate::sim::ExecutedBlock;
 use crate::toolpath::{ArcGeometry, Move};
 use glam::DVec3;
 
+/// Segments Grbl 1.1h's stepper prepares ahead (`config.h`: `SEGMENT_BUFFER_SIZE` 6, a
+/// ring that holds one fewer).
+pub const PREPARED_SEGMENTS: usize = 5;
+/// Longest prepared segment (s): `stepper.c`'s `DT_SEGMENT`, one acceleration tick at
+/// `ACCELERATION_TICKS_PER_SECOND` 100.
+pub const SEGMENT_SECONDS: f64 = 0.01;
+
 /// [`MotionModel`] on [`crate::sim::planner::Planner`].
 pub struct PlannerMotion {
     cfg: PlannerConfig,
@@ -48,6 +55,10 @@ impl MotionModel for PlannerMotion {
     }
     fn planned(&self) -> usize {
         self.planner.len()
+    }
+    fn unprepared_at(&self, t: f64) -> usize {
+        self.planner
+            .unprepared_at(t, PREPARED_SEGMENTS, SEGMENT_SECONDS)
     }
     fn blocks_needed(&self, mv: &Move) -> usize {
         match mv {

@@ -1443,8 +1443,14 @@ impl Grbl {
             wpos: (mask & 1 == 0).then_some(machine_pos - wco),
             wco: send_wco.then_some(wco),
             buffer: (mask & 2 == 2).then(|| {
+                // report.c: Bf counts the planner's blocks, and the stepper drops a block
+                // from the planner once its segments are prepared, while it still runs.
+                let counted = match self.state {
+                    MachineState::Run | MachineState::Jog => self.motion.unprepared_at(mt),
+                    _ => self.motion.planned(),
+                };
                 (
-                    self.motion.capacity().saturating_sub(self.motion.planned()),
+                    self.motion.capacity().saturating_sub(counted),
                     self.rx_free(),
                 )
             }),

@@ -62,6 +62,13 @@ pub trait MotionModel: Send {
     fn capacity(&self) -> usize;
     /// Blocks planned and not yet executed.
     fn planned(&self) -> usize;
+    /// Blocks Grbl's `Bf:` counts at `t` while motion runs: the planned ones not yet
+    /// wholly prepared into the stepper's segment buffer (see
+    /// [`crate::sim::planner::Planner::unprepared_at`]).
+    fn unprepared_at(&self, t: f64) -> usize {
+        let _ = t;
+        self.planned()
+    }
     /// Blocks `mv` will take from the current end point.
     fn blocks_needed(&self, mv: &Move) -> usize;
     /// Plans `mv` (machine coordinates); when idle it starts no earlier than `now`.

@@ -946,6 +946,36 @@ impl Planner {
         }
     }
 
+    /// Blocks Grbl's `Bf:` still counts at `t` while the machine runs: its stepper prepares
+    /// each block ahead of execution into a small segment buffer (`stepper.c`,
+    /// `st_prep_buffer`: segments of at most `segment_s` seconds, each ending at its
+    /// block's end, `segments` of them at most), and `plan_discard_current_block` drops a
+    /// block from the planner once all its segments are prepared, not once they have run.
+    /// So the blocks counted here are the planned ones minus those whose remaining motion
+    /// fits the segment buffer; up to `segments` blocks more may still be moving. A dwell
+    /// or stop ends the look-ahead (Grbl runs no segment past one).
+    pub fn unprepared_at(&self, t: f64, segments: usize, segment_s: f64) -> usize {
+        let mut p = self.clone();
+        p.executed.clear();
+        let mut budget = segments;
+        while let Some((_, dt, _)) = p.front_profile() {
+            let end = p.clock + dt;
+            if end > t {
+                if p.blocks.front().is_some_and(Block::is_delay) || budget == 0 {
+                    break;
+                }
+                let left = end - p.clock.max(t);
+                let needed = ((left / segment_s.max(1e-6)).ceil() as usize).max(1);
+                if needed > budget {
+                    break;
+                }
+                budget -= needed;
+            }
+            p.commit_front();
+        }
+        p.blocks.len()
+    }
+
     /// Where the tool is at time `t` under the current plan (the executing block is
     /// interpolated along its profile; past the plan, the last point).
     pub fn position_at(&self, t: f64) -> DVec3 {
@@ -1157,6 +1187,34 @@ mod tests {
         let expect = 0.5 + 0.5 + 75.0 / 50.0;
         assert!((e.time_s - expect).abs() < 1e-9, "{}", e.time_s);
         assert!((e.naive_time_s - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bf_leaves_out_blocks_whose_segments_are_all_prepared() {
+        // stepper.c: a block leaves the planner once the segment buffer (5 segments of at
+        // most 10 ms, each ending at its block's end) holds the rest of it.
+        // Reversals stop at each junction: 4 mm triangles of 0.4 s (a = 100).
+        let mut p = Planner::with_config(cfg());
+        for (i, x) in [4.0, 0.0, 4.0].into_iter().enumerate() {
+            let to = DVec3::new(x, 0.0, 0.0);
+            p.push(&Move::Linear { to, feed: 3000.0 }, i as u64);
+        }
+        assert_eq!(p.unprepared_at(0.0, 5, 0.01), 3);
+        // 2 ms left of the first: one segment holds it, the second needs 40.
+        assert_eq!(p.unprepared_at(0.398, 5, 0.01), 2);
+        assert_eq!(p.unprepared_at(0.799, 5, 0.01), 1);
+        assert_eq!(p.unprepared_at(1.1955, 5, 0.01), 0);
+        // Moves of 0.002 mm take 2·√(0.002/100) = 8.9 ms: one segment each, so five of
+        // eight are prepared (and gone from Bf) before any has run.
+        let mut p = Planner::with_config(cfg());
+        for i in 0..8 {
+            let x = if i % 2 == 0 { 0.002 } else { 0.0 };
+            let to = DVec3::new(x, 0.0, 0.0);
+            p.push(&Move::Linear { to, feed: 3000.0 }, i);
+        }
+        assert_eq!(p.len(), 8);
+        assert_eq!(p.unprepared_at(0.0, 5, 0.01), 3);
+        assert_eq!(p.unprepared_at(0.0, 2, 0.01), 6);
     }
 
     #[test]
