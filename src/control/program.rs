@@ -7,6 +7,15 @@ use crate::gcode;
 use crate::toolpath::Move;
 use glam::DVec3;
 
+/// What one line does to Grbl's planner ([`Program::planner_blocks`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LineBlocks {
+    /// The line surely adds at least one block.
+    pub certain: bool,
+    /// The line most likely adds a block (for showing progress only).
+    pub likely: bool,
+}
+
 /// One line to send.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProgramLine {
@@ -220,6 +229,19 @@ impl Program {
     ///   empty before it answers them;
     /// - a rejected line adds nothing.
     pub fn certain_blocks(&self) -> Vec<bool> {
+        self.planner_blocks()
+            .into_iter()
+            .map(|b| b.certain)
+            .collect()
+    }
+
+    /// For each line, whether it certainly ([`Program::certain_blocks`]) and whether it
+    /// likely puts a block in the planner. "Likely" is the best guess for showing which
+    /// line runs: any move the program's own reading says steps an axis (its start taken
+    /// as work zero where the program has not said), a jog or homing, a probing or
+    /// return move. It may be wrong either way, so it is for display only, never for
+    /// what a journal calls done.
+    pub fn planner_blocks(&self) -> Vec<LineBlocks> {
         let mut o = gcode::Options::new(gcode::Dialect::Grbl);
         o.comments = false;
         let mut interp = gcode::Interpreter::new(o);
@@ -229,33 +251,36 @@ impl Program {
         for (i, l) in self.lines.iter().enumerate() {
             if l.text.starts_with('$') {
                 known = [false; 3];
-                out.push(false);
+                let likely = l.text.starts_with("$J=") || l.text.starts_with("$H");
+                out.push(LineBlocks {
+                    certain: false,
+                    likely,
+                });
                 continue;
             }
             let before = interp.state().position;
             let frame = frame_of(interp.state());
             moves.clear();
             if interp.line_into(i as u32 + 1, &l.text, &mut moves).is_err() {
-                out.push(false);
+                out.push(LineBlocks::default());
                 continue;
             }
             let st = interp.state();
-            let reframed = frame != frame_of(st)
-                || [28.0, 30.0, 38.2, 38.3, 38.4, 38.5, 53.0]
-                    .into_iter()
-                    .any(|g| has_value(&l.text, 'G', g));
-            let mut adds = false;
-            if !reframed {
-                let mut from = before;
-                for m in &moves {
-                    let to = match m {
-                        Move::Rapid { to } | Move::Linear { to, .. } | Move::Arc { to, .. } => *to,
-                        _ => continue,
-                    };
-                    adds |=
-                        (0..3).any(|a| known[a] && (to[a] - from[a]).abs() >= MIN_CERTAIN_STEP_MM);
-                    from = to;
-                }
+            let returns = [28.0, 30.0, 38.2, 38.3, 38.4, 38.5]
+                .into_iter()
+                .any(|g| has_value(&l.text, 'G', g));
+            let reframed = returns || frame != frame_of(st) || has_word(&l.text, 'G', 53);
+            let (mut certain, mut likely) = (false, returns);
+            let mut from = before;
+            for m in &moves {
+                let to = match m {
+                    Move::Rapid { to } | Move::Linear { to, .. } | Move::Arc { to, .. } => *to,
+                    _ => continue,
+                };
+                let steps = |a: usize| (to[a] - from[a]).abs() >= MIN_CERTAIN_STEP_MM;
+                likely |= (0..3).any(steps);
+                certain |= !reframed && (0..3).any(|a| known[a] && steps(a));
+                from = to;
             }
             if reframed {
                 known = [false; 3];
@@ -264,7 +289,7 @@ impl Program {
                     known[a] |= word_spans(&l.text, letter).next().is_some();
                 }
             }
-            out.push(adds);
+            out.push(LineBlocks { certain, likely });
         }
         out
     }
@@ -319,6 +344,31 @@ mod tests {
             certain("G90X0Y0Z0\nM3S1000\nG4P0.5\nT2\nG1X1Q7\nM5\n"),
             [false, false, false, false, false, false]
         );
+    }
+
+    #[test]
+    fn likely_blocks_guess_from_work_zero_and_count_returns_and_jogs() {
+        let likely = |t: &str| -> Vec<bool> {
+            Program::from_text(t)
+                .planner_blocks()
+                .iter()
+                .map(|b| b.likely)
+                .collect()
+        };
+        // The first words move from work zero as far as the guess goes; a repeat of the
+        // same position, spindle words and rejected lines add nothing.
+        assert_eq!(
+            likely("G21G90\nG0Z5\nG0Z5\nG1X3F100\nM3S1000\nG1X1Q7\n"),
+            [false, true, false, true, false, false]
+        );
+        assert_eq!(
+            likely("G28\n$H\n$J=G91X1F100\n$$\n"),
+            [true, true, true, false]
+        );
+        // Certain implies likely.
+        for b in Program::from_text("G90X0Y0Z0\nG1X1F100\nG2X3I1\nG0Z9\n").planner_blocks() {
+            assert!(!b.certain || b.likely, "{b:?}");
+        }
     }
 
     #[test]

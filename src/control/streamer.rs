@@ -11,7 +11,7 @@
 //! unanswered lines plus its own fit. Settings, `$` commands and coordinate writes go
 //! alone (send-and-wait). Every `ok`/`error` answers the oldest unanswered line.
 
-use crate::control::program::Program;
+use crate::control::program::{LineBlocks, Program};
 use crate::control::protocol::{
     alarm_text, error_text, needs_sync, realtime, LineSplitter, MachineState, Response,
     StatusReport, StatusTracker,
@@ -186,6 +186,12 @@ pub enum Event {
     Executed {
         count: usize,
     },
+    /// Program line `idx` is most likely the one running now (or the next to run): a
+    /// guess from `Bf:` for showing progress, at or after the certain count and never
+    /// what a journal may call done.
+    Running {
+        idx: usize,
+    },
     Status(StatusReport),
     Message(String),
     Alarm(u8),
@@ -249,8 +255,8 @@ enum Phase {
 pub struct StreamCore {
     cfg: StreamConfig,
     program: Program,
-    /// [`Program::certain_blocks`] of `program`.
-    sure_blocks: Vec<bool>,
+    /// [`Program::planner_blocks`] of `program`.
+    blocks: Vec<LineBlocks>,
     rx_buffer: usize,
     planner_blocks: usize,
     phase: Phase,
@@ -271,6 +277,8 @@ pub struct StreamCore {
     last_answer: f64,
     last_rx: f64,
     executed: usize,
+    /// The last [`Event::Running`] reported.
+    running: usize,
     events: Vec<Event>,
     bytes_sent: u64,
     max_inflight_bytes: usize,
@@ -288,7 +296,7 @@ impl StreamCore {
             rx_buffer: cfg.rx_buffer,
             planner_blocks: cfg.planner_blocks,
             cfg,
-            sure_blocks: program.certain_blocks(),
+            blocks: program.planner_blocks(),
             program,
             phase: Phase::Hello { since: f64::NAN },
             next: 0,
@@ -306,6 +314,7 @@ impl StreamCore {
             last_answer: 0.0,
             last_rx: 0.0,
             executed: 0,
+            running: 0,
             events: Vec::new(),
             bytes_sent: 0,
             max_inflight_bytes: 0,
@@ -596,18 +605,18 @@ impl StreamCore {
                 | MachineState::Sleep
                 | MachineState::Tool
         );
-        let in_planner = if idle && planner_empty {
+        let counted = if idle && planner_empty {
             0
         } else {
-            let counted = match s.buffer {
+            match s.buffer {
                 Some((free, _)) => self.planner_blocks.saturating_sub(free),
                 None => self.planner_blocks,
-            };
-            if stopped {
-                counted
-            } else {
-                counted + self.cfg.prepared_blocks
             }
+        };
+        let in_planner = if stopped {
+            counted
+        } else {
+            counted + self.cfg.prepared_blocks
         };
         let mut certain = self.acked;
         let mut k = in_planner;
@@ -617,7 +626,7 @@ impl StreamCore {
         let first_rejected = self.rejected.iter().map(|&(i, _)| i).min();
         while k > 0 && certain > 0 {
             certain -= 1;
-            if self.sure_blocks[certain] && first_rejected.is_none_or(|f| certain < f) {
+            if self.blocks[certain].certain && first_rejected.is_none_or(|f| certain < f) {
                 k -= 1;
             }
         }
@@ -640,6 +649,22 @@ impl StreamCore {
         if certain > self.executed && !flushed {
             self.executed = certain;
             self.events.push(Event::Executed { count: certain });
+        }
+        // The line running now, as best guessed: the first the planner is likely to hold
+        // (the block that runs stays in `Bf:` until its last segments are prepared).
+        let mut running = self.acked;
+        let mut k = counted;
+        while k > 0 && running > self.executed {
+            running -= 1;
+            let rejected = self.rejected.iter().any(|&(i, _)| i == running);
+            if self.blocks[running].likely && !rejected {
+                k -= 1;
+            }
+        }
+        let running = running.max(self.executed);
+        if running != self.running && !flushed {
+            self.running = running;
+            self.events.push(Event::Running { idx: running });
         }
         self.events.push(Event::Status(s));
         let paused = state == MachineState::Hold(0)

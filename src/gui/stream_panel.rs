@@ -108,9 +108,11 @@ struct Run {
     id: RequestId,
     started: Instant,
     ended: Option<Instant>,
-    /// Program lines certainly executed.
+    /// Program lines certainly executed (what a resume would start after).
     executed: usize,
-    /// Time the machine has been in Run since `executed` last grew (for the countdown
+    /// The line most likely running now ([`Event::Running`]): what the panel shows.
+    running: usize,
+    /// Time the machine has been in Run since `running` last moved (for the countdown
     /// between the streamer's reports), and since when it is running now.
     ran: Duration,
     running_since: Option<Instant>,
@@ -140,8 +142,14 @@ impl Run {
         self.held |= matches!(state, Some(MachineState::Hold(_)));
         self.state = state;
     }
-    fn progressed(&mut self, executed: usize) {
-        self.executed = executed;
+    fn executed(&mut self, count: usize) {
+        self.executed = count;
+        if self.running < count {
+            self.advanced(count);
+        }
+    }
+    fn advanced(&mut self, running: usize) {
+        self.running = running;
         self.ran = Duration::ZERO;
         if self.running_since.is_some() {
             self.running_since = Some(Instant::now());
@@ -265,21 +273,21 @@ impl StreamPanel {
             .is_some_and(|r| r.paused && r.outcome.is_none())
     }
 
-    /// The source line (1-based) running now, for the G-code view to highlight: the first
-    /// line not certainly executed (the `M6` line while paused there); `None` when no
-    /// stream runs.
+    /// The source line (1-based) running now, for the G-code view to highlight: the line
+    /// the streamer guesses runs ([`Event::Running`]; the `M6` line while paused there);
+    /// `None` when no stream runs.
     pub fn current_line(&self) -> Option<usize> {
         let run = self.run.as_ref().filter(|r| r.outcome.is_none())?;
-        let idx = run.tool_change.as_ref().map_or(run.executed, |t| t.idx);
+        let idx = run.tool_change.as_ref().map_or(run.running, |t| t.idx);
         self.program.lines.get(idx).map(|l| l.source_line)
     }
 
-    /// Lines certainly executed / lines, 0 … 1 (1 once the stream finished).
+    /// Lines before the one running / lines, 0 … 1 (1 once the stream finished).
     pub fn progress(&self) -> f32 {
         match &self.run {
             None => 0.0,
             Some(r) if r.outcome == Some(StreamOutcome::Finished) => 1.0,
-            Some(r) => r.executed as f32 / self.program.len().max(1) as f32,
+            Some(r) => r.running as f32 / self.program.len().max(1) as f32,
         }
     }
 
@@ -290,10 +298,10 @@ impl StreamPanel {
         })
     }
 
-    /// Planned time left (s) at the live overrides: the planner's time from the end of
-    /// the last line certainly executed, counting down while the machine runs but never
-    /// below the time left after the line running now. After a stop or a failure, what
-    /// was left undone; 0 once finished.
+    /// Planned time left (s) at the live overrides: the planner's time from the start of
+    /// the line running, counting down while the machine runs but never below the time
+    /// left after it. After a stop or a failure, what was left after the last line
+    /// certainly executed; 0 once finished.
     pub fn remaining_s(&mut self) -> Option<f64> {
         let ov = self.overrides;
         let eta = self.eta.as_mut()?;
@@ -301,13 +309,13 @@ impl StreamPanel {
             return Some(eta.total());
         };
         let source = |i: usize| self.program.lines.get(i).map(|l| l.source_line);
-        let last_done = run.executed.checked_sub(1).and_then(source);
-        let from_last = eta.remaining(last_done, ov);
+        let before = |i: usize| i.checked_sub(1).and_then(source);
         match run.outcome {
             Some(StreamOutcome::Finished) => Some(0.0),
-            Some(_) => Some(from_last),
+            Some(_) => Some(eta.remaining(before(run.executed), ov)),
             None => {
-                let after_current = eta.remaining(source(run.executed), ov);
+                let from_last = eta.remaining(before(run.running), ov);
+                let after_current = eta.remaining(source(run.running), ov);
                 let counted = from_last - run.ran_since_progress().as_secs_f64();
                 Some(counted.max(after_current))
             }
@@ -330,6 +338,7 @@ impl StreamPanel {
             started: Instant::now(),
             ended: None,
             executed: 0,
+            running: 0,
             ran: Duration::ZERO,
             running_since: None,
             state: None,
@@ -377,7 +386,8 @@ impl StreamPanel {
                     on_stream_event(run, &self.program, event)
                 }
                 SessionEvent::StreamDone { id, summary } if *id == run.id => {
-                    let outcome = outcome_of(&summary.outcome, &self.program, summary.executed);
+                    let at = run.running.max(summary.executed);
+                    let outcome = outcome_of(&summary.outcome, &self.program, at);
                     finish(run, outcome);
                 }
                 SessionEvent::Done { id, .. } => {
@@ -397,7 +407,7 @@ impl StreamPanel {
                         t.error = Some(error.to_string());
                     } else if *id == run.id || *id == 0 {
                         // The stream's own request, or the session ended.
-                        let line = self.program.lines.get(run.executed).map(|l| l.source_line);
+                        let line = self.program.lines.get(run.running).map(|l| l.source_line);
                         let error = error.to_string();
                         finish(run, StreamOutcome::Failed { line, error });
                     }
@@ -526,7 +536,7 @@ impl StreamPanel {
         let Some(run) = &self.run else {
             return;
         };
-        let (done, total) = (run.executed, self.program.len());
+        let (done, total) = (run.running, self.program.len());
         let done = if run.outcome == Some(StreamOutcome::Finished) {
             total
         } else {
@@ -641,11 +651,12 @@ enum ToolChoice {
 
 fn on_stream_event(run: &mut Run, program: &Program, event: &Event) {
     match event {
-        Event::Executed { count } => run.progressed(*count),
+        Event::Executed { count } => run.executed(*count),
+        Event::Running { idx } => run.advanced(*idx),
         Event::Paused => run.paused = true,
         Event::Status(s) => run.set_state(s.state),
         Event::ToolChange { idx, tool } => {
-            run.progressed(*idx);
+            run.executed(*idx);
             run.tool_change = Some(ToolChangePause {
                 idx: *idx,
                 tool: *tool,
@@ -658,12 +669,12 @@ fn on_stream_event(run: &mut Run, program: &Program, event: &Event) {
             run.tool_change = None
         }
         Event::Finished(o) => {
-            let executed = if *o == Outcome::Completed {
+            let at = if *o == Outcome::Completed {
                 program.len()
             } else {
-                run.executed
+                run.running
             };
-            finish(run, outcome_of(o, program, executed));
+            finish(run, outcome_of(o, program, at));
         }
         _ => {}
     }
@@ -676,8 +687,8 @@ fn finish(run: &mut Run, outcome: StreamOutcome) {
     run.outcome = Some(outcome);
 }
 
-/// The panel's outcome of a stream's; `executed` lines certainly ran.
-fn outcome_of(o: &Outcome, program: &Program, executed: usize) -> StreamOutcome {
+/// The panel's outcome of a stream that ended with `o`, a failure placed at line index `at`.
+fn outcome_of(o: &Outcome, program: &Program, at: usize) -> StreamOutcome {
     let source = |i: usize| program.lines.get(i).map(|l| l.source_line);
     match o {
         Outcome::Completed => StreamOutcome::Finished,
@@ -694,7 +705,7 @@ fn outcome_of(o: &Outcome, program: &Program, executed: usize) -> StreamOutcome 
             ),
         },
         Outcome::Failed(f) => StreamOutcome::Failed {
-            line: source(executed),
+            line: source(at),
             error: f.to_string(),
         },
     }
