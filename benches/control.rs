@@ -9,6 +9,7 @@
 //! line, which then should be ~100 % busy).
 
 use swarf::control::cosim::{run_virtual, VirtualRun};
+use swarf::control::eta::LineTimes;
 use swarf::control::prepare::{as_sent, options_for};
 use swarf::control::{Outcome, Program, StreamConfig, StreamCore};
 use swarf::emulator::{self, EmulatorConfig};
@@ -215,6 +216,22 @@ fn jog_cancel_latency() {
 }
 
 /// Wall time to simulate the whole 10,000-line stream (character counting).
+/// Planning each line's end time over 100,000 short arcs of a circle (the cost of each
+/// new pair of overrides in the stream panel's countdown).
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn line_times_of_100k_lines(b: divan::Bencher) {
+    let mut text = String::from("G21 G90 G1 F800\n");
+    for i in 0..100_000 {
+        let a = i as f64 * 0.01;
+        text.push_str(&format!("X{:.3} Y{:.3}\n", 50.0 * a.cos(), 50.0 * a.sin()));
+    }
+    let tp = swarf::gcode::interpret(&text, &options_for(&machine()))
+        .unwrap()
+        .toolpath;
+    let cfg = PlannerConfig::from_machine(&machine());
+    b.bench(|| LineTimes::plan(&tp, &cfg, None).total());
+}
+
 #[divan::bench(sample_count = 3, sample_size = 1)]
 fn simulate_stream_character_counting(b: divan::Bencher) {
     let text = program(step_for(1.1, &machine()));

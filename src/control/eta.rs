@@ -236,24 +236,4 @@ mod tests {
         // 0.5 s to 12.5 mm, then 37.5 mm at 50 mm/s.
         assert!((t.time_at_end_of(1) - (0.5 + 0.75)).abs() < 1e-9, "{t:?}");
     }
-
-    /// How long planning a large program takes (the cost of each new override pair):
-    /// `cargo test --lib control::eta -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn timing_of_a_large_program() {
-        let mut text = String::from("G21 G90 G1 F800\n");
-        for i in 0..100_000 {
-            let a = i as f64 * 0.01;
-            text.push_str(&format!("X{:.3} Y{:.3}\n", 50.0 * a.cos(), 50.0 * a.sin()));
-        }
-        let tp = canon(&text);
-        let t = std::time::Instant::now();
-        let times = LineTimes::plan(&tp, &cfg(), None);
-        println!(
-            "100000 lines planned in {:.3} s (program {:.0} s)",
-            t.elapsed().as_secs_f64(),
-            times.total()
-        );
-    }
 }
