@@ -17,6 +17,7 @@ pub mod raster;
 pub mod rest;
 pub mod schema;
 pub mod steep_shallow;
+pub mod vcarve;
 pub mod waterline;
 pub mod zlevel;
 
@@ -141,6 +142,7 @@ pub fn strategy(kind: &str) -> Option<Strategy> {
         "raster" => Some(raster::raster),
         "steep_shallow" => Some(steep_shallow::steep_shallow),
         "waterline" => Some(waterline::waterline),
+        "vcarve" => Some(vcarve::vcarve),
         "zlevel" => Some(zlevel::zlevel),
         _ => None,
     }
@@ -158,6 +160,7 @@ pub fn known_kinds() -> Vec<&'static str> {
         "profile",
         "raster",
         "steep_shallow",
+        "vcarve",
         "waterline",
         "zlevel",
     ]

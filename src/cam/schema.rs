@@ -792,6 +792,33 @@ const ENGRAVE: &[Field] = &[
     RAMP_ANGLE,
 ];
 
+const VCARVE: &[Field] = &[
+    Field::new("region", Unit::Toml, REGION)
+        .derived("the drawing's closed shapes")
+        .conflicts(&["layer", "color"])
+        .example(REGION_EXAMPLE),
+    LAYER,
+    COLOR,
+    TOP,
+    Field::new(
+        "max_depth",
+        Unit::Mm,
+        "deepest cut; wider parts keep a flat floor",
+    )
+    .positive()
+    .derived("as deep as the V-bit's cone reaches"),
+    Field::new("stepdown", Unit::Mm, "largest axial step")
+        .positive()
+        .derived("the whole depth in one pass"),
+    Field::new(
+        "sample",
+        Unit::Mm,
+        "boundary sample spacing of the medial axis",
+    )
+    .positive()
+    .derived("0.1"),
+];
+
 /// The keys every operation may have besides `kind`, `name`, `tool` and `enabled`.
 pub const COMMON: &[Field] = &[
     Field::new("feed", Unit::MmPerMin, "cutting feed")
@@ -819,6 +846,7 @@ pub fn fields(kind: &str) -> &'static [Field] {
         "waterline" => WATERLINE,
         "zlevel" => ZLEVEL,
         "pencil" => PENCIL,
+        "vcarve" => VCARVE,
         _ => &[],
     }
 }
