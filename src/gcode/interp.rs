@@ -313,6 +313,21 @@ impl State {
     }
 }
 
+/// `x.round()` (halves away from zero) without the call into libm that `f64::round`
+/// is on a baseline x86-64 target, for the values G and M words have: for `0 <= x <
+/// 2^52` truncation is exact and so is `x - t`, the fraction it compares with one half
+/// (the sign is copied back for `-0.0`).
+#[inline]
+fn round_half_away(x: f64) -> f64 {
+    if (0.0..4_503_599_627_370_496.0).contains(&x) {
+        let t = x as u64 as f64;
+        let r = if x - t >= 0.5 { t + 1.0 } else { t };
+        r.copysign(x)
+    } else {
+        x.round()
+    }
+}
+
 /// A number as a G-code word wants it: at most 4 decimals, no trailing zeros, no `-0`.
 pub fn format_number(v: f64) -> String {
     let s = format!("{v:.4}");
@@ -1060,7 +1075,7 @@ impl Interpreter {
             let col = w.column;
             match w.letter {
                 b'G' | b'M' => {
-                    let code10 = (w.value * 10.0).round();
+                    let code10 = round_half_away(w.value * 10.0);
                     let letter = w.letter as char;
                     let bad = || {
                         Diagnostic::error(
@@ -1253,7 +1268,12 @@ impl Interpreter {
                 }
             }
         }
-        // Rotary and extruder words are read and ignored outside Grbl.
+        // Rotary and extruder words are read and ignored outside Grbl (most blocks have
+        // none: one test of the letters present).
+        const ROTARY: u32 = 1 | 1 << (b'B' - b'A') | 1 << (b'C' - b'A') | 1 << (b'E' - b'A');
+        if g.present & ROTARY == 0 {
+            return Ok(());
+        }
         for l in [b'A', b'B', b'C', b'E'] {
             if let Some(v) = g.take(l) {
                 if !self.warned_rotary {
@@ -2428,6 +2448,31 @@ mod tests {
             line: 17,
         });
         s
+    }
+
+    proptest::proptest! {
+        /// The libm-free rounding of G and M codes is `f64::round` for every value:
+        /// whole numbers, exact halves and their neighbours, the range ends, negatives
+        /// and non-finite values.
+        #[test]
+        fn round_half_away_is_f64_round(
+            k in 0u64..100_000,
+            ulps in -3i64..=3,
+            raw in proptest::prelude::any::<u64>(),
+        ) {
+            let mut cases = vec![f64::from_bits(raw), 4_503_599_627_370_496.0, -0.5, -0.0];
+            for base in [k as f64, k as f64 + 0.5, (1u64 << 52) as f64 - k as f64] {
+                let bits = base.to_bits() as i64 + ulps;
+                cases.push(f64::from_bits(bits as u64));
+            }
+            for x in cases {
+                let (got, want) = (round_half_away(x), x.round());
+                proptest::prop_assert!(
+                    got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                    "{x:e}: {got:e} against {want:e}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -98,18 +98,76 @@ const POW10: [f64; 23] = [
     1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
 ];
 
-#[inline]
-fn is_blank(b: u8) -> bool {
-    b == b' ' || b == b'\t' || b == b'\r' || b == b'\n'
+/// What a byte is to the lexer: one table lookup sorts it, instead of a chain of
+/// comparisons per byte.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Class {
+    Other,
+    /// Space, tab, CR or LF.
+    Blank,
+    /// An ASCII letter of either case.
+    Letter,
+    Digit,
+    Point,
+    Sign,
+    /// `(`: a comment opens.
+    Open,
+    /// `;`: a comment to the end of the line (in dialects that have it).
+    Semicolon,
 }
 
-/// 1-based character column of byte `i` of `line`.
+static CLASS: [Class; 256] = {
+    let mut t = [Class::Other; 256];
+    let mut c = 0;
+    while c < 256 {
+        let b = c as u8;
+        t[c] = match b {
+            b' ' | b'\t' | b'\r' | b'\n' => Class::Blank,
+            b'a'..=b'z' | b'A'..=b'Z' => Class::Letter,
+            b'0'..=b'9' => Class::Digit,
+            b'.' => Class::Point,
+            b'+' | b'-' => Class::Sign,
+            b'(' => Class::Open,
+            b';' => Class::Semicolon,
+            _ => Class::Other,
+        };
+        c += 1;
+    }
+    t
+};
+
+#[inline(always)]
+fn class(b: u8) -> Class {
+    CLASS[b as usize]
+}
+
+#[inline(always)]
+fn is_blank(b: u8) -> bool {
+    class(b) == Class::Blank
+}
+
+/// 1-based character column of byte `i` of `line`; `ascii`: no byte before `i` is
+/// outside ASCII, so the column is the byte's.
+#[inline(always)]
 fn column_of(line: &str, i: usize, ascii: bool) -> u32 {
     if ascii {
         (i + 1) as u32
     } else {
-        (line[..i].chars().count() + 1) as u32
+        char_column(line, i)
     }
+}
+
+/// 1-based character column of byte `i` of `line`, counting its characters.
+#[cold]
+fn char_column(line: &str, i: usize) -> u32 {
+    (line[..i].chars().count() + 1) as u32
+}
+
+/// An error of `line` at byte `i`, with the controller's error number.
+#[cold]
+#[inline(never)]
+fn fail(line: &str, line_no: u32, i: usize, msg: String, code: GrblError) -> Diagnostic {
+    Diagnostic::error(line_no, char_column(line, i), msg).with_code(code)
 }
 
 /// Parses `line` (without its line ending) into `block`. `line_no` only labels errors.
@@ -121,182 +179,335 @@ pub fn parse_line(
 ) -> Result<(), Diagnostic> {
     block.clear();
     let b = line.as_bytes();
-    let ascii = line.is_ascii();
-    let err = |i: usize, msg: String, code: GrblError| {
-        Diagnostic::error(line_no, column_of(line, i, ascii), msg).with_code(code)
-    };
-    let mut i = 0;
     let n = b.len();
+    // Bytes outside ASCII can only stand in comments (anywhere else they are an error),
+    // so a word's column is its byte's until a comment holding one has been passed.
+    let mut ascii = true;
+    let mut i = 0;
     // Leading blanks, then block delete / percent / system command.
     while i < n && is_blank(b[i]) {
         i += 1;
     }
-    if i < n && b[i] == b'/' {
-        block.block_delete = true;
-        i += 1;
-    } else if i < n && b[i] == b'%' {
-        block.percent = true;
-        block.code_chars = 1;
-        i += 1;
-    } else if i < n && b[i] == b'$' {
-        block.system = true;
-        return Ok(());
+    match b.get(i) {
+        Some(b'/') => {
+            block.block_delete = true;
+            i += 1;
+        }
+        Some(b'%') => {
+            block.percent = true;
+            block.code_chars = 1;
+            i += 1;
+        }
+        Some(b'$') => {
+            block.system = true;
+            return Ok(());
+        }
+        _ => {}
     }
     while i < n {
         let c = b[i];
-        if is_blank(c) {
-            i += 1;
-            continue;
-        }
-        if c == b'(' {
-            let start = i;
-            let mut j = i + 1;
-            while j < n && b[j] != b')' {
-                if b[j] == b'(' && rules.strict_comments {
-                    return Err(err(
-                        j,
-                        "a comment inside a comment: `(` before the first `)`".into(),
-                        GrblError::ExpectedCommandLetter,
-                    ));
-                }
-                j += 1;
+        match class(c) {
+            Class::Letter if !block.percent => i = word(line, line_no, i, ascii, block)?,
+            Class::Blank => i += 1,
+            Class::Open => i = comment(line, line_no, i, rules, &mut ascii, block)?,
+            Class::Semicolon if rules.semicolon_comments => {
+                block.language |= is_message_comment(&b[i + 1..]);
+                block.comments.push((i + 1, n, column_of(line, i, ascii)));
+                break;
             }
-            if is_message_comment(&b[start + 1..j.min(n)]) {
-                block.language = true;
-            }
-            if j >= n && rules.strict_comments {
-                return Err(err(
-                    start,
-                    "comment is not closed: `(` without `)` on this line".into(),
-                    GrblError::ExpectedCommandLetter,
-                ));
-            }
-            block
-                .comments
-                .push((start + 1, j.min(n), column_of(line, start, ascii)));
-            i = j + 1;
-            continue;
+            _ => return Err(unexpected(line, line_no, i, block)),
         }
-        if c == b';' && rules.semicolon_comments {
-            block.language |= is_message_comment(&b[i + 1..]);
-            block.comments.push((i + 1, n, column_of(line, i, ascii)));
-            break;
-        }
-        if block.percent {
-            return Err(err(
-                i,
-                "a `%` line may hold nothing but comments".into(),
+    }
+    Ok(())
+}
+
+/// Reads the `(` comment at byte `start` into `block`; returns the byte after it.
+#[inline]
+fn comment(
+    line: &str,
+    line_no: u32,
+    start: usize,
+    rules: LexRules,
+    ascii: &mut bool,
+    block: &mut Block,
+) -> Result<usize, Diagnostic> {
+    let b = line.as_bytes();
+    let n = b.len();
+    let col = column_of(line, start, *ascii);
+    let mut j = start + 1;
+    let mut high = 0u8;
+    while j < n && b[j] != b')' {
+        if b[j] == b'(' && rules.strict_comments {
+            return Err(fail(
+                line,
+                line_no,
+                j,
+                "a comment inside a comment: `(` before the first `)`".into(),
                 GrblError::ExpectedCommandLetter,
             ));
         }
-        let letter = c.to_ascii_uppercase();
-        if !letter.is_ascii_uppercase() {
-            block.language |= c == b'#' || c == b'[';
-            let what = match c {
-                b'#' => "parameters (`#`) are not supported".to_string(),
-                b'[' => "expressions (`[...]`) are not supported".to_string(),
-                b'0'..=b'9' | b'.' | b'-' | b'+' => {
-                    format!("number `{}` without a letter before it", c as char)
-                }
-                _ => format!(
-                    "unexpected character `{}`",
-                    line[i..].chars().next().unwrap_or('?')
-                ),
-            };
-            return Err(err(i, what, GrblError::ExpectedCommandLetter));
-        }
-        let word_at = i;
-        i += 1;
-        // The number: blanks allowed anywhere inside it, a sign only before its digits
-        // and point. Digits run in a tight loop; what Grbl would keep of the word (its
-        // characters but the blanks) is counted once, after it.
-        let num_start = i;
-        let mut blanks = 0u32;
-        while i < n && is_blank(b[i]) {
-            blanks += 1;
-            i += 1;
-        }
-        let neg = i < n && b[i] == b'-';
-        if i < n && (b[i] == b'-' || b[i] == b'+') {
-            i += 1;
-        }
-        let mut mant: u64 = 0;
-        let mut digits = 0u32;
-        let mut frac = 0u32;
-        let mut point = false;
-        loop {
-            // A run of digits. Past 19 digits the mantissa is wrong but unused: the
-            // value is then read from the text.
-            let run = i;
-            while i < n && b[i].is_ascii_digit() {
-                mant = mant.wrapping_mul(10).wrapping_add((b[i] - b'0') as u64);
-                i += 1;
-            }
-            let run = (i - run) as u32;
-            digits += run;
-            if point {
-                frac += run;
-            }
-            if i >= n {
-                break;
-            }
-            let d = b[i];
-            if d == b'.' && !point {
-                point = true;
-            } else if is_blank(d) {
-                blanks += 1;
-            } else {
-                break;
-            }
-            i += 1;
-        }
-        block.code_chars += (i - word_at) as u32 - blanks;
-        let overflow = digits > 19;
-        if digits == 0 {
-            // `X#1`, `X[..]`, `o<name>`, or a keyword such as `GOTO` or `sub`.
-            block.language |=
-                i < n && matches!(b[i], b'#' | b'[' | b'<' | b'a'..=b'z' | b'A'..=b'Z');
-            return Err(err(
-                word_at,
-                format!("`{}` has no number after it", letter as char),
-                GrblError::BadNumberFormat,
-            ));
-        }
-        let mut value = if !overflow && frac == 0 {
-            mant as f64
-        } else if !overflow && (frac as usize) < POW10.len() {
-            // Both exact below 2^53: one correctly rounded division.
-            mant as f64 / POW10[frac as usize]
-        } else {
-            let s: String = line[num_start..i]
-                .bytes()
-                .filter(|c| !is_blank(*c) && *c != b'+' && *c != b'-')
-                .map(|c| c as char)
-                .collect();
-            s.parse::<f64>().map_err(|_| {
-                err(
-                    word_at,
-                    format!("bad number after `{}`", letter as char),
-                    GrblError::BadNumberFormat,
-                )
-            })?
-        };
-        if neg {
-            value = -value;
-        }
-        if matches!(letter, b'O' | b'M' | b'G') {
-            block.language |= letter == b'O'
-                || (letter == b'M' && (value == 98.0 || value == 99.0))
-                || (letter == b'G' && value == 65.0);
-        }
-        block.words.push(Word {
-            letter,
-            value,
-            column: column_of(line, word_at, ascii),
-            has_point: point,
-        });
+        high |= b[j];
+        j += 1;
     }
-    Ok(())
+    *ascii &= high < 0x80;
+    if is_message_comment(&b[start + 1..j.min(n)]) {
+        block.language = true;
+    }
+    if j >= n && rules.strict_comments {
+        return Err(fail(
+            line,
+            line_no,
+            start,
+            "comment is not closed: `(` without `)` on this line".into(),
+            GrblError::ExpectedCommandLetter,
+        ));
+    }
+    block.comments.push((start + 1, j.min(n), col));
+    Ok(j + 1)
+}
+
+/// The error for byte `i`, which starts no word or comment.
+#[cold]
+#[inline(never)]
+fn unexpected(line: &str, line_no: u32, i: usize, block: &mut Block) -> Diagnostic {
+    let c = line.as_bytes()[i];
+    if block.percent {
+        return fail(
+            line,
+            line_no,
+            i,
+            "a `%` line may hold nothing but comments".into(),
+            GrblError::ExpectedCommandLetter,
+        );
+    }
+    block.language |= c == b'#' || c == b'[';
+    let what = match c {
+        b'#' => "parameters (`#`) are not supported".to_string(),
+        b'[' => "expressions (`[...]`) are not supported".to_string(),
+        b'0'..=b'9' | b'.' | b'-' | b'+' => {
+            format!("number `{}` without a letter before it", c as char)
+        }
+        _ => format!(
+            "unexpected character `{}`",
+            line[i..].chars().next().unwrap_or('?')
+        ),
+    };
+    fail(line, line_no, i, what, GrblError::ExpectedCommandLetter)
+}
+
+/// A word's number as read: where it ends (after the blanks that follow it), the blanks
+/// inside and after it, its digits as an integer mantissa, their count, how many follow
+/// the point, and its sign.
+struct Number {
+    end: usize,
+    blanks: u32,
+    mant: u64,
+    digits: u32,
+    frac: u32,
+    point: bool,
+    neg: bool,
+}
+
+/// Appends the decimal digits at `b[*i..]` to `mant`, moving `*i` past them; returns how
+/// many there were. Past 19 digits the mantissa is wrong but unused: the value is then
+/// read from the text.
+#[inline(always)]
+fn digit_run(b: &[u8], i: &mut usize, mant: &mut u64) -> u32 {
+    let start = *i;
+    while let Some(&c) = b.get(*i) {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        *mant = mant.wrapping_mul(10).wrapping_add(d as u64);
+        *i += 1;
+    }
+    (*i - start) as u32
+}
+
+/// The number at `b[i..]` as CAM output writes it — sign, digits, point, digits, then
+/// blanks or the next word — or `None` when blanks stand inside it (`X 1 0 . 5`), which
+/// [`spaced_number`] reads. Both read every number alike: this is only the short way.
+#[inline(always)]
+fn plain_number(b: &[u8], mut i: usize) -> Option<Number> {
+    let n = b.len();
+    let mut neg = false;
+    match b.get(i) {
+        Some(b'-') => {
+            neg = true;
+            i += 1;
+        }
+        Some(b'+') => i += 1,
+        Some(&c) if is_blank(c) => return None,
+        _ => {}
+    }
+    let mut mant = 0u64;
+    let mut digits = digit_run(b, &mut i, &mut mant);
+    let point = b.get(i) == Some(&b'.');
+    let mut frac = 0;
+    if point {
+        i += 1;
+        frac = digit_run(b, &mut i, &mut mant);
+        digits += frac;
+    }
+    // Blanks after the number belong to it; when a digit (or its first point) follows
+    // them, the number goes on and the long way reads it.
+    let last = i;
+    while i < n && is_blank(b[i]) {
+        i += 1;
+    }
+    if i > last && i < n && (b[i].is_ascii_digit() || (b[i] == b'.' && !point)) {
+        return None;
+    }
+    Some(Number {
+        end: i,
+        blanks: (i - last) as u32,
+        mant,
+        digits,
+        frac,
+        point,
+        neg,
+    })
+}
+
+/// The number at `b[i..]` with blanks allowed anywhere inside it and a sign only before
+/// its digits and point.
+#[inline(never)]
+fn spaced_number(b: &[u8], mut i: usize) -> Number {
+    let n = b.len();
+    let mut blanks = 0u32;
+    while i < n && is_blank(b[i]) {
+        blanks += 1;
+        i += 1;
+    }
+    let mut neg = false;
+    if i < n && class(b[i]) == Class::Sign {
+        neg = b[i] == b'-';
+        i += 1;
+    }
+    let mut mant: u64 = 0;
+    let mut digits = 0u32;
+    let mut frac = 0u32;
+    let mut point = false;
+    loop {
+        let run = digit_run(b, &mut i, &mut mant);
+        digits += run;
+        if point {
+            frac += run;
+        }
+        if i >= n {
+            break;
+        }
+        match class(b[i]) {
+            Class::Point if !point => point = true,
+            Class::Blank => blanks += 1,
+            _ => break,
+        }
+        i += 1;
+    }
+    Number {
+        end: i,
+        blanks,
+        mant,
+        digits,
+        frac,
+        point,
+        neg,
+    }
+}
+
+/// Reads the word whose letter is byte `word_at` into `block`; returns the byte after it.
+#[inline(always)]
+fn word(
+    line: &str,
+    line_no: u32,
+    word_at: usize,
+    ascii: bool,
+    block: &mut Block,
+) -> Result<usize, Diagnostic> {
+    let b = line.as_bytes();
+    let letter = b[word_at].to_ascii_uppercase();
+    let num = match plain_number(b, word_at + 1) {
+        Some(num) => num,
+        None => spaced_number(b, word_at + 1),
+    };
+    let i = num.end;
+    // What Grbl would keep of the word: its characters but the blanks.
+    block.code_chars += (i - word_at) as u32 - num.blanks;
+    if num.digits == 0 {
+        // `X#1`, `X[..]`, `o<name>`, or a keyword such as `GOTO` or `sub`.
+        block.language |= matches!(
+            b.get(i),
+            Some(b'#' | b'[' | b'<' | b'a'..=b'z' | b'A'..=b'Z')
+        );
+        return Err(fail(
+            line,
+            line_no,
+            word_at,
+            format!("`{}` has no number after it", letter as char),
+            GrblError::BadNumberFormat,
+        ));
+    }
+    let mut value = if num.digits <= 19 && (num.frac as usize) < POW10.len() {
+        // Both exact below 2^53: one correctly rounded division (none without a
+        // fraction). Up to 18 digits the mantissa fits an i64, whose conversion is
+        // one instruction and gives the same correctly rounded value.
+        let m = if num.digits <= 18 {
+            num.mant as i64 as f64
+        } else {
+            num.mant as f64
+        };
+        if num.frac == 0 {
+            m
+        } else {
+            m / POW10[num.frac as usize]
+        }
+    } else {
+        long_number(line, line_no, word_at, word_at + 1, i, letter)?
+    };
+    if num.neg {
+        value = -value;
+    }
+    if matches!(letter, b'O' | b'M' | b'G') {
+        block.language |= letter == b'O'
+            || (letter == b'M' && (value == 98.0 || value == 99.0))
+            || (letter == b'G' && value == 65.0);
+    }
+    block.words.push(Word {
+        letter,
+        value,
+        column: column_of(line, word_at, ascii),
+        has_point: num.point,
+    });
+    Ok(i)
+}
+
+/// The value of a number too long for the integer mantissa, `line[from..to]` without
+/// its blanks and sign, read by the standard library's correctly rounded parser.
+#[cold]
+#[inline(never)]
+fn long_number(
+    line: &str,
+    line_no: u32,
+    word_at: usize,
+    from: usize,
+    to: usize,
+    letter: u8,
+) -> Result<f64, Diagnostic> {
+    let s: String = line[from..to]
+        .bytes()
+        .filter(|c| !is_blank(*c) && *c != b'+' && *c != b'-')
+        .map(|c| c as char)
+        .collect();
+    s.parse::<f64>().map_err(|_| {
+        fail(
+            line,
+            line_no,
+            word_at,
+            format!("bad number after `{}`", letter as char),
+            GrblError::BadNumberFormat,
+        )
+    })
 }
 
 /// The comment text starts with `DEBUG,`, `PRINT,` or `MSG,` (any case, blanks before
@@ -307,6 +518,9 @@ pub fn is_message_comment(text: &[u8]) -> bool {
         .iter()
         .any(|k| t.len() >= k.len() && t[..k.len()].eq_ignore_ascii_case(k.as_bytes()))
 }
+
+#[cfg(test)]
+mod reference;
 
 #[cfg(test)]
 mod tests {
@@ -501,5 +715,92 @@ mod tests {
         let b = parse("X1234567890123456789 Y-9999999999999999999");
         assert_eq!(b.words[0].value, 1234567890123456789u64 as f64);
         assert_eq!(b.words[1].value, -(9999999999999999999u64 as f64));
+    }
+
+    /// Pieces random lines are made of: words in every form, numbers without letters,
+    /// every comment form (closed, open, nested, message comments, characters outside
+    /// ASCII), the language's characters, and bytes no G-code has.
+    fn piece() -> impl proptest::strategy::Strategy<Value = String> {
+        use proptest::prelude::*;
+        prop_oneof![
+            4 => written_word().prop_map(|w| w.text),
+            2 => prop::sample::select(vec![
+                " ", "\t", "  ", "\r", "(", ")", ";", "%", "/", "$", "#", "[", "]", "<", ">",
+                "=", "*", ".", "-", "+", "é", "°", "ü", "\u{1F600}", "X", "g", "G0", "M98",
+                "M99", "m3", "G65", "O100", "o<sub>", "GOTO", "(MSG, hi)", "( debug,x)",
+                ";print,y", "(é)", "(a(b)", "(open", "X1.2.3", "X-+5", "X.-5", "N10",
+                "X12345678901234567890.5", "Y-9999999999999999999", "Z1.00000000000000000000001",
+                "F.", "S-", "X - 1 . 5", "T 1 2",
+            ])
+            .prop_map(str::to_string),
+            1 => "[ -~]{0,6}",
+        ]
+    }
+
+    fn rules() -> impl proptest::strategy::Strategy<Value = LexRules> {
+        use proptest::prelude::*;
+        (any::<bool>(), any::<bool>()).prop_map(|(strict_comments, semicolon_comments)| LexRules {
+            strict_comments,
+            semicolon_comments,
+        })
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4096))]
+        /// The table-driven lexer reads every line as the lexer before it did
+        /// (`lex::reference`, kept unchanged): the same words with the same value bits,
+        /// columns and points, the same comments and flags, and for a malformed line the
+        /// same error — message, controller code, line and column — with the same words
+        /// read before the fault.
+        #[test]
+        fn reads_every_line_as_the_reference_lexer(
+            pieces in proptest::collection::vec(piece(), 0..10),
+            rules in rules(),
+            line_no in 1..100_000u32,
+        ) {
+            let line: String = pieces.concat();
+            let mut got = Block::default();
+            let mut want = Block::default();
+            // A block left over from another line must not leak into this one.
+            let _ = parse_line("G1 X1 (c)", 7, rules, &mut got);
+            let r_got = parse_line(&line, line_no, rules, &mut got);
+            let r_want = reference::parse_line(&line, line_no, rules, &mut want);
+            proptest::prop_assert_eq!(&r_got, &r_want, "{:?}", line);
+            let bits = |b: &Block| {
+                b.words
+                    .iter()
+                    .map(|w| (w.letter, w.value.to_bits(), w.column, w.has_point))
+                    .collect::<Vec<_>>()
+            };
+            proptest::prop_assert_eq!(bits(&got), bits(&want), "{:?}", line);
+            proptest::prop_assert_eq!(&got.comments, &want.comments, "{:?}", line);
+            proptest::prop_assert_eq!(
+                (got.block_delete, got.percent, got.system, got.code_chars, got.language),
+                (want.block_delete, want.percent, want.system, want.code_chars, want.language),
+                "{:?}",
+                line
+            );
+        }
+    }
+
+    #[test]
+    fn columns_count_characters_after_a_comment_outside_ascii() {
+        // `é` is two bytes and one column; a word after the comment is at its character.
+        let b = parse("(é) X1 ; ü");
+        assert_eq!(b.words[0].column, 5);
+        assert_eq!(b.comments[0], (1, 3, 1));
+        assert_eq!(b.comments[1], (9, 12, 8));
+        let mut b = Block::default();
+        let r = LexRules {
+            strict_comments: true,
+            semicolon_comments: true,
+        };
+        let e = parse_line("(°) G1 X", 2, r, &mut b).unwrap_err();
+        assert_eq!((e.line, e.column), (2, 8));
+        let e = parse_line("G1 é", 2, r, &mut b).unwrap_err();
+        assert_eq!(
+            (e.column, e.message.as_str()),
+            (4, "unexpected character `é`")
+        );
     }
 }
