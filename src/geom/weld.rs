@@ -30,7 +30,7 @@ const NONE: u32 = u32::MAX;
 const EMPTY_SLOT: u64 = u64::MAX;
 
 /// Triangles one parallel task welds.
-const TASK_TRIANGLES: usize = 4096;
+const TASK_TRIANGLES: usize = 16384;
 /// Point records a task takes from the shared pool at a time.
 const NODE_BLOCK: usize = 128;
 
@@ -322,6 +322,43 @@ impl NodeBlock {
     }
 }
 
+/// Entries of a task's cache of recent points (a power of two).
+const RECENT: usize = 4096;
+
+/// A task's direct-mapped cache of the points it has met and their nodes. Meshes list
+/// each vertex in several nearby triangles, so most corners are found here without
+/// touching the shared table. Points compare by `==` as in the table (so -0 = +0).
+struct RecentPoints {
+    entries: Vec<(DVec3, u32)>,
+}
+
+impl RecentPoints {
+    fn new() -> Self {
+        RecentPoints {
+            entries: vec![(DVec3::ZERO, NONE); RECENT],
+        }
+    }
+
+    #[inline]
+    fn slot(p: DVec3) -> usize {
+        // + 0.0 turns -0 into +0, so equal points share a slot.
+        let b = |x: f64| (x + 0.0).to_bits();
+        let h = b(p.x) ^ b(p.y).rotate_left(21) ^ b(p.z).rotate_left(42);
+        (mix(h) as usize) & (RECENT - 1)
+    }
+
+    #[inline]
+    fn get(&self, p: DVec3) -> Option<u32> {
+        let (q, n) = self.entries[Self::slot(p)];
+        (n != NONE && q == p).then_some(n)
+    }
+
+    #[inline]
+    fn put(&mut self, p: DVec3, n: u32) {
+        self.entries[Self::slot(p)] = (p, n);
+    }
+}
+
 /// Welds triangles added in batches, in parallel; [`ParallelWelder::finish`] gives the
 /// same mesh as [`MeshBuilder`] fed the same corners (see the module documentation).
 pub struct ParallelWelder {
@@ -372,35 +409,51 @@ impl ParallelWelder {
         self.pending.clear();
     }
 
-    /// Adds triangles by their corners, after any pushed before. Panics past [`MAX_TRIANGLES`] in all (loaders
-    /// check the count first).
+    /// Adds triangles by their corners, after any pushed before. Panics past
+    /// [`MAX_TRIANGLES`] in all (loaders check the count first).
     pub fn add(&mut self, triangles: &[[DVec3; 3]]) {
+        self.add_with(triangles.len(), |i| triangles[i]);
+    }
+
+    /// Adds `count` triangles, the corners of the `i`-th given by `corners(i)` (called
+    /// once per triangle, from any thread, in no particular order), after any added
+    /// before: a loader welds records straight from its buffer this way. Panics past
+    /// [`MAX_TRIANGLES`] in all.
+    pub fn add_with(&mut self, count: usize, corners: impl Fn(usize) -> [DVec3; 3] + Sync) {
         if !self.pending.is_empty() {
             self.flush();
         }
         let base = self.triangles.len();
         assert!(
-            base + triangles.len() <= MAX_TRIANGLES,
+            base + count <= MAX_TRIANGLES,
             "a welded mesh holds at most {MAX_TRIANGLES} triangles"
         );
-        let tasks = triangles.len().div_ceil(TASK_TRIANGLES);
-        self.grid.reserve(triangles.len() * 3 + tasks * NODE_BLOCK);
-        self.triangles.resize(base + triangles.len(), [NONE; 3]);
+        let tasks = count.div_ceil(TASK_TRIANGLES);
+        self.grid.reserve(count * 3 + tasks * NODE_BLOCK);
+        self.triangles.resize(base + count, [NONE; 3]);
         let grid = &self.grid;
         self.triangles[base..]
             .par_chunks_mut(TASK_TRIANGLES)
-            .zip(triangles.par_chunks(TASK_TRIANGLES))
             .enumerate()
-            .for_each(|(task, (out, corners))| {
+            .for_each(|(task, out)| {
                 let mut block = NodeBlock::default();
-                let first = base + task * TASK_TRIANGLES;
-                for (t, (o, c)) in out.iter_mut().zip(corners).enumerate() {
+                let mut seen = RecentPoints::new();
+                let first = task * TASK_TRIANGLES;
+                for (t, o) in out.iter_mut().enumerate() {
+                    let c = corners(first + t);
                     for a in 0..3 {
-                        let corner = ((first + t) * 3 + a) as u32;
+                        // A point this task has met before is in the table with a first
+                        // corner below this one: nothing to look up or lower.
+                        if let Some(n) = seen.get(c[a]) {
+                            o[a] = n;
+                            continue;
+                        }
+                        let corner = ((base + first + t) * 3 + a) as u32;
                         let (n, used) = grid.insert_exact(c[a], corner, block.peek(grid));
                         if used {
                             block.take();
                         }
+                        seen.put(c[a], n);
                         o[a] = n;
                     }
                 }
@@ -671,8 +724,23 @@ mod tests {
     #[test]
     fn parallel_weld_equals_sequential_for_1_2_and_4_threads() {
         let tol = 1e-3;
+        let sphere: Vec<[DVec3; 3]> = crate::geom::mesh::sphere_mesh(DVec3::ZERO, 5.0, 90)
+            .triangle_corners()
+            .collect();
+        // Corners drawn from a few random points: shared vertices with no locality, more
+        // distinct points than a task's cache of recent points holds.
+        let mut rnd = rng(3);
+        let points: Vec<DVec3> = (0..9000)
+            .map(|_| DVec3::new(rnd(), rnd(), rnd()) * 10.0)
+            .collect();
+        let mut pick = || points[(rnd() * points.len() as f64) as usize];
+        let random: Vec<[DVec3; 3]> = (0..20_000).map(|_| [pick(), pick(), pick()]).collect();
         let cases = [
             height_field(40, 0.1, DVec3::ZERO),
+            // Rows longer than the cache of recent points, over more than one task.
+            height_field(190, 0.1, DVec3::ZERO),
+            sphere,
+            random,
             clustered_soup(1, 3000, tol, 0.5),
             // Spread wider than the tolerance: chains of near points, resolved in order.
             clustered_soup(2, 3000, tol, 3.0),
