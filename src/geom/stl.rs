@@ -53,12 +53,17 @@ pub fn parse_binary(bytes: &[u8], weld_tolerance: f64) -> Result<Mesh> {
 }
 
 /// Triangles read, parsed and welded at a time.
-const BATCH: usize = 1 << 16;
+const BATCH: usize = 1 << 17;
 
 /// Reads a binary STL of `len` bytes from `reader` in batches of records, each parsed and
-/// welded in parallel, so that memory is the welded mesh and one batch. The declared
+/// welded in parallel straight from the bytes while the next batch is read, so that memory
+/// is the welded mesh and two batches. The declared
 /// triangle count is checked against `len` before anything is allocated.
-pub fn read_binary(reader: &mut impl std::io::Read, len: u64, weld_tolerance: f64) -> Result<Mesh> {
+pub fn read_binary(
+    reader: &mut (impl std::io::Read + Send),
+    len: u64,
+    weld_tolerance: f64,
+) -> Result<Mesh> {
     let io_err =
         |e: std::io::Error, at: u64| Error::parse(format!("reading failed: {e}")).at_byte(at);
     if len < (HEADER + 4) as u64 {
@@ -87,36 +92,50 @@ pub fn read_binary(reader: &mut impl std::io::Read, len: u64, weld_tolerance: f6
     }
     let n = declared as usize;
     let mut welder = ParallelWelder::new(weld_tolerance, n);
-    let mut buf = vec![0u8; n.min(BATCH) * RECORD];
-    let mut corners = vec![[DVec3::ZERO; 3]; n.min(BATCH)];
+    // Two buffers: the next batch is read while the current one is welded.
+    let mut current = vec![0u8; n.min(BATCH) * RECORD];
+    let mut next = current.clone();
+    let mut count = n.min(BATCH);
+    reader
+        .read_exact(&mut current[..count * RECORD])
+        .map_err(|e| io_err(e, (HEADER + 4) as u64))?;
     let mut done = 0usize;
-    while done < n {
-        let count = (n - done).min(BATCH);
-        let bytes = &mut buf[..count * RECORD];
+    while count > 0 {
+        let bytes = &current[..count * RECORD];
         let chunk_start = (HEADER + 4 + done * RECORD) as u64;
-        reader
-            .read_exact(bytes)
-            .map_err(|e| io_err(e, chunk_start))?;
-        let batch = &mut corners[..count];
-        batch
-            .par_iter_mut()
-            .zip(bytes.par_chunks_exact(RECORD))
-            .for_each(|(c, record)| *c = record_corners(record));
-        if let Some(bad) = batch
-            .par_iter()
-            .position_first(|c| !c.iter().all(|p| p.is_finite()))
+        if let Some(bad) = bytes
+            .par_chunks_exact(RECORD)
+            .position_first(|r| (0..9).any(|k| !coordinate_is_finite(r, k)))
         {
-            let corner = batch[bad].iter().position(|p| !p.is_finite()).unwrap();
+            let record = &bytes[bad * RECORD..];
+            let k = (0..9).find(|&k| !coordinate_is_finite(record, k)).unwrap();
             return Err(Error::parse(format!(
                 "triangle {} has a NaN or infinite coordinate",
                 done + bad
             ))
-            .at_byte(chunk_start + (bad * RECORD + 12 + corner * 12) as u64));
+            .at_byte(chunk_start + (bad * RECORD + 12 + k * 4) as u64));
         }
-        welder.add(batch);
+        let following = (n - done - count).min(BATCH);
+        let following_start = chunk_start + (count * RECORD) as u64;
+        let (read, ()) = rayon::join(
+            || reader.read_exact(&mut next[..following * RECORD]),
+            || welder.add_with(count, |i| record_corners(&bytes[i * RECORD..])),
+        );
+        read.map_err(|e| io_err(e, following_start))?;
+        std::mem::swap(&mut current, &mut next);
         done += count;
+        count = following;
     }
     Ok(welder.finish())
+}
+
+/// True when the `k`-th corner coordinate of a record is finite (its exponent bits are not
+/// all ones).
+#[inline]
+fn coordinate_is_finite(record: &[u8], k: usize) -> bool {
+    let o = 12 + 4 * k;
+    let bits = u32::from_le_bytes(record[o..o + 4].try_into().unwrap());
+    (bits >> 23) & 0xff != 0xff
 }
 
 /// The three corners of a 50-byte record (the normal before them is ignored).
