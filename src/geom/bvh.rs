@@ -113,13 +113,30 @@ fn spread(v: u32) -> u32 {
     x
 }
 
-/// Number of nodes of a subtree over `n` triangles.
+/// Number of nodes of a subtree over `n` triangles. Halving keeps at most two sizes
+/// (m and m + 1) at each depth, so the tree is counted a level at a time.
 fn node_count(n: usize) -> usize {
-    if n <= LEAF_SIZE {
-        1
-    } else {
-        1 + node_count(n / 2) + node_count(n - n / 2)
+    // (size, how many ranges of it) for the two sizes of the current depth.
+    let mut level = [(n, 1usize), (n + 1, 0usize)];
+    let mut total = 0;
+    while level[0].1 + level[1].1 > 0 {
+        let mut next = [(level[0].0 / 2, 0usize), (level[0].0 / 2 + 1, 0usize)];
+        for (size, count) in level {
+            if count == 0 {
+                continue;
+            }
+            total += count;
+            if size > LEAF_SIZE {
+                for half in [size / 2, size - size / 2] {
+                    let k = usize::from(half != next[0].0);
+                    debug_assert_eq!(next[k].0, half);
+                    next[k].1 += count;
+                }
+            }
+        }
+        level = next;
     }
+    total
 }
 
 /// Per-triangle box used while building: xy min/max, z min/max.
@@ -165,9 +182,9 @@ fn tri_box(c: [DVec3; 3]) -> TriBox {
 
 /// Builds the subtree over `order[..]` (whose global offset is `offset`) into `nodes`
 /// (exactly `node_count(order.len())` long, the subtree root at `nodes[0]`, whose global
-/// index is `base`). Returns the subtree's box.
+/// index is `base`). Returns the subtree's box; a leaf's box comes from its corners.
 fn build_range(
-    boxes: &[TriBox],
+    mesh: &Mesh,
     order: &[u32],
     offset: usize,
     nodes: &mut [Node],
@@ -175,9 +192,9 @@ fn build_range(
 ) -> TriBox {
     let n = order.len();
     if n <= LEAF_SIZE {
-        let b = order
-            .iter()
-            .fold(TriBox::EMPTY, |acc, &t| acc.union(&boxes[t as usize]));
+        let b = order.iter().fold(TriBox::EMPTY, |acc, &t| {
+            acc.union(&tri_box(mesh.corners(t as usize)))
+        });
         nodes[0] = b.node(offset as u32, n as u32);
         return b;
     }
@@ -189,18 +206,47 @@ fn build_range(
     let right_index = base + 1 + left_count;
     let (bl, br) = if n >= PARALLEL_CUTOFF {
         rayon::join(
-            || build_range(boxes, lo, offset, left_nodes, base + 1),
-            || build_range(boxes, hi, offset + half, right_nodes, right_index),
+            || build_range(mesh, lo, offset, left_nodes, base + 1),
+            || build_range(mesh, hi, offset + half, right_nodes, right_index),
         )
     } else {
         (
-            build_range(boxes, lo, offset, left_nodes, base + 1),
-            build_range(boxes, hi, offset + half, right_nodes, right_index),
+            build_range(mesh, lo, offset, left_nodes, base + 1),
+            build_range(mesh, hi, offset + half, right_nodes, right_index),
         )
     };
     let b = bl.union(&br);
     root[0] = b.node(right_index as u32, 0);
     b
+}
+
+/// Sorts `(key << 32) | index` values by key, ties in the order given (a stable radix
+/// sort, 11 bits a pass: the same result as a comparison sort of the whole values when
+/// the indices ascend).
+fn radix_sort_by_key(values: &mut Vec<u64>) {
+    const BITS: u32 = 11;
+    const BUCKETS: usize = 1 << BITS;
+    let mut scratch = vec![0u64; values.len()];
+    for pass in 0..3 {
+        let shift = 32 + pass * BITS;
+        let digit = |v: u64| ((v >> shift) as usize) & (BUCKETS - 1);
+        let mut counts = vec![0usize; BUCKETS];
+        for &v in values.iter() {
+            counts[digit(v)] += 1;
+        }
+        let mut sum = 0;
+        for c in &mut counts {
+            let k = *c;
+            *c = sum;
+            sum += k;
+        }
+        for &v in values.iter() {
+            let d = digit(v);
+            scratch[counts[d]] = v;
+            counts[d] += 1;
+        }
+        std::mem::swap(values, &mut scratch);
+    }
 }
 
 impl Bvh {
@@ -210,34 +256,35 @@ impl Bvh {
         if n == 0 {
             return Bvh::default();
         }
-        let boxes: Vec<TriBox> = (0..n)
+        let all = (0..n)
             .into_par_iter()
-            .map(|i| tri_box(mesh.corners(i)))
-            .collect();
-        let all = boxes
-            .par_iter()
-            .cloned()
+            .fold(
+                || TriBox::EMPTY,
+                |acc, i| acc.union(&tri_box(mesh.corners(i))),
+            )
             .reduce(|| TriBox::EMPTY, |a, b| a.union(&b));
         let span = DVec2::new(
             (all.max[0] - all.min[0]).max(1e-300),
             (all.max[1] - all.min[1]).max(1e-300),
         );
         let scale = 65535.0;
-        let mut keyed: Vec<(u32, u32)> = boxes
-            .par_iter()
-            .enumerate()
-            .map(|(i, b)| {
+        // (Morton code of the triangle box's XY centre, triangle), sorted by code.
+        let mut keyed: Vec<u64> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let b = tri_box(mesh.corners(i));
                 let cx = 0.5 * (b.min[0] + b.max[0]);
                 let cy = 0.5 * (b.min[1] + b.max[1]);
                 let qx = (((cx - all.min[0]) / span.x) * scale).clamp(0.0, scale) as u32;
                 let qy = (((cy - all.min[1]) / span.y) * scale).clamp(0.0, scale) as u32;
-                (spread(qx) | (spread(qy) << 1), i as u32)
+                ((spread(qx) | (spread(qy) << 1)) as u64) << 32 | i as u64
             })
             .collect();
-        keyed.par_sort_unstable();
-        let order: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
+        radix_sort_by_key(&mut keyed);
+        let order: Vec<u32> = keyed.par_iter().map(|&k| k as u32).collect();
+        drop(keyed);
         let mut nodes = vec![Node::default(); node_count(n)];
-        build_range(&boxes, &order, 0, &mut nodes, 0);
+        build_range(mesh, &order, 0, &mut nodes, 0);
         Bvh { nodes, order }
     }
 
@@ -404,6 +451,42 @@ mod tests {
             }
             assert!(got.len() <= 4 * want.len() + 8 && got.len() < m.triangles.len() / 4);
         }
+    }
+
+    #[test]
+    fn node_count_by_levels_is_the_recursive_count() {
+        fn recursive(n: usize) -> usize {
+            if n <= LEAF_SIZE {
+                1
+            } else {
+                1 + recursive(n / 2) + recursive(n - n / 2)
+            }
+        }
+        for n in (0..3000).chain([65_535, 65_536, 65_537, 1_000_001]) {
+            assert_eq!(node_count(n), recursive(n), "{n}");
+        }
+    }
+
+    #[test]
+    fn radix_sort_is_the_comparison_sort_of_key_then_index() {
+        let mut s = 99u64;
+        let mut keys = Vec::new();
+        for i in 0..50_000u64 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // Few distinct keys (ties) in half of them, any 32-bit key in the rest.
+            let key = if i % 2 == 0 {
+                (s >> 60) as u32
+            } else {
+                (s >> 32) as u32
+            };
+            keys.push((key as u64) << 32 | i);
+        }
+        let mut want = keys.clone();
+        want.sort_unstable();
+        radix_sort_by_key(&mut keys);
+        assert_eq!(keys, want);
     }
 
     #[test]
