@@ -196,7 +196,7 @@ fn assert_same_solid(a: &validate::MeshReport, b: &validate::MeshReport, what: &
 
 #[test]
 fn grid_aligned_stl_loads_the_same_mesh_for_any_thread_count_and_triangle_order() {
-    // More triangles than one read batch (2^17), so batches meet in the weld.
+    // More triangles than two read batches (2^16), so batches meet in the weld.
     let n = 260;
     let solid = grid_solid(n, 0.1);
     let expected_vertices = (n + 1) * (n + 1) + 4 * n + 1;

@@ -53,7 +53,7 @@ pub fn parse_binary(bytes: &[u8], weld_tolerance: f64) -> Result<Mesh> {
 }
 
 /// Triangles read, parsed and welded at a time.
-const BATCH: usize = 1 << 17;
+const BATCH: usize = 1 << 16;
 
 /// Reads a binary STL of `len` bytes from `reader` in batches of records, each parsed and
 /// welded in parallel straight from the bytes while the next batch is read, so that memory
@@ -113,7 +113,7 @@ pub fn read_binary(
                 "triangle {} has a NaN or infinite coordinate",
                 done + bad
             ))
-            .at_byte(chunk_start + (bad * RECORD + 12 + k * 4) as u64));
+            .at_byte(chunk_start + (bad * RECORD + 12 + k / 3 * 12) as u64)); // the corner's first coordinate
         }
         let following = (n - done - count).min(BATCH);
         let following_start = chunk_start + (count * RECORD) as u64;

@@ -31,6 +31,8 @@ const EMPTY_SLOT: u64 = u64::MAX;
 
 /// Triangles one parallel task welds.
 const TASK_TRIANGLES: usize = 16384;
+/// Triangles welded in one parallel pass (the node pool is reserved for a pass at a time).
+const RESERVE_TRIANGLES: usize = 1 << 16;
 /// Point records a task takes from the shared pool at a time.
 const NODE_BLOCK: usize = 128;
 
@@ -423,11 +425,21 @@ impl ParallelWelder {
         if !self.pending.is_empty() {
             self.flush();
         }
-        let base = self.triangles.len();
         assert!(
-            base + count <= MAX_TRIANGLES,
+            self.triangles.len() + count <= MAX_TRIANGLES,
             "a welded mesh holds at most {MAX_TRIANGLES} triangles"
         );
+        // The node pool is reserved for the worst case (every corner new) before each
+        // parallel pass, so passes of a bounded size keep that reserve small.
+        for start in (0..count).step_by(RESERVE_TRIANGLES) {
+            let n = (count - start).min(RESERVE_TRIANGLES);
+            self.weld_pass(n, |i| corners(start + i));
+        }
+    }
+
+    /// Welds `count` more triangles in parallel tasks of [`TASK_TRIANGLES`].
+    fn weld_pass(&mut self, count: usize, corners: impl Fn(usize) -> [DVec3; 3] + Sync) {
+        let base = self.triangles.len();
         let tasks = count.div_ceil(TASK_TRIANGLES);
         self.grid.reserve(count * 3 + tasks * NODE_BLOCK);
         self.triangles.resize(base + count, [NONE; 3]);
