@@ -490,6 +490,34 @@ mod tests {
     }
 
     #[test]
+    fn order_is_the_comparison_sort_of_morton_codes_of_box_centres() {
+        let m = sphere_mesh(DVec3::new(3.0, -1.0, 0.5), 10.0, 200);
+        let boxes: Vec<TriBox> = m.triangle_corners().map(tri_box).collect();
+        let all = boxes.iter().fold(TriBox::EMPTY, |a, b| a.union(b));
+        let q = |c: f64, a: usize| {
+            (((c - all.min[a]) / (all.max[a] - all.min[a])) * 65535.0).clamp(0.0, 65535.0) as u32
+        };
+        let mut want: Vec<(u32, u32)> = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let (cx, cy) = (0.5 * (b.min[0] + b.max[0]), 0.5 * (b.min[1] + b.max[1]));
+                (spread(q(cx, 0)) | (spread(q(cy, 1)) << 1), i as u32)
+            })
+            .collect();
+        want.sort_unstable();
+        let bvh = Bvh::build(&m);
+        let got: Vec<u32> = bvh.order.clone();
+        assert_eq!(got, want.iter().map(|w| w.1).collect::<Vec<_>>());
+        // The root's box is the outward rounding of the union of all triangle boxes.
+        assert_eq!(bvh.nodes[0].zmax, f32_up(all.max[2]));
+        assert_eq!(
+            bvh.nodes[0].min,
+            [f32_down(all.min[0]), f32_down(all.min[1])]
+        );
+    }
+
+    #[test]
     fn build_is_deterministic() {
         let m = sphere_mesh(DVec3::ZERO, 10.0, 256);
         let a = Bvh::build(&m);
