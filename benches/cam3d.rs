@@ -112,3 +112,16 @@ fn waterline_level_part_500k_sample01() -> usize {
         .map(Vec::len)
         .sum()
 }
+
+/// The grid of [`waterline_level_part_500k_sample01`] alone (its cut / no-cut answers
+/// over the level's area, without tracing or placing the crossings).
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn waterline_grid_part_500k_sample01() -> usize {
+    let (m, b) = &*PART;
+    let s = DropSurface::new(m, b, DropCutter::new(&Cutter::ball(6.0)).unwrap()).unwrap();
+    let origin = DVec2::new(-30.0, -30.0);
+    swarf::cam::waterline::cut_grid(&s, 15.0, origin, 601, 601, 0.1)
+        .iter()
+        .filter(|&&v| v)
+        .count()
+}

@@ -66,8 +66,42 @@ pub fn level_loops(surface: &DropSurface, z: f64, sample: f64, tolerance: f64) -
     let area = area.expanded(surface.cutter.radius + 2.0 * sample);
     let nx = ((area.size().x / sample).ceil() as usize + 1).max(2);
     let ny = ((area.size().y / sample).ceil() as usize + 1).max(2);
-    let at = |i: usize, j: usize| area.min + DVec2::new(i as f64 * sample, j as f64 * sample);
     let inside = cut_grid(surface, z, area.min, nx, ny, sample);
+    let grid = Grid {
+        origin: area.min,
+        nx,
+        ny,
+        sample,
+    };
+    trace_loops(surface, z, &grid, &inside, tolerance)
+}
+
+/// A grid of `nx` × `ny` points from `origin`, `sample` apart.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    origin: DVec2,
+    nx: usize,
+    ny: usize,
+    sample: f64,
+}
+
+/// The loops around the points of `grid` where `inside` holds (row by row), by marching
+/// squares with saddles resolved at the cell's centre; each crossing placed on its grid
+/// edge to `tolerance`.
+fn trace_loops(
+    surface: &DropSurface,
+    z: f64,
+    grid: &Grid,
+    inside: &[bool],
+    tolerance: f64,
+) -> Vec<Vec<DVec2>> {
+    let Grid {
+        origin,
+        nx,
+        ny,
+        sample,
+    } = *grid;
+    let at = |i: usize, j: usize| origin + DVec2::new(i as f64 * sample, j as f64 * sample);
     let val = |i: usize, j: usize| inside[j * nx + i];
     // Edge ids: horizontal (i,j)-(i+1,j) → 2(j·nx+i), vertical (i,j)-(i,j+1) → 2(j·nx+i)+1.
     let h = |i: usize, j: usize| 2 * (j * nx + i);
@@ -155,16 +189,19 @@ pub fn level_loops(surface: &DropSurface, z: f64, sample: f64, tolerance: f64) -
     loops
 }
 
-/// Largest block of grid cells (per side) that [`cut_grid`] settles at once.
+/// Largest block of grid cells (per side) that [`cut_grid`] tries to settle at once.
 const BLOCK: usize = 16;
 
 /// Whether the cutter with its tip at `z` cuts into the part at each point of the
 /// `nx` × `ny` grid from `origin`, `sample` apart (row by row): the answers of asking at
-/// every point, asked only near the level's boundary. Blocks of cells are settled whole
-/// first: where the cutter grown by the block's half-diagonal does not cut at its centre,
-/// no point of the block cuts; where the cutter shrunk by it cuts, every point does
-/// ([`super::dropcutter::DropCutter::grown`], [`super::dropcutter::DropCutter::shrunk`]). Only the points of unsettled blocks
-/// are asked one by one.
+/// every point, asked only near the level's boundary. Blocks of cells are settled whole,
+/// coarse to fine: where the cutter grown by the block's half-diagonal does not cut at its
+/// centre, no point of the block cuts; where the cutter shrunk by it cuts, every point does
+/// ([`super::dropcutter::DropCutter::grown`], [`super::dropcutter::DropCutter::shrunk`]).
+/// A block neither settles is split in four and each quarter tried the same way, down to
+/// blocks of two cells a side; only the points of those left unsettled are asked one by
+/// one. Every answer is proven for its own point, so no feature of the part, however thin
+/// or small, is lost to the coarse blocks: they only skip asking where the answer is known.
 pub fn cut_grid(
     surface: &DropSurface,
     z: f64,
@@ -183,34 +220,58 @@ pub fn cut_grid(
     }
     const UNKNOWN: u8 = 2;
     let mut state = vec![UNKNOWN; nx * ny];
-    if k >= 4 {
-        let (bx, by) = ((nx - 1).div_ceil(k), (ny - 1).div_ceil(k));
-        let settled: Vec<(usize, u8)> = (0..bx * by)
-            .into_par_iter()
-            .filter_map(|b| {
-                let (i0, j0) = ((b % bx) * k, (b / bx) * k);
-                let (i1, j1) = ((i0 + k).min(nx - 1), (j0 + k).min(ny - 1));
-                let centre = 0.5 * (at(i0, j0) + at(i1, j1));
-                let h = 0.5 * sample * ((i1 - i0) as f64).hypot((j1 - j0) as f64);
-                let grown = DropSurface {
-                    cutter: surface.cutter.grown(h),
-                    ..*surface
-                };
-                if !grown.cuts_at(centre, z) {
-                    return Some((b, 0));
+    // The block of `size` cells a side from point (i0, j0), clipped to the grid: its last
+    // point indices.
+    let end =
+        |i0: usize, j0: usize, size: usize| ((i0 + size).min(nx - 1), (j0 + size).min(ny - 1));
+    let settle = |(i0, j0): (usize, usize), size: usize| -> Option<u8> {
+        let (i1, j1) = end(i0, j0, size);
+        let centre = 0.5 * (at(i0, j0) + at(i1, j1));
+        let h = 0.5 * sample * ((i1 - i0) as f64).hypot((j1 - j0) as f64);
+        let grown = DropSurface {
+            cutter: surface.cutter.grown(h),
+            ..*surface
+        };
+        if !grown.cuts_at(centre, z) {
+            return Some(0);
+        }
+        let (cutter, lift) = surface.cutter.shrunk(h)?;
+        let shrunk = DropSurface { cutter, ..*surface };
+        shrunk.cuts_at(centre, z + lift).then_some(1)
+    };
+    let mut size = k;
+    let mut blocks: Vec<(usize, usize)> = if size >= 2 {
+        let (bx, by) = ((nx - 1).div_ceil(size), (ny - 1).div_ceil(size));
+        (0..bx * by)
+            .map(|b| ((b % bx) * size, (b / bx) * size))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    while !blocks.is_empty() {
+        let verdicts: Vec<Option<u8>> = blocks.par_iter().map(|&b| settle(b, size)).collect();
+        let half = size / 2;
+        let mut next = Vec::new();
+        for (&(i0, j0), v) in blocks.iter().zip(verdicts) {
+            let (i1, j1) = end(i0, j0, size);
+            match v {
+                Some(v) => {
+                    for j in j0..=j1 {
+                        state[j * nx + i0..=j * nx + i1].fill(v);
+                    }
                 }
-                let (cutter, lift) = surface.cutter.shrunk(h)?;
-                let shrunk = DropSurface { cutter, ..*surface };
-                shrunk.cuts_at(centre, z + lift).then_some((b, 1))
-            })
-            .collect();
-        for (b, v) in settled {
-            let (i0, j0) = ((b % bx) * k, (b / bx) * k);
-            for j in j0..=(j0 + k).min(ny - 1) {
-                let row = j * nx;
-                state[row + i0..=row + (i0 + k).min(nx - 1)].fill(v);
+                None if half >= 2 => {
+                    for (di, dj) in [(0, 0), (half, 0), (0, half), (half, half)] {
+                        if i0 + di < i1 && j0 + dj < j1 {
+                            next.push((i0 + di, j0 + dj));
+                        }
+                    }
+                }
+                None => {}
             }
         }
+        blocks = next;
+        size = half;
     }
     state
         .par_iter_mut()
@@ -548,4 +609,170 @@ fn segment_distance(q: DVec2, a: DVec2, b: DVec2) -> f64 {
         0.0
     };
     q.distance(a + t * d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cam::dropcutter::DropCutter;
+    use crate::geom::bvh::Bvh;
+    use crate::geom::generate::hemisphere_on_base;
+    use crate::geom::mesh::box_mesh;
+    use crate::geom::{DVec3, Mesh};
+    use crate::tool::Cutter;
+
+    /// The loops as the waterline made them before the coarse blocks: every grid point
+    /// asked, then the same tracing.
+    fn reference_loops(s: &DropSurface, z: f64, sample: f64, tol: f64) -> Vec<Vec<DVec2>> {
+        let Some(area) = area_above(s, z) else {
+            return Vec::new();
+        };
+        let area = area.expanded(s.cutter.radius + 2.0 * sample);
+        let nx = ((area.size().x / sample).ceil() as usize + 1).max(2);
+        let ny = ((area.size().y / sample).ceil() as usize + 1).max(2);
+        let grid = Grid {
+            origin: area.min,
+            nx,
+            ny,
+            sample,
+        };
+        let inside: Vec<bool> = (0..nx * ny)
+            .map(|n| {
+                let p = area.min + DVec2::new((n % nx) as f64, (n / nx) as f64) * sample;
+                s.cuts_at(p, z)
+            })
+            .collect();
+        trace_loops(s, z, &grid, &inside, tol)
+    }
+
+    /// The largest distance from a point of one set of loops to the other's segments,
+    /// both ways.
+    fn loop_distance(a: &[Vec<DVec2>], b: &[Vec<DVec2>]) -> f64 {
+        let one_way = |a: &[Vec<DVec2>], b: &[Vec<DVec2>]| {
+            a.iter()
+                .flatten()
+                .map(|&q| {
+                    b.iter()
+                        .flat_map(|l| (0..l.len()).map(move |k| (l[k], l[(k + 1) % l.len()])))
+                        .map(|(p0, p1)| segment_distance(q, p0, p1))
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(0.0, f64::max)
+        };
+        one_way(a, b).max(one_way(b, a))
+    }
+
+    fn boxes(list: &[([f64; 3], [f64; 3])]) -> Mesh {
+        let mut m = Mesh::new(Vec::new(), Vec::new());
+        for (lo, hi) in list {
+            m.append(&box_mesh(DVec3::from(*lo), DVec3::from(*hi)));
+        }
+        m
+    }
+
+    /// A 60 × 40 × 5 base with two blocks and a 0.3 mm rib (thinner than the sample)
+    /// standing on it, all far enough apart that their loops stay apart.
+    fn islands_and_rib() -> Mesh {
+        boxes(&[
+            ([0.0, 0.0, 0.0], [60.0, 40.0, 5.0]),
+            ([10.0, 10.0, 5.0], [20.0, 20.0, 15.0]),
+            ([40.0, 8.0, 5.0], [50.0, 14.0, 12.0]),
+            ([30.0, 5.0, 5.0], [30.3, 35.0, 14.0]),
+        ])
+    }
+
+    /// Two walls on a base with a slot of width `gap` between them, open at both ends.
+    fn slot(gap: f64) -> Mesh {
+        boxes(&[
+            ([0.0, 0.0, 0.0], [50.0, 40.0, 5.0]),
+            ([10.0, 5.0, 5.0], [20.0, 35.0, 14.0]),
+            ([20.0 + gap, 5.0, 5.0], [30.0 + gap, 35.0, 14.0]),
+        ])
+    }
+
+    fn cutters() -> Vec<DropCutter> {
+        [Cutter::flat(6.0), Cutter::ball(6.0), Cutter::bull(6.0, 1.0)]
+            .iter()
+            .map(|c| DropCutter::new(c).unwrap())
+            .collect()
+    }
+
+    /// Loops of the coarse-to-fine grid against asking every point: the same count, and
+    /// within the tolerance of each other (the grids are the same, so the loops are too).
+    fn check_same(m: &Mesh, z: f64, sample: f64, tol: f64, want_loops: Option<usize>) {
+        let bvh = Bvh::build(m);
+        for c in cutters() {
+            let s = DropSurface::new(m, &bvh, c).unwrap();
+            let got = level_loops(&s, z, sample, tol);
+            let want = reference_loops(&s, z, sample, tol);
+            assert_eq!(got.len(), want.len(), "{c:?} z {z} sample {sample}");
+            if let Some(n) = want_loops {
+                assert_eq!(got.len(), n, "{c:?} z {z} sample {sample}");
+            }
+            let d = loop_distance(&got, &want);
+            assert!(d <= tol, "{c:?} z {z}: loops {d} apart");
+        }
+    }
+
+    #[test]
+    fn coarse_blocks_keep_the_hemisphere_loops() {
+        let m = hemisphere_on_base(20.0, 5.0, 30.0, 48);
+        for z in [7.0, 15.0, 24.0] {
+            check_same(&m, z, 0.25, 0.005, Some(1));
+        }
+    }
+
+    #[test]
+    fn coarse_blocks_keep_a_box_loop_at_the_cutter_radius() {
+        let m = boxes(&[([0.0, 0.0, 0.0], [20.0, 10.0, 10.0])]);
+        check_same(&m, 5.0, 0.2, 0.002, Some(1));
+        // Below the box's top a flat or ball cutter of radius 3 stops where its side meets
+        // a wall: the axis keeps 3 mm from the box's XY rectangle.
+        let bvh = Bvh::build(&m);
+        let s = DropSurface::new(&m, &bvh, DropCutter::new(&Cutter::ball(6.0)).unwrap()).unwrap();
+        let loops = level_loops(&s, 5.0, 0.2, 0.002);
+        for q in &loops[0] {
+            let out = (q - q.clamp(DVec2::ZERO, DVec2::new(20.0, 10.0))).length();
+            assert!((out - 3.0).abs() <= 0.002, "{q} is {out} from the box");
+        }
+    }
+
+    #[test]
+    fn coarse_blocks_keep_islands_and_a_rib_thinner_than_the_sample() {
+        // Three features standing above z 8: each its own loop, the 0.3 mm rib included
+        // though a sample of 0.5 mm could step over the rib itself (not over its
+        // 6.3 mm-wide offset).
+        check_same(&islands_and_rib(), 8.0, 0.5, 0.005, Some(3));
+        check_same(&islands_and_rib(), 8.0, 0.25, 0.005, Some(3));
+    }
+
+    #[test]
+    fn coarse_blocks_keep_a_narrow_slot() {
+        // A 6 mm cutter fits a 6.5 mm slot: the axis may run on a 0.5 mm strip between the
+        // walls' offsets, which stay two loops; in a 5.9 mm slot the offsets join as one.
+        check_same(&slot(6.5), 8.0, 0.2, 0.005, Some(2));
+        check_same(&slot(5.9), 8.0, 0.2, 0.005, Some(1));
+    }
+
+    #[test]
+    fn coarse_blocks_answer_as_every_point_asked_on_thin_features() {
+        for m in [islands_and_rib(), slot(6.5), slot(6.02)] {
+            let bvh = Bvh::build(&m);
+            for c in cutters() {
+                let s = DropSurface::new(&m, &bvh, c).unwrap();
+                for (z, sample) in [(8.0, 0.1), (8.0, 0.37), (13.9, 0.2)] {
+                    let origin = DVec2::new(-4.0, -4.0);
+                    let (nx, ny) = ((68.0 / sample) as usize, (48.0 / sample) as usize);
+                    let got = cut_grid(&s, z, origin, nx, ny, sample);
+                    let wrong = (0..nx * ny)
+                        .filter(|&n| {
+                            let p = origin + DVec2::new((n % nx) as f64, (n / nx) as f64) * sample;
+                            got[n] != s.cuts_at(p, z)
+                        })
+                        .count();
+                    assert_eq!(wrong, 0, "{c:?} z {z} sample {sample}");
+                }
+            }
+        }
+    }
 }
