@@ -4,9 +4,11 @@
 //! `z`; the loops are the boundary of the region where it is higher (where the cutter at
 //! `z` would cut into the part). That region is sampled on a grid of `sample` spacing
 //! with an early-exit index query ([`DropSurface::cuts_at`]), only over the part of the
-//! model that reaches above `z`; the boundary is traced by marching squares (saddles
-//! resolved at the cell's centre) and each crossing is placed on its grid edge by
-//! bisection to the tolerance. Loops keep the material on the cutter's right (climb
+//! model that reaches above `z`, and there only next to its boundary ([`cut_grid`]
+//! settles the rest block by block, coarse to fine, with proof); the boundary is traced
+//! by marching squares (saddles resolved at the cell's centre) and each crossing is placed
+//! on its grid edge to the tolerance (false position on the drop height, bisection where
+//! it jumps). Loops keep the material on the cutter's right (climb
 //! milling with a clockwise spindle) unless `direction = "conventional"`.
 //!
 //! Levels run top-down from `top_z` to `bottom_z`, `stepdown` apart, or, with
@@ -137,31 +139,32 @@ fn trace_loops(
     if segs.is_empty() {
         return Vec::new();
     }
-    // Crossing points, each found once per edge by bisection.
+    // Crossing points, each found once per edge; the drop heights at the edges' ends
+    // once per grid point.
     let mut edges: Vec<usize> = segs.iter().map(|s| s.0).collect();
     edges.sort_unstable();
-    let iters = ((sample / tolerance.max(1e-9)).log2().ceil().max(0.0) as usize + 1).min(60);
+    let ends = |e: usize| {
+        let k = e / 2;
+        (k, if e % 2 == 0 { k + 1 } else { k + nx })
+    };
+    let mut nodes: Vec<usize> = edges
+        .iter()
+        .flat_map(|&e| <[usize; 2]>::from(ends(e)))
+        .collect();
+    nodes.sort_unstable();
+    nodes.dedup();
+    let heights: Vec<f64> = nodes
+        .par_iter()
+        .map(|&n| surface.drop(at(n % nx, n / nx)).z - z)
+        .collect();
+    let height = |n: usize| heights[nodes.binary_search(&n).expect("edge end has a height")];
     let points: Vec<DVec2> = edges
         .par_iter()
         .map(|&e| {
-            let k = e / 2;
-            let (i, j) = (k % nx, k / nx);
-            let a = at(i, j);
-            let b = if e % 2 == 0 {
-                at(i + 1, j)
-            } else {
-                at(i, j + 1)
-            };
-            let (mut lo, mut hi) = if val(i, j) { (a, b) } else { (b, a) };
-            for _ in 0..iters {
-                let m = 0.5 * (lo + hi);
-                if surface.cuts_at(m, z) {
-                    lo = m;
-                } else {
-                    hi = m;
-                }
-            }
-            0.5 * (lo + hi)
+            let (p, q) = ends(e);
+            let (p, q) = if inside[p] { (p, q) } else { (q, p) };
+            let node = |n: usize| (at(n % nx, n / nx), height(n));
+            crossing(surface, z, node(p), node(q), 0.5 * tolerance.max(1e-9))
         })
         .collect();
     let point_of = |e: usize| points[edges.binary_search(&e).expect("edge has a point")];
@@ -187,6 +190,61 @@ fn trace_loops(
         }
     }
     loops
+}
+
+/// The point where the cutter at `z` stops cutting between `inside` (a point where it cuts)
+/// and `outside` (one where it does not), each with its drop height less `z`: the middle
+/// of a bracket of the change no wider than `width`. While the drop height looks smooth
+/// each step takes its false position (no nearer an end than a quarter of `width`) and
+/// looks just across it for the change, which on a smooth part settles the bracket in a
+/// step or two; once a step lands far from zero (a jump in the height, such as at a
+/// vertical wall) the rest is bisection, as the grid's answers are.
+fn crossing(
+    surface: &DropSurface,
+    z: f64,
+    inside: (DVec2, f64),
+    outside: (DVec2, f64),
+    width: f64,
+) -> DVec2 {
+    let ((mut lo, mut flo), (mut hi, mut fhi)) = (inside, outside);
+    let mut bisect = false;
+    for _ in 0..200 {
+        let w = lo.distance(hi);
+        if w <= width {
+            break;
+        }
+        let dir = (hi - lo) / w;
+        if bisect || !(flo.is_finite() && fhi.is_finite() && flo > 0.0 && fhi < 0.0) {
+            let m = 0.5 * (lo + hi);
+            if surface.cuts_at(m, z) {
+                lo = m;
+            } else {
+                hi = m;
+            }
+            continue;
+        }
+        let edge = 0.25 * width;
+        let t = (w * flo / (flo - fhi)).clamp(edge, w - edge);
+        let m = lo + t * dir;
+        let fm = surface.drop(m).z - z;
+        bisect = fm.abs() > 0.25 * flo.min(-fhi);
+        // Then just across m from where it landed, toward the other end.
+        let across = if fm > 0.0 {
+            (lo, flo) = (m, fm);
+            m + (0.5 * width).min(0.5 * (w - t)) * dir
+        } else {
+            (hi, fhi) = (m, fm);
+            m - (0.5 * width).min(0.5 * t) * dir
+        };
+        if !bisect {
+            if surface.cuts_at(across, z) {
+                lo = across;
+            } else {
+                hi = across;
+            }
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// Largest block of grid cells (per side) that [`cut_grid`] tries to settle at once.
@@ -711,6 +769,17 @@ mod tests {
             }
             let d = loop_distance(&got, &want);
             assert!(d <= tol, "{c:?} z {z}: loops {d} apart");
+            // Each crossing is the middle of a bracket of the change no wider than half the
+            // tolerance along its grid edge: a quarter of it either way along x or y
+            // crosses the boundary.
+            let r = 0.25 * tol + 1e-9;
+            for &q in got.iter().flatten() {
+                let a = [DVec2::X, DVec2::Y, -DVec2::X, -DVec2::Y].map(|u| s.cuts_at(q + r * u, z));
+                assert!(
+                    a.contains(&true) && a.contains(&false),
+                    "{c:?} z {z}: {q} is not within {r} of the boundary"
+                );
+            }
         }
     }
 
