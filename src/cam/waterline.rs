@@ -145,7 +145,7 @@ fn trace_loops(
     edges.sort_unstable();
     let ends = |e: usize| {
         let k = e / 2;
-        (k, if e % 2 == 0 { k + 1 } else { k + nx })
+        (k, if e.is_multiple_of(2) { k + 1 } else { k + nx })
     };
     let mut nodes: Vec<usize> = edges
         .iter()
