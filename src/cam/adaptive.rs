@@ -34,8 +34,9 @@
 //! within 2° (60.95° for 60°, 37.14° for 36.87°). Not yet: a small pocket with two close
 //! islands (40 × 28 with a R4 and a 6 × 8 island) runs out of its step budget; a region
 //! running past the stock's edge leaves a strip the fronts do not reach (it is
-//! reported); planning is slow (the 200 × 150 bench pocket takes 46 s unoptimised,
-//! the issue asks 2 s).
+//! reported); planning is still too slow for the issue's 2 s on the 200 × 150 bench
+//! pocket (16.5 s before the bracketed heading search and the narrowed stamping, about
+//! half that after, in release builds).
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, parts no
 //! helix fits in, material that no step reaches within the limit, a floor below the
@@ -49,7 +50,7 @@ use super::schema::MIN_ENGAGEMENT_DEG;
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
 use crate::geom::arcfit::{fit_path, ArcFitOptions};
-use crate::geom::region::{Region, Segment};
+use crate::geom::region::{Contour, Region, Segment};
 use crate::geom::{Aabb2, DVec2, DVec3};
 use crate::toolpath::{ArcDir, Section};
 use planner::{Piece, Planner, Settings};
@@ -234,8 +235,9 @@ enum Step {
 
 /// The passes of one face, planned once for every level.
 struct FacePlan {
-    /// The tool-centre domain: links lifted above the floor stay over it.
-    domain: Region,
+    /// The tool-centre domain's loops with their boxes: links lifted above the floor
+    /// stay over it.
+    domain: Vec<(Aabb2, Contour)>,
     r: f64,
     steps: Vec<Step>,
 }
@@ -270,9 +272,21 @@ impl FacePlan {
 /// it can reach at feed within the limit), so there the linker lifts; above the level
 /// a link stays over the tool-centre domain.
 struct LevelLinks<'a> {
-    domain: &'a Region,
+    domain: &'a [(Aabb2, Contour)],
     z: f64,
     step: f64,
+}
+
+impl LevelLinks<'_> {
+    /// `Region::contains` with the loops' boxes computed once.
+    fn contains(&self, p: DVec2) -> bool {
+        self.domain
+            .iter()
+            .filter(|(b, _)| p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y)
+            .map(|(_, c)| c.winding_number(p))
+            .sum::<i32>()
+            > 0
+    }
 }
 
 impl Cleared for LevelLinks<'_> {
@@ -282,7 +296,7 @@ impl Cleared for LevelLinks<'_> {
         }
         let (a, b) = (a.truncate(), b.truncate());
         let n = (a.distance(b) / self.step).ceil().max(1.0) as usize;
-        (0..=n).all(|i| self.domain.contains(a.lerp(b, i as f64 / n as f64)))
+        (0..=n).all(|i| self.contains(a.lerp(b, i as f64 / n as f64)))
     }
 }
 
@@ -342,6 +356,11 @@ fn plan_face(
             }
         }
     }
+    let domain = domain
+        .loops()
+        .iter()
+        .map(|c| (c.bounds(), c.clone()))
+        .collect();
     Some(FacePlan { domain, r, steps })
 }
 

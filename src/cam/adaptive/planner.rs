@@ -17,8 +17,13 @@
 //! **A step** from centre c heading d: the turn α towards the material side (right of
 //! travel when climbing) is the largest for which the step end stays in the domain
 //! and both the pose at c heading the new way and the pose at the step end meet at most
-//! the target (bisection between a feasible and an infeasible turn). A pass ends when
-//! no turn is feasible, or after 2 R of travel meeting (almost) nothing.
+//! the target (bisection between a feasible and an infeasible turn, to 0.5°; after the
+//! first step of a pass the previous step's turn is bracketed first, the bracket
+//! doubling until it holds, so a steady curve costs about four tries a step). A pass
+//! ends when no turn is feasible, or after 2 R of travel meeting (almost) nothing.
+//! Stamping a step visits only the nodes it can bring nearer (ahead of its start,
+//! within reach per row); the boundary distances the helix search needs are computed
+//! once per node.
 //!
 //! **Passes.** The first pass starts on a helix bored where the domain is widest; each
 //! next pass starts at the cut-path point nearest to material still left (a node
@@ -42,6 +47,11 @@ pub const REPORT_EPS: f64 = 0.05;
 /// Rounds of retrying the starts given up.
 const RETRIES: usize = 3;
 
+/// The heading search stops when the allowed and refused turns are this close
+/// (degrees): a step of R/8 then lands within R/8 · sin 0.5° (3 µm at R = 3) of the
+/// most material-ward allowed one.
+const TURN_RESOLUTION: f64 = 0.5;
+
 /// Samples of the front half circle.
 const RING: usize = 60;
 
@@ -61,19 +71,21 @@ impl Grid {
 
     /// Bilinear value of `f` at `p`; `outside` off the grid, and where a corner node is
     /// infinite.
+    #[inline]
     fn sample(&self, f: &[f32], p: DVec2, outside: f64) -> f64 {
         let q = (p - self.origin) / self.h;
         if !(q.x >= 0.0 && q.y >= 0.0) {
             return outside;
         }
-        let (i, j) = (q.x.floor() as usize, q.y.floor() as usize);
+        // Truncation is the floor here (non-negative), without a libm call.
+        let (i, j) = (q.x as usize, q.y as usize);
         if i + 1 >= self.nx || j + 1 >= self.ny {
             return outside;
         }
         let (tx, ty) = (q.x - i as f64, q.y - j as f64);
         let k = j * self.nx + i;
         let v = [f[k], f[k + 1], f[k + self.nx], f[k + self.nx + 1]];
-        if v.iter().any(|x| !x.is_finite()) {
+        if !(v[0] + v[1] + v[2] + v[3]).is_finite() {
             return outside;
         }
         let a = v[0] as f64 * (1.0 - tx) + v[1] as f64 * tx;
@@ -154,6 +166,11 @@ pub struct Planner<'a> {
     /// Nodes stamped at least once (candidates for the next start).
     frontier: Vec<u32>,
     pts: Vec<DVec2>,
+    /// Index in `pts` of the end of the segment stamped last.
+    last_stamped: Option<u32>,
+    /// Distance to the domain boundary at every fourth node of every fourth row
+    /// (NaN: not computed yet).
+    deep: Vec<f64>,
     /// Unit offsets of the front half circle in the frame (forward, left).
     ring: Vec<DVec2>,
     target: f64,
@@ -202,6 +219,8 @@ impl<'a> Planner<'a> {
             given_up: vec![false; n],
             frontier: Vec::new(),
             pts: Vec::new(),
+            last_stamped: None,
+            deep: vec![f64::NAN; grid.nx.div_ceil(4) * grid.ny.div_ceil(4)],
             ring,
             target: s.target_deg,
         };
@@ -259,11 +278,16 @@ impl<'a> Planner<'a> {
         let left = d.perp();
         let at = |u: DVec2| c + r * (d * u.x + left * u.y);
         let dth = 180.0 / RING as f64;
-        let flags: Vec<bool> = self.ring.iter().map(|&u| self.material(at(u))).collect();
-        if flags.iter().all(|f| !f) {
+        let mut flags = [false; RING];
+        let mut count = 0;
+        for (f, &u) in flags.iter_mut().zip(&self.ring) {
+            *f = self.material(at(u));
+            count += *f as usize;
+        }
+        if count == 0 {
             return 0.0;
         }
-        if flags.iter().all(|&f| f) {
+        if count == RING {
             return 180.0;
         }
         // Angle of sample j (degrees from −90).
@@ -302,16 +326,51 @@ impl<'a> Planner<'a> {
 
     /// Records the cut segment `a`–`b` (`ib` is the index of `b` in `pts`); returns
     /// how many nodes of material left it clears.
+    ///
+    /// Only the nodes that can come nearer are visited: per row, the span within
+    /// `reach` of the segment's box, and when `a` ends the segment stamped just before,
+    /// only the side ahead of `a` (behind it the nearest point is `a` itself, already
+    /// recorded), less a node's margin.
     fn stamp(&mut self, a: DVec2, b: DVec2, ia: u32, ib: u32) -> usize {
         let g = self.grid;
         let r = self.s.r;
         let reach = r + 2.0 * g.h;
         let mut cleared = 0;
-        let (i0, i1, j0, j1) = g.span(
+        let (_, _, j0, j1) = g.span(
             a.min(b) - DVec2::splat(reach),
             a.max(b) + DVec2::splat(reach),
         );
+        let ab = b - a;
+        let ahead = self.last_stamped == Some(ia) && ab.length() > 1e-9 * r;
+        self.last_stamped = Some(ib);
+        let (ylo, yhi) = (a.y.min(b.y), a.y.max(b.y));
+        let (xlo, xhi) = (a.x.min(b.x), a.x.max(b.x));
         for j in j0..j1 {
+            let y = g.origin.y + j as f64 * g.h;
+            let dy = (ylo - y).max(y - yhi).max(0.0);
+            if dy > reach {
+                continue;
+            }
+            let w = (reach * reach - dy * dy).sqrt();
+            let (mut lo, mut hi) = (xlo - w, xhi + w);
+            if ahead {
+                // (x − a.x) ab.x + (y − a.y) ab.y ≥ −h |ab|, solved for x.
+                let rhs = -g.h * ab.length() - (y - a.y) * ab.y;
+                if ab.x.abs() > 1e-12 {
+                    let xb = a.x + rhs / ab.x;
+                    if ab.x > 0.0 {
+                        lo = lo.max(xb);
+                    } else {
+                        hi = hi.min(xb);
+                    }
+                } else if rhs > 0.0 {
+                    continue;
+                }
+            }
+            if lo > hi {
+                continue;
+            }
+            let (i0, i1, _, _) = g.span(DVec2::new(lo, y), DVec2::new(hi, y));
             for i in i0..i1 {
                 let k = j * g.nx + i;
                 let (d, t) = segment_distance(g.node(k), a, b);
@@ -358,31 +417,72 @@ impl<'a> Planner<'a> {
         (self.engagement(c, dn) <= self.target).then_some((dn, e1))
     }
 
-    /// The most material-ward allowed heading from `c` within ± `span` of `d`.
-    fn best_turn(&self, c: DVec2, d: DVec2, span: f64) -> Option<(DVec2, f64)> {
+    /// The most material-ward allowed heading from `c` within ± `span` of `d`, to
+    /// within [`TURN_RESOLUTION`], and its turn. With `hint` (the previous step's turn)
+    /// the search brackets the hint first, widening the bracket by doubling; it falls
+    /// back to the whole span when no allowed turn lies below the hint.
+    fn best_turn(
+        &self,
+        c: DVec2,
+        d: DVec2,
+        span: f64,
+        hint: Option<f64>,
+    ) -> Option<(DVec2, f64, f64)> {
+        let res = TURN_RESOLUTION.to_radians();
+        let ok = |a: f64| self.try_turn(c, d, a).map(|(dn, e)| (dn, e, a));
+        let bisect = |mut lo: (DVec2, f64, f64), mut hi: f64| {
+            while hi - lo.2 > res {
+                let m = 0.5 * (lo.2 + hi);
+                match ok(m) {
+                    Some(t) => lo = t,
+                    None => hi = m,
+                }
+            }
+            lo
+        };
+        if let Some(h) = hint.map(|h| h.clamp(-span, span)) {
+            let mut width = res;
+            let up = (h + width).min(span);
+            match ok(up) {
+                Some(mut lo) => loop {
+                    if lo.2 >= span {
+                        return Some(lo);
+                    }
+                    width *= 2.0;
+                    let x = (lo.2 + width).min(span);
+                    match ok(x) {
+                        Some(t) => lo = t,
+                        None => return Some(bisect(lo, x)),
+                    }
+                },
+                None => {
+                    let mut hi = up;
+                    loop {
+                        width *= 2.0;
+                        let x = hi - width;
+                        if x < -span {
+                            break;
+                        }
+                        match ok(x) {
+                            Some(t) => return Some(bisect(t, hi)),
+                            None => hi = x,
+                        }
+                    }
+                }
+            }
+        }
         let mut lo = None;
         for f in [-1.0, -0.5, 0.0, 0.5] {
-            if let Some(t) = self.try_turn(c, d, f * span) {
-                lo = Some((f * span, t));
+            if let Some(t) = ok(f * span) {
+                lo = Some(t);
                 break;
             }
         }
-        let (mut a_lo, mut best) = lo?;
-        if let Some(t) = self.try_turn(c, d, span) {
+        let lo = lo?;
+        if let Some(t) = ok(span) {
             return Some(t);
         }
-        let mut a_hi = span;
-        for _ in 0..9 {
-            let m = 0.5 * (a_lo + a_hi);
-            match self.try_turn(c, d, m) {
-                Some(t) => {
-                    a_lo = m;
-                    best = t;
-                }
-                None => a_hi = m,
-            }
-        }
-        Some(best)
+        Some(bisect(lo, span))
     }
 
     /// True when node `k` holds material still to cut that a centre in the domain
@@ -433,12 +533,14 @@ impl<'a> Planner<'a> {
         let mut air = 0.0;
         let mut engaged = false;
         let mut span = FRAC_PI_2;
+        let mut hint = None;
         while *budget > 0 {
             *budget -= 1;
-            let Some((dn, _)) = self.best_turn(c, d, span) else {
+            let Some((dn, _, turn)) = self.best_turn(c, d, span, hint) else {
                 break;
             };
             span = 50f64.to_radians();
+            hint = Some(turn);
             let p = c + self.step * dn;
             let cleared = self.push_point(p);
             path.push(p);
@@ -459,7 +561,7 @@ impl<'a> Planner<'a> {
 
     /// The widest untouched place in the domain (largest boundary distance among nodes
     /// no path has come near) and the material there, if any is left.
-    fn helix_site(&self) -> Option<(usize, bool)> {
+    fn helix_site(&mut self) -> Option<(usize, bool)> {
         let mut best: Option<usize> = None;
         let mut any_left = false;
         for k in 0..self.cut.len() {
@@ -486,7 +588,7 @@ impl<'a> Planner<'a> {
                     if self.cut[k].is_finite() || (self.sdf[k] as f64) < self.band {
                         continue;
                     }
-                    let d = self.domain.boundary_distance(g.node(k));
+                    let d = self.deep_distance(i, j);
                     if d > far {
                         far = d;
                         best = Some(k);
@@ -495,6 +597,16 @@ impl<'a> Planner<'a> {
             }
         }
         Some((best.unwrap_or(usize::MAX), best.is_some()))
+    }
+
+    /// The boundary distance at node (`i`, `j`), both multiples of 4, computed once.
+    fn deep_distance(&mut self, i: usize, j: usize) -> f64 {
+        let q = (j / 4) * self.grid.nx.div_ceil(4) + i / 4;
+        if self.deep[q].is_nan() {
+            let k = j * self.grid.nx + i;
+            self.deep[q] = self.domain.boundary_distance(self.grid.node(k));
+        }
+        self.deep[q]
     }
 
     /// The room for a helix at node `k`: its distance to the domain boundary.
@@ -678,6 +790,88 @@ mod tests {
         }
         // Outside the stock there is nothing to meet.
         assert_eq!(p.engagement(DVec2::new(-15.0, 10.0), DVec2::X), 0.0);
+    }
+
+    #[test]
+    fn narrowed_stamping_records_the_distance_to_the_whole_path() {
+        // A path that turns both ways, doubles back and restarts: every node within
+        // reach of it must hold its exact distance, every other node none.
+        let domain = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
+        let stock = Aabb2::new(DVec2::splat(-5.0), DVec2::new(35.0, 25.0));
+        let mut p = Planner::new(settings(40.0), &domain, stock).unwrap();
+        let mut path = Vec::new();
+        for i in 0..120 {
+            let t = i as f64 * 0.2;
+            path.push(DVec2::new(5.0 + 0.8 * t, 10.0 + 4.0 * (0.7 * t).sin()));
+        }
+        for i in 0..40 {
+            path.push(DVec2::new(24.0 - 0.37 * i as f64, 14.0 - 0.05 * i as f64));
+        }
+        let mut segs = Vec::new();
+        for (i, &q) in path.iter().enumerate() {
+            if let Some(&a) = path.get(i.wrapping_sub(1)) {
+                segs.push((a, q));
+            }
+            p.push_point(q);
+        }
+        // A new start not joined to the path before it.
+        let restart = [
+            DVec2::new(8.0, 3.0),
+            DVec2::new(9.0, 3.2),
+            DVec2::new(10.0, 3.0),
+        ];
+        p.pts.push(restart[0]);
+        for w in restart.windows(2) {
+            segs.push((w[0], w[1]));
+            p.push_point(w[1]);
+        }
+        let reach = 3.0 + 2.0 * p.grid.h;
+        for k in 0..p.cut.len() {
+            let q = p.grid.node(k);
+            let d = segs
+                .iter()
+                .map(|&(a, b)| segment_distance(q, a, b).0)
+                .fold(f64::INFINITY, f64::min);
+            if d <= reach - 1e-6 {
+                assert!(
+                    (p.cut[k] as f64 - d).abs() < 1e-5,
+                    "node {q}: {} against {d}",
+                    p.cut[k]
+                );
+            } else if d > reach + 1e-6 {
+                assert!(
+                    p.cut[k].is_infinite(),
+                    "node {q}: {} beyond reach",
+                    p.cut[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_bracketed_heading_search_finds_the_full_searchs_turn() {
+        // Heading +X beside a straight cut along y = 10 with the material below: the
+        // engagement grows with the turn to the right, so both searches end at the same
+        // turn within their resolution.
+        let domain = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
+        let stock = Aabb2::new(DVec2::splat(-5.0), DVec2::new(35.0, 25.0));
+        let mut p = Planner::new(settings(40.0), &domain, stock).unwrap();
+        p.push_point(DVec2::new(0.0, 10.0));
+        p.push_point(DVec2::new(30.0, 10.0));
+        let (c, d) = (DVec2::new(15.0, 9.5), DVec2::X);
+        let span = 50f64.to_radians();
+        let (_, _, full) = p.best_turn(c, d, span, None).unwrap();
+        let res = TURN_RESOLUTION.to_radians();
+        for hint in [-0.6, -0.1, 0.0, 0.2, 0.8] {
+            let (dn, e, turn) = p.best_turn(c, d, span, Some(hint)).unwrap();
+            assert!(
+                (turn - full).abs() <= 2.0 * res,
+                "hint {hint}: {turn} against {full}"
+            );
+            assert!(e <= 40.0 && p.try_turn(c, d, turn).is_some());
+            assert!(p.try_turn(c, d, turn + 2.0 * res).is_none(), "hint {hint}");
+            assert!((dn.length() - 1.0).abs() < 1e-12);
+        }
     }
 
     #[test]
