@@ -35,8 +35,8 @@
 //! islands (40 × 28 with a R4 and a 6 × 8 island) runs out of its step budget; a region
 //! running past the stock's edge leaves a strip the fronts do not reach (it is
 //! reported); planning is still too slow for the 2 s on the 200 × 150 bench
-//! pocket (16.5 s before the bracketed heading search and the narrowed stamping, about
-//! half that after, in release builds).
+//! pocket (16.5 s quiet in a release build before the narrowed stamping and the cached
+//! boundary tests; the bisected heading search is most of what is left).
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, parts no
 //! helix fits in, material that no step reaches within the limit, a floor below the

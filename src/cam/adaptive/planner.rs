@@ -17,10 +17,8 @@
 //! **A step** from centre c heading d: the turn α towards the material side (right of
 //! travel when climbing) is the largest for which the step end stays in the domain
 //! and both the pose at c heading the new way and the pose at the step end meet at most
-//! the target (bisection between a feasible and an infeasible turn, to 0.5°; after the
-//! first step of a pass the previous step's turn is bracketed first, the bracket
-//! doubling until it holds, so a steady curve costs about four tries a step). A pass
-//! ends when no turn is feasible, or after 2 R of travel meeting (almost) nothing.
+//! the target (bisection between a feasible and an infeasible turn). A pass ends when
+//! no turn is feasible, or after 2 R of travel meeting (almost) nothing.
 //! Stamping a step visits only the nodes it can bring nearer (ahead of its start,
 //! within reach per row); the boundary distances the helix search needs are computed
 //! once per node.
@@ -46,11 +44,6 @@ pub const REPORT_EPS: f64 = 0.05;
 
 /// Rounds of retrying the starts given up.
 const RETRIES: usize = 3;
-
-/// The heading search stops when the allowed and refused turns are this close
-/// (degrees): a step of R/8 then lands within R/8 · sin 0.5° (3 µm at R = 3) of the
-/// most material-ward allowed one.
-const TURN_RESOLUTION: f64 = 0.5;
 
 /// Samples of the front half circle.
 const RING: usize = 60;
@@ -417,72 +410,31 @@ impl<'a> Planner<'a> {
         (self.engagement(c, dn) <= self.target).then_some((dn, e1))
     }
 
-    /// The most material-ward allowed heading from `c` within ± `span` of `d`, to
-    /// within [`TURN_RESOLUTION`], and its turn. With `hint` (the previous step's turn)
-    /// the search brackets the hint first, widening the bracket by doubling; it falls
-    /// back to the whole span when no allowed turn lies below the hint.
-    fn best_turn(
-        &self,
-        c: DVec2,
-        d: DVec2,
-        span: f64,
-        hint: Option<f64>,
-    ) -> Option<(DVec2, f64, f64)> {
-        let res = TURN_RESOLUTION.to_radians();
-        let ok = |a: f64| self.try_turn(c, d, a).map(|(dn, e)| (dn, e, a));
-        let bisect = |mut lo: (DVec2, f64, f64), mut hi: f64| {
-            while hi - lo.2 > res {
-                let m = 0.5 * (lo.2 + hi);
-                match ok(m) {
-                    Some(t) => lo = t,
-                    None => hi = m,
-                }
-            }
-            lo
-        };
-        if let Some(h) = hint.map(|h| h.clamp(-span, span)) {
-            let mut width = res;
-            let up = (h + width).min(span);
-            match ok(up) {
-                Some(mut lo) => loop {
-                    if lo.2 >= span {
-                        return Some(lo);
-                    }
-                    width *= 2.0;
-                    let x = (lo.2 + width).min(span);
-                    match ok(x) {
-                        Some(t) => lo = t,
-                        None => return Some(bisect(lo, x)),
-                    }
-                },
-                None => {
-                    let mut hi = up;
-                    loop {
-                        width *= 2.0;
-                        let x = hi - width;
-                        if x < -span {
-                            break;
-                        }
-                        match ok(x) {
-                            Some(t) => return Some(bisect(t, hi)),
-                            None => hi = x,
-                        }
-                    }
-                }
-            }
-        }
+    /// The most material-ward allowed heading from `c` within ± `span` of `d`.
+    fn best_turn(&self, c: DVec2, d: DVec2, span: f64) -> Option<(DVec2, f64)> {
         let mut lo = None;
         for f in [-1.0, -0.5, 0.0, 0.5] {
-            if let Some(t) = ok(f * span) {
-                lo = Some(t);
+            if let Some(t) = self.try_turn(c, d, f * span) {
+                lo = Some((f * span, t));
                 break;
             }
         }
-        let lo = lo?;
-        if let Some(t) = ok(span) {
+        let (mut a_lo, mut best) = lo?;
+        if let Some(t) = self.try_turn(c, d, span) {
             return Some(t);
         }
-        Some(bisect(lo, span))
+        let mut a_hi = span;
+        for _ in 0..9 {
+            let m = 0.5 * (a_lo + a_hi);
+            match self.try_turn(c, d, m) {
+                Some(t) => {
+                    a_lo = m;
+                    best = t;
+                }
+                None => a_hi = m,
+            }
+        }
+        Some(best)
     }
 
     /// True when node `k` holds material still to cut that a centre in the domain
@@ -533,14 +485,12 @@ impl<'a> Planner<'a> {
         let mut air = 0.0;
         let mut engaged = false;
         let mut span = FRAC_PI_2;
-        let mut hint = None;
         while *budget > 0 {
             *budget -= 1;
-            let Some((dn, _, turn)) = self.best_turn(c, d, span, hint) else {
+            let Some((dn, _)) = self.best_turn(c, d, span) else {
                 break;
             };
             span = 50f64.to_radians();
-            hint = Some(turn);
             let p = c + self.step * dn;
             let cleared = self.push_point(p);
             path.push(p);
@@ -845,32 +795,6 @@ mod tests {
                     p.cut[k]
                 );
             }
-        }
-    }
-
-    #[test]
-    fn the_bracketed_heading_search_finds_the_full_searchs_turn() {
-        // Heading +X beside a straight cut along y = 10 with the material below: the
-        // engagement grows with the turn to the right, so both searches end at the same
-        // turn within their resolution.
-        let domain = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
-        let stock = Aabb2::new(DVec2::splat(-5.0), DVec2::new(35.0, 25.0));
-        let mut p = Planner::new(settings(40.0), &domain, stock).unwrap();
-        p.push_point(DVec2::new(0.0, 10.0));
-        p.push_point(DVec2::new(30.0, 10.0));
-        let (c, d) = (DVec2::new(15.0, 9.5), DVec2::X);
-        let span = 50f64.to_radians();
-        let (_, _, full) = p.best_turn(c, d, span, None).unwrap();
-        let res = TURN_RESOLUTION.to_radians();
-        for hint in [-0.6, -0.1, 0.0, 0.2, 0.8] {
-            let (dn, e, turn) = p.best_turn(c, d, span, Some(hint)).unwrap();
-            assert!(
-                (turn - full).abs() <= 2.0 * res,
-                "hint {hint}: {turn} against {full}"
-            );
-            assert!(e <= 40.0 && p.try_turn(c, d, turn).is_some());
-            assert!(p.try_turn(c, d, turn + 2.0 * res).is_none(), "hint {hint}");
-            assert!((dn.length() - 1.0).abs() < 1e-12);
         }
     }
 
