@@ -31,7 +31,7 @@ use super::area::{fit_arcs, AreaSpec, ColorSpec, OneOrMany, Selection};
 use super::linking::{levels, order_passes, AlwaysRetract, Entry, LinkParams, Linker, Pass};
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
-use crate::geom::region::Region;
+use crate::geom::region::{Region, Segment};
 use crate::geom::triangulate::triangulate_loops;
 use crate::geom::{DVec2, DVec3};
 use crate::tool::CutterShape;
@@ -272,7 +272,7 @@ impl BoundaryDistance {
                     }
                     for &s in &self.cells[j * self.nx + i] {
                         let (a, b) = self.segs[s as usize];
-                        best = best.min(segment_distance(p, a, b));
+                        best = best.min(Segment::Line { a, b }.distance_to(p));
                     }
                 }
             }
@@ -282,17 +282,6 @@ impl BoundaryDistance {
         }
         best
     }
-}
-
-fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let d = b - a;
-    let l2 = d.length_squared();
-    let t = if l2 > 0.0 {
-        ((p - a).dot(d) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (a + d * t - p).length()
 }
 
 /// The axis graph: points and their links (at most a few per point).
