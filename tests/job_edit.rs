@@ -292,7 +292,8 @@ fn errors_of_a_spec_name_the_job_file() {
 
 // ------------------------------------------------------------------ schemas
 
-/// The base parameters each kind needs to run on the box job (tool 1, a bull nose).
+/// The base parameters each kind needs to run on the box job (tool 1, a bull nose; tool 3,
+/// a V-bit, for `vcarve`).
 fn base_params(kind: &str) -> &'static str {
     match kind {
         "face" => "depth = 0.5",
@@ -305,6 +306,7 @@ fn base_params(kind: &str) -> &'static str {
         "zlevel" => "stepdown = 3.0",
         "pencil" => "",
         "engrave" => "path = [[5.0, 5.0], [25.0, 15.0]]\ndepth = 1.0",
+        "vcarve" => "region = { rectangle = [8.0, 6.0, 26.0, 18.0] }",
         _ => panic!("no base for {kind}"),
     }
 }
@@ -318,6 +320,9 @@ impl Runner {
         let dir = tmp_dir("schema");
         let (mut spec, path) = box_job(&dir);
         spec.operation.push(OperationSpec::new("face", 1));
+        let mut vbit = ToolSpec::new(3, "vbit", 6.0);
+        vbit.angle = Some(90.0);
+        spec.tool.push(vbit);
         // A drawing for the keys that pick geometry from one (`layer`, `color`): on layer
         // CUT in colour 1, a 20 × 10 outline with a D6 circle inside it.
         let mut dxf = String::from("0\nSECTION\n2\nENTITIES\n");
@@ -341,6 +346,7 @@ impl Runner {
         }
         params.insert(key.into(), value);
         let op = &mut self.job.operations[0];
+        op.tool = if kind == "vcarve" { 3 } else { 1 };
         op.kind = kind.into();
         op.params = params;
         self.job.run_operation(0, &Progress::none()).map(|_| ())
