@@ -113,7 +113,7 @@ fn has_value(text: &str, letter: char, v: f64) -> bool {
     word_spans(text, letter).any(|(_, _, w)| (w - v).abs() < 1e-9)
 }
 
-/// Smallest axis step (mm) [`Program::certain_blocks`] takes as a sure planner block: at
+/// Smallest axis step (mm) [`Program::planner_blocks`] takes as a sure planner block: at
 /// least one step on any machine with 100 steps per mm or more.
 pub const MIN_CERTAIN_STEP_MM: f64 = 0.01;
 
@@ -214,9 +214,11 @@ impl Program {
         }
         self
     }
-    /// For each line, true when it certainly puts at least one block in Grbl's planner:
-    /// a straight or arc move that steps at least one axis by [`MIN_CERTAIN_STEP_MM`]
-    /// from a position the program has fixed (read as Grbl 1.1 reads it). This is a lower
+    /// For each line, whether it certainly and whether it likely puts a block in Grbl's
+    /// planner (read as Grbl 1.1 reads it).
+    ///
+    /// *Certain*: a straight or arc move that steps at least one axis by
+    /// [`MIN_CERTAIN_STEP_MM`] from a position the program has fixed. This is a lower
     /// bound for counting back from the last answered line which lines a planner with n
     /// blocks may still hold, so it must never say true for a line that adds nothing:
     /// - a move to where the tool already is adds no block (`plan_buffer_line` returns
@@ -228,19 +230,11 @@ impl Program {
     /// - spindle starts, dwells and the like add no block: Grbl waits for the planner to
     ///   empty before it answers them;
     /// - a rejected line adds nothing.
-    pub fn certain_blocks(&self) -> Vec<bool> {
-        self.planner_blocks()
-            .into_iter()
-            .map(|b| b.certain)
-            .collect()
-    }
-
-    /// For each line, whether it certainly ([`Program::certain_blocks`]) and whether it
-    /// likely puts a block in the planner. "Likely" is the best guess for showing which
-    /// line runs: any move the program's own reading says steps an axis (its start taken
-    /// as work zero where the program has not said), a jog or homing, a probing or
-    /// return move. It may be wrong either way, so it is for display only, never for
-    /// what a journal calls done.
+    ///
+    /// *Likely*: the best guess for showing which line runs: any move the program's own
+    /// reading says steps an axis (its start taken as work zero where the program has not
+    /// said), a jog or homing, a probing or return move. It may be wrong either way, so it
+    /// is for display only, never for what a journal calls done.
     pub fn planner_blocks(&self) -> Vec<LineBlocks> {
         let mut o = gcode::Options::new(gcode::Dialect::Grbl);
         o.comments = false;
@@ -322,7 +316,11 @@ mod tests {
     }
 
     fn certain(text: &str) -> Vec<bool> {
-        Program::from_text(text).certain_blocks()
+        Program::from_text(text)
+            .planner_blocks()
+            .iter()
+            .map(|b| b.certain)
+            .collect()
     }
 
     #[test]

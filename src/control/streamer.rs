@@ -584,6 +584,24 @@ impl StreamCore {
         }
     }
 
+    /// Counting back from the last answered line, the index before which `blocks` lines
+    /// that `adds_block` says add a planner block lie (never below `floor`).
+    fn before_blocks(
+        &self,
+        blocks: usize,
+        floor: usize,
+        adds_block: impl Fn(usize) -> bool,
+    ) -> usize {
+        let (mut at, mut k) = (self.acked, blocks);
+        while k > 0 && at > floor {
+            at -= 1;
+            if adds_block(at) {
+                k -= 1;
+            }
+        }
+        at
+    }
+
     fn on_status(&mut self, now: f64, s: StatusReport) {
         self.status.update(&s);
         self.status_after_answer = true;
@@ -618,18 +636,13 @@ impl StreamCore {
         } else {
             counted + self.cfg.prepared_blocks
         };
-        let mut certain = self.acked;
-        let mut k = in_planner;
         // A rejected line left the controller's position where it was, so from it on the
         // program's own idea of where each move starts (which says which lines surely add
         // a block) no longer holds.
         let first_rejected = self.rejected.iter().map(|&(i, _)| i).min();
-        while k > 0 && certain > 0 {
-            certain -= 1;
-            if self.blocks[certain].certain && first_rejected.is_none_or(|f| certain < f) {
-                k -= 1;
-            }
-        }
+        let mut certain = self.before_blocks(in_planner, 0, |i| {
+            self.blocks[i].certain && first_rejected.is_none_or(|f| i < f)
+        });
         // A rejected line did nothing: a resume must start at it, not after it.
         if let Some(&(first, _)) = self.rejected.first() {
             if self.cfg.stop_on_error {
@@ -652,16 +665,9 @@ impl StreamCore {
         }
         // The line running now, as best guessed: the first the planner is likely to hold
         // (the block that runs stays in `Bf:` until its last segments are prepared).
-        let mut running = self.acked;
-        let mut k = counted;
-        while k > 0 && running > self.executed {
-            running -= 1;
-            let rejected = self.rejected.iter().any(|&(i, _)| i == running);
-            if self.blocks[running].likely && !rejected {
-                k -= 1;
-            }
-        }
-        let running = running.max(self.executed);
+        let running = self.before_blocks(counted, self.executed, |i| {
+            self.blocks[i].likely && !self.rejected.iter().any(|&(r, _)| r == i)
+        });
         if running != self.running && !flushed {
             self.running = running;
             self.events.push(Event::Running { idx: running });
