@@ -100,10 +100,6 @@ pub fn medial_axis(region: &Region, sample: f64, tolerance: f64) -> Result<Vec<V
                 .find(|&u| u != t);
         }
     }
-    let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); n];
-    for (t, a) in across.iter().enumerate() {
-        neighbours[t].extend(a.iter().flatten());
-    }
     // Each triangle's node: its circumcentre (a point of the axis) when a walk through the
     // triangulation reaches it from the triangle without crossing the boundary (in a
     // corner the thin triangles' circumcentres lie far from them), else its centroid.
@@ -115,8 +111,8 @@ pub fn medial_axis(region: &Region, sample: f64, tolerance: f64) -> Result<Vec<V
             .unwrap_or(centroid);
         graph.add(AxisPoint { p, r: dist.at(p) });
     }
-    for (t, nb) in neighbours.iter().enumerate() {
-        for &u in nb {
+    for (t, beyond) in across.iter().enumerate() {
+        for &u in beyond.iter().flatten() {
             if t < u {
                 graph.join(t, u);
             }
@@ -124,10 +120,7 @@ pub fn medial_axis(region: &Region, sample: f64, tolerance: f64) -> Result<Vec<V
     }
     // Ears reach their corner: the vertex between the triangle's two boundary edges.
     for (t, tr) in tri.triangles.iter().enumerate() {
-        let boundary = |k: usize| {
-            let (a, b) = (tr[k], tr[(k + 1) % 3]);
-            edge_tris[&(a.min(b), a.max(b))].len() == 1
-        };
+        let boundary = |k: usize| across[t][k].is_none();
         for (k, &v) in tr.iter().enumerate() {
             // Edges k-1 and k meet at vertex k.
             if boundary((k + 2) % 3) && boundary(k) {
@@ -512,12 +505,14 @@ pub fn vcarve(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
             paths.push(pts);
         }
     }
+    // How far from the tip the cone reaches at the stock top when it is deepest.
+    let reach = deepest * tan + tip_r;
     if floor > 0.0 {
         report.uncut.push(format!(
             "the shape is up to {floor:.3} mm wide, wider than the {:.3} mm the V-bit cuts at \
              its deepest {deepest:.3} mm: the flat floor there keeps the V-bit's ridges for a \
              flat tool to clear",
-            2.0 * (deepest * tan + tip_r)
+            2.0 * reach
         ));
     }
     if narrow > 0 && tip_r > 0.0 {
@@ -535,17 +530,15 @@ pub fn vcarve(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
     // Where the shape is wider than the deepest cut, its walls are cut by passes along
     // the boundary offset in by the cone's reach at that depth.
     if floor > 0.0 {
-        let reach = deepest * tan + tip_r;
         for c in region.offset(-reach).loops() {
-            let pts: Vec<DVec3> = c
+            let mut pts: Vec<DVec3> = c
                 .to_polyline(tol)
                 .iter()
                 .map(|q| q.extend(top - deepest))
                 .collect();
             if pts.len() >= 2 {
-                let mut closed = pts.clone();
-                closed.push(pts[0]);
-                paths.push(closed);
+                pts.push(pts[0]);
+                paths.push(pts);
             }
         }
     }
