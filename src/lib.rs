@@ -17,6 +17,7 @@ pub mod geom;
 pub mod gui;
 pub mod job;
 pub mod machine;
+pub mod plan;
 pub mod post;
 pub mod progress;
 pub mod sim;
