@@ -164,7 +164,8 @@ pub enum OneOrMany<T> {
 }
 
 impl<T> OneOrMany<T> {
-    fn items(&self) -> &[T] {
+    /// The values, one or many.
+    pub fn items(&self) -> &[T] {
         match self {
             OneOrMany::One(t) => std::slice::from_ref(t),
             OneOrMany::Many(v) => v,

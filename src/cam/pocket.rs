@@ -24,6 +24,9 @@
 //!   (default false, true for tools that cut at the centre: drills, ball mills, V-bits).
 //! - `skip_through_holes` (bool): with model pockets, leave holes that go through the
 //!   whole part for drilling (default true).
+//! - `within` (a region table as `region` is written, or a list of them): with model
+//!   pockets, clear only their part inside these areas, so that one pocket of a part, or
+//!   one size of hole, gets its own tool.
 //!
 //! What cannot be cut is said in the report: a tool too large for a pocket, areas
 //! narrower than the tool, an entry with no room, a floor below the stock bottom.
@@ -43,6 +46,7 @@ use serde::Deserialize;
 #[serde(deny_unknown_fields)]
 struct PocketParams {
     region: Option<AreaSpec>,
+    within: Option<OneOrMany<AreaSpec>>,
     layer: Option<OneOrMany<String>>,
     color: Option<OneOrMany<ColorSpec>>,
 
@@ -218,6 +222,21 @@ pub fn pocket_on(
         )),
         None => None,
     };
+    let within = match (&p.within, &given) {
+        (Some(_), Some(_)) => {
+            return Err(Error::invalid(
+                "`within` limits the model's pockets; with a `region` or a drawing give the area itself",
+            ))
+        }
+        (Some(w), None) => {
+            let mut area = Region::new();
+            for spec in w.items() {
+                area = area.union(&spec.to_region(&mut report.warnings)?);
+            }
+            Some(area)
+        }
+        (None, _) => None,
+    };
     let index = match (&given, ctx.model) {
         (Some(_), _) => None,
         (None, Some(m)) => {
@@ -254,16 +273,20 @@ pub fn pocket_on(
         ctx.progress.check()?;
         let region = match (&given, &index) {
             (Some(g), _) => g.clone(),
-            (None, Some(idx)) => fit_arcs(
-                &model_pockets(
+            (None, Some(idx)) => {
+                let found = model_pockets(
                     idx,
                     z,
                     p.skip_through_holes,
                     ctx.tolerances.chordal,
                     &mut report.warnings,
-                ),
-                ctx.tolerances.arc_fit,
-            ),
+                );
+                let found = match &within {
+                    Some(w) if !found.is_empty() => found.intersection(w),
+                    _ => found,
+                };
+                fit_arcs(&found, ctx.tolerances.arc_fit)
+            }
             _ => unreachable!("checked above"),
         };
         if !region.is_empty() {

@@ -316,6 +316,14 @@ const POCKET: &[Field] = &[
         "leave holes through the whole part for drilling",
     )
     .flag(true),
+    Field::new(
+        "within",
+        Unit::Toml,
+        "with the model's pockets: clear only their part inside this area",
+    )
+    .derived("every pocket of the model")
+    .conflicts(&["region", "layer", "color"])
+    .example(REGION_EXAMPLE),
     REST,
     REST_THRESHOLD,
     REST_RESOLUTION,

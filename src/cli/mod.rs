@@ -12,6 +12,7 @@ mod gui;
 mod info;
 mod level;
 mod machine;
+mod plan;
 mod post;
 mod run;
 mod send;
@@ -45,6 +46,8 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Run a job: model + setup + tools + operations → toolpath (and G-code, simulation).
     Run(run::RunArgs),
+    /// Find a model's or drawing's machining features and plan a job that cuts them.
+    Plan(plan::PlanArgs),
     /// Spindle speed and feeds for a tool in a material on a machine, with the reasoning.
     Feeds(feeds::FeedsArgs),
     /// Slice a mesh at heights: per level the loops, holes, area and perimeter.
@@ -89,6 +92,7 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Run(a) => run::run(a),
         Command::Feeds(a) => feeds::run(a),
+        Command::Plan(a) => plan::run(a),
         Command::Check(a) => check::run(a),
         Command::Slice(a) => slice::run(a),
         Command::Sim(a) => sim::run(a),

@@ -212,6 +212,8 @@ pub struct OperationSpec {
     pub plunge_feed: Option<f64>,
     pub spindle_rpm: Option<f64>,
     pub coolant: Coolant,
+    /// Free text for the reader: why the operation is there (the planner says so here).
+    pub comment: Option<String>,
     /// The strategy's own parameters.
     pub params: toml::Table,
 }
@@ -310,6 +312,11 @@ impl TryFrom<toml::Table> for OperationSpec {
                 )))
             }
         };
+        let comment = match t.remove("comment") {
+            Some(toml::Value::String(s)) => Some(s),
+            Some(v) => return Err(spec_error(format!("`comment` must be a string, not {v}"))),
+            None => None,
+        };
         let feed = take_positive(&mut t, "feed")?;
         let plunge_feed = take_positive(&mut t, "plunge_feed")?;
         let spindle_rpm = take_positive(&mut t, "spindle_rpm")?;
@@ -337,6 +344,7 @@ impl TryFrom<toml::Table> for OperationSpec {
             plunge_feed,
             spindle_rpm,
             coolant,
+            comment,
             params: t,
         })
     }
@@ -350,6 +358,9 @@ impl From<OperationSpec> for toml::Table {
         }
         t.insert("kind".into(), op.kind.into());
         t.insert("tool".into(), i64::from(op.tool).into());
+        if let Some(c) = op.comment {
+            t.insert("comment".into(), c.into());
+        }
         if !op.enabled {
             t.insert("enabled".into(), false.into());
         }
@@ -382,6 +393,7 @@ impl OperationSpec {
             plunge_feed: None,
             spindle_rpm: None,
             coolant: Coolant::Off,
+            comment: None,
             params: toml::Table::new(),
         }
     }
@@ -420,6 +432,27 @@ pub fn base_dir(job_path: &Path) -> PathBuf {
 }
 
 impl JobSpec {
+    /// An empty job for `machine`: no model, stock or operations; everything else default.
+    pub fn new(machine: &str) -> JobSpec {
+        JobSpec {
+            name: None,
+            model: None,
+            drawing: None,
+            units: default_units(),
+            machine: machine.into(),
+            post: None,
+            tools: None,
+            material: None,
+            setup: SetupSpec::default(),
+            stock: None,
+            origin: OriginSpec::default(),
+            heights: HeightsSpec::default(),
+            tolerances: TolerancesSpec::default(),
+            tool: Vec::new(),
+            operation: Vec::new(),
+        }
+    }
+
     /// Parses job text; errors name `path` and the line of the offending key.
     pub fn parse(text: &str, path: &Path) -> Result<JobSpec> {
         Ok(super::parse_located(text, path)?.0)
