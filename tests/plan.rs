@@ -294,3 +294,304 @@ fn a_drawing_needs_its_thickness_and_names_what_no_tool_fits() {
     let e = plan(&d.join("p.dxf"), &d.join("job.toml"), &opts).unwrap_err();
     assert!(e.to_string().contains("pocket depth"), "{e}");
 }
+
+/// The feature block, 120 × 80 × 20 with its corner at the origin:
+/// - pocket A, [10, 50] × [10, 40] with R4 corners, floor z 12, holding a round island
+///   (centre (22, 25), r 4) whose top is at z 16, below the mouth; in A's floor a stepped
+///   pocket S, [35, 47] × [15, 35] with R3 corners, floor z 8;
+/// - pocket B, [60, 80] × [45, 70] with R2 corners, floor z 14 (finished by the 3 mm);
+/// - a closed slot 8 wide from (15, 60) to (45, 60), floor z 15;
+/// - two D10 through holes (100, 15), (100, 65), a D6 through hole (90, 40), a D8 blind
+///   hole (65, 20) with its flat floor at z 14.
+fn feature_block() -> Mesh {
+    let tol = 0.002;
+    let c = |x: f64, y: f64, r: f64| Region::circle(DVec2::new(x, y), r);
+    let rr = |x0: f64, y0: f64, x1: f64, y1: f64, r: f64| {
+        Region::from_contour(Contour::rounded_rectangle(
+            DVec2::new(x0, y0),
+            DVec2::new(x1, y1),
+            r,
+        ))
+    };
+    let outline = Region::rectangle(DVec2::ZERO, DVec2::new(120.0, 80.0));
+    let through = c(100.0, 15.0, 5.0)
+        .union(&c(100.0, 65.0, 5.0))
+        .union(&c(90.0, 40.0, 3.0));
+    let s = rr(35.0, 15.0, 47.0, 35.0, 3.0);
+    let a = rr(10.0, 10.0, 50.0, 40.0, 4.0);
+    let island = c(22.0, 25.0, 4.0);
+    let b = rr(60.0, 45.0, 80.0, 70.0, 2.0);
+    let blind = c(65.0, 20.0, 4.0);
+    let slot = rr(11.0, 56.0, 49.0, 64.0, 4.0);
+    let base = outline.difference(&through);
+    let bands = [
+        (0.0, 8.0, base.clone()),
+        (8.0, 12.0, base.difference(&s)),
+        (12.0, 14.0, base.difference(&a.difference(&island))),
+        (
+            14.0,
+            15.0,
+            base.difference(&a.difference(&island))
+                .difference(&b)
+                .difference(&blind),
+        ),
+        (
+            15.0,
+            16.0,
+            base.difference(&a.difference(&island))
+                .difference(&b)
+                .difference(&blind)
+                .difference(&slot),
+        ),
+        (
+            16.0,
+            20.0,
+            base.difference(&a)
+                .difference(&b)
+                .difference(&blind)
+                .difference(&slot),
+        ),
+    ];
+    let layers: Vec<Layer> = bands
+        .into_iter()
+        .map(|(z0, z1, region)| Layer {
+            z0,
+            z1,
+            region: swarf::cam::area::fit_arcs(&region, 1e-4),
+        })
+        .collect();
+    stack(&layers, tol).expect("the feature block is a valid stack")
+}
+
+fn write_stl(path: &Path, mesh: &Mesh) {
+    let mut bytes = Vec::new();
+    swarf::geom::stl::write_binary(mesh, &mut bytes).unwrap();
+    std::fs::write(path, bytes).unwrap();
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol
+}
+
+#[test]
+fn a_feature_block_is_recognised_planned_and_cut_without_gouge_or_leftover() {
+    let d = dir("block");
+    let mesh = feature_block();
+    write_stl(&d.join("block.stl"), &mesh);
+    let opts = PlanOptions {
+        tools: d.join("tools.toml").to_string_lossy().into_owned(),
+        ..PlanOptions::default()
+    };
+    let out = d.join("job.toml");
+    let p = plan(&d.join("block.stl"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let f = &p.features;
+    // Work coordinates: the stock is 2 mm larger each side and 1 mm higher, zero at its
+    // front left top corner: part (x, y, z) is at (x + 2, y + 2, z − 21).
+    let w = |z: f64| z - 21.0;
+    let pocket_at = |x: f64, y: f64| {
+        f.pockets
+            .iter()
+            .position(|p| p.region.contains(DVec2::new(x + 2.0, y + 2.0)))
+            .unwrap_or_else(|| panic!("no pocket at ({x}, {y}): {:?}", f.pockets))
+    };
+    let (a, s, b) = (
+        pocket_at(15.0, 15.0),
+        pocket_at(41.0, 25.0),
+        pocket_at(70.0, 57.0),
+    );
+    assert_ne!(a, s);
+    let (pa, ps, pb) = (&f.pockets[a], &f.pockets[s], &f.pockets[b]);
+    assert!(
+        close(pa.floor, w(12.0), 1e-6)
+            && close(ps.floor, w(8.0), 1e-6)
+            && close(pb.floor, w(14.0), 1e-6)
+    );
+    assert_eq!(ps.parent, Some(a));
+    assert!(
+        close(pa.corner_radius, 4.0, 0.05)
+            && close(ps.corner_radius, 3.0, 0.05)
+            && close(pb.corner_radius, 2.0, 0.05),
+        "{} {} {}",
+        pa.corner_radius,
+        ps.corner_radius,
+        pb.corner_radius
+    );
+    assert_eq!(pa.islands.len(), 1);
+    assert!(close(pa.islands[0].top, w(16.0), 1e-6));
+    assert_eq!(f.slots.len(), 1, "{:?}", f.slots);
+    assert!(close(f.slots[0].width, 8.0, 0.05) && !f.slots[0].open);
+    let holes: Vec<(f64, bool)> = {
+        let mut v: Vec<(f64, bool)> = f
+            .holes
+            .iter()
+            .map(|h| ((h.diameter * 10.0).round() / 10.0, h.through))
+            .collect();
+        v.sort_by(|x, y| x.0.total_cmp(&y.0));
+        v
+    };
+    assert_eq!(
+        holes,
+        [(6.0, true), (8.0, false), (10.0, true), (10.0, true)]
+    );
+
+    // Face, the pockets (A with its step and island in one pair; B roughed by the 6 mm
+    // and finished by the 3 mm for its R2 corners), the slot, the holes, the outline.
+    let plan: Vec<(&str, u32)> = p
+        .spec
+        .operation
+        .iter()
+        .map(|o| (o.kind.as_str(), o.tool))
+        .collect();
+    assert_eq!(
+        plan,
+        [
+            ("face", 1),
+            ("pocket", 1),
+            ("pocket", 1),
+            ("pocket", 1),
+            ("pocket", 3),
+            ("pocket", 1),
+            ("pocket", 1),
+            ("drill", 2),
+            ("pocket", 3),
+            ("pocket", 1),
+            ("profile", 1),
+        ],
+        "{:#?}",
+        p.spec
+            .operation
+            .iter()
+            .map(|o| o.display_name(0))
+            .collect::<Vec<_>>()
+    );
+    p.spec.save(&out).unwrap();
+    let job = Job::load(&out).unwrap();
+    let part = job.model.clone().unwrap();
+    let (_, v) = run_and_verify(&out, &part, 0.2);
+    assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
+    let outline = Region::rectangle(DVec2::splat(2.0), DVec2::new(122.0, 82.0));
+    assert_eq!(
+        v.leftover_count, 4,
+        "one leftover per tab: {:?}",
+        v.leftovers
+    );
+    only_tabs_left(&v, &outline, w(0.0), 2.0);
+}
+
+#[test]
+fn the_pocket_block_is_planned_like_the_hand_written_example() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let d = dir("example");
+    let opts = PlanOptions {
+        tools: root.join("tools.toml").to_string_lossy().into_owned(),
+        ..PlanOptions::default()
+    };
+    let out = d.join("planned.toml");
+    let p = plan(&root.join("pocket_block.stl"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let kinds: Vec<(&str, u32)> = p
+        .spec
+        .operation
+        .iter()
+        .map(|o| (o.kind.as_str(), o.tool))
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            ("face", 1),
+            ("pocket", 1),
+            ("pocket", 1),
+            ("drill", 2),
+            ("profile", 1)
+        ]
+    );
+    p.spec.save(&out).unwrap();
+    let planned = Job::load(&out).unwrap();
+    let part = planned.model.clone().unwrap();
+    let (_, v) = run_and_verify(&out, &part, 0.25);
+    assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
+    assert_eq!(
+        v.leftover_count, 4,
+        "one leftover per tab: {:?}",
+        v.leftovers
+    );
+    // The hand-written job cuts the same part: the same stock comes out of both, within
+    // the tabs' difference in size and the simulation's resolution.
+    let removed = |job: &Job| {
+        let out = job.run(&Progress::none()).unwrap();
+        let o = swarf::sim::run_program(
+            "x",
+            &out.toolpath,
+            &SimTools::library(&job.tools),
+            &job.stock,
+            None,
+            None,
+            &SimConfig::default(),
+            &VerifyConfig::default(),
+            &Progress::none(),
+        )
+        .unwrap();
+        o.report.removed_volume_mm3
+    };
+    let hand = Job::load(&root.join("pocket_block.toml")).unwrap();
+    let (a, b) = (removed(&planned), removed(&hand));
+    assert!(
+        (a - b).abs() < 0.01 * b,
+        "planned removes {a} mm³, the hand-written job {b} mm³"
+    );
+}
+
+#[test]
+fn a_pocket_within_an_area_cuts_only_the_model_pockets_there_and_stops_at_their_floors() {
+    let d = dir("within");
+    write_stl(&d.join("block.stl"), &feature_block());
+    // Pocket A (with its island and stepped pocket) only: B, the slot and the holes are
+    // outside the area. The step-downs fall at −4, −7, −10 and −13, yet A's floor (z 12 → −9), the island's
+    // top (z 16 → −5) and S's floor (z 8 → −13) are each cut at their own height.
+    let text = format!(
+        "machine = \"grbl-3018\"\nmodel = \"block.stl\"\ntools = \"tools.toml\"\n[stock]\nmargin = [2.0, 2.0, 1.0]\n\
+         [[operation]]\nkind = \"pocket\"\ntool = 1\ntop = -1.0\nbottom = -13.0\nstepdown = 3.5\n\
+         within = {{ rectangle = [11.0, 11.0, 53.0, 43.0] }}\n"
+    );
+    std::fs::write(d.join("job.toml"), text).unwrap();
+    let job = Job::load(&d.join("job.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    assert!(
+        out.reports[0].uncut.is_empty(),
+        "{:?}",
+        out.reports[0].uncut
+    );
+    let area = Region::rectangle(DVec2::new(11.0, 11.0), DVec2::new(53.0, 43.0));
+    let mut zs = Vec::new();
+    for (q, rapid) in out.toolpath.sample(None, 0.05) {
+        if !rapid && q.z < -1.0 + 1e-6 {
+            assert!(area.contains(q.truncate()), "a cut at {q} outside the area");
+            zs.push((q.z * 1000.0).round() as i64);
+        }
+    }
+    zs.sort_unstable();
+    zs.dedup();
+    for z in [-5000, -9000, -13000] {
+        assert!(
+            zs.contains(&z),
+            "no pass at Z {}: {zs:?}",
+            z as f64 / 1000.0
+        );
+    }
+    let part = job.model.clone().unwrap();
+    let o = swarf::sim::run_program(
+        "w",
+        &out.toolpath,
+        &SimTools::library(&job.tools),
+        &job.stock,
+        None,
+        Some(&part),
+        &SimConfig {
+            resolution: 0.25,
+            ..SimConfig::default()
+        },
+        &VerifyConfig::default(),
+        &Progress::none(),
+    )
+    .unwrap();
+    assert_eq!(o.verification.unwrap().gouge_count, 0);
+}

@@ -357,6 +357,31 @@ pub fn model_pockets(
     Region::from_loops(holes).difference(&level.region)
 }
 
+/// Step-down levels from `top` to `bottom` (as [`super::linking::levels`]) plus the Z of
+/// every flat up-facing area of `mesh` between them, raised by `axial_stock`: so that a
+/// floor, a ledge or an island's top between two step-downs is cut at its own height.
+/// Highest first.
+pub fn levels_with_flats(
+    mesh: &Mesh,
+    top: f64,
+    bottom: f64,
+    step: f64,
+    axial_stock: f64,
+) -> Vec<f64> {
+    let mut zs = super::linking::levels(top, bottom, step);
+    for (t, n) in mesh.face_normals().iter().enumerate() {
+        if n.z > 0.999 {
+            let z = mesh.corners(t)[0].z + axial_stock;
+            if z < top - 1e-6 && z > bottom + 1e-6 {
+                zs.push(z);
+            }
+        }
+    }
+    zs.sort_by(|a, b| b.total_cmp(a));
+    zs.dedup_by(|a, b| (*a - *b).abs() < 1e-3);
+    zs
+}
+
 /// Arcs recovered from flattened geometry within `tolerance`, so that toolpaths get G2/G3
 /// where the part is round.
 pub fn fit_arcs(region: &Region, tolerance: f64) -> Region {

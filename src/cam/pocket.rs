@@ -6,7 +6,9 @@
 //!   of the job's drawing on `layer` / of `color`, shapes inside shapes being islands (see
 //!   [`crate::cam::area::Selection`]); without either, the pockets of the model at each
 //!   level (holes of its section, islands kept).
-//! - `depth` (mm below `top`) or `bottom` (absolute Z): the pocket floor; required.
+//! - `depth` (mm below `top`) or `bottom` (absolute Z): the pocket floor; required. With
+//!   model pockets, a level is added at every flat area of the model between the
+//!   step-downs (a stepped pocket's upper floor, an island's top).
 //! - `top` (absolute Z): where cutting starts; default the stock top.
 //! - `stepdown`, `stepover` (mm): default the tool's. Contour-parallel rings are never
 //!   further apart than the tool radius, zigzag rows never further than its diameter:
@@ -269,7 +271,14 @@ pub fn pocket_on(
     let mut link = Linker::new(LinkParams::from_context(ctx));
     let mut level_top = top;
     let mut cut_any = false;
-    for z in levels(top, bottom, stepdown) {
+    // Model pockets are also cut at each floor, ledge and island top between step-downs.
+    let zs = match (&index, ctx.model) {
+        (Some(_), Some(m)) => {
+            super::area::levels_with_flats(m, top, bottom, stepdown, p.axial_stock_to_leave)
+        }
+        _ => levels(top, bottom, stepdown),
+    };
+    for z in zs {
         ctx.progress.check()?;
         let region = match (&given, &index) {
             (Some(g), _) => g.clone(),

@@ -154,18 +154,7 @@ pub fn zlevel_on(
         report_leftovers: p.rest == RestSource::None,
     };
     // Levels: step-downs plus the part's flat areas.
-    let mut zs = super::linking::levels(top, bottom, stepdown);
-    let normals = mesh.face_normals();
-    for (t, n) in normals.iter().enumerate() {
-        if n.z > 0.999 {
-            let z = mesh.corners(t)[0].z + p.axial_stock_to_leave;
-            if z < top - 1e-6 && z > bottom + 1e-6 {
-                zs.push(z);
-            }
-        }
-    }
-    zs.sort_by(|a, b| b.total_cmp(a));
-    zs.dedup_by(|a, b| (*a - *b).abs() < 1e-3);
+    let zs = super::area::levels_with_flats(mesh, top, bottom, stepdown, p.axial_stock_to_leave);
     let index = SliceIndex::new(mesh);
     let opts = slice_options(ctx.tolerances.chordal);
     let mut keep_out = Region::new();

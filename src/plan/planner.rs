@@ -735,6 +735,10 @@ impl Planner<'_> {
             ),
             _ => format!("{} is the smallest ball end mill", describe(t)),
         };
+        if s.kind == SurfaceKind::Freeform {
+            self.freeform(s, t, &label, &why);
+            return;
+        }
         let area = s.region.offset(t.cutter.radius());
         for (k, face) in area.faces().into_iter().enumerate() {
             let mut o = op(
@@ -759,6 +763,66 @@ impl Planner<'_> {
             set(&mut o, "scallop_height", SCALLOP);
             self.push(o);
         }
+    }
+
+    /// A freeform area: z-level roughing with the largest end mill that reaches (where
+    /// its relief is more than the ball should take at once), then steep-and-shallow
+    /// finishing with the ball `t` over its bounds.
+    fn freeform(&mut self, s: &Surface3d, t: &Tool, label: &str, why: &str) {
+        let b = s.region.bounds();
+        let grow = t.cutter.radius();
+        let bounds = Value::Array(
+            [
+                b.min.x - grow,
+                b.min.y - grow,
+                b.max.x + grow,
+                b.max.y + grow,
+            ]
+            .iter()
+            .map(|v| round3(*v).into())
+            .collect(),
+        );
+        let relief = self.ctx.stock_top - s.z_min;
+        if relief > t.cutter.radius() {
+            let reach = relief;
+            match largest_end_mill(self.ctx.tools, f64::INFINITY, reach) {
+                Some(r) => {
+                    let mut o = op(
+                        "zlevel",
+                        r,
+                        format!("rough {label}"),
+                        format!(
+                            "{label}: {} mm of relief is too much for the ball at once; {} is the largest end mill that reaches; {} mm left for finishing",
+                            mm(relief),
+                            describe(r),
+                            mm(self.ctx.stock_to_leave)
+                        ),
+                    );
+                    set(&mut o, "bottom", round3(s.z_min));
+                    set(&mut o, "stock_to_leave", self.ctx.stock_to_leave);
+                    set(&mut o, "axial_stock_to_leave", self.ctx.stock_to_leave);
+                    self.push(o);
+                }
+                None => self.note(format!(
+                    "{label}: no end mill reaches {} mm down to rough it; the ball takes it all",
+                    mm(reach)
+                )),
+            }
+        }
+        let mut o = op(
+            "steep_shallow",
+            t,
+            format!("finish {label}"),
+            format!(
+                "{label} from Z {} to {}: {why}; waterlines on the steep parts, raster lines on the shallow, spaced for a {} mm scallop",
+                mm(s.z_min),
+                mm(s.z_max),
+                mm(SCALLOP)
+            ),
+        );
+        set(&mut o, "bounds", bounds);
+        set(&mut o, "scallop_height", SCALLOP);
+        self.push(o);
     }
 
     fn outline(&mut self, f: &Features) {
