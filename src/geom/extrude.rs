@@ -41,10 +41,11 @@ pub fn extrude(region: &Region, z0: f64, z1: f64, tolerance: f64) -> crate::Resu
 /// disjoint or identical — never crossing.
 pub fn stack(layers: &[Layer], tolerance: f64) -> crate::Result<Mesh> {
     let mut b = MeshBuilder::new(WELD);
-    let polys: Vec<Vec<Vec<DVec2>>> = layers
+    let mut polys: Vec<Vec<Vec<DVec2>>> = layers
         .iter()
         .map(|l| l.region.to_polylines(tolerance))
         .collect();
+    split_shared_edges(layers, &mut polys);
     for (i, l) in layers.iter().enumerate() {
         if l.z0.is_nan() || l.z1.is_nan() || l.z0 >= l.z1 {
             return Err(crate::Error::invalid(format!(
@@ -84,17 +85,77 @@ pub fn stack(layers: &[Layer], tolerance: f64) -> crate::Result<Mesh> {
     Ok(b.finish())
 }
 
+/// Where touching layers share part of an edge (a step cut from the side: the upper
+/// layer's wall runs along part of the lower one's), each loop gets the other's vertices
+/// that lie inside its segments, so caps and walls meet edge to edge (no T-junctions).
+/// Repeated until nothing changes, as a point can pass on through several layers.
+fn split_shared_edges(layers: &[Layer], polys: &mut [Vec<Vec<DVec2>>]) {
+    let touching = |i: usize| (layers[i].z1 - layers[i + 1].z0).abs() <= 1e-12;
+    loop {
+        let mut changed = false;
+        for i in 0..polys.len() {
+            let mut others: Vec<DVec2> = Vec::new();
+            if i > 0 && touching(i - 1) {
+                others.extend(polys[i - 1].iter().flatten());
+            }
+            if i + 1 < polys.len() && touching(i) {
+                others.extend(polys[i + 1].iter().flatten());
+            }
+            if others.is_empty() {
+                continue;
+            }
+            for l in polys[i].iter_mut() {
+                let n = l.len();
+                let mut out = Vec::with_capacity(n);
+                for k in 0..n {
+                    let (p, q) = (l[k], l[(k + 1) % n]);
+                    out.push(p);
+                    let d = q - p;
+                    let len2 = d.length_squared();
+                    if len2 == 0.0 {
+                        continue;
+                    }
+                    let mut inside: Vec<(f64, DVec2)> = others
+                        .iter()
+                        .filter_map(|&o| {
+                            let t = (o - p).dot(d) / len2;
+                            let off = (o - p).perp_dot(d).abs() / len2.sqrt();
+                            let gap = 1e-9 * len2.sqrt().max(1.0);
+                            (t * len2.sqrt() > gap && (1.0 - t) * len2.sqrt() > gap && off < 1e-9)
+                                .then_some((t, o))
+                        })
+                        .collect();
+                    inside.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    inside.dedup_by(|a, b| (a.1 - b.1).length() < 1e-9);
+                    changed |= !inside.is_empty();
+                    out.extend(inside.into_iter().map(|(_, o)| o));
+                }
+                *l = out;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+}
+
 /// Vertical walls along oriented loops (material on the left), normals outward.
 fn walls(b: &mut MeshBuilder, loops: &[Vec<DVec2>], z0: f64, z1: f64) {
     for l in loops {
-        let n = l.len();
-        for i in 0..n {
-            let (p, q) = (l[i], l[(i + 1) % n]);
-            let (a0, b0) = (p.extend(z0), q.extend(z0));
-            let (a1, b1) = (p.extend(z1), q.extend(z1));
-            b.add_triangle(a0, b0, b1);
-            b.add_triangle(a0, b1, a1);
-        }
+        loft(b, l, z0, l, z1);
+    }
+}
+
+/// The band between loop `lo` at `z0` and loop `hi` at `z1` (same number of points, the
+/// i-th of one above the i-th of the other, material on the left), normals outward.
+fn loft(b: &mut MeshBuilder, lo: &[DVec2], z0: f64, hi: &[DVec2], z1: f64) {
+    let n = lo.len().min(hi.len());
+    for i in 0..n {
+        let j = (i + 1) % n;
+        let (a0, b0) = (lo[i].extend(z0), lo[j].extend(z0));
+        let (a1, b1) = (hi[i].extend(z1), hi[j].extend(z1));
+        b.add_triangle(a0, b0, b1);
+        b.add_triangle(a0, b1, a1);
     }
 }
 
@@ -230,6 +291,163 @@ pub fn island_block() -> Mesh {
     .expect("the island block is a valid stack")
 }
 
+/// One cut of [`cut_block`]: the material inside `region` removed from the top of the
+/// block down to `floor` (at or below the block's bottom: through).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cut {
+    pub region: Region,
+    pub floor: f64,
+}
+
+/// The block `min`..`max` × `z0`..`z1` with `cuts` taken out from the top: pockets,
+/// holes, slots and steps at any depths, islands as holes of a cut's region, a cut
+/// reaching over the block's side as a step or an open slot. Regions should be polygons
+/// (see [`polygon_circle`]); a cut crossing the block's side must do so with edges
+/// parallel to the axes, as the booleans' points are snapped back to the input
+/// coordinates so that the layers' loops coincide exactly where they meet.
+pub fn cut_block(min: DVec2, max: DVec2, z0: f64, z1: f64, cuts: &[Cut]) -> crate::Result<Mesh> {
+    if !(z0 < z1) || !(min.x < max.x && min.y < max.y) {
+        return Err(crate::Error::invalid("cut_block: the block is empty"));
+    }
+    let block = Region::rectangle(min, max);
+    let mut xs: Vec<f64> = vec![min.x, max.x];
+    let mut ys: Vec<f64> = vec![min.y, max.y];
+    for c in cuts {
+        for l in c.region.loops() {
+            for v in &l.vertices {
+                xs.push(v.p.x);
+                ys.push(v.p.y);
+            }
+        }
+    }
+    let snap = |v: f64, set: &[f64]| {
+        set.iter()
+            .copied()
+            .find(|s| (s - v).abs() < 1e-6)
+            .unwrap_or(v)
+    };
+    let mut levels: Vec<f64> = vec![z0, z1];
+    levels.extend(cuts.iter().map(|c| c.floor).filter(|&f| f > z0 && f < z1));
+    levels.sort_by(f64::total_cmp);
+    levels.dedup();
+    let mut layers = Vec::new();
+    for w in levels.windows(2) {
+        let removed = cuts
+            .iter()
+            .filter(|c| c.floor <= w[0] + 1e-12)
+            .fold(Region::new(), |acc, c| acc.union(&c.region));
+        let region = if removed.is_empty() {
+            block.clone()
+        } else {
+            let raw = block.difference(&removed);
+            Region::from_loops(
+                raw.into_loops()
+                    .into_iter()
+                    .map(|l| {
+                        Contour::from_points(
+                            l.vertices
+                                .iter()
+                                .map(|v| DVec2::new(snap(v.p.x, &xs), snap(v.p.y, &ys))),
+                        )
+                        .cleaned(1e-9)
+                    })
+                    .collect(),
+            )
+        };
+        if region.is_empty() {
+            break;
+        }
+        layers.push(Layer {
+            z0: w[0],
+            z1: w[1],
+            region,
+        });
+    }
+    stack(&layers, 1.0)
+}
+
+/// The pocket block (80 × 60 × 25, corner at the origin) with the pocket's walls drafted
+/// by `draft_deg` from vertical: 40 × 30 with corners of radius 5 at the floor (z = 15),
+/// each wall leaning out by 10 · tan(draft) at the top, the corners' radius growing by the
+/// same; `per_quarter` chords per corner. No hole.
+pub fn drafted_pocket_block(draft_deg: f64, per_quarter: usize) -> crate::Result<Mesh> {
+    let d = 10.0 * draft_deg.to_radians().tan();
+    if !d.is_finite() || !(0.0..15.0).contains(&d) {
+        return Err(crate::Error::invalid(format!(
+            "draft {draft_deg}° does not fit the pocket block"
+        )));
+    }
+    let outer = Contour::rectangle(DVec2::ZERO, DVec2::new(80.0, 60.0)).to_polyline(1.0);
+    let floor = polygon_rounded_rectangle(
+        DVec2::new(20.0, 15.0),
+        DVec2::new(60.0, 45.0),
+        5.0,
+        per_quarter,
+    )
+    .to_polyline(1.0);
+    let mouth = polygon_rounded_rectangle(
+        DVec2::new(20.0 - d, 15.0 - d),
+        DVec2::new(60.0 + d, 45.0 + d),
+        5.0 + d,
+        per_quarter,
+    )
+    .to_polyline(1.0);
+    let mut b = MeshBuilder::new(WELD);
+    let t = triangulate_loops(std::slice::from_ref(&outer))?;
+    cap(&mut b, &t.points, &t.triangles, 0.0, false);
+    walls(&mut b, std::slice::from_ref(&outer), 0.0, 25.0);
+    let t = triangulate_loops(&[outer.clone(), mouth.clone()])?;
+    cap(&mut b, &t.points, &t.triangles, 25.0, true);
+    let t = triangulate_loops(std::slice::from_ref(&floor))?;
+    cap(&mut b, &t.points, &t.triangles, 15.0, true);
+    // the pocket's wall: material outside, so the loops run clockwise
+    let (lo, hi): (Vec<DVec2>, Vec<DVec2>) = (
+        floor.iter().rev().copied().collect(),
+        mouth.iter().rev().copied().collect(),
+    );
+    loft(&mut b, &lo, 15.0, &hi, 25.0);
+    Ok(b.finish())
+}
+
+/// The boss plate (60 × 40 × 5, boss of diameter 20 to z = 15 at (30, 20)) with the
+/// boss's top edge rounded to `fillet` mm: a surface of revolution whose quarter-circle
+/// profile is drawn with `steps` chords, `segments` around (vertices on the true
+/// torus).
+pub fn filleted_boss_plate(fillet: f64, segments: usize, steps: usize) -> crate::Result<Mesh> {
+    if !(fillet > 0.0 && fillet < 10.0) {
+        return Err(crate::Error::invalid(format!(
+            "fillet {fillet} does not fit the boss (0 < r < 10)"
+        )));
+    }
+    let c = DVec2::new(30.0, 20.0);
+    let ring = |rho: f64| -> Vec<DVec2> {
+        (0..segments.max(3))
+            .map(|i| c + rho * DVec2::from_angle(TAU * i as f64 / segments.max(3) as f64))
+            .collect()
+    };
+    let plate = Contour::rectangle(DVec2::ZERO, DVec2::new(60.0, 40.0)).to_polyline(1.0);
+    let mut b = MeshBuilder::new(WELD);
+    let t = triangulate_loops(std::slice::from_ref(&plate))?;
+    cap(&mut b, &t.points, &t.triangles, 0.0, false);
+    walls(&mut b, std::slice::from_ref(&plate), 0.0, 5.0);
+    let t = triangulate_loops(&[plate.clone(), ring(10.0)])?;
+    cap(&mut b, &t.points, &t.triangles, 5.0, true);
+    // profile (radius, z) from the boss's foot up the wall and round the fillet
+    let mut profile = vec![(10.0, 5.0), (10.0, 15.0 - fillet)];
+    let k = steps.max(1);
+    for j in 1..=k {
+        let a = FRAC_PI_2 * j as f64 / k as f64;
+        profile.push((10.0 - fillet + fillet * a.cos(), 15.0 - fillet + fillet * a.sin()));
+    }
+    for w in profile.windows(2) {
+        loft(&mut b, &ring(w[0].0), w[0].1, &ring(w[1].0), w[1].1);
+    }
+    let top = ring(10.0 - fillet);
+    let t = triangulate_loops(std::slice::from_ref(&top))?;
+    cap(&mut b, &t.points, &t.triangles, 15.0, true);
+    Ok(b.finish())
+}
+
 /// A closed block over [0, size]² whose top is the height field `height(x, y)` sampled on
 /// an `n × n` grid (2n² top triangles, walls down to z = `base`, a fan of 4n triangles as
 /// the bottom): large meshes with known heights for benchmarks and 3D tests. Built
@@ -324,6 +542,57 @@ mod tests {
             assert_eq!(rep.inconsistent_edges, 0);
             assert!((m.volume() - vol).abs() < 1e-6, "{} vs {vol}", m.volume());
         }
+    }
+
+    #[test]
+    fn cut_blocks_drafts_and_fillets_are_closed() {
+        let cuts = [
+            // a step along the +x side, an open slot across y, a pocket with an island
+            Cut {
+                region: Region::rectangle(DVec2::new(70.0, -5.0), DVec2::new(90.0, 65.0)),
+                floor: 10.0,
+            },
+            Cut {
+                region: Region::rectangle(DVec2::new(5.0, -5.0), DVec2::new(11.0, 65.0)),
+                floor: 14.0,
+            },
+            Cut {
+                region: Region::from_loops(vec![
+                    Contour::rectangle(DVec2::new(20.0, 10.0), DVec2::new(60.0, 50.0)),
+                    Contour::rectangle(DVec2::new(35.0, 25.0), DVec2::new(45.0, 35.0)),
+                ]),
+                floor: 8.0,
+            },
+            Cut {
+                region: Region::from_contour(polygon_circle(DVec2::new(15.0, 30.0), 2.0, 24)),
+                floor: -1.0,
+            },
+        ];
+        let m = cut_block(DVec2::ZERO, DVec2::new(80.0, 60.0), 0.0, 20.0, &cuts).unwrap();
+        let rep = report(&m);
+        assert!(rep.watertight, "{:?}", rep.warnings);
+        assert_eq!(rep.inconsistent_edges, 0);
+        let a_hole = 12.0 * 4.0 * (TAU / 24.0).sin();
+        let vol = 80.0 * 60.0 * 20.0
+            - 10.0 * 10.0 * 60.0
+            - 6.0 * 6.0 * 60.0
+            - 12.0 * (1600.0 - 100.0)
+            - 20.0 * a_hole;
+        assert!((m.volume() - vol).abs() < 1e-6, "{} vs {vol}", m.volume());
+
+        let d = 10.0 * 5f64.to_radians().tan();
+        let m = drafted_pocket_block(5.0, 8).unwrap();
+        let rep = report(&m);
+        assert!(rep.watertight, "{:?}", rep.warnings);
+        assert_eq!(rep.inconsistent_edges, 0);
+        assert!(m.volume() < 80.0 * 60.0 * 25.0 - 10.0 * 1100.0);
+        assert!(m.volume() > 80.0 * 60.0 * 25.0 - 10.0 * (40.0 + 2.0 * d) * (30.0 + 2.0 * d));
+
+        let m = filleted_boss_plate(3.0, 48, 8).unwrap();
+        let rep = report(&m);
+        assert!(rep.watertight, "{:?}", rep.warnings);
+        assert_eq!(rep.inconsistent_edges, 0);
+        assert!(filleted_boss_plate(12.0, 48, 8).is_err());
     }
 
     #[test]
