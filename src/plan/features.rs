@@ -2,7 +2,7 @@
 //! choosing operations. Everything is in the coordinates of the geometry given
 //! (for a job: work coordinates), millimetres, Z up.
 //!
-//! [`recognise`] finds them on a mesh (2.5D prismatic parts with holes, pockets, slots
+//! [`recognise`](crate::plan::recognise::recognise) finds them on a mesh (2.5D prismatic parts with holes, pockets, slots
 //! and steps, plus the 3D areas that need 3D finishing); `plan::drawing_features` makes the
 //! same list from a 2D drawing. `plan::planner` turns a list into operations.
 

@@ -2,3 +2,4 @@
 //! plan made from them.
 
 pub mod features;
+pub mod recognise;
