@@ -44,7 +44,11 @@ fn pocket_block_gives_its_pocket_its_hole_top_and_outline() {
     let a64 = 32.0 * 25.0 * (TAU / 64.0).sin();
     let top = f.top.unwrap();
     assert!(near(top.z, 25.0, 1e-9));
-    assert!(near(top.area, 4800.0 - a64 - (1100.0 + a64), 1e-6), "{}", top.area);
+    assert!(
+        near(top.area, 4800.0 - a64 - (1100.0 + a64), 1e-6),
+        "{}",
+        top.area
+    );
     let o = f.outline.unwrap();
     assert!(near(o.region.area(), 4800.0, 1e-6) && o.top == 25.0 && o.bottom == 0.0);
     assert_eq!(f.pockets.len(), 1, "{:?}", f.pockets);
@@ -56,7 +60,11 @@ fn pocket_block_gives_its_pocket_its_hole_top_and_outline() {
     assert!(near(p.min_width, 30.0, 2.0 * TOL), "{}", p.min_width);
     assert_eq!(p.draft_deg, 0.0);
     assert!(p.islands.is_empty() && p.parent.is_none());
-    assert!(near(p.region.area(), 1100.0 + 25.0 * PI, 0.2), "{}", p.region.area());
+    assert!(
+        near(p.region.area(), 1100.0 + 25.0 * PI, 0.2),
+        "{}",
+        p.region.area()
+    );
     assert_eq!(f.holes.len(), 1);
     let h = f.holes[0];
     assert!((h.center - DVec2::new(70.0, 30.0)).length() < 1e-9);
@@ -74,6 +82,7 @@ fn through_and_blind_holes_of_several_sizes() {
         ((50.0, 10.0), 8.0, -1.0),
         ((70.0, 10.0), 10.0, 5.0),
         ((10.0, 40.0), 6.0, -1.0),
+        ((50.0, 40.0), 8.0, -1.0),
         ((30.0, 40.0), 0.6, -1.0),
     ];
     let cuts: Vec<Cut> = holes
@@ -85,9 +94,12 @@ fn through_and_blind_holes_of_several_sizes() {
         .collect();
     let m = cut_block(DVec2::ZERO, DVec2::new(80.0, 50.0), 0.0, 20.0, &cuts).unwrap();
     let f = rec(&m);
-    assert!(f.pockets.is_empty() && f.slots.is_empty() && f.steps.is_empty(), "{f:?}");
-    assert_eq!(f.holes.len(), 5, "{:?}", f.holes);
-    for &(c, d, floor) in &holes[..5] {
+    assert!(
+        f.pockets.is_empty() && f.slots.is_empty() && f.steps.is_empty(),
+        "{f:?}"
+    );
+    assert_eq!(f.holes.len(), 6, "{:?}", f.holes);
+    for &(c, d, floor) in &holes[..6] {
         let h = f
             .holes
             .iter()
@@ -98,9 +110,27 @@ fn through_and_blind_holes_of_several_sizes() {
         assert!(near(h.bottom, floor.max(0.0), 1e-9) && near(h.top, 20.0, 1e-9));
     }
     // the D0.6 hole is below the smallest diameter: said, not reported
-    assert!(f.notes.iter().any(|n| n.contains("smaller than D1")), "{:?}", f.notes);
+    assert!(
+        f.notes.iter().any(|n| n.contains("smaller than D1")),
+        "{:?}",
+        f.notes
+    );
     let groups = swarf::plan::features::hole_groups(&f.holes, TOL);
-    assert_eq!(groups.len(), 5 - 1); // the two through D6 holes are one group
+    // through D8 × 2, D6, D3; blind D10, D6
+    let sizes: Vec<(usize, f64, bool)> = groups
+        .iter()
+        .map(|g| (g.len(), (g[0].diameter * 1e6).round() / 1e6, g[0].through))
+        .collect();
+    assert_eq!(
+        sizes,
+        vec![
+            (2, 8.0, true),
+            (1, 6.0, true),
+            (1, 3.0, true),
+            (1, 10.0, false),
+            (1, 6.0, false)
+        ]
+    );
 }
 
 #[test]
@@ -125,8 +155,16 @@ fn stepped_pocket_with_an_island_below_the_mouth() {
     let m = cut_block(DVec2::ZERO, DVec2::new(100.0, 80.0), 0.0, 30.0, &cuts).unwrap();
     let f = rec(&m);
     assert_eq!(f.pockets.len(), 2, "{:?}", f.pockets);
-    let outer = f.pockets.iter().position(|p| near(p.floor, 20.0, 1e-9)).unwrap();
-    let inner = f.pockets.iter().position(|p| near(p.floor, 10.0, 1e-9)).unwrap();
+    let outer = f
+        .pockets
+        .iter()
+        .position(|p| near(p.floor, 20.0, 1e-9))
+        .unwrap();
+    let inner = f
+        .pockets
+        .iter()
+        .position(|p| near(p.floor, 10.0, 1e-9))
+        .unwrap();
     let (po, pi) = (&f.pockets[outer], &f.pockets[inner]);
     assert!(near(po.top, 30.0, 1e-9) && po.parent.is_none() && po.islands.is_empty());
     assert!(near(po.corner_radius, 4.0, TOL), "{}", po.corner_radius);
@@ -155,7 +193,12 @@ fn closed_and_open_slots() {
     ];
     let m = cut_block(DVec2::ZERO, DVec2::new(100.0, 60.0), 0.0, 20.0, &cuts).unwrap();
     let f = rec(&m);
-    assert!(f.pockets.is_empty() && f.steps.is_empty(), "{:?} {:?}", f.pockets, f.steps);
+    assert!(
+        f.pockets.is_empty() && f.steps.is_empty(),
+        "{:?} {:?}",
+        f.pockets,
+        f.steps
+    );
     assert_eq!(f.slots.len(), 2, "{:?}", f.slots);
     let closed = f.slots.iter().find(|s| !s.open).unwrap();
     assert!(near(closed.width, 10.0, TOL) && near(closed.floor, 14.0, 1e-9));
@@ -168,7 +211,10 @@ fn closed_and_open_slots() {
     assert!(near(open.width, 6.0, 1e-6) && near(open.floor, 12.0, 1e-9));
     // open at both ends: the centre line runs across the part, x = 88
     assert!(near(open.start.x, 88.0, 1e-6) && near(open.end.x, 88.0, 1e-6));
-    assert!(near((open.end - open.start).length(), 60.0, 1e-6), "{open:?}");
+    assert!(
+        near((open.end - open.start).length(), 60.0, 1e-6),
+        "{open:?}"
+    );
 }
 
 #[test]
@@ -179,11 +225,20 @@ fn a_step_on_one_side() {
     }];
     let m = cut_block(DVec2::ZERO, DVec2::new(80.0, 60.0), 0.0, 20.0, &cuts).unwrap();
     let f = rec(&m);
-    assert!(f.pockets.is_empty() && f.slots.is_empty(), "{:?} {:?}", f.pockets, f.slots);
+    assert!(
+        f.pockets.is_empty() && f.slots.is_empty(),
+        "{:?} {:?}",
+        f.pockets,
+        f.slots
+    );
     assert_eq!(f.steps.len(), 1);
     let s = &f.steps[0];
     assert!(near(s.floor, 12.0, 1e-9) && near(s.top, 20.0, 1e-9));
-    assert!(near(s.region.area(), 15.0 * 60.0, 1e-6), "{}", s.region.area());
+    assert!(
+        near(s.region.area(), 15.0 * 60.0, 1e-6),
+        "{}",
+        s.region.area()
+    );
     assert!(near(f.top.unwrap().area, 65.0 * 60.0, 1e-6));
     assert!(near(f.outline.unwrap().region.area(), 4800.0, 1e-6));
 }
@@ -192,7 +247,10 @@ fn a_step_on_one_side() {
 fn filleted_boss_is_a_fillet_of_its_radius() {
     for r in [2.0, 3.0, 5.0] {
         let f = rec(&filleted_boss_plate(r, 64, 8).unwrap());
-        assert!(f.pockets.is_empty() && f.steps.is_empty() && f.holes.is_empty(), "{f:?}");
+        assert!(
+            f.pockets.is_empty() && f.steps.is_empty() && f.holes.is_empty(),
+            "{f:?}"
+        );
         assert_eq!(f.surfaces.len(), 1, "{:?}", f.surfaces);
         let s = &f.surfaces[0];
         assert_eq!(s.kind, SurfaceKind::Fillet);
@@ -234,9 +292,14 @@ fn a_sphere_is_all_surface_and_an_open_mesh_works_with_a_note() {
 
     // the pocket block without its bottom: still the pocket and the hole
     let mut m = pocket_block(64);
-    m.triangles.retain(|t| t.iter().any(|&v| m.vertices[v as usize].z > 0.0));
+    m.triangles
+        .retain(|t| t.iter().any(|&v| m.vertices[v as usize].z > 0.0));
     let f = rec(&m);
-    assert!(f.notes.iter().any(|n| n.contains("not watertight")), "{:?}", f.notes);
+    assert!(
+        f.notes.iter().any(|n| n.contains("not watertight")),
+        "{:?}",
+        f.notes
+    );
     assert_eq!(f.pockets.len(), 1);
     assert_eq!(f.holes.len(), 1);
 
@@ -259,7 +322,11 @@ fn height_field_of_200k_triangles_is_one_freeform_surface() {
     assert!(m.triangles.len() > 199_000);
     let t = std::time::Instant::now();
     let f = rec(&m);
-    eprintln!("recognise on {} triangles: {:?}", m.triangles.len(), t.elapsed());
+    eprintln!(
+        "recognise on {} triangles: {:?}",
+        m.triangles.len(),
+        t.elapsed()
+    );
     assert!(f.pockets.is_empty() && f.holes.is_empty() && f.slots.is_empty());
     let free: Vec<_> = f
         .surfaces
@@ -298,7 +365,7 @@ fn cell_cut() -> impl Strategy<Value = CellCut> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 10, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
     /// Rectangles (sharp or rounded) and circles cut into a block, one per cell of a
     /// 3 × 2 grid: the pockets and holes found are exactly those cut.

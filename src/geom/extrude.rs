@@ -437,7 +437,10 @@ pub fn filleted_boss_plate(fillet: f64, segments: usize, steps: usize) -> crate:
     let k = steps.max(1);
     for j in 1..=k {
         let a = FRAC_PI_2 * j as f64 / k as f64;
-        profile.push((10.0 - fillet + fillet * a.cos(), 15.0 - fillet + fillet * a.sin()));
+        profile.push((
+            10.0 - fillet + fillet * a.cos(),
+            15.0 - fillet + fillet * a.sin(),
+        ));
     }
     for w in profile.windows(2) {
         loft(&mut b, &ring(w[0].0), w[0].1, &ring(w[1].0), w[1].1);

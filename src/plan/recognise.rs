@@ -83,7 +83,9 @@ impl RecogniseOptions {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(format!("recognise: {name} must be positive, not {v}")))
+                Err(Error::invalid(format!(
+                    "recognise: {name} must be positive, not {v}"
+                )))
             }
         };
         pos(self.tolerance, "tolerance")?;
@@ -112,7 +114,9 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
     let tol = opts.tolerance;
     let bounds = mesh.bounds();
     if !bounds.min.is_finite() || !bounds.max.is_finite() {
-        return Err(Error::invalid("recognise: the mesh has non-finite vertices"));
+        return Err(Error::invalid(
+            "recognise: the mesh has non-finite vertices",
+        ));
     }
     let mut out = Features {
         bounds: Some(bounds),
@@ -214,7 +218,8 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
         levels.dedup_by(|a, b| (*a - *b).abs() <= tol);
         for fl in cavity_floors {
             let dup = columns.iter().any(|c| {
-                (c.floor - fl.z).abs() <= 2.0 * tol && c.at_floor.face.to_region().contains(fl.point)
+                (c.floor - fl.z).abs() <= 2.0 * tol
+                    && c.at_floor.face.to_region().contains(fl.point)
             });
             if dup {
                 continue;
@@ -231,7 +236,16 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
         let mut draft_used = vec![false; patches.len()];
         let mut pocket_points: Vec<DVec2> = Vec::new();
         for c in &columns {
-            read_column(c, &sections, &levels, &patches, &mut draft_used, opts, &mut out, &mut pocket_points);
+            read_column(
+                c,
+                &sections,
+                &levels,
+                &patches,
+                &mut draft_used,
+                opts,
+                &mut out,
+                &mut pocket_points,
+            );
         }
         // stepped pockets: the mouth of one is the floor of another around it
         let parents: Vec<Option<usize>> = (0..out.pockets.len())
@@ -330,9 +344,9 @@ fn read_column(
     pocket_points: &mut Vec<DVec2>,
 ) {
     let tol = opts.tolerance;
-    let at_floor = fit_arcs(&c.at_floor.face.to_region(), tol);
+    let at_floor = c.at_floor.face.to_region();
     let region = fit_arcs(&c.at_top.face.to_region(), tol);
-    let width = shape::min_width(&at_floor, 256);
+    let width = shape::min_width(&at_floor, tol, 256);
     let what = if c.at_top.closed { "pocket" } else { "step" };
     if width < opts.min_slot_width {
         out.notes.push(format!(
@@ -350,8 +364,8 @@ fn read_column(
                 out_of_part(s.ends[0], -s.axis),
                 out_of_part(s.ends[1], s.axis),
             ];
-            let side_open = out_of_part(s.sides[0], -s.axis.perp())
-                || out_of_part(s.sides[1], s.axis.perp());
+            let side_open =
+                out_of_part(s.sides[0], -s.axis.perp()) || out_of_part(s.sides[1], s.axis.perp());
             if c.at_top.closed || !side_open {
                 // an open end's centre line runs out to the end of the area
                 let start = if ends_open[0] { s.ends[0] } else { s.start };
@@ -409,7 +423,7 @@ fn read_column(
             }
         })
         .collect();
-    let corner = shape::corner_radius(&at_floor);
+    let corner = shape::corner_radius(&at_floor, tol);
     out.pockets.push(Pocket {
         region,
         top: c.top,

@@ -85,15 +85,14 @@ impl<'a> Sections<'a> {
                     .iter()
                     .filter(|c| {
                         c.signed_area().abs() < hole.signed_area().abs()
-                            && c.vertices.first().is_some_and(|v| hole.winding_number(v.p) != 0)
+                            && c.vertices
+                                .first()
+                                .is_some_and(|v| hole.winding_number(v.p) != 0)
                     })
                     .cloned()
                     .chain(std::iter::once(hole.clone()))
                     .collect();
-                face_at(&Region::from_loops(inside), p).map(|face| Cavity {
-                    face,
-                    closed: true,
-                })
+                face_at(&Region::from_loops(inside), p).map(|face| Cavity { face, closed: true })
             }
             None => face_at(&self.outline.difference(&s), p).map(|face| Cavity {
                 face,

@@ -43,7 +43,11 @@ pub fn floors(mesh: &Mesh, f: &Facets, tol: f64) -> Vec<Floor> {
                     best = (a, ((c[0] + c[1] + c[2]) / 3.0).truncate());
                 }
             }
-            let z = if area > 0.0 { zsum / area } else { zt(tris[0] as usize) };
+            let z = if area > 0.0 {
+                zsum / area
+            } else {
+                zt(tris[0] as usize)
+            };
             let rising = outer_rises(mesh, f, &tris, z, tol);
             Floor {
                 z,

@@ -3,25 +3,32 @@
 
 use crate::geom::{Contour, DVec2, Region, Segment};
 
-/// A turn sharper than this (degrees) between two segments is a corner, not a joint of
-/// a fit.
+/// A turn at least this sharp (degrees) at a vertex that is not part of an arc is a
+/// sharp corner; smaller lone turns are taken as tessellation noise.
 const SHARP_TURN_DEG: f64 = 5.0;
+/// Turns above this (degrees) are corners even between equal chords.
+const MAX_ARC_TURN_DEG: f64 = 50.0;
 
-/// Smallest radius of the corners a tool cannot go round in `region` (arcs fitted): the
-/// left-turning arcs (the region is on the left, so these are concave corners of the
-/// material around it) and 0 at any sharp left turn. Infinite when there is none.
-pub fn corner_radius(region: &Region) -> f64 {
+/// Smallest radius of the corners a tool cannot go round in `region`, read on its
+/// loops as polylines: where the boundary turns left (the region is on the left, so these
+/// are concave corners of the material around it) between two chords of nearly equal
+/// length c by θ, the vertices lie on an arc of radius c / (2 sin(θ/2)) (exact for a
+/// circle drawn with chords, however few); a left turn of at least
+/// [`SHARP_TURN_DEG`] that is neither such a vertex nor an arc's end (half the turn of
+/// its arc neighbour) is a sharp corner, radius 0. Infinite when the region has none.
+pub fn corner_radius(region: &Region, tolerance: f64) -> f64 {
     let mut r = f64::INFINITY;
     for c in region.loops() {
-        let segs: Vec<Segment> = c.segments().collect();
-        for (i, s) in segs.iter().enumerate() {
-            if let Segment::Arc { ccw: true, .. } = s {
-                r = r.min(s.radius());
+        let l = LoopTurns::new(&c.to_polyline(tolerance * 0.1));
+        let n = l.turn.len();
+        for i in 0..n {
+            let t = l.turn[i];
+            if t <= 0.0 {
+                continue;
             }
-            let next = &segs[(i + 1) % segs.len()];
-            let (t0, t1) = (s.tangent_at(1.0), next.tangent_at(0.0));
-            let turn = t0.perp_dot(t1).atan2(t0.dot(t1)).to_degrees();
-            if turn > SHARP_TURN_DEG {
+            if let Some(ri) = l.arc[i] {
+                r = r.min(ri);
+            } else if !l.arc_end(i) && t >= SHARP_TURN_DEG.to_radians() {
                 return 0.0;
             }
         }
@@ -29,18 +36,81 @@ pub fn corner_radius(region: &Region) -> f64 {
     r
 }
 
-/// The narrowest place of `region` as a diameter: for each wall (segment), the largest
-/// disc inside the region that touches the wall at its middle; the smallest of these,
-/// doubled. Concave corner arcs are left out (their limit is [`corner_radius`]) unless
-/// the region has nothing else (a round pocket). At most `max_samples` walls are asked
-/// (evenly spread).
-pub fn min_width(region: &Region, max_samples: usize) -> f64 {
-    let all: Vec<Segment> = region.loops().iter().flat_map(|c| c.segments()).collect();
-    let walls: Vec<Segment> = all
-        .iter()
-        .copied()
-        .filter(|s| !matches!(s, Segment::Arc { ccw: true, .. }))
-        .collect();
+/// Turns and chords of one closed polyline.
+struct LoopTurns {
+    /// Left turn at each vertex, radians (negative: right).
+    turn: Vec<f64>,
+    /// Length of the segment from each vertex to the next.
+    len: Vec<f64>,
+    /// The arc radius at vertices between two nearly equal chords turning left.
+    arc: Vec<Option<f64>>,
+}
+
+impl LoopTurns {
+    fn new(p: &[DVec2]) -> Self {
+        let n = p.len();
+        let len: Vec<f64> = (0..n).map(|i| p[i].distance(p[(i + 1) % n])).collect();
+        let turn: Vec<f64> = (0..n)
+            .map(|i| {
+                let a = p[i] - p[(i + n - 1) % n];
+                let b = p[(i + 1) % n] - p[i];
+                a.perp_dot(b).atan2(a.dot(b))
+            })
+            .collect();
+        let max_arc = MAX_ARC_TURN_DEG.to_radians();
+        let arc = (0..n)
+            .map(|i| {
+                let (a, b) = (len[(i + n - 1) % n], len[i]);
+                let t = turn[i];
+                (t > 1e-3 && t <= max_arc && (a - b).abs() <= 0.1 * a.max(b))
+                    .then(|| 0.5 * (a + b) / (2.0 * (0.5 * t).sin()))
+            })
+            .collect();
+        LoopTurns { turn, len, arc }
+    }
+
+    /// Whether vertex `i` ends an arc: across its shorter chord an arc vertex turning
+    /// about twice as much.
+    fn arc_end(&self, i: usize) -> bool {
+        let n = self.turn.len();
+        let prev = (i + n - 1) % n;
+        let nb = if self.len[i] < self.len[prev] {
+            (i + 1) % n
+        } else {
+            prev
+        };
+        let t = self.turn[i];
+        t > 0.0
+            && t <= MAX_ARC_TURN_DEG.to_radians()
+            && self.arc[nb].is_some()
+            && (t - 0.5 * self.turn[nb]).abs() <= 0.3 * self.turn[nb]
+    }
+
+    /// Whether segment `i` (vertex i to i+1) is a chord of a concave arc.
+    fn chord(&self, i: usize) -> bool {
+        self.arc[i].is_some() || self.arc[(i + 1) % self.arc.len()].is_some()
+    }
+}
+
+/// The narrowest place of `region` as a diameter: for each wall (segment of its loops
+/// as polylines), the largest disc inside the region that touches the wall at its
+/// middle; the smallest of these, doubled. Chords of concave corner arcs are left out
+/// (their limit is [`corner_radius`]) unless the region has nothing else (a round
+/// pocket). At most `max_samples` walls are asked (evenly spread).
+pub fn min_width(region: &Region, tolerance: f64, max_samples: usize) -> f64 {
+    let mut all: Vec<(DVec2, DVec2)> = Vec::new();
+    let mut walls: Vec<(DVec2, DVec2)> = Vec::new();
+    for c in region.loops() {
+        let p = c.to_polyline(tolerance * 0.1);
+        let l = LoopTurns::new(&p);
+        for i in 0..p.len() {
+            let s = (p[i], p[(i + 1) % p.len()]);
+            all.push(s);
+            if !l.chord(i) {
+                walls.push(s);
+            }
+        }
+    }
     let segs = if walls.is_empty() { all } else { walls };
     if segs.is_empty() {
         return 0.0;
@@ -48,12 +118,12 @@ pub fn min_width(region: &Region, max_samples: usize) -> f64 {
     let diag = region.bounds().size().length();
     let step = segs.len().div_ceil(max_samples.max(1)).max(1);
     let mut w = f64::INFINITY;
-    for s in segs.iter().step_by(step) {
-        if s.length() < 1e-9 {
+    for &(a, b) in segs.iter().step_by(step) {
+        if a.distance(b) < 1e-9 {
             continue;
         }
-        let q = s.point_at(0.5);
-        let n = s.tangent_at(0.5).perp().normalize_or_zero();
+        let q = 0.5 * (a + b);
+        let n = (b - a).perp().normalize_or_zero();
         let fits = |r: f64| {
             let c = q + n * r;
             region.contains(c) && region.boundary_distance(c) >= r - 1e-9 * (1.0 + r)
@@ -113,12 +183,14 @@ pub fn slot_shape(region: &Region, ratio: f64, tol: f64) -> Option<SlotShape> {
     let at = |a: f64, b: f64| axis * a + v * b;
     let vm = 0.5 * (v0 + v1);
     // a round end leaves the box's corners empty
-    let round = |u_end: f64, inward: f64| !region.contains(at(u_end + inward * 0.05 * w, v0 + 0.05 * w));
+    let round =
+        |u_end: f64, inward: f64| !region.contains(at(u_end + inward * 0.05 * w, v0 + 0.05 * w));
     let (r0, r1) = (round(u0, 1.0), round(u1, -1.0));
     let nround = r0 as usize + r1 as usize;
     let half_disc = std::f64::consts::PI * w * w / 8.0;
     let want_area = w * len - nround as f64 * (w * w / 2.0 - half_disc);
-    let want_perim = 2.0 * len + 2.0 * w - nround as f64 * (2.0 * w - std::f64::consts::PI * w / 2.0);
+    let want_perim =
+        2.0 * len + 2.0 * w - nround as f64 * (2.0 * w - std::f64::consts::PI * w / 2.0);
     let perim = region.perimeter();
     let area_ok = (region.area() - want_area).abs() <= 2.0 * tol * perim;
     let perim_ok = (perim - want_perim).abs() <= 0.005 * want_perim + 8.0 * tol;
@@ -188,18 +260,39 @@ mod tests {
             DVec2::new(40.0, 30.0),
             5.0,
         ));
-        assert!((corner_radius(&r) - 5.0).abs() < 1e-9);
-        assert!((min_width(&r, 64) - 30.0).abs() < 1e-6, "{}", min_width(&r, 64));
+        assert!((corner_radius(&r, 0.01) - 5.0).abs() < 1e-9);
+        assert!(
+            (min_width(&r, 0.01, 64) - 30.0).abs() < 1e-6,
+            "{}",
+            min_width(&r, 0.01, 64)
+        );
         // a sharp rectangle with a square island leaving a 4 mm gap on one side
         let r = Region::from_loops(vec![
             Contour::rectangle(DVec2::ZERO, DVec2::new(40.0, 30.0)),
             Contour::rectangle(DVec2::new(10.0, 4.0), DVec2::new(30.0, 20.0)),
         ]);
-        assert_eq!(corner_radius(&r), 0.0);
-        assert!((min_width(&r, 64) - 4.0).abs() < 1e-6, "{}", min_width(&r, 64));
+        assert_eq!(corner_radius(&r, 0.01), 0.0);
+        assert!(
+            (min_width(&r, 0.01, 64) - 4.0).abs() < 1e-6,
+            "{}",
+            min_width(&r, 0.01, 64)
+        );
+        // R4 corners drawn with 2 and 8 chords a quarter: exact from the chords
+        for k in [2, 8] {
+            let c = crate::geom::extrude::polygon_rounded_rectangle(
+                DVec2::ZERO,
+                DVec2::new(30.0, 20.0),
+                4.0,
+                k,
+            );
+            let reg = Region::from_contour(c);
+            let r = corner_radius(&reg, 0.01);
+            assert!((r - 4.0).abs() < 1e-9, "{k}: {r}");
+            assert!((min_width(&reg, 0.01, 64) - 20.0).abs() < 1e-6);
+        }
         // a circle: no concave corner but its own radius
         let r = Region::circle(DVec2::ZERO, 3.0);
-        assert!((corner_radius(&r) - 3.0).abs() < 1e-9);
+        assert!((corner_radius(&r, 0.01) - 3.0).abs() < 1e-9);
     }
 
     #[test]
@@ -209,10 +302,22 @@ mod tests {
         let (p, q) = (DVec2::new(5.0, 5.0), DVec2::new(5.0, 5.0) + a * 50.0);
         let n = a.perp() * 5.0;
         let stadium = Contour::from_vertices(vec![
-            crate::geom::Vertex { p: p - n, bulge: 0.0 },
-            crate::geom::Vertex { p: q - n, bulge: 1.0 },
-            crate::geom::Vertex { p: q + n, bulge: 0.0 },
-            crate::geom::Vertex { p: p + n, bulge: 1.0 },
+            crate::geom::Vertex {
+                p: p - n,
+                bulge: 0.0,
+            },
+            crate::geom::Vertex {
+                p: q - n,
+                bulge: 1.0,
+            },
+            crate::geom::Vertex {
+                p: q + n,
+                bulge: 0.0,
+            },
+            crate::geom::Vertex {
+                p: p + n,
+                bulge: 1.0,
+            },
         ]);
         let s = slot_shape(&Region::from_contour(stadium), 2.0, 0.01).unwrap();
         assert!((s.width - 10.0).abs() < 2e-3);
@@ -225,7 +330,12 @@ mod tests {
         let s = slot_shape(&r, 2.0, 0.01).unwrap();
         assert!((s.width - 8.0).abs() < 1e-9 && ((s.end - s.start).length() - 32.0).abs() < 1e-9);
         // too short, and an L shape inside a long box
-        assert!(slot_shape(&Region::rectangle(DVec2::ZERO, DVec2::new(40.0, 30.0)), 2.0, 0.01).is_none());
+        assert!(slot_shape(
+            &Region::rectangle(DVec2::ZERO, DVec2::new(40.0, 30.0)),
+            2.0,
+            0.01
+        )
+        .is_none());
         let l = Region::from_polylines([vec![
             DVec2::ZERO,
             DVec2::new(40.0, 0.0),

@@ -104,7 +104,10 @@ fn fillet_radius(mesh: &Mesh, f: &Facets, tris: &[u32], tol: f64) -> Option<f64>
     if sw > tol || sf > tol || r <= 2.0 * tol {
         return None;
     }
-    let mut verts: Vec<u32> = tris.iter().flat_map(|&t| mesh.triangles[t as usize]).collect();
+    let mut verts: Vec<u32> = tris
+        .iter()
+        .flat_map(|&t| mesh.triangles[t as usize])
+        .collect();
     verts.sort_unstable();
     verts.dedup();
     if verts.len().saturating_mul(wall.len()) > FILLET_WORK {
@@ -117,9 +120,7 @@ fn fillet_radius(mesh: &Mesh, f: &Facets, tris: &[u32], tol: f64) -> Option<f64>
         let want = r - (r * r - t * t).sqrt();
         let s = wall
             .iter()
-            .map(|&(a, b)| {
-                crate::geom::Segment::Line { a, b }.distance_to(p.truncate())
-            })
+            .map(|&(a, b)| crate::geom::Segment::Line { a, b }.distance_to(p.truncate()))
             .fold(f64::INFINITY, f64::min);
         if (s - want).abs() > allowed {
             return None;
