@@ -7,6 +7,7 @@
 pub mod drawing;
 pub mod features;
 pub mod planner;
+pub mod recognise;
 
 pub use drawing::drawing_features;
 
@@ -181,8 +182,5 @@ fn drawing_bounds(path: &Path) -> Result<crate::geom::Aabb2> {
 
 /// The features of a model in work coordinates.
 fn model_features(mesh: &crate::geom::Mesh) -> Result<Features> {
-    let _ = mesh;
-    Err(Error::invalid(
-        "feature recognition on models is not built yet",
-    ))
+    recognise::recognise(mesh, &recognise::RecogniseOptions::default())
 }
