@@ -13,7 +13,7 @@ use swarf::progress::Progress;
 use swarf::sim::verify::VerifyConfig;
 use swarf::sim::{SimConfig, SimTools};
 
-/// A 6 mm and a 3 mm end mill, a 10 mm drill, a 6 mm ball.
+/// A 6 mm and a long-reach 3 mm end mill, a 10 mm drill, a 6 mm ball.
 const TOOLS: &str = r#"
 [[tool]]
 number = 1
@@ -33,10 +33,10 @@ flute_length = 45.0
 stick_out = 60.0
 [[tool]]
 number = 3
-name = "3 mm flat"
+name = "3 mm flat, long reach"
 kind = "flat"
 diameter = 3.0
-flute_length = 15.0
+flute_length = 22.0
 stick_out = 30.0
 flutes = 2
 [[tool]]

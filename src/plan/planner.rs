@@ -50,6 +50,12 @@ const PASS_CLEARANCE: f64 = 0.1;
 const WITHIN_MARGIN: f64 = 0.5;
 /// Depth cut below the part's bottom by the outline so that the part comes free (mm).
 const BREAKTHROUGH: f64 = 0.5;
+/// A hole is helix-milled by a tool of at most this fraction of its diameter, leaving
+/// the helix a radius of a tenth of the hole's or more.
+const HELIX_TOOL_FRACTION: f64 = 0.8;
+/// A tool of the corner's radius finishes it; a corner read from a mesh's chords may come
+/// out this much smaller (mm).
+const CORNER_TOLERANCE: f64 = 0.05;
 /// Scallop height of 3D finishing (mm).
 const SCALLOP: f64 = 0.01;
 
@@ -374,11 +380,11 @@ impl Planner<'_> {
         set(&mut o, "stock_to_leave", s);
         set(&mut o, "axial_stock_to_leave", s);
         self.push(o);
-        let fits = |t: &Tool| corner > 0.0 && t.cutter.radius() <= corner + 1e-6;
+        let fits = |t: &Tool| corner > 0.0 && t.cutter.radius() <= corner + CORNER_TOLERANCE;
         let finish = if fits(rough) {
             Some((rough, "its radius fits the corners".to_string()))
         } else if corner > 0.0 {
-            largest_end_mill(self.ctx.tools, 2.0 * corner, reach).map(|t| {
+            largest_end_mill(self.ctx.tools, 2.0 * (corner + CORNER_TOLERANCE), reach).map(|t| {
                 (
                     t,
                     format!(
@@ -628,10 +634,10 @@ impl Planner<'_> {
             (true, _) => "no drill of this size in the library",
         };
         let reach = self.ctx.stock_top - deepest;
-        let Some(t) = largest_end_mill(self.ctx.tools, 0.75 * d, reach) else {
+        let Some(t) = largest_end_mill(self.ctx.tools, HELIX_TOOL_FRACTION * d, reach) else {
             self.note(format!(
                 "{label} holes: {why}, and no end mill of at most {} mm reaches {} mm down; not planned",
-                mm(0.75 * d),
+                mm(HELIX_TOOL_FRACTION * d),
                 mm(reach)
             ));
             return;
