@@ -46,6 +46,14 @@ pub struct Hit {
     depth: f32,
 }
 
+/// Ring points visited together: the box of their arc is tested against the tile first,
+/// so a circle that straddles tiles has each tile look only at its own points.
+const CHUNK: usize = 8;
+
+/// Slack (mm) on every box test against a tile's edges, far above the rounding of the
+/// point arithmetic: a point this close to an edge is decided by the exact cell test.
+const EDGE_SLACK: f64 = 1e-7;
+
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
 #[derive(Debug, Clone)]
@@ -55,6 +63,9 @@ struct Ring {
     edge: f64,
     flute: f64,
     units: Vec<DVec2>,
+    /// How far the arc through one chunk's points reaches beyond the box of its first
+    /// and last point (its sagitta), plus [`EDGE_SLACK`].
+    bulge: f64,
 }
 
 impl Ring {
@@ -66,11 +77,13 @@ impl Ring {
         let units = (0..n)
             .map(|j| DVec2::from_angle(-0.25 * TAU + (j as f64 + 0.5) * step))
             .collect();
+        let half_span = 0.5 * (CHUNK - 1) as f64 * step;
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
             units,
+            bulge: radius * (1.0 - half_span.cos()) + EDGE_SLACK,
         }
     }
     fn degrees_per_point(&self) -> f64 {
@@ -93,6 +106,20 @@ fn sample_count(geo: &Geo, step: f64) -> usize {
         Geo::Arc { r, sweep, .. } => r * sweep.abs(),
     };
     (len / step).ceil() as usize + 1
+}
+
+/// An upper bound on the XY distance the tip moves between consecutive samples of `n`
+/// (infinite for a single sample, which has no next one).
+fn tip_spacing(geo: &Geo, n: usize) -> f64 {
+    if n < 2 {
+        return f64::INFINITY;
+    }
+    let len = match *geo {
+        Geo::Line { a, b } => a.truncate().distance(b.truncate()),
+        // The arc length bounds the chord.
+        Geo::Arc { r, sweep, .. } => r * sweep.abs(),
+    };
+    len * (1.0 + 1e-9) / (n - 1) as f64
 }
 
 fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
@@ -197,6 +224,12 @@ impl Meter {
     }
 
     /// Measures sweep `si` in `tile` before the tile applies it, appending to `hits`.
+    ///
+    /// Only the tile's own share is visited: samples whose circle lies beyond the tile
+    /// are passed over (with those that cannot have come back within it, given how far
+    /// the tip moves per sample), and of a circle that straddles tiles only the chunks
+    /// of ring points whose arc reaches into this tile are looked at. Every point that
+    /// is looked at is placed in its cell exactly as before, so the counts are the same.
     pub fn measure(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
@@ -209,16 +242,30 @@ impl Meter {
         let (x1, y1) = (x0 + tile.w as f64 * res, y0 + tile.h as f64 * res);
         let n = (hi - lo) as usize;
         let rad = ring.radius;
-        for i in 0..n {
+        let ds = tip_spacing(&sweep.geo, n);
+        let mut i = 0;
+        while i < n {
             let p = pose(&sweep.geo, i, n, rad);
             let bottom = p.tip.z + ring.edge;
             let c = p.tip.truncate();
-            if bottom + ENGAGED_EPS >= self.z_max
-                || c.x + rad < x0
-                || c.x - rad >= x1
-                || c.y + rad < y0
-                || c.y - rad >= y1
-            {
+            let beyond = c.x + rad < x0 || c.x - rad >= x1 || c.y + rad < y0 || c.y - rad >= y1;
+            if beyond {
+                // The tip moves at most `ds` per sample: the next `skip` samples' circles
+                // are beyond the tile on the same side.
+                let gap = (x0 - (c.x + rad))
+                    .max(c.x - rad - x1)
+                    .max(y0 - (c.y + rad))
+                    .max(c.y - rad - y1);
+                let skip = ((gap - EDGE_SLACK) / ds).floor();
+                i += 1 + if skip >= 1.0 {
+                    (skip as usize).min(n)
+                } else {
+                    0
+                };
+                continue;
+            }
+            if bottom + ENGAGED_EPS >= self.z_max {
+                i += 1;
                 continue;
             }
             let (units, dir) = if p.dir == DVec2::ZERO {
@@ -226,32 +273,52 @@ impl Meter {
             } else {
                 (&ring.units[..ring.units.len() / 2], p.dir)
             };
+            let at = |u: DVec2| c + rad * dir.rotate(u);
+            let whole = c.x - rad >= x0 + EDGE_SLACK
+                && c.x + rad < x1 - EDGE_SLACK
+                && c.y - rad >= y0 + EDGE_SLACK
+                && c.y + rad < y1 - EDGE_SLACK;
             let mut count = 0u32;
             let mut depth = 0.0f64;
-            for u in units {
-                let q = c + rad * dir.rotate(*u);
-                let fi = (q.x - grid.origin.x) / res;
-                let fj = (q.y - grid.origin.y) / res;
-                if fi < 0.0 || fj < 0.0 {
-                    continue;
+            for chunk in units.chunks(CHUNK) {
+                if !whole {
+                    let (qa, qb) = (at(chunk[0]), at(chunk[chunk.len() - 1]));
+                    let (bl, bh) = (
+                        qa.min(qb) - DVec2::splat(ring.bulge),
+                        qa.max(qb) + DVec2::splat(ring.bulge),
+                    );
+                    if bh.x < x0 || bl.x >= x1 || bh.y < y0 || bl.y >= y1 {
+                        continue;
+                    }
                 }
-                let (ci, cj) = (fi as usize, fj as usize);
-                if ci < tile.i0 || ci >= tile.i0 + tile.w || cj < tile.j0 || cj >= tile.j0 + tile.h
-                {
-                    continue;
+                for &u in chunk {
+                    let q = at(u);
+                    let fi = (q.x - grid.origin.x) / res;
+                    let fj = (q.y - grid.origin.y) / res;
+                    if fi < 0.0 || fj < 0.0 {
+                        continue;
+                    }
+                    let (ci, cj) = (fi as usize, fj as usize);
+                    if ci < tile.i0
+                        || ci >= tile.i0 + tile.w
+                        || cj < tile.j0
+                        || cj >= tile.j0 + tile.h
+                    {
+                        continue;
+                    }
+                    let Some(top) = tile.top(tile.local(ci, cj)) else {
+                        continue;
+                    };
+                    let top = top as f64;
+                    if top <= bottom + ENGAGED_EPS {
+                        continue;
+                    }
+                    if p.own.is_some_and(|arc| on_own_arc(q, arc, rad)) {
+                        continue;
+                    }
+                    count += 1;
+                    depth = depth.max((top - p.tip.z).min(ring.flute));
                 }
-                let Some(top) = tile.top(tile.local(ci, cj)) else {
-                    continue;
-                };
-                let top = top as f64;
-                if top <= bottom + ENGAGED_EPS {
-                    continue;
-                }
-                if p.own.is_some_and(|arc| on_own_arc(q, arc, rad)) {
-                    continue;
-                }
-                count += 1;
-                depth = depth.max((top - p.tip.z).min(ring.flute));
             }
             if count > 0 {
                 hits.push(Hit {
@@ -260,6 +327,7 @@ impl Meter {
                     depth: depth as f32,
                 });
             }
+            i += 1;
         }
     }
 
