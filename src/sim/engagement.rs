@@ -50,8 +50,9 @@ pub struct Hit {
 /// so a circle that straddles tiles has each tile look only at its own points.
 const CHUNK: usize = 8;
 
-/// Slack (mm) on every box test against a tile's edges, far above the rounding of the
-/// point arithmetic: a point this close to an edge is decided by the exact cell test.
+/// Slack on every box test against a tile's edges (in the test's units, cells or mm),
+/// far above the rounding of the point arithmetic: a point this close to an edge is
+/// decided by its cell test.
 const EDGE_SLACK: f64 = 1e-7;
 
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
@@ -63,8 +64,10 @@ struct Ring {
     edge: f64,
     flute: f64,
     units: Vec<DVec2>,
+    /// The same offsets scaled to the radius in cells (radius / resolution).
+    cells: Vec<DVec2>,
     /// How far the arc through one chunk's points reaches beyond the box of its first
-    /// and last point (its sagitta), plus [`EDGE_SLACK`].
+    /// and last point (its sagitta), in cells, plus [`EDGE_SLACK`].
     bulge: f64,
 }
 
@@ -74,16 +77,18 @@ impl Ring {
         let n = ((TAU * radius / resolution).ceil() as usize).clamp(72, 4096);
         let n = n + n % 2;
         let step = TAU / n as f64;
-        let units = (0..n)
+        let units: Vec<DVec2> = (0..n)
             .map(|j| DVec2::from_angle(-0.25 * TAU + (j as f64 + 0.5) * step))
             .collect();
+        let in_cells = radius / resolution;
         let half_span = 0.5 * (CHUNK - 1) as f64 * step;
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
+            cells: units.iter().map(|&u| in_cells * u).collect(),
             units,
-            bulge: radius * (1.0 - half_span.cos()) + EDGE_SLACK,
+            bulge: in_cells * (1.0 - half_span.cos()) + EDGE_SLACK,
         }
     }
     fn degrees_per_point(&self) -> f64 {
@@ -228,8 +233,9 @@ impl Meter {
     /// Only the tile's own share is visited: samples whose circle lies beyond the tile
     /// are passed over (with those that cannot have come back within it, given how far
     /// the tip moves per sample), and of a circle that straddles tiles only the chunks
-    /// of ring points whose arc reaches into this tile are looked at. Every point that
-    /// is looked at is placed in its cell exactly as before, so the counts are the same.
+    /// of ring points whose arc reaches into this tile are looked at. A point is placed
+    /// in its cell from the centre and the ring's offsets in cells (no division per
+    /// point); of a circle wholly inside the tile no point is tested against its edges.
     pub fn measure(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
@@ -268,58 +274,85 @@ impl Meter {
                 i += 1;
                 continue;
             }
-            let (units, dir) = if p.dir == DVec2::ZERO {
-                (&ring.units[..], DVec2::X)
+            let half = if p.dir == DVec2::ZERO {
+                ring.cells.len()
             } else {
-                (&ring.units[..ring.units.len() / 2], p.dir)
+                ring.cells.len() / 2
             };
-            let at = |u: DVec2| c + rad * dir.rotate(u);
-            let whole = c.x - rad >= x0 + EDGE_SLACK
-                && c.x + rad < x1 - EDGE_SLACK
-                && c.y - rad >= y0 + EDGE_SLACK
-                && c.y + rad < y1 - EDGE_SLACK;
+            let dir = if p.dir == DVec2::ZERO {
+                DVec2::X
+            } else {
+                p.dir
+            };
+            // Everything in cells from here: the centre, the tile's cell range, the
+            // offsets of the ring (rotated to the direction of travel).
+            let g = (c - grid.origin) / res;
+            let (ti0, ti1) = (tile.i0 as f64, (tile.i0 + tile.w) as f64);
+            let (tj0, tj1) = (tile.j0 as f64, (tile.j0 + tile.h) as f64);
+            let at = |w: DVec2| g + dir.rotate(w);
+            let rc = rad / res;
+            let whole = g.x - rc >= ti0 + EDGE_SLACK
+                && g.x + rc < ti1 - EDGE_SLACK
+                && g.y - rc >= tj0 + EDGE_SLACK
+                && g.y + rc < tj1 - EDGE_SLACK;
             let mut count = 0u32;
-            let mut depth = 0.0f64;
-            for chunk in units.chunks(CHUNK) {
-                if !whole {
-                    let (qa, qb) = (at(chunk[0]), at(chunk[chunk.len() - 1]));
+            let mut top_max = f64::NEG_INFINITY;
+            // Per chunk: the ring index and local cell of each of its points in the tile.
+            let mut inside = [(0usize, 0usize); CHUNK];
+            for (k, chunk) in ring.cells[..half].chunks(CHUNK).enumerate() {
+                let mut m = 0;
+                if whole {
+                    // Every point of the circle is in this tile.
+                    for (j, &w) in chunk.iter().enumerate() {
+                        let f = at(w);
+                        inside[j] = (j, tile.local(f.x as usize, f.y as usize));
+                    }
+                    m = chunk.len();
+                } else {
+                    let (fa, fb) = (at(chunk[0]), at(chunk[chunk.len() - 1]));
                     let (bl, bh) = (
-                        qa.min(qb) - DVec2::splat(ring.bulge),
-                        qa.max(qb) + DVec2::splat(ring.bulge),
+                        fa.min(fb) - DVec2::splat(ring.bulge),
+                        fa.max(fb) + DVec2::splat(ring.bulge),
                     );
-                    if bh.x < x0 || bl.x >= x1 || bh.y < y0 || bl.y >= y1 {
+                    if bh.x < ti0 || bl.x >= ti1 || bh.y < tj0 || bl.y >= tj1 {
                         continue;
+                    }
+                    for (j, &w) in chunk.iter().enumerate() {
+                        let f = at(w);
+                        if f.x < 0.0 || f.y < 0.0 {
+                            continue;
+                        }
+                        let (ci, cj) = (f.x as usize, f.y as usize);
+                        if ci < tile.i0
+                            || ci >= tile.i0 + tile.w
+                            || cj < tile.j0
+                            || cj >= tile.j0 + tile.h
+                        {
+                            continue;
+                        }
+                        inside[m] = (j, tile.local(ci, cj));
+                        m += 1;
                     }
                 }
-                for &u in chunk {
-                    let q = at(u);
-                    let fi = (q.x - grid.origin.x) / res;
-                    let fj = (q.y - grid.origin.y) / res;
-                    if fi < 0.0 || fj < 0.0 {
-                        continue;
-                    }
-                    let (ci, cj) = (fi as usize, fj as usize);
-                    if ci < tile.i0
-                        || ci >= tile.i0 + tile.w
-                        || cj < tile.j0
-                        || cj >= tile.j0 + tile.h
-                    {
-                        continue;
-                    }
-                    let Some(top) = tile.top(tile.local(ci, cj)) else {
+                for &(j, cell) in &inside[..m] {
+                    let Some(top) = tile.top(cell) else {
                         continue;
                     };
                     let top = top as f64;
                     if top <= bottom + ENGAGED_EPS {
                         continue;
                     }
-                    if p.own.is_some_and(|arc| on_own_arc(q, arc, rad)) {
-                        continue;
+                    if let Some(arc) = p.own {
+                        let u = ring.units[k * CHUNK + j];
+                        if on_own_arc(c + rad * dir.rotate(u), arc, rad) {
+                            continue;
+                        }
                     }
                     count += 1;
-                    depth = depth.max((top - p.tip.z).min(ring.flute));
+                    top_max = top_max.max(top);
                 }
             }
+            let depth = (top_max - p.tip.z).min(ring.flute).max(0.0);
             if count > 0 {
                 hits.push(Hit {
                     sample: lo + i as u32,
