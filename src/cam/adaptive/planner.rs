@@ -265,18 +265,27 @@ impl<'a> Planner<'a> {
             && self.grid.sample(&self.cut, q, f64::INFINITY) > self.s.r
     }
 
-    /// The engagement (degrees) of the pose at `c` heading `d` (unit).
-    pub fn engagement(&self, c: DVec2, d: DVec2) -> f64 {
+    /// The engagement (degrees) of the pose at `c` heading `d` (unit); the planner
+    /// itself only asks [`Planner::within_target`].
+    #[cfg(test)]
+    fn engagement(&self, c: DVec2, d: DVec2) -> f64 {
+        let r = self.s.r;
+        let left = d.perp();
+        let mut flags = [false; RING];
+        for (f, &u) in flags.iter_mut().zip(&self.ring) {
+            *f = self.material(c + r * (d * u.x + left * u.y));
+        }
+        self.refined(c, d, &flags)
+    }
+
+    /// The engagement of the pose at `c` heading `d` from its samples' `flags`: each
+    /// change between material and cleared refined by bisection.
+    fn refined(&self, c: DVec2, d: DVec2, flags: &[bool; RING]) -> f64 {
         let r = self.s.r;
         let left = d.perp();
         let at = |u: DVec2| c + r * (d * u.x + left * u.y);
         let dth = 180.0 / RING as f64;
-        let mut flags = [false; RING];
-        let mut count = 0;
-        for (f, &u) in flags.iter_mut().zip(&self.ring) {
-            *f = self.material(at(u));
-            count += *f as usize;
-        }
+        let count = flags.iter().filter(|&&f| f).count();
         if count == 0 {
             return 0.0;
         }
@@ -315,6 +324,67 @@ impl<'a> Planner<'a> {
             total += 180.0 - s0;
         }
         total
+    }
+
+    /// Whether the engagement of the pose at `c` heading `d` is at most the target: the
+    /// answer of `engagement(c, d) <= target`, read from the 3° samples alone where they
+    /// settle it. Each refined change lies between its two samples, so a run of material
+    /// samples bounds its arc within a sample each side; the samples stop as soon as the
+    /// runs seen already exceed the target, and only where the bounds straddle the target
+    /// are the changes refined.
+    fn within_target(&self, c: DVec2, d: DVec2) -> bool {
+        let r = self.s.r;
+        let left = d.perp();
+        let dth = 180.0 / RING as f64;
+        let ang = |j: usize| (j as f64 + 0.5) * dth;
+        // Where a run starting at sample s begins, and one ending at sample e ends.
+        let start = |s: usize| {
+            if s == 0 {
+                (0.0, 0.0)
+            } else {
+                (ang(s - 1), ang(s))
+            }
+        };
+        let end = |e: usize| {
+            if e == RING - 1 {
+                (180.0, 180.0)
+            } else {
+                (ang(e), ang(e + 1))
+            }
+        };
+        // Far above the rounding of the refined sum.
+        let slack = 1e-9;
+        let (mut lo, mut hi) = (0.0, 0.0);
+        let mut open: Option<usize> = None;
+        let mut flags = [false; RING];
+        for (j, &u) in self.ring.iter().enumerate() {
+            let m = self.material(c + r * (d * u.x + left * u.y));
+            flags[j] = m;
+            match (m, open) {
+                (true, None) => open = Some(j),
+                (false, Some(s)) => {
+                    lo += end(j - 1).0 - start(s).1;
+                    hi += end(j - 1).1 - start(s).0;
+                    open = None;
+                }
+                _ => {}
+            }
+            let least = lo + open.map_or(0.0, |s| end(j).0 - start(s).1);
+            if least > self.target + slack {
+                return false;
+            }
+        }
+        if let Some(s) = open {
+            lo += 180.0 - start(s).1;
+            hi += 180.0 - start(s).0;
+        }
+        if hi <= self.target - slack {
+            return true;
+        }
+        if lo > self.target + slack {
+            return false;
+        }
+        self.refined(c, d, &flags) <= self.target
     }
 
     /// Records the cut segment `a`–`b` (`ib` is the index of `b` in `pts`); returns
@@ -393,25 +463,21 @@ impl<'a> Planner<'a> {
         n
     }
 
-    /// The new heading and its step-end engagement for a turn of `alpha` radians
-    /// towards the material side, when that step is allowed.
-    fn try_turn(&self, c: DVec2, d: DVec2, alpha: f64) -> Option<(DVec2, f64)> {
+    /// The new heading for a turn of `alpha` radians towards the material side, when
+    /// that step is allowed.
+    fn try_turn(&self, c: DVec2, d: DVec2, alpha: f64) -> Option<DVec2> {
         let side = if self.s.climb { -1.0 } else { 1.0 };
         let dn = d.rotate(DVec2::from_angle(side * alpha));
         let p = c + self.step * dn;
-        if !self.inside(p) {
-            return None;
-        }
-        let e1 = self.engagement(p, dn);
-        if e1 > self.target {
+        if !self.inside(p) || !self.within_target(p, dn) {
             return None;
         }
         // The sweep starts at c already heading the new way.
-        (self.engagement(c, dn) <= self.target).then_some((dn, e1))
+        self.within_target(c, dn).then_some(dn)
     }
 
     /// The most material-ward allowed heading from `c` within ± `span` of `d`.
-    fn best_turn(&self, c: DVec2, d: DVec2, span: f64) -> Option<(DVec2, f64)> {
+    fn best_turn(&self, c: DVec2, d: DVec2, span: f64) -> Option<DVec2> {
         let mut lo = None;
         for f in [-1.0, -0.5, 0.0, 0.5] {
             if let Some(t) = self.try_turn(c, d, f * span) {
@@ -469,7 +535,7 @@ impl<'a> Planner<'a> {
         let n = (a.distance(b) / self.step).ceil().max(1.0) as usize;
         (0..=n).all(|i| {
             let p = a.lerp(b, i as f64 / n as f64);
-            self.inside(p) && self.engagement(p, d) <= self.target
+            self.inside(p) && self.within_target(p, d)
         })
     }
 
@@ -487,7 +553,7 @@ impl<'a> Planner<'a> {
         let mut span = FRAC_PI_2;
         while *budget > 0 {
             *budget -= 1;
-            let Some((dn, _)) = self.best_turn(c, d, span) else {
+            let Some(dn) = self.best_turn(c, d, span) else {
                 break;
             };
             span = 50f64.to_radians();
@@ -740,6 +806,32 @@ mod tests {
         }
         // Outside the stock there is nothing to meet.
         assert_eq!(p.engagement(DVec2::new(-15.0, 10.0), DVec2::X), 0.0);
+    }
+
+    #[test]
+    fn the_bounded_test_answers_as_the_refined_engagement_does() {
+        // A curved cut, then poses all round it at every heading and several targets
+        // (one at a refined figure itself): the bounded test must agree every time.
+        let domain = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
+        let stock = Aabb2::new(DVec2::splat(-5.0), DVec2::new(35.0, 25.0));
+        let mut p = Planner::new(settings(40.0), &domain, stock).unwrap();
+        for i in 0..100 {
+            let t = i as f64 * 0.25;
+            p.push_point(DVec2::new(3.0 + t, 10.0 + 3.0 * (0.3 * t).sin()));
+        }
+        let mut seen = [0usize; 2];
+        let probe = p.engagement(DVec2::new(12.0, 7.5), DVec2::X);
+        for target in [0.0, 20.0, 36.87, 60.0, 90.0, 179.0, 180.0, probe] {
+            p.target = target;
+            for k in 0..400 {
+                let c = DVec2::new(1.0 + (k % 20) as f64 * 1.4, 2.0 + (k / 20) as f64 * 0.8);
+                let d = DVec2::from_angle(k as f64 * 0.7);
+                let exact = p.engagement(c, d) <= target;
+                assert_eq!(p.within_target(c, d), exact, "{c} {d} at {target}°");
+                seen[exact as usize] += 1;
+            }
+        }
+        assert!(seen[0] > 100 && seen[1] > 100, "{seen:?}");
     }
 
     #[test]
