@@ -46,6 +46,15 @@ pub struct Hit {
     depth: f32,
 }
 
+/// Ring points visited together: the box of their arc is tested against the tile first,
+/// so a circle that straddles tiles has each tile look only at its own points.
+const CHUNK: usize = 8;
+
+/// Slack on every box test against a tile's edges (in the test's units, cells or mm),
+/// far above the rounding of the point arithmetic: a point this close to an edge is
+/// decided by its cell test.
+const EDGE_SLACK: f64 = 1e-7;
+
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
 #[derive(Debug, Clone)]
@@ -55,6 +64,11 @@ struct Ring {
     edge: f64,
     flute: f64,
     units: Vec<DVec2>,
+    /// The same offsets scaled to the radius in cells (radius / resolution).
+    cells: Vec<DVec2>,
+    /// How far the arc through one chunk's points reaches beyond the box of its first
+    /// and last point (its sagitta), in cells, plus [`EDGE_SLACK`].
+    bulge: f64,
 }
 
 impl Ring {
@@ -63,14 +77,18 @@ impl Ring {
         let n = ((TAU * radius / resolution).ceil() as usize).clamp(72, 4096);
         let n = n + n % 2;
         let step = TAU / n as f64;
-        let units = (0..n)
+        let units: Vec<DVec2> = (0..n)
             .map(|j| DVec2::from_angle(-0.25 * TAU + (j as f64 + 0.5) * step))
             .collect();
+        let in_cells = radius / resolution;
+        let half_span = 0.5 * (CHUNK - 1) as f64 * step;
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
+            cells: units.iter().map(|&u| in_cells * u).collect(),
             units,
+            bulge: in_cells * (1.0 - half_span.cos()) + EDGE_SLACK,
         }
     }
     fn degrees_per_point(&self) -> f64 {
@@ -93,6 +111,20 @@ fn sample_count(geo: &Geo, step: f64) -> usize {
         Geo::Arc { r, sweep, .. } => r * sweep.abs(),
     };
     (len / step).ceil() as usize + 1
+}
+
+/// An upper bound on the XY distance the tip moves between consecutive samples of `n`
+/// (infinite for a single sample, which has no next one).
+fn tip_spacing(geo: &Geo, n: usize) -> f64 {
+    if n < 2 {
+        return f64::INFINITY;
+    }
+    let len = match *geo {
+        Geo::Line { a, b } => a.truncate().distance(b.truncate()),
+        // The arc length bounds the chord.
+        Geo::Arc { r, sweep, .. } => r * sweep.abs(),
+    };
+    len * (1.0 + 1e-9) / (n - 1) as f64
 }
 
 fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
@@ -197,6 +229,13 @@ impl Meter {
     }
 
     /// Measures sweep `si` in `tile` before the tile applies it, appending to `hits`.
+    ///
+    /// Only the tile's own share is visited: samples whose circle lies beyond the tile
+    /// are passed over (with those that cannot have come back within it, given how far
+    /// the tip moves per sample), and of a circle that straddles tiles only the chunks
+    /// of ring points whose arc reaches into this tile are looked at. A point is placed
+    /// in its cell from the centre and the ring's offsets in cells (no division per
+    /// point); of a circle wholly inside the tile no point is tested against its edges.
     pub fn measure(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
@@ -209,50 +248,111 @@ impl Meter {
         let (x1, y1) = (x0 + tile.w as f64 * res, y0 + tile.h as f64 * res);
         let n = (hi - lo) as usize;
         let rad = ring.radius;
-        for i in 0..n {
+        let ds = tip_spacing(&sweep.geo, n);
+        let mut i = 0;
+        while i < n {
             let p = pose(&sweep.geo, i, n, rad);
             let bottom = p.tip.z + ring.edge;
             let c = p.tip.truncate();
-            if bottom + ENGAGED_EPS >= self.z_max
-                || c.x + rad < x0
-                || c.x - rad >= x1
-                || c.y + rad < y0
-                || c.y - rad >= y1
-            {
+            let beyond = c.x + rad < x0 || c.x - rad >= x1 || c.y + rad < y0 || c.y - rad >= y1;
+            if beyond {
+                // The tip moves at most `ds` per sample: the next `skip` samples' circles
+                // are beyond the tile on the same side.
+                let gap = (x0 - (c.x + rad))
+                    .max(c.x - rad - x1)
+                    .max(y0 - (c.y + rad))
+                    .max(c.y - rad - y1);
+                let skip = ((gap - EDGE_SLACK) / ds).floor();
+                i += 1 + if skip >= 1.0 {
+                    (skip as usize).min(n)
+                } else {
+                    0
+                };
                 continue;
             }
-            let (units, dir) = if p.dir == DVec2::ZERO {
-                (&ring.units[..], DVec2::X)
-            } else {
-                (&ring.units[..ring.units.len() / 2], p.dir)
-            };
-            let mut count = 0u32;
-            let mut depth = 0.0f64;
-            for u in units {
-                let q = c + rad * dir.rotate(*u);
-                let fi = (q.x - grid.origin.x) / res;
-                let fj = (q.y - grid.origin.y) / res;
-                if fi < 0.0 || fj < 0.0 {
-                    continue;
-                }
-                let (ci, cj) = (fi as usize, fj as usize);
-                if ci < tile.i0 || ci >= tile.i0 + tile.w || cj < tile.j0 || cj >= tile.j0 + tile.h
-                {
-                    continue;
-                }
-                let Some(top) = tile.top(tile.local(ci, cj)) else {
-                    continue;
-                };
-                let top = top as f64;
-                if top <= bottom + ENGAGED_EPS {
-                    continue;
-                }
-                if p.own.is_some_and(|arc| on_own_arc(q, arc, rad)) {
-                    continue;
-                }
-                count += 1;
-                depth = depth.max((top - p.tip.z).min(ring.flute));
+            if bottom + ENGAGED_EPS >= self.z_max {
+                i += 1;
+                continue;
             }
+            let half = if p.dir == DVec2::ZERO {
+                ring.cells.len()
+            } else {
+                ring.cells.len() / 2
+            };
+            let dir = if p.dir == DVec2::ZERO {
+                DVec2::X
+            } else {
+                p.dir
+            };
+            // Everything in cells from here: the centre, the tile's cell range, the
+            // offsets of the ring (rotated to the direction of travel).
+            let g = (c - grid.origin) / res;
+            let (ti0, ti1) = (tile.i0 as f64, (tile.i0 + tile.w) as f64);
+            let (tj0, tj1) = (tile.j0 as f64, (tile.j0 + tile.h) as f64);
+            let at = |w: DVec2| g + dir.rotate(w);
+            let rc = rad / res;
+            let whole = g.x - rc >= ti0 + EDGE_SLACK
+                && g.x + rc < ti1 - EDGE_SLACK
+                && g.y - rc >= tj0 + EDGE_SLACK
+                && g.y + rc < tj1 - EDGE_SLACK;
+            let mut count = 0u32;
+            let mut top_max = f64::NEG_INFINITY;
+            // Per chunk: the ring index and local cell of each of its points in the tile.
+            let mut inside = [(0usize, 0usize); CHUNK];
+            for (k, chunk) in ring.cells[..half].chunks(CHUNK).enumerate() {
+                let mut m = 0;
+                if whole {
+                    // Every point of the circle is in this tile.
+                    for (j, &w) in chunk.iter().enumerate() {
+                        let f = at(w);
+                        inside[j] = (j, tile.local(f.x as usize, f.y as usize));
+                    }
+                    m = chunk.len();
+                } else {
+                    let (fa, fb) = (at(chunk[0]), at(chunk[chunk.len() - 1]));
+                    let (bl, bh) = (
+                        fa.min(fb) - DVec2::splat(ring.bulge),
+                        fa.max(fb) + DVec2::splat(ring.bulge),
+                    );
+                    if bh.x < ti0 || bl.x >= ti1 || bh.y < tj0 || bl.y >= tj1 {
+                        continue;
+                    }
+                    for (j, &w) in chunk.iter().enumerate() {
+                        let f = at(w);
+                        if f.x < 0.0 || f.y < 0.0 {
+                            continue;
+                        }
+                        let (ci, cj) = (f.x as usize, f.y as usize);
+                        if ci < tile.i0
+                            || ci >= tile.i0 + tile.w
+                            || cj < tile.j0
+                            || cj >= tile.j0 + tile.h
+                        {
+                            continue;
+                        }
+                        inside[m] = (j, tile.local(ci, cj));
+                        m += 1;
+                    }
+                }
+                for &(j, cell) in &inside[..m] {
+                    let Some(top) = tile.top(cell) else {
+                        continue;
+                    };
+                    let top = top as f64;
+                    if top <= bottom + ENGAGED_EPS {
+                        continue;
+                    }
+                    if let Some(arc) = p.own {
+                        let u = ring.units[k * CHUNK + j];
+                        if on_own_arc(c + rad * dir.rotate(u), arc, rad) {
+                            continue;
+                        }
+                    }
+                    count += 1;
+                    top_max = top_max.max(top);
+                }
+            }
+            let depth = (top_max - p.tip.z).min(ring.flute).max(0.0);
             if count > 0 {
                 hits.push(Hit {
                     sample: lo + i as u32,
@@ -260,6 +360,7 @@ impl Meter {
                     depth: depth as f32,
                 });
             }
+            i += 1;
         }
     }
 
