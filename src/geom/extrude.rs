@@ -306,7 +306,8 @@ pub struct Cut {
 /// parallel to the axes, as the booleans' points are snapped back to the input
 /// coordinates so that the layers' loops coincide exactly where they meet.
 pub fn cut_block(min: DVec2, max: DVec2, z0: f64, z1: f64, cuts: &[Cut]) -> crate::Result<Mesh> {
-    if !(z0 < z1) || !(min.x < max.x && min.y < max.y) {
+    let ordered = z0 < z1 && min.x < max.x && min.y < max.y;
+    if !ordered {
         return Err(crate::Error::invalid("cut_block: the block is empty"));
     }
     let block = Region::rectangle(min, max);

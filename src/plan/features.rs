@@ -54,7 +54,9 @@ pub struct Outline {
 /// A closed pocket.
 #[derive(Debug, Clone)]
 pub struct Pocket {
-    /// The area to clear at the pocket's top, islands as holes of the region.
+    /// The area to clear at the pocket's top (the section just below its mouth), the
+    /// islands that reach the mouth as holes of the region; lower islands are only in
+    /// `islands`.
     pub region: Region,
     /// Z of the pocket's mouth and of its floor.
     pub top: f64,
@@ -62,9 +64,10 @@ pub struct Pocket {
     /// Smallest radius of the pocket's concave (inside) corners; 0 for a sharp corner.
     /// A tool of radius above it cannot finish the corners.
     pub corner_radius: f64,
-    /// Narrowest place a tool must pass through, as a diameter (twice the largest radius
-    /// that still reaches every part of the area is not asked: this is the largest tool
-    /// diameter whose centre area reaches every wall).
+    /// Narrowest place a tool must pass through, as a diameter, just above the floor
+    /// (islands included): for each wall, the largest disc inside the area touching the
+    /// wall at its middle; the smallest of these (concave corner arcs left out: that
+    /// limit is `corner_radius`). A tool this size touches every wall.
     pub min_width: f64,
     /// Largest angle of a wall from vertical, degrees (0 for vertical walls).
     pub draft_deg: f64,
@@ -97,7 +100,8 @@ pub struct Hole {
 #[derive(Debug, Clone)]
 pub struct Slot {
     pub region: Region,
-    /// End points of the centre line.
+    /// End points of the centre line: a round end's arc centre, half the width in
+    /// from a closed square end, the end of the area at an open end.
     pub start: DVec2,
     pub end: DVec2,
     pub width: f64,

@@ -48,6 +48,9 @@ use crate::plan::features::{
     Features, Hole, Island, Outline, Pocket, Slot, Step, Surface3d, TopFace,
 };
 
+/// At most this many cavity floors are followed up the part (each walks the levels).
+const MAX_CAVITY_FLOORS: usize = 500;
+
 /// Options of [`recognise`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecogniseOptions {
@@ -210,6 +213,15 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
         })
         .collect();
     let mut columns: Vec<Column> = Vec::new();
+    let mut cavity_floors = cavity_floors;
+    if cavity_floors.len() > MAX_CAVITY_FLOORS {
+        cavity_floors.sort_by(|a, b| b.area.total_cmp(&a.area));
+        out.notes.push(format!(
+            "{} cavity floors: only the {MAX_CAVITY_FLOORS} largest are read (the part looks terraced or freeform)",
+            cavity_floors.len()
+        ));
+        cavity_floors.truncate(MAX_CAVITY_FLOORS);
+    }
     if !cavity_floors.is_empty() {
         let sections = Sections::new(SliceIndex::new(mesh), outer.clone(), tol);
         let mut levels: Vec<f64> = floors.iter().map(|fl| fl.z).collect();

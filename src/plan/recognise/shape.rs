@@ -177,7 +177,7 @@ pub fn slot_shape(region: &Region, ratio: f64, tol: f64) -> Option<SlotShape> {
         (u0, u1, v0, v1) = (u0.min(a), u1.max(a), v0.min(b), v1.max(b));
     }
     let (w, len) = (v1 - v0, u1 - u0);
-    if !(w > 0.0) || len < ratio * w {
+    if w.is_nan() || w <= 0.0 || len < ratio * w {
         return None;
     }
     let at = |a: f64, b: f64| axis * a + v * b;
