@@ -244,7 +244,7 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
                 )),
             }
         }
-        let patches = sloped_patches(mesh, &f, &class, opts, &mut out);
+        let patches = sloped_patches(mesh, &f, &class, &sil, opts, &mut out);
         let mut draft_used = vec![false; patches.len()];
         let mut pocket_points: Vec<DVec2> = Vec::new();
         for c in &columns {
@@ -285,7 +285,7 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
         }
         out.notes.extend(sections.notes.into_inner());
     } else {
-        let patches = sloped_patches(mesh, &f, &class, opts, &mut out);
+        let patches = sloped_patches(mesh, &f, &class, &sil, opts, &mut out);
         for p in &patches {
             if let PatchKind::Draft(a) = p.kind {
                 out.notes.push(format!(
@@ -310,19 +310,29 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
 }
 
 /// The sloped patches, classified; the 3D ones go to `out.surfaces`.
+/// `sil` is the whole mesh's silhouette: the footprint of a patch holding every
+/// up-facing triangle (a height field's top).
 fn sloped_patches(
     mesh: &Mesh,
     f: &Facets,
     class: &[Class],
+    sil: &Region,
     opts: &RecogniseOptions,
     out: &mut Features,
 ) -> Vec<surfaces::Patch> {
     let groups = f.groups(|t| class[t] == Class::Slope, |_, _| true);
+    let up = |t: usize| facets::plan_area(mesh, t) > 0.0;
+    let all_up = (0..mesh.triangles.len()).filter(|&t| up(t)).count();
     let mut patches = Vec::with_capacity(groups.len());
     for g in groups {
-        let p = surfaces::classify(mesh, f, g, opts.max_draft_deg, opts.tolerance);
+        let p = surfaces::classify(mesh, f, class, g, opts.max_draft_deg, opts.tolerance);
         if let PatchKind::Surface(kind, radius) = p.kind {
-            let region = surfaces::footprint(mesh, &p.triangles);
+            let ups = p.triangles.iter().filter(|&&t| up(t as usize)).count();
+            let region = if ups == all_up {
+                sil.clone()
+            } else {
+                surfaces::footprint(mesh, &p.triangles)
+            };
             if region.is_empty() {
                 out.notes.push(format!(
                     "a sloped area facing down between Z {:.3} and {:.3} (an undercut) is not reachable from above",

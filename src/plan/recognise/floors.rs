@@ -65,7 +65,10 @@ pub fn floors(mesh: &Mesh, f: &Facets, tol: f64) -> Vec<Floor> {
 /// are chained into loops, the outer one is the loop of largest positive area, and an
 /// edge rises when the triangle across it has its third corner above `z`.
 fn outer_rises(mesh: &Mesh, f: &Facets, tris: &[u32], z: f64, tol: f64) -> bool {
-    let inside: std::collections::HashSet<u32> = tris.iter().copied().collect();
+    let inside: std::collections::HashSet<
+        u32,
+        std::hash::BuildHasherDefault<crate::geom::mesh::FxHasher>,
+    > = tris.iter().copied().collect();
     // boundary edges: (from, to, rises)
     let mut edges: Vec<(u32, u32, bool)> = Vec::new();
     for &t in tris {

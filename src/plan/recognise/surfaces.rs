@@ -4,6 +4,7 @@
 //! a fillet; anything else is freeform.
 
 use super::facets::{Class, Facets, NONE};
+use crate::geom::mesh::FxHashMap;
 use crate::geom::silhouette::silhouette;
 use crate::geom::{Aabb3, DVec2, Mesh, Region};
 use crate::plan::features::SurfaceKind;
@@ -31,7 +32,14 @@ pub enum PatchKind {
 }
 
 /// Classifies the patch `tris`.
-pub fn classify(mesh: &Mesh, f: &Facets, tris: Vec<u32>, max_draft_deg: f64, tol: f64) -> Patch {
+pub fn classify(
+    mesh: &Mesh,
+    f: &Facets,
+    class: &[Class],
+    tris: Vec<u32>,
+    max_draft_deg: f64,
+    tol: f64,
+) -> Patch {
     let bounds = Aabb3::from_points(
         tris.iter()
             .flat_map(|&t| mesh.triangles[t as usize])
@@ -48,7 +56,7 @@ pub fn classify(mesh: &Mesh, f: &Facets, tris: Vec<u32>, max_draft_deg: f64, tol
         } else {
             PatchKind::Surface(SurfaceKind::Chamfer, None)
         }
-    } else if let Some(r) = fillet_radius(mesh, f, &tris, tol) {
+    } else if let Some(r) = fillet_radius(mesh, f, class, &tris, tol) {
         PatchKind::Surface(SurfaceKind::Fillet, Some(r))
     } else {
         PatchKind::Surface(SurfaceKind::Freeform, None)
@@ -65,15 +73,16 @@ pub fn classify(mesh: &Mesh, f: &Facets, tris: Vec<u32>, max_draft_deg: f64, tol
 /// another where it meets the flat face (z_f), the radius is r = |z_f − z_w|, and every
 /// vertex at height z lies at s = r − √(r² − (z − z_w)²) from the wall's edge in plan
 /// (the quarter circle tangent to both), within max(3 tol, 2 % of r).
-fn fillet_radius(mesh: &Mesh, f: &Facets, tris: &[u32], tol: f64) -> Option<f64> {
-    let inside: std::collections::HashSet<u32> = tris.iter().copied().collect();
+fn fillet_radius(mesh: &Mesh, f: &Facets, class: &[Class], tris: &[u32], tol: f64) -> Option<f64> {
+    // a patch is a whole connected set of sloped triangles: a sloped neighbour is in it
+    let inside = |u: u32| class[u as usize] == Class::Slope;
     let mut wall: Vec<(DVec2, DVec2)> = Vec::new();
     let (mut zw, mut zf): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     for &t in tris {
         let tri = mesh.triangles[t as usize];
         for k in 0..3 {
             let u = f.neighbour[t as usize][k];
-            if u == NONE || inside.contains(&u) {
+            if u == NONE || inside(u) {
                 continue;
             }
             let (a, b) = (
@@ -131,7 +140,8 @@ fn fillet_radius(mesh: &Mesh, f: &Facets, tris: &[u32], tol: f64) -> Option<f64>
 
 /// The patch's footprint: the outline of its up-facing triangles seen from above.
 pub fn footprint(mesh: &Mesh, tris: &[u32]) -> Region {
-    let mut map: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    let mut map: FxHashMap<u32, u32> = FxHashMap::default();
+    map.reserve(tris.len());
     let mut vertices = Vec::new();
     let mut triangles = Vec::with_capacity(tris.len());
     for &t in tris {
