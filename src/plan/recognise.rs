@@ -48,6 +48,9 @@ use crate::plan::features::{
     Features, Hole, Island, Outline, Pocket, Slot, Step, Surface3d, TopFace,
 };
 
+/// At most this many cavity floors are followed up the part (each walks the levels).
+const MAX_CAVITY_FLOORS: usize = 500;
+
 /// Options of [`recognise`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecogniseOptions {
@@ -210,6 +213,15 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
         })
         .collect();
     let mut columns: Vec<Column> = Vec::new();
+    let mut cavity_floors = cavity_floors;
+    if cavity_floors.len() > MAX_CAVITY_FLOORS {
+        cavity_floors.sort_by(|a, b| b.area.total_cmp(&a.area));
+        out.notes.push(format!(
+            "{} cavity floors: only the {MAX_CAVITY_FLOORS} largest are read (the part looks terraced or freeform)",
+            cavity_floors.len()
+        ));
+        cavity_floors.truncate(MAX_CAVITY_FLOORS);
+    }
     if !cavity_floors.is_empty() {
         let sections = Sections::new(SliceIndex::new(mesh), outer.clone(), tol);
         let mut levels: Vec<f64> = floors.iter().map(|fl| fl.z).collect();
@@ -232,7 +244,7 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
                 )),
             }
         }
-        let patches = sloped_patches(mesh, &f, &class, opts, &mut out);
+        let patches = sloped_patches(mesh, &f, &class, &sil, opts, &mut out);
         let mut draft_used = vec![false; patches.len()];
         let mut pocket_points: Vec<DVec2> = Vec::new();
         for c in &columns {
@@ -273,7 +285,7 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
         }
         out.notes.extend(sections.notes.into_inner());
     } else {
-        let patches = sloped_patches(mesh, &f, &class, opts, &mut out);
+        let patches = sloped_patches(mesh, &f, &class, &sil, opts, &mut out);
         for p in &patches {
             if let PatchKind::Draft(a) = p.kind {
                 out.notes.push(format!(
@@ -298,19 +310,29 @@ pub fn recognise(mesh: &Mesh, opts: &RecogniseOptions) -> Result<Features> {
 }
 
 /// The sloped patches, classified; the 3D ones go to `out.surfaces`.
+/// `sil` is the whole mesh's silhouette: the footprint of a patch holding every
+/// up-facing triangle (a height field's top).
 fn sloped_patches(
     mesh: &Mesh,
     f: &Facets,
     class: &[Class],
+    sil: &Region,
     opts: &RecogniseOptions,
     out: &mut Features,
 ) -> Vec<surfaces::Patch> {
     let groups = f.groups(|t| class[t] == Class::Slope, |_, _| true);
+    let up = |t: usize| facets::plan_area(mesh, t) > 0.0;
+    let all_up = (0..mesh.triangles.len()).filter(|&t| up(t)).count();
     let mut patches = Vec::with_capacity(groups.len());
     for g in groups {
-        let p = surfaces::classify(mesh, f, g, opts.max_draft_deg, opts.tolerance);
+        let p = surfaces::classify(mesh, f, class, g, opts.max_draft_deg, opts.tolerance);
         if let PatchKind::Surface(kind, radius) = p.kind {
-            let region = surfaces::footprint(mesh, &p.triangles);
+            let ups = p.triangles.iter().filter(|&&t| up(t as usize)).count();
+            let region = if ups == all_up {
+                sil.clone()
+            } else {
+                surfaces::footprint(mesh, &p.triangles)
+            };
             if region.is_empty() {
                 out.notes.push(format!(
                     "a sloped area facing down between Z {:.3} and {:.3} (an undercut) is not reachable from above",
