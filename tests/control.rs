@@ -100,7 +100,7 @@ fn stream_to(
         limit: Duration::from_secs(20),
     };
     let (mut acked, mut sent) = (Vec::new(), Vec::new());
-    let (summary, _) = session::stream(
+    let summary = session::stream(
         &mut link,
         program,
         &opts,
@@ -359,7 +359,7 @@ fn check_mode_runs_nothing_and_reports_rejections() {
         limit: Duration::from_secs(10),
         ..Default::default()
     };
-    let (s, _) = session::stream(
+    let s = session::stream(
         &mut link,
         Program::from_text(&program()),
         &opts,
@@ -373,7 +373,7 @@ fn check_mode_runs_nothing_and_reports_rejections() {
     // A line Grbl rejects: two motion words; Grbl 1.1h's gcode.c finds the second one
     // claiming the axis words (error:24) before it checks the modal group.
     let bad = Program::from_text("G0 X1\nG0 G1 X2\nG0 X3\n");
-    let (s, _) = session::stream(
+    let s = session::stream(
         &mut link,
         bad,
         &opts,
@@ -400,8 +400,7 @@ fn soft_limits_raise_alarm_2() {
         ..Default::default()
     };
     let p = Program::from_text("G0 X10 Y10\nG0 X5000\nG0 X20\n");
-    let (s, _) =
-        session::stream(&mut link, p, &opts, None, &Progress::none(), &mut |_, _| {}).unwrap();
+    let s = session::stream(&mut link, p, &opts, None, &Progress::none(), &mut |_, _| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Failed(Fault::Alarm(2)));
     assert_eq!(emu.with(|g| g.state()), MachineState::Alarm);
     // G-code is locked out until unlocked.
@@ -435,7 +434,7 @@ fn feed_hold_goes_out_at_once_even_with_a_full_buffer() {
     let started = Instant::now();
     let mut held_at: Option<Instant> = None;
     let mut latency = None;
-    let (s, _) = std::thread::scope(|sc| {
+    let s = std::thread::scope(|sc| {
         let (link, opts, text) = (&mut link, &opts, &text);
         let h = sc.spawn(move || {
             session::stream(
@@ -611,7 +610,7 @@ fn grblhal_buffer_sizes_come_from_opt() {
         limit: Duration::from_secs(20),
         ..Default::default()
     };
-    let (s, _) = session::stream(
+    let s = session::stream(
         &mut link,
         Program::from_text(&program()),
         &opts,

@@ -160,7 +160,7 @@ pub fn run(a: DemoArgs) -> Result<i32> {
     };
     let summary = super::send::stream_interactive(
         &mut link,
-        pf.program.clone(),
+        Box::new(crate::control::ProgramSource::new(pf.program.clone())),
         &opts,
         pf.planned_s / a.speed,
         true,
@@ -169,7 +169,7 @@ pub fn run(a: DemoArgs) -> Result<i32> {
         let end = g.log().last().map_or(0.0, |m| m.end_time);
         (g.log().len(), end - g.first_motion_start().unwrap_or(end))
     });
-    super::send::print_summary(&summary, &pf.program, &journal);
+    super::send::print_summary(&summary, &journal);
     println!(
         "emulator: {moves} moves executed in {} of machine motion from the home corner (planned {} from the program's first point)",
         super::send::hms(t),

@@ -7,11 +7,13 @@
 //! spontaneous reset, vanished port), 5 stopped by the operator.
 
 use crate::control::journal::JournalState;
-use crate::control::prepare::{preflight, resume_program, ResumeOptions};
+use crate::control::prepare::{preflight_reader, resume_source, ResumeOptions};
 use crate::control::session::{self, default_journal_path, StreamOptions};
-use crate::control::streamer::{Command, Event, Outcome, StreamConfig, Summary};
+use crate::control::source::{LineSource, ReaderSource, WithLen};
+use crate::control::streamer::{
+    Command, Event, Outcome, StreamConfig, StreamCore, Summary, HISTORY_LINES,
+};
 use crate::control::transport::{list_ports, SerialLink};
-use crate::control::Program;
 use crate::error::{Error, Result};
 use crate::machine::Machine;
 use clap::Args;
@@ -129,29 +131,62 @@ pub fn run(a: SendArgs) -> Result<i32> {
         .clone()
         .or_else(|| resume_state.as_ref().and_then(|s| s.program.clone()))
         .ok_or_else(|| Error::invalid("no G-code file given"))?;
-    let mut text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, &e))?;
-    if a.adapt {
-        text = adapt_for_send(&text, &a, &file, &machine)?;
-    }
-    if let Some(map_path) = &a.map {
-        text = level_for_send(&text, map_path, &file, a.segment, &machine)?;
-    }
+    // A program rewritten first (--adapt, --map) is rewritten whole, in memory; any other
+    // is read from its file twice, once for the check and once as it streams, and never
+    // held whole.
+    let rewritten = if a.adapt || a.map.is_some() {
+        let mut text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, &e))?;
+        if a.adapt {
+            text = adapt_for_send(&text, &a, &file, &machine)?;
+        }
+        if let Some(map_path) = &a.map {
+            text = level_for_send(&text, map_path, &file, a.segment, &machine)?;
+        }
+        Some(std::sync::Arc::<str>::from(text))
+    } else {
+        None
+    };
+    let lines = || -> Result<Box<dyn LineSource>> {
+        Ok(match &rewritten {
+            Some(text) => Box::new(ReaderSource::new(
+                std::io::Cursor::new(SharedText(text.clone())),
+                Some(&file),
+            )),
+            None => Box::new(ReaderSource::open(&file)?),
+        })
+    };
     // Without a tool changer the job pauses at each M6 for the operator; the controller
     // is sent the line without it (Grbl rejects M6), and that is what is checked.
-    let (stripped, tool_changes) = crate::control::program::without_tool_changes(&text);
-    let pause_at_tool_change = tool_changes > 0 && !machine.has_tool_changer();
+    let strip = !machine.has_tool_changer();
+    let pf = match &rewritten {
+        Some(text) => preflight_reader(text.as_bytes(), &machine, strip),
+        None => {
+            let f = std::fs::File::open(&file).map_err(|e| Error::io(&file, &e))?;
+            preflight_reader(
+                std::io::BufReader::with_capacity(1 << 16, f),
+                &machine,
+                strip,
+            )
+        }
+    }
+    .map_err(|e| e.in_file(&file))?;
+    let pause_at_tool_change = pf.tool_changes > 0 && strip;
     if pause_at_tool_change {
         println!(
-            "{tool_changes} tool change(s): the job pauses at each one until you have fitted the tool"
+            "{} tool change(s): the job pauses at each one until you have fitted the tool",
+            pf.tool_changes
         );
     }
-    let original = text.clone();
-    if pause_at_tool_change {
-        text = stripped;
-    }
-    let pf = preflight(&text, &machine).map_err(|e| e.in_file(&file))?;
     for d in pf.diagnostics.iter().filter(|d| !d.is_error()) {
         eprintln!("{}: {d}", file.display());
+    }
+    let shown = pf.diagnostics.iter().filter(|d| !d.is_error()).count();
+    if pf.warning_count > shown {
+        eprintln!(
+            "{}: … and {} more warning(s)",
+            file.display(),
+            pf.warning_count - shown
+        );
     }
     if let Some(e) = pf.first_error(Some(&file)) {
         for d in pf.diagnostics.iter().filter(|d| d.is_error()) {
@@ -162,42 +197,32 @@ pub fn run(a: SendArgs) -> Result<i32> {
             return Ok(1);
         }
     }
-    let (program, journal, append) = match (&a.resume, &resume_state) {
+    let (source, journal, append): (Box<dyn LineSource>, _, _) = match (&a.resume, &resume_state) {
         (Some(jpath), Some(st)) => {
             let from = match a.from {
-                Some(src) => pf
-                    .program
-                    .lines
-                    .iter()
-                    .position(|l| l.source_line >= src)
-                    .unwrap_or(pf.program.len()),
+                Some(src) => index_at_source_line(lines()?.as_mut(), src)?,
                 None => st.executed,
             };
             let ro = ResumeOptions {
                 safe_z: a.safe_z,
                 ..Default::default()
             };
-            let p = resume_program(&original, from, &machine, &ro).map_err(|e| e.in_file(&file))?;
-            let at = pf
-                .program
-                .lines
-                .get(from)
-                .map(|l| l.source_line.to_string())
+            let src = resume_source(lines()?.with_len(pf.lines), from, &machine, &ro)
+                .map_err(|e| e.in_file(&file))?;
+            let at = src
+                .resume_line()
+                .map(|l| l.to_string())
                 .unwrap_or_else(|| "the end".into());
             println!(
                 "resuming {} at line {at} ({} lines left) with the modal state rebuilt",
                 file.display(),
-                pf.program.len() - from
+                pf.lines.saturating_sub(from)
             );
-            (p, jpath.clone(), true)
+            (Box::new(src), jpath.clone(), true)
         }
+        // The streamed program keeps its M6 lines: the streamer pauses there.
         _ => (
-            // The streamed program keeps its M6 lines: the streamer pauses there.
-            if pause_at_tool_change {
-                Program::from_text(&original)
-            } else {
-                pf.program.clone()
-            },
+            Box::new(lines()?.with_len(pf.lines)),
             a.journal
                 .clone()
                 .unwrap_or_else(|| default_journal_path(&file)),
@@ -207,8 +232,8 @@ pub fn run(a: SendArgs) -> Result<i32> {
     println!(
         "{}: {} lines, {} bytes, planned time {}",
         file.display(),
-        program.len(),
-        program.bytes(),
+        pf.lines,
+        pf.bytes,
         hms(pf.planned_s)
     );
     let baud = a.baud.or(machine.serial.map(|s| s.baud)).unwrap_or(115_200);
@@ -226,9 +251,31 @@ pub fn run(a: SendArgs) -> Result<i32> {
         program_path: Some(file.clone()),
         ..Default::default()
     };
-    let summary = stream_interactive(&mut link, program.clone(), &opts, pf.planned_s, false)?;
-    print_summary(&summary, &program, &journal);
+    let summary = stream_interactive(&mut link, source, &opts, pf.planned_s, false)?;
+    print_summary(&summary, &journal);
     Ok(exit_code(&summary))
+}
+
+/// Program text shared between the check and the stream (a rewritten program).
+struct SharedText(std::sync::Arc<str>);
+
+impl AsRef<[u8]> for SharedText {
+    fn as_ref(&self) -> &[u8] {
+        self.0.as_bytes()
+    }
+}
+
+/// The index of the first cleaned line of `source` at or after source line `src` (the
+/// number of lines when none is).
+fn index_at_source_line(source: &mut dyn LineSource, src: usize) -> Result<usize> {
+    let mut i = 0;
+    while let Some(l) = source.next_line()? {
+        if l.source_line >= src {
+            break;
+        }
+        i += 1;
+    }
+    Ok(i)
 }
 
 /// The program re-posted for the machine's controller, its rewrites listed first.
@@ -288,21 +335,26 @@ fn level_for_send(
 }
 
 /// The source line of the program pause the controller is in: the last `M0` among the
-/// lines answered (the lines after it are answered while it waits, a few at most).
-fn pause_line(program: &Program, acked: usize) -> usize {
+/// lines answered (the lines after it are answered while it waits, a few at most; the
+/// streamer keeps [`HISTORY_LINES`] of them).
+fn pause_line(core: &StreamCore) -> usize {
     let is_pause = |t: &str| {
         let t = t.to_ascii_uppercase();
         t.split(|c: char| !c.is_ascii_alphanumeric() && c != '.')
             .any(|w| w == "M0" || w == "M00")
     };
-    let answered = &program.lines[..acked.min(program.lines.len())];
-    answered
-        .iter()
+    let acked = core.acked();
+    let answered = (acked.saturating_sub(HISTORY_LINES)..acked)
         .rev()
-        .take(64)
-        .find(|l| is_pause(&l.text))
-        .or(answered.last())
-        .map_or(0, |l| l.source_line)
+        .filter_map(|i| core.line(i));
+    let mut last = None;
+    for l in answered {
+        last.get_or_insert(l.source_line);
+        if is_pause(&l.text) {
+            return l.source_line;
+        }
+    }
+    last.unwrap_or(0)
 }
 
 /// Asks the operator at a pause: true to go on (Enter), false to stop (`stop`, or no
@@ -328,14 +380,14 @@ fn operator_goes_on(bar: Option<&indicatif::ProgressBar>, what: &str) -> bool {
 /// at once.
 pub(crate) fn stream_interactive(
     link: &mut SerialLink,
-    program: Program,
+    source: Box<dyn LineSource>,
     opts: &StreamOptions,
     planned_s: f64,
     simulated_operator: bool,
 ) -> Result<Summary> {
     catch_interrupt();
     let (ctx, crx) = mpsc::channel::<Command>();
-    let total = program.len() as u64;
+    let total = source.len_hint().unwrap_or(0) as u64;
     let (progress, bar) = super::progress_bar("lines");
     if let Some(b) = &bar {
         b.set_length(total);
@@ -346,10 +398,11 @@ pub(crate) fn stream_interactive(
     std::thread::scope(|s| {
         let worker = s.spawn(move || {
             let bar = worker_bar;
-            let mut on_event = |core: &crate::control::StreamCore, ev: &Event| {
+            let mut on_event = |core: &StreamCore, ev: &Event| {
                 if let Some(b) = &bar {
                     if let Event::Acked { .. } = ev {
-                        let done = core.acked() as f64 / core.program().len().max(1) as f64;
+                        let total = core.total_lines().unwrap_or(0).max(1);
+                        let done = core.acked() as f64 / total as f64;
                         b.set_message(format!("ETA {}", hms(planned_s * (1.0 - done))));
                     }
                 }
@@ -358,7 +411,7 @@ pub(crate) fn stream_interactive(
                     Event::Message(m) => eprintln!("controller: {m}"),
                     Event::ToolChange { idx, tool } => {
                         // The machine is at rest with everything before the M6 done.
-                        let line = core.program().lines[*idx].source_line;
+                        let line = core.line(*idx).map_or(0, |l| l.source_line);
                         let go = operator_goes_on(
                             bar.as_ref(),
                             &format!("line {line}: tool change — fit tool T{tool}, set its length"),
@@ -367,7 +420,7 @@ pub(crate) fn stream_interactive(
                     }
                     Event::Paused => {
                         // The program's M0 (or the machine's hold button): cycle start goes on.
-                        let line = pause_line(core.program(), core.acked());
+                        let line = pause_line(core);
                         let go = if simulated_operator {
                             eprintln!("\nline {line}: program paused (M0); the simulated operator resumes");
                             true
@@ -382,7 +435,7 @@ pub(crate) fn stream_interactive(
                     _ => {}
                 }
             };
-            session::stream(link, program, opts, Some(&crx), &progress, &mut on_event)
+            session::stream_source(link, source, opts, Some(&crx), &progress, &mut on_event)
         });
         loop {
             if worker.is_finished() {
@@ -419,13 +472,13 @@ pub(crate) fn stream_interactive(
         if let Some(b) = &bar {
             b.finish_and_clear();
         }
-        r.map(|(s, _)| s)
+        r
     })
 }
 
-pub(crate) fn print_summary(s: &Summary, program: &Program, journal: &std::path::Path) {
+pub(crate) fn print_summary(s: &Summary, journal: &std::path::Path) {
     let last = s
-        .last_executed_source_line(program)
+        .last_executed_line
         .map(|l| format!("line {l}"))
         .unwrap_or_else(|| "none".into());
     println!(

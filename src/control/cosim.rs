@@ -194,8 +194,8 @@ pub fn run_virtual_on(
                 tx.send(now, &bytes);
             }
             if sent_after > sent_before {
-                let n: usize = core.program().lines[sent_before..sent_after]
-                    .iter()
+                let n: usize = (sent_before..sent_after)
+                    .filter_map(|i| core.line(i))
                     .map(|l| l.text.len() + 1)
                     .sum();
                 program_bytes += n as u64;

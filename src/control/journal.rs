@@ -86,11 +86,11 @@ impl Record {
     /// The record a stream event leaves in the journal, if any (lines numbered in the
     /// original program; lines the sender added, such as a resume's preamble, leave none).
     pub fn for_event(core: &StreamCore, ev: &Event) -> Option<Record> {
-        let origin = |idx: usize| core.program().lines[idx].origin;
+        let origin = |idx: usize| core.line(idx).and_then(|l| l.origin);
         match ev {
             Event::Sent { idx } => origin(*idx).map(|o| Record::Sent {
                 idx: o,
-                text: core.program().lines[*idx].text.clone(),
+                text: core.line(*idx).map(|l| l.text.clone()).unwrap_or_default(),
             }),
             Event::Acked { idx } => origin(*idx).map(|o| Record::Acked { idx: o }),
             Event::Rejected { idx, code } => origin(*idx).map(|o| Record::Rejected {

@@ -20,6 +20,7 @@ pub mod protocol;
 pub mod session;
 pub mod session_core;
 pub mod settings;
+pub mod source;
 pub mod streamer;
 pub mod transport;
 
@@ -30,5 +31,6 @@ pub use procedure::{Procedure, Reply, Script, Seen, Step};
 pub use program::{Program, ProgramLine};
 pub use protocol::{MachineState, Response, StatusReport};
 pub use session_core::{Request, RequestId, SessionConfig, SessionCore, SessionEvent};
+pub use source::{LineSource, ProgramSource, ReaderSource};
 pub use streamer::{Command, Event, Fault, Outcome, StreamConfig, StreamCore, Summary};
 pub use transport::{memory_pair, Link, MemoryLink, Pty, SerialLink};

@@ -4,8 +4,10 @@
 
 use crate::control::program::{Program, ProgramLine};
 use crate::control::protocol::clean_line;
+use crate::control::source::{LineSource, ReaderSource};
 use crate::error::{Error, Result};
 use crate::gcode::{self, Diagnostic, Dialect, Interpreter, Motion, Options};
+use crate::geom::Aabb3;
 use crate::machine::Machine;
 use crate::sim::planner;
 use crate::toolpath::{Move, Toolpath};
@@ -32,13 +34,31 @@ pub struct Preflight {
 impl Preflight {
     /// True when the controller would reject nothing.
     pub fn is_clean(&self) -> bool {
-        self.too_long.is_empty()
-            && self.too_large.is_empty()
-            && !self.diagnostics.iter().any(|d| d.is_error())
+        is_clean(&self.diagnostics, &self.too_long, &self.too_large)
     }
     /// The first problem as an error naming `file` and the line.
     pub fn first_error(&self, file: Option<&std::path::Path>) -> Option<Error> {
-        if let Some(d) = self.diagnostics.iter().find(|d| d.is_error()) {
+        first_error(&self.diagnostics, &self.too_long, &self.too_large, file)
+    }
+}
+
+fn is_clean(
+    diagnostics: &[Diagnostic],
+    too_long: &[usize],
+    too_large: &[(char, f64, f64)],
+) -> bool {
+    too_long.is_empty() && too_large.is_empty() && !diagnostics.iter().any(|d| d.is_error())
+}
+
+/// The first problem the pre-flight check found, as an error naming `file` and the line.
+fn first_error(
+    diagnostics: &[Diagnostic],
+    too_long: &[usize],
+    too_large: &[(char, f64, f64)],
+    file: Option<&std::path::Path>,
+) -> Option<Error> {
+    {
+        if let Some(d) = diagnostics.iter().find(|d| d.is_error()) {
             let mut e = d.to_error(file);
             if let Some(c) = d.code {
                 e = e.hint(format!(
@@ -48,7 +68,7 @@ impl Preflight {
             }
             return Some(e);
         }
-        if let Some(&(axis, extent, travel)) = self.too_large.first() {
+        if let Some(&(axis, extent, travel)) = too_large.first() {
             let mut e = Error::invalid(format!(
                 "the program spans {extent:.3} mm in {axis}, the machine travels only {travel:.3} mm"
             ))
@@ -58,7 +78,7 @@ impl Preflight {
             }
             return Some(e);
         }
-        self.too_long.first().map(|&l| {
+        too_long.first().map(|&l| {
             let mut e = Error::invalid("line too long for the controller's line buffer")
                 .at_line(l)
                 .hint("shorten the line (fewer digits) or split it");
@@ -83,11 +103,7 @@ pub fn preflight(text: &str, machine: &Machine) -> Result<Preflight> {
     let opts = options_for(machine);
     let interpreted = gcode::interpret(&as_sent(text), &opts)?;
     let program = Program::from_text(text);
-    let max = machine
-        .serial
-        .map(|s| s.max_line_length.saturating_sub(1))
-        .or(opts.dialect.max_line_chars())
-        .unwrap_or(usize::MAX);
+    let max = max_line_chars(machine, &opts);
     let too_long = program
         .lines
         .iter()
@@ -95,17 +111,7 @@ pub fn preflight(text: &str, machine: &Machine) -> Result<Preflight> {
         .map(|l| l.source_line)
         .collect();
     let planned_s = planner::estimate(&interpreted.toolpath, machine).time_s;
-    let b = interpreted.toolpath.bounds(None);
-    let (lo, hi) = machine.envelope();
-    let mut too_large = Vec::new();
-    if !b.is_empty() {
-        let (size, travel) = (b.size(), hi - lo);
-        for (i, axis) in ['X', 'Y', 'Z'].into_iter().enumerate() {
-            if size[i] > travel[i] + 1e-6 {
-                too_large.push((axis, size[i], travel[i]));
-            }
-        }
-    }
+    let too_large = too_large(&interpreted.toolpath.bounds(None), machine);
     Ok(Preflight {
         too_large,
         program,
@@ -114,6 +120,247 @@ pub fn preflight(text: &str, machine: &Machine) -> Result<Preflight> {
         planned_s,
         too_long,
     })
+}
+
+/// The axes along which bounds `b` span more than `machine` travels.
+fn too_large(b: &Aabb3, machine: &Machine) -> Vec<(char, f64, f64)> {
+    let (lo, hi) = machine.envelope();
+    let mut out = Vec::new();
+    if !b.is_empty() {
+        let (size, travel) = (b.size(), hi - lo);
+        for (i, axis) in ['X', 'Y', 'Z'].into_iter().enumerate() {
+            if size[i] > travel[i] + 1e-6 {
+                out.push((axis, size[i], travel[i]));
+            }
+        }
+    }
+    out
+}
+
+/// Diagnostics of each severity [`preflight_reader`] keeps (all are counted).
+pub const MAX_DIAGNOSTICS: usize = 1000;
+
+/// What the streaming pre-flight check found ([`preflight_reader`]): the findings of
+/// [`preflight`] without the program and its canon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checked {
+    /// Lines to stream (cleaned, not empty) and their bytes on the wire (as checked).
+    pub lines: usize,
+    pub bytes: usize,
+    /// Lines with an `M6`.
+    pub tool_changes: usize,
+    /// Errors and warnings in line order, at most [`MAX_DIAGNOSTICS`] of each kind.
+    pub diagnostics: Vec<Diagnostic>,
+    /// All errors and warnings, counted.
+    pub error_count: usize,
+    pub warning_count: usize,
+    /// Planned run time on the machine (s).
+    pub planned_s: f64,
+    /// Lines longer than the controller keeps (at most [`MAX_DIAGNOSTICS`]).
+    pub too_long: Vec<usize>,
+    /// Axes along which the program spans more than the machine travels.
+    pub too_large: Vec<(char, f64, f64)>,
+}
+
+impl Checked {
+    /// True when the controller would reject nothing.
+    pub fn is_clean(&self) -> bool {
+        is_clean(&self.diagnostics, &self.too_long, &self.too_large)
+    }
+    /// The first problem as an error naming `file` and the line.
+    pub fn first_error(&self, file: Option<&std::path::Path>) -> Option<Error> {
+        first_error(&self.diagnostics, &self.too_long, &self.too_large, file)
+    }
+}
+
+/// A program's lines as the controller is sent them (cleaned, blank where dropped, `M6`
+/// taken out when `strip_tool_changes`), read from a reader line by line, counting the lines
+/// and bytes to send and the lines too long for the controller.
+struct AsSent<R> {
+    inner: R,
+    raw: Vec<u8>,
+    out: Vec<u8>,
+    pos: usize,
+    strip_tool_changes: bool,
+    max_chars: usize,
+    source_line: usize,
+    lines: usize,
+    bytes: usize,
+    tool_changes: usize,
+    too_long: Vec<usize>,
+}
+
+impl<R: std::io::BufRead> std::io::Read for AsSent<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = {
+            let b = std::io::BufRead::fill_buf(self)?;
+            let n = b.len().min(buf.len());
+            buf[..n].copy_from_slice(&b[..n]);
+            n
+        };
+        std::io::BufRead::consume(self, n);
+        Ok(n)
+    }
+}
+
+impl<R: std::io::BufRead> std::io::BufRead for AsSent<R> {
+    fn fill_buf(&mut self) -> std::io::Result<&[u8]> {
+        if self.pos >= self.out.len() {
+            self.out.clear();
+            self.pos = 0;
+            if crate::control::source::read_line(&mut self.inner, &mut self.raw)? {
+                self.source_line += 1;
+                let text = std::str::from_utf8(&self.raw).map_err(|_| {
+                    std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        format!("line {}: not valid UTF-8 text", self.source_line),
+                    )
+                })?;
+                let l = ProgramLine::new(self.source_line, clean_line(text));
+                self.tool_changes += usize::from(l.tool_change.is_some());
+                let clean = match l.tool_change {
+                    // An M6 alone becomes the sync point the pause is.
+                    Some(_) if self.strip_tool_changes => Some(l.without_tool_change())
+                        .filter(|t| !t.is_empty())
+                        .unwrap_or_else(|| "G4P0".into()),
+                    _ => l.text,
+                };
+                if !clean.is_empty() {
+                    self.lines += 1;
+                    self.bytes += clean.len() + 1;
+                    if clean.len() > self.max_chars && self.too_long.len() < MAX_DIAGNOSTICS {
+                        self.too_long.push(self.source_line);
+                    }
+                }
+                self.out.extend_from_slice(clean.as_bytes());
+                self.out.push(b'\n');
+            }
+        }
+        Ok(&self.out[self.pos..])
+    }
+    fn consume(&mut self, n: usize) {
+        self.pos += n;
+    }
+}
+
+/// Gathers what the pre-flight check needs from the canon as it streams by.
+struct CheckSink {
+    cfg: planner::PlannerConfig,
+    /// Started at the first motion target, as [`planner::estimate`] starts; until then
+    /// the moves wait (at most [`MAX_DIAGNOSTICS`], then it starts at work zero).
+    estimator: Option<planner::Estimator>,
+    waiting: Vec<Move>,
+    position: Option<DVec3>,
+    bounds: Aabb3,
+    diagnostics: Vec<Diagnostic>,
+    errors: usize,
+    warnings: usize,
+}
+
+impl CheckSink {
+    fn start(&mut self, at: DVec3) {
+        let mut e = planner::Estimator::new(&self.cfg, at);
+        for m in self.waiting.drain(..) {
+            e.push(&m);
+        }
+        self.estimator = Some(e);
+    }
+}
+
+impl gcode::ngc::Sink for CheckSink {
+    fn block(&mut self, _line: u32, _from: DVec3, moves: &[Move]) {
+        for m in moves {
+            let to = m.target();
+            if let Some(t) = to {
+                // Bounds as `Toolpath::bounds(None)` walks them: from the first target.
+                let from = self.position.unwrap_or(t);
+                self.bounds = self.bounds.union(&crate::toolpath::move_bounds(from, m));
+                self.position = Some(t);
+            }
+            match &mut self.estimator {
+                Some(e) => e.push(m),
+                None => {
+                    self.waiting.push(m.clone());
+                    if let Some(t) = to {
+                        self.start(t);
+                    } else if self.waiting.len() >= MAX_DIAGNOSTICS {
+                        self.start(DVec3::ZERO);
+                    }
+                }
+            }
+        }
+    }
+    fn diagnostic(&mut self, d: Diagnostic) {
+        let count = if d.is_error() {
+            &mut self.errors
+        } else {
+            &mut self.warnings
+        };
+        *count += 1;
+        if *count <= MAX_DIAGNOSTICS {
+            self.diagnostics.push(d);
+        }
+    }
+}
+
+/// [`preflight`] of a program read from `reader` line by line, memory independent of its
+/// length (as far as [`gcode::interpret_reader`] streams: plain G-code all the way). With
+/// `strip_tool_changes` the lines are checked as a controller without a tool changer is
+/// sent them (each `M6` taken out, [`crate::control::program::without_tool_changes`]).
+pub fn preflight_reader<R: std::io::BufRead>(
+    reader: R,
+    machine: &Machine,
+    strip_tool_changes: bool,
+) -> Result<Checked> {
+    let opts = options_for(machine);
+    let mut lines = AsSent {
+        inner: reader,
+        raw: Vec::with_capacity(256),
+        out: Vec::with_capacity(256),
+        pos: 0,
+        strip_tool_changes,
+        max_chars: max_line_chars(machine, &opts),
+        source_line: 0,
+        lines: 0,
+        bytes: 0,
+        tool_changes: 0,
+        too_long: Vec::new(),
+    };
+    let mut sink = CheckSink {
+        cfg: planner::PlannerConfig::from_machine(machine),
+        estimator: None,
+        waiting: Vec::new(),
+        position: None,
+        bounds: Aabb3::EMPTY,
+        diagnostics: Vec::new(),
+        errors: 0,
+        warnings: 0,
+    };
+    gcode::interpret_reader(&mut lines, &opts, &mut sink)?;
+    if sink.estimator.is_none() {
+        sink.start(DVec3::ZERO);
+    }
+    let planned_s = sink.estimator.take().map_or(0.0, |e| e.finish().time_s);
+    Ok(Checked {
+        lines: lines.lines,
+        bytes: lines.bytes,
+        tool_changes: lines.tool_changes,
+        too_large: too_large(&sink.bounds, machine),
+        diagnostics: sink.diagnostics,
+        error_count: sink.errors,
+        warning_count: sink.warnings,
+        planned_s,
+        too_long: lines.too_long,
+    })
+}
+
+/// Longest line (characters, cleaned) the controller keeps.
+fn max_line_chars(machine: &Machine, opts: &Options) -> usize {
+    machine
+        .serial
+        .map(|s| s.max_line_length.saturating_sub(1))
+        .or(opts.dialect.max_line_chars())
+        .unwrap_or(usize::MAX)
 }
 
 /// How to approach the point where a resumed job continues.
@@ -153,52 +400,58 @@ fn fmt(v: f64) -> String {
 }
 
 /// The program that continues `text` at cleaned line `from` (0-based index into
-/// [`Program::from_text`]'s lines): the modal state the program had just before that line
-/// is rebuilt (units, plane, distance and feed modes, work offset, tool, spindle and
-/// coolant, feed), the tool travels at a safe height above the resume point and plunges
-/// to it, and then the rest of the program follows. Lines keep their original numbering
-/// (`origin`), so the journal continues where it stopped.
+/// [`Program::from_text`]'s lines): [`resume_source`] of its lines, collected.
 pub fn resume_program(
     text: &str,
     from: usize,
     machine: &Machine,
     ro: &ResumeOptions,
 ) -> Result<Program> {
-    let full = Program::from_text(text);
-    if from > full.len() {
-        return Err(Error::invalid(format!(
-            "cannot resume at line index {from}: the program has {} lines",
-            full.len()
-        )));
-    }
-    let stop_source = full
-        .lines
-        .get(from)
-        .map(|l| l.source_line)
-        .unwrap_or(usize::MAX);
+    let mut src = resume_source(ReaderSource::new(text.as_bytes(), None), from, machine, ro)?;
+    Ok(Program {
+        lines: crate::control::source::collect(&mut src)?,
+        starts_at: from,
+    })
+}
+
+/// The lines that continue the program `source` gives at its line `from` (0-based index
+/// of its cleaned lines): the modal state the program had just before that line is rebuilt
+/// (units, plane, distance and feed modes, work offset, tool, spindle and coolant, feed),
+/// the tool travels at a safe height above the resume point and plunges to it, and then
+/// the rest of the program follows, read on from `source` as it is needed. Lines keep their
+/// original numbering (`origin`), so the journal continues where it stopped.
+pub fn resume_source<S: LineSource>(
+    mut source: S,
+    from: usize,
+    machine: &Machine,
+    ro: &ResumeOptions,
+) -> Result<ResumeSource<S>> {
     let mut o = options_for(machine);
     o.start = ro.start;
     let mut interp = Interpreter::new(o);
     let mut highest: Option<f64> = None;
     let mut moved = false;
-    for (i, line) in text.lines().enumerate() {
-        let n = i + 1;
-        if n >= stop_source {
-            break;
-        }
-        let mut clean = clean_line(line);
+    for i in 0..from {
+        let Some(line) = source.next_line()? else {
+            return Err(Error::invalid(format!(
+                "cannot resume at line index {from}: the program has {i} lines"
+            )));
+        };
         // `$` lines are the controller's own commands (no modal state of the program), and
         // a controller without a tool changer was sent each `M6` line without its `M6`.
-        if clean.is_empty() || clean.starts_with('$') {
+        if line.text.starts_with('$') {
             continue;
         }
-        if !machine.has_tool_changer() {
-            clean = ProgramLine::new(n, clean).without_tool_change();
-        }
-        let moves = interp.line(n as u32, &clean).map_err(|d| {
+        let clean = if machine.has_tool_changer() {
+            line.text.clone()
+        } else {
+            line.without_tool_change()
+        };
+        let moves = interp.line(line.source_line as u32, &clean).map_err(|d| {
             d.to_error(None)
                 .context("the program before the resume point is not valid")
         })?;
+        drop(interp.take_warnings());
         for m in &moves {
             if let Some(t) = m.target() {
                 moved = true;
@@ -206,6 +459,7 @@ pub fn resume_program(
             }
         }
     }
+    let held = source.next_line()?;
     let st = interp.state().clone();
     let at: DVec3 = st.position;
     let safe_z = ro
@@ -263,48 +517,98 @@ pub fn resume_program(
         Motion::Probe(_) | Motion::Cycle(_) | Motion::Spline(_) => ("", ""),
     };
     pre.push(clean_line(&st.restore_block()) + alone);
-    let mut lines: Vec<ProgramLine> = pre.into_iter().map(|t| ProgramLine::new(0, t)).collect();
-    let mut rest = full.lines[from..].to_vec();
-    if !arc.is_empty() {
-        if let Some(i) = first_modal_move(&rest) {
-            rest[i].text = format!("{arc}{}", rest[i].text);
-        }
-    }
-    lines.extend(rest);
-    Ok(Program {
-        lines,
-        starts_at: from,
+    let pre: Vec<ProgramLine> = pre.into_iter().map(|t| ProgramLine::new(0, t)).collect();
+    let len = source
+        .len_hint()
+        .map(|n| pre.len() + n.saturating_sub(from));
+    Ok(ResumeSource {
+        pre: pre.into_iter(),
+        resume_line: held.as_ref().map(|l| l.source_line),
+        held,
+        rest: source,
+        arc,
+        from,
+        len,
     })
 }
 
-/// The first of `lines` that moves by the modal motion mode alone (axis words and no
-/// motion code of its own), unless a line before it sets a motion mode.
-fn first_modal_move(lines: &[ProgramLine]) -> Option<usize> {
-    for (i, l) in lines.iter().enumerate() {
-        let mut b = gcode::Block::default();
-        if gcode::parse_line(&l.text, 0, gcode::LexRules::default(), &mut b).is_err() || b.system {
-            continue;
-        }
-        let g = |codes: &[f64]| {
-            b.words
-                .iter()
-                .any(|w| w.letter == b'G' && codes.iter().any(|c| (w.value - c).abs() < 1e-9))
-        };
-        if g(&[
-            0.0, 1.0, 2.0, 3.0, 80.0, 38.2, 38.3, 38.4, 38.5, 73.0, 81.0, 82.0, 83.0,
-        ]) {
-            return None;
-        }
-        // Axis words of a non-modal command (G10, G28, G30, G92) are not a motion.
-        let axes = b
-            .words
-            .iter()
-            .any(|w| matches!(w.letter, b'X' | b'Y' | b'Z'));
-        if axes && !g(&[10.0, 28.0, 30.0, 92.0]) {
-            return Some(i);
-        }
+/// The lines of a resumed job ([`resume_source`]): the preamble, then the program from the
+/// resume point on.
+pub struct ResumeSource<S> {
+    pre: std::vec::IntoIter<ProgramLine>,
+    held: Option<ProgramLine>,
+    rest: S,
+    /// The arc code the first line that moves by the modal mode alone gets ("" once given,
+    /// or when none is needed).
+    arc: &'static str,
+    from: usize,
+    len: Option<usize>,
+    resume_line: Option<usize>,
+}
+
+impl<S> ResumeSource<S> {
+    /// The source line the program resumes at (`None`: at its end).
+    pub fn resume_line(&self) -> Option<usize> {
+        self.resume_line
     }
-    None
+}
+
+impl<S: LineSource> LineSource for ResumeSource<S> {
+    fn next_line(&mut self) -> Result<Option<ProgramLine>> {
+        if let Some(l) = self.pre.next() {
+            return Ok(Some(l));
+        }
+        let mut line = match self.held.take() {
+            Some(l) => l,
+            None => match self.rest.next_line()? {
+                Some(l) => l,
+                None => return Ok(None),
+            },
+        };
+        if !self.arc.is_empty() {
+            match moves_by_modal_mode(&line) {
+                Some(true) => {
+                    line.text = format!("{}{}", self.arc, line.text);
+                    self.arc = "";
+                }
+                Some(false) => self.arc = "",
+                None => {}
+            }
+        }
+        Ok(Some(line))
+    }
+    fn len_hint(&self) -> Option<usize> {
+        self.len
+    }
+    fn origin_start(&self) -> usize {
+        self.from
+    }
+}
+
+/// Whether `l` moves by the modal motion mode alone (axis words and no motion code of its
+/// own): `Some(true)`; `Some(false)` when it sets a motion mode; `None` when it does
+/// neither, so a later line decides.
+fn moves_by_modal_mode(l: &ProgramLine) -> Option<bool> {
+    let mut b = gcode::Block::default();
+    if gcode::parse_line(&l.text, 0, gcode::LexRules::default(), &mut b).is_err() || b.system {
+        return None;
+    }
+    let g = |codes: &[f64]| {
+        b.words
+            .iter()
+            .any(|w| w.letter == b'G' && codes.iter().any(|c| (w.value - c).abs() < 1e-9))
+    };
+    if g(&[
+        0.0, 1.0, 2.0, 3.0, 80.0, 38.2, 38.3, 38.4, 38.5, 73.0, 81.0, 82.0, 83.0,
+    ]) {
+        return Some(false);
+    }
+    // Axis words of a non-modal command (G10, G28, G30, G92) are not a motion.
+    let axes = b
+        .words
+        .iter()
+        .any(|w| matches!(w.letter, b'X' | b'Y' | b'Z'));
+    (axes && !g(&[10.0, 28.0, 30.0, 92.0])).then_some(true)
 }
 
 /// `text` as the streamer sends it (each line cleaned, blank where dropped), so that line
@@ -336,6 +640,7 @@ pub fn canon_of(text: &str, machine: &Machine, start: DVec3) -> Result<Vec<Move>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::program::without_tool_changes;
 
     /// The moves of `program` as the controller reads it, from `start`.
     fn moves_of(program: &Program, m: &Machine, start: DVec3) -> Vec<Move> {
@@ -345,6 +650,75 @@ mod tests {
             .map(|l| l.text.clone() + "\n")
             .collect();
         canon_of(&text, m, start).unwrap()
+    }
+
+    #[test]
+    fn the_streaming_check_finds_what_the_whole_program_check_finds() {
+        let m = Machine::load("grbl-3018").unwrap();
+        let long = format!("G1X1Y{}F100", "1".repeat(90));
+        let programs = [
+            "(hdr)\nG21G90\nM3S10000\nG4P1\nG0Z5\nG0X1Y1\nG1Z-1F200\nG2X11Y1I5J0\nG1X20\nG0Z5\nM5\nM30\n",
+            "G0 X1\nG0 G1 X2\nG0 X3\n",
+            "G21\nG0X0Y0\nG0X5000\nG0X0\n",
+            "T2 M6\nG0X1\nM6\nG1X2F100\n",
+            &long,
+            "",
+            "M3S1000\nG4P0.5\n",
+            "G20\nG0X1Y1\nG1X2F10\nG91\nG1X1Y1\n$H\nG90G0X0\n",
+        ];
+        for text in programs {
+            for strip in [false, true] {
+                let checked = if strip {
+                    without_tool_changes(text).0
+                } else {
+                    text.to_string()
+                };
+                let whole = preflight(&checked, &m).unwrap();
+                let s = preflight_reader(text.as_bytes(), &m, strip).unwrap();
+                assert_eq!(s.diagnostics, whole.diagnostics, "{text:?}");
+                assert_eq!(s.error_count + s.warning_count, whole.diagnostics.len());
+                assert_eq!(s.too_long, whole.too_long, "{text:?}");
+                assert_eq!(s.too_large, whole.too_large, "{text:?}");
+                assert!((s.planned_s - whole.planned_s).abs() < 1e-9, "{text:?}");
+                assert_eq!(s.lines, whole.program.len(), "{text:?}");
+                assert_eq!(s.bytes, whole.program.bytes(), "{text:?}");
+                assert_eq!(s.is_clean(), whole.is_clean());
+                assert_eq!(
+                    s.first_error(None).map(|e| e.to_string()),
+                    whole.first_error(None).map(|e| e.to_string())
+                );
+                let m6 = Program::from_text(text)
+                    .lines
+                    .iter()
+                    .filter(|l| l.tool_change.is_some())
+                    .count();
+                assert_eq!(s.tool_changes, m6);
+            }
+        }
+        // A line that is not text is an error naming it.
+        let e = preflight_reader(&b"G0X1\nG0X\xff\n"[..], &m, false).unwrap_err();
+        assert!(e.to_string().contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn a_resume_streamed_from_a_reader_counts_its_lines_and_starts_at_the_point() {
+        use crate::control::source::WithLen;
+        let m = Machine::load("grbl-3018").unwrap();
+        let text = "G21G90\nG0Z5\nG0X0Y0\nG1Z-1F100\nG2X10Y0I5J0\nM0\nX0Y0I-5J0\nG1X3\n";
+        let n = Program::from_text(text).len();
+        for from in 0..=n {
+            let src = ReaderSource::new(text.as_bytes(), None).with_len(n);
+            let mut r = resume_source(src, from, &m, &ResumeOptions::default()).unwrap();
+            assert_eq!(r.origin_start(), from);
+            let hint = r.len_hint();
+            let lines = crate::control::source::collect(&mut r).unwrap();
+            assert_eq!(hint, Some(lines.len()));
+            // The program's own lines from the resume point on, numbered as in the file.
+            let own: Vec<_> = lines.iter().filter_map(|l| l.origin).collect();
+            assert_eq!(own, (from..n).collect::<Vec<_>>());
+        }
+        let e = resume_program(text, 99, &m, &ResumeOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("8 lines"), "{e}");
     }
 
     #[test]

@@ -167,6 +167,132 @@ fn word_spans(text: &str, letter: char) -> impl Iterator<Item = (usize, usize, f
     })
 }
 
+/// Numbers lines as they come, in program order: each its index in the program
+/// (`origin`), and an `M6` without a `T` word the tool selected last (RS274/NGC).
+#[derive(Debug, Clone, Default)]
+pub struct Numbering {
+    next: usize,
+    selected: u32,
+}
+
+impl Numbering {
+    /// Numbering that starts at index `first`.
+    pub fn starting_at(first: usize) -> Numbering {
+        Numbering {
+            next: first,
+            selected: 0,
+        }
+    }
+    /// Gives `l` the next index and completes its tool change.
+    pub fn number(&mut self, l: &mut ProgramLine) {
+        l.origin = Some(self.next);
+        self.next += 1;
+        if let Some(t) = word_value(&l.text, 'T').filter(|_| !l.text.starts_with('$')) {
+            self.selected = t.max(0.0) as u32;
+        }
+        if l.tool_change == Some(0) {
+            l.tool_change = Some(self.selected);
+        }
+    }
+}
+
+/// Whether each line, taken in program order, certainly and whether it likely puts a
+/// block in Grbl's planner (read as Grbl 1.1 reads it), from the interpreter state carried
+/// from line to line: a streamer classifies lines as they enter its window, and the answers
+/// are those of the whole program ([`Program::planner_blocks`]).
+///
+/// *Certain*: a straight or arc move that steps at least one axis by
+/// [`MIN_CERTAIN_STEP_MM`] from a position the program has fixed. This is a lower
+/// bound for counting back from the last answered line which lines a planner with n
+/// blocks may still hold, so it must never say true for a line that adds nothing:
+/// - a move to where the tool already is adds no block (`plan_buffer_line` returns
+///   `PLAN_EMPTY_BLOCK` when no axis steps);
+/// - an axis whose position the program has not yet set (its first absolute word, or
+///   any word in G91, or after homing, `$` commands, G28/G30/G38/G53, or a change of
+///   coordinate system, G92 or tool length offset — the controller's offsets are its
+///   own) moves by an unknown amount;
+/// - spindle starts, dwells and the like add no block: Grbl waits for the planner to
+///   empty before it answers them;
+/// - a rejected line adds nothing.
+///
+/// *Likely*: the best guess for showing which line runs: any move the program's own
+/// reading says steps an axis (its start taken as work zero where the program has not
+/// said), a jog or homing, a probing or return move. It may be wrong either way, so it
+/// is for display only, never for what a journal calls done.
+pub struct BlockClassifier {
+    interp: gcode::Interpreter,
+    known: [bool; 3],
+    moves: Vec<Move>,
+    line: u32,
+}
+
+impl Default for BlockClassifier {
+    fn default() -> Self {
+        BlockClassifier::new()
+    }
+}
+
+impl BlockClassifier {
+    /// A classifier at the start of a program.
+    pub fn new() -> BlockClassifier {
+        let mut o = gcode::Options::new(gcode::Dialect::Grbl);
+        o.comments = false;
+        BlockClassifier {
+            interp: gcode::Interpreter::new(o),
+            known: [false; 3],
+            moves: Vec::new(),
+            line: 0,
+        }
+    }
+
+    /// What the next line (cleaned) does to the planner.
+    pub fn classify(&mut self, text: &str) -> LineBlocks {
+        self.line = self.line.wrapping_add(1);
+        if text.starts_with('$') {
+            self.known = [false; 3];
+            let likely = text.starts_with("$J=") || text.starts_with("$H");
+            return LineBlocks {
+                certain: false,
+                likely,
+            };
+        }
+        let before = self.interp.state().position;
+        let frame = frame_of(self.interp.state());
+        self.moves.clear();
+        let read = self.interp.line_into(self.line, text, &mut self.moves);
+        // Warnings are the pre-flight check's business; dropped so they do not pile up.
+        drop(self.interp.take_warnings());
+        if read.is_err() {
+            return LineBlocks::default();
+        }
+        let st = self.interp.state();
+        let returns = [28.0, 30.0, 38.2, 38.3, 38.4, 38.5]
+            .into_iter()
+            .any(|g| has_value(text, 'G', g));
+        let reframed = returns || frame != frame_of(st) || has_word(text, 'G', 53);
+        let (mut certain, mut likely) = (false, returns);
+        let mut from = before;
+        for m in &self.moves {
+            let to = match m {
+                Move::Rapid { to } | Move::Linear { to, .. } | Move::Arc { to, .. } => *to,
+                _ => continue,
+            };
+            let steps = |a: usize| (to[a] - from[a]).abs() >= MIN_CERTAIN_STEP_MM;
+            likely |= (0..3).any(steps);
+            certain |= !reframed && (0..3).any(|a| self.known[a] && steps(a));
+            from = to;
+        }
+        if reframed {
+            self.known = [false; 3];
+        } else if st.distance == gcode::Distance::Absolute {
+            for (a, letter) in ['X', 'Y', 'Z'].into_iter().enumerate() {
+                self.known[a] |= word_spans(text, letter).next().is_some();
+            }
+        }
+        LineBlocks { certain, likely }
+    }
+}
+
 impl Program {
     /// Cleans every line of `text`, dropping those left empty.
     pub fn from_text(text: &str) -> Program {
@@ -201,91 +327,17 @@ impl Program {
         .renumbered()
     }
     fn renumbered(mut self) -> Program {
-        // An M6 without a T word changes to the tool selected last (RS274/NGC).
-        let mut selected = 0;
-        for (i, l) in self.lines.iter_mut().enumerate() {
-            l.origin = Some(i);
-            if let Some(t) = word_value(&l.text, 'T').filter(|_| !l.text.starts_with('$')) {
-                selected = t.max(0.0) as u32;
-            }
-            if l.tool_change == Some(0) {
-                l.tool_change = Some(selected);
-            }
+        let mut n = Numbering::default();
+        for l in &mut self.lines {
+            n.number(l);
         }
         self
     }
     /// For each line, whether it certainly and whether it likely puts a block in Grbl's
-    /// planner (read as Grbl 1.1 reads it).
-    ///
-    /// *Certain*: a straight or arc move that steps at least one axis by
-    /// [`MIN_CERTAIN_STEP_MM`] from a position the program has fixed. This is a lower
-    /// bound for counting back from the last answered line which lines a planner with n
-    /// blocks may still hold, so it must never say true for a line that adds nothing:
-    /// - a move to where the tool already is adds no block (`plan_buffer_line` returns
-    ///   `PLAN_EMPTY_BLOCK` when no axis steps);
-    /// - an axis whose position the program has not yet set (its first absolute word, or
-    ///   any word in G91, or after homing, `$` commands, G28/G30/G38/G53, or a change of
-    ///   coordinate system, G92 or tool length offset — the controller's offsets are its
-    ///   own) moves by an unknown amount;
-    /// - spindle starts, dwells and the like add no block: Grbl waits for the planner to
-    ///   empty before it answers them;
-    /// - a rejected line adds nothing.
-    ///
-    /// *Likely*: the best guess for showing which line runs: any move the program's own
-    /// reading says steps an axis (its start taken as work zero where the program has not
-    /// said), a jog or homing, a probing or return move. It may be wrong either way, so it
-    /// is for display only, never for what a journal calls done.
+    /// planner (read as Grbl 1.1 reads it): [`BlockClassifier`] over every line.
     pub fn planner_blocks(&self) -> Vec<LineBlocks> {
-        let mut o = gcode::Options::new(gcode::Dialect::Grbl);
-        o.comments = false;
-        let mut interp = gcode::Interpreter::new(o);
-        let mut known = [false; 3];
-        let mut out = Vec::with_capacity(self.lines.len());
-        let mut moves = Vec::new();
-        for (i, l) in self.lines.iter().enumerate() {
-            if l.text.starts_with('$') {
-                known = [false; 3];
-                let likely = l.text.starts_with("$J=") || l.text.starts_with("$H");
-                out.push(LineBlocks {
-                    certain: false,
-                    likely,
-                });
-                continue;
-            }
-            let before = interp.state().position;
-            let frame = frame_of(interp.state());
-            moves.clear();
-            if interp.line_into(i as u32 + 1, &l.text, &mut moves).is_err() {
-                out.push(LineBlocks::default());
-                continue;
-            }
-            let st = interp.state();
-            let returns = [28.0, 30.0, 38.2, 38.3, 38.4, 38.5]
-                .into_iter()
-                .any(|g| has_value(&l.text, 'G', g));
-            let reframed = returns || frame != frame_of(st) || has_word(&l.text, 'G', 53);
-            let (mut certain, mut likely) = (false, returns);
-            let mut from = before;
-            for m in &moves {
-                let to = match m {
-                    Move::Rapid { to } | Move::Linear { to, .. } | Move::Arc { to, .. } => *to,
-                    _ => continue,
-                };
-                let steps = |a: usize| (to[a] - from[a]).abs() >= MIN_CERTAIN_STEP_MM;
-                likely |= (0..3).any(steps);
-                certain |= !reframed && (0..3).any(|a| known[a] && steps(a));
-                from = to;
-            }
-            if reframed {
-                known = [false; 3];
-            } else if st.distance == gcode::Distance::Absolute {
-                for (a, letter) in ['X', 'Y', 'Z'].into_iter().enumerate() {
-                    known[a] |= word_spans(&l.text, letter).next().is_some();
-                }
-            }
-            out.push(LineBlocks { certain, likely });
-        }
-        out
+        let mut c = BlockClassifier::new();
+        self.lines.iter().map(|l| c.classify(&l.text)).collect()
     }
     /// Number of lines.
     pub fn len(&self) -> usize {

@@ -4,6 +4,7 @@
 use crate::control::journal::{Journal, Record};
 use crate::control::program::Program;
 use crate::control::protocol::{realtime, LineSplitter, Response, StatusReport};
+use crate::control::source::{LineSource, ProgramSource};
 use crate::control::streamer::{self, Command, Event, StreamConfig, StreamCore, Summary};
 use crate::control::transport::Link;
 use crate::error::{Error, Result};
@@ -119,18 +120,29 @@ pub fn stream(
     commands: Option<&Receiver<Command>>,
     progress: &Progress,
     on_event: &mut dyn FnMut(&StreamCore, &Event),
-) -> Result<(Summary, Program)> {
+) -> Result<Summary> {
+    let source = Box::new(ProgramSource::new(program));
+    stream_source(link, source, opts, commands, progress, on_event)
+}
+
+/// [`stream`] of the lines `source` gives, read as they are needed (a file streamed in
+/// memory that does not grow with it).
+pub fn stream_source(
+    link: &mut dyn Link,
+    source: Box<dyn LineSource>,
+    opts: &StreamOptions,
+    commands: Option<&Receiver<Command>>,
+    progress: &Progress,
+    on_event: &mut dyn FnMut(&StreamCore, &Event),
+) -> Result<Summary> {
+    let lines = source.len_hint().unwrap_or(0);
     let mut journal = match &opts.journal {
         Some(p) if opts.append_journal => Some(Journal::append(p)?),
-        Some(p) => Some(Journal::create(
-            p,
-            opts.program_path.as_deref(),
-            program.len(),
-        )?),
+        Some(p) => Some(Journal::create(p, opts.program_path.as_deref(), lines)?),
         None => None,
     };
-    progress.start(program.len() as u64);
-    let mut core = StreamCore::new(program, opts.config.clone());
+    progress.start(lines as u64);
+    let mut core = StreamCore::from_source(source, opts.config.clone());
     let mut handler = |core: &StreamCore, ev: &Event| -> Result<()> {
         if let Some(j) = journal.as_mut() {
             if let Some(r) = Record::for_event(core, ev) {
@@ -143,9 +155,7 @@ pub fn stream(
         on_event(core, ev);
         Ok(())
     };
-    let summary = streamer::run(link, &mut core, commands, &mut handler, opts.limit)?;
-    let program = core.program().clone();
-    Ok((summary, program))
+    streamer::run(link, &mut core, commands, &mut handler, opts.limit)
 }
 
 /// Checks that a journal file path can be created next to `program`: `part.nc` →

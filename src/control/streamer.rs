@@ -11,11 +11,12 @@
 //! unanswered lines plus its own fit. Settings, `$` commands and coordinate writes go
 //! alone (send-and-wait). Every `ok`/`error` answers the oldest unanswered line.
 
-use crate::control::program::{LineBlocks, Program};
+use crate::control::program::{BlockClassifier, Program, ProgramLine};
 use crate::control::protocol::{
     alarm_text, error_text, needs_sync, realtime, LineSplitter, MachineState, Response,
     StatusReport, StatusTracker,
 };
+use crate::control::source::{LineSource, ProgramSource};
 use crate::control::transport::Link;
 use crate::error::{Error, ErrorKind, Result};
 use std::collections::VecDeque;
@@ -117,6 +118,8 @@ pub enum Fault {
     NotReady(String),
     /// The operator stopped the job.
     Stopped,
+    /// The program could not be read on (its file failed or changed under the stream).
+    Program(String),
 }
 
 impl std::fmt::Display for Fault {
@@ -143,6 +146,7 @@ impl std::fmt::Display for Fault {
             Fault::Unresponsive => write!(f, "the controller stopped answering"),
             Fault::NotReady(m) => write!(f, "controller not ready: {m}"),
             Fault::Stopped => write!(f, "stopped by the operator"),
+            Fault::Program(m) => write!(f, "the program could not be read on: {m}"),
         }
     }
 }
@@ -155,12 +159,14 @@ pub enum Outcome {
 }
 
 impl Outcome {
-    /// The exit code `swarf send` ends with: 0 done, 3 the controller rejected a line, raised
-    /// an alarm or was not ready, 4 the link or the controller failed (lost answer,
-    /// spontaneous reset, vanished port, silence), 5 stopped by the operator.
+    /// The exit code `swarf send` ends with: 0 done, 1 the program could not be read on,
+    /// 3 the controller rejected a line, raised an alarm or was not ready, 4 the link or the
+    /// controller failed (lost answer, spontaneous reset, vanished port, silence), 5 stopped
+    /// by the operator.
     pub fn exit_code(&self) -> i32 {
         match self {
             Outcome::Completed => 0,
+            Outcome::Failed(Fault::Program(_)) => 1,
             Outcome::Failed(Fault::Rejected { .. } | Fault::Alarm(_) | Fault::NotReady(_)) => 3,
             Outcome::Failed(Fault::Stopped) => 5,
             Outcome::Failed(_) => 4,
@@ -211,8 +217,16 @@ pub enum Event {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Inflight {
-    Line { idx: usize, len: usize },
-    Control { len: usize },
+    /// Program line `idx`: its bytes, whether it goes alone (send-and-wait) and its dwell.
+    Line {
+        idx: usize,
+        len: usize,
+        sync: bool,
+        dwell_s: f64,
+    },
+    Control {
+        len: usize,
+    },
 }
 
 impl Inflight {
@@ -251,12 +265,75 @@ enum Phase {
     Done(Outcome),
 }
 
+/// Answered lines the streamer keeps after their answer, for a caller that looks back at
+/// them ([`StreamCore::line`]: the `M0` a program pause stopped at).
+pub const HISTORY_LINES: usize = 64;
+
+/// What is known of the lines before one line: the source line of the last of them and
+/// the original program's index after the last that has one — what the journal says when
+/// that line is the first not certainly executed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Before {
+    source_line: Option<usize>,
+    origin_end: Option<usize>,
+}
+
+impl Before {
+    /// What is known of the lines up to and including `l`, which `self` precedes.
+    fn after(self, l: &ProgramLine) -> Before {
+        Before {
+            source_line: Some(l.source_line),
+            origin_end: l.origin.map(|o| o + 1).or(self.origin_end),
+        }
+    }
+}
+
+/// A line in the streamer's window.
+#[derive(Debug, Clone)]
+struct Held {
+    line: ProgramLine,
+    before: Before,
+}
+
+/// A line that adds a planner block (surely or likely), remembered for counting back
+/// over `Bf:` after the line itself has left the window.
+#[derive(Debug, Clone, Copy)]
+struct Mark {
+    idx: usize,
+    before: Before,
+}
+
 /// The streamer's logic, free of I/O. Times are seconds on any monotonic clock.
+///
+/// Lines come from a [`LineSource`] as they are needed and only a window of them is held:
+/// the last [`HISTORY_LINES`] answered, those in flight and the next to send. Which of the
+/// earlier lines add planner blocks is kept as two short lists of marks (surely and likely
+/// adding lines, at most `planner_blocks + prepared_blocks` of each before the last answered
+/// line), which is all that counting back over `Bf:` needs, so memory does not grow with the
+/// program.
 pub struct StreamCore {
     cfg: StreamConfig,
-    program: Program,
-    /// [`Program::planner_blocks`] of `program`.
-    blocks: Vec<LineBlocks>,
+    source: Box<dyn LineSource>,
+    /// Lines `base .. base + window.len()`.
+    window: VecDeque<Held>,
+    base: usize,
+    /// The source has given its last line.
+    exhausted: bool,
+    /// What is known of the lines before the next to come from the source.
+    before_next: Before,
+    /// Classifies lines as they enter the window ([`Program::planner_blocks`]'s answers).
+    classifier: BlockClassifier,
+    /// Lines that surely add a block, ascending; none at or after a rejected line.
+    certain_marks: VecDeque<Mark>,
+    /// Lines that likely add a block, ascending; rejected lines removed.
+    likely_marks: VecDeque<Mark>,
+    /// What is known of the lines before the first not answered, and before the first not
+    /// certainly executed.
+    acked_before: Before,
+    executed_before: Before,
+    origin_start: usize,
+    total: Option<usize>,
+    max_window: usize,
     rx_buffer: usize,
     planner_blocks: usize,
     phase: Phase,
@@ -284,20 +361,40 @@ pub struct StreamCore {
     max_inflight_bytes: usize,
     started: Option<f64>,
     rejected: Vec<(usize, u8)>,
+    /// The first rejected line and what is known of the lines before it.
+    first_rejected: Option<(usize, Before)>,
+    /// The source line of the line whose rejection stopped the stream.
+    fault_line: Option<usize>,
     /// A tool-change line the stream waits at, and the one the operator released.
     tool_wait: Option<usize>,
     tool_released: Option<usize>,
 }
 
 impl StreamCore {
-    /// A streamer for `program`.
+    /// A streamer for `program` (held in memory by the caller if it wants to show it).
     pub fn new(program: Program, cfg: StreamConfig) -> StreamCore {
+        StreamCore::from_source(Box::new(ProgramSource::new(program)), cfg)
+    }
+
+    /// A streamer for the lines `source` gives, read as they are needed.
+    pub fn from_source(source: Box<dyn LineSource>, cfg: StreamConfig) -> StreamCore {
         StreamCore {
             rx_buffer: cfg.rx_buffer,
             planner_blocks: cfg.planner_blocks,
             cfg,
-            blocks: program.planner_blocks(),
-            program,
+            origin_start: source.origin_start(),
+            total: source.len_hint(),
+            source,
+            window: VecDeque::new(),
+            base: 0,
+            exhausted: false,
+            before_next: Before::default(),
+            classifier: BlockClassifier::new(),
+            certain_marks: VecDeque::new(),
+            likely_marks: VecDeque::new(),
+            acked_before: Before::default(),
+            executed_before: Before::default(),
+            max_window: 0,
             phase: Phase::Hello { since: f64::NAN },
             next: 0,
             acked: 0,
@@ -320,14 +417,37 @@ impl StreamCore {
             max_inflight_bytes: 0,
             started: None,
             rejected: Vec::new(),
+            first_rejected: None,
+            fault_line: None,
             tool_wait: None,
             tool_released: None,
         }
     }
 
-    /// The program being streamed.
-    pub fn program(&self) -> &Program {
-        &self.program
+    /// Program line `idx`, while the streamer holds it: from [`HISTORY_LINES`] before the
+    /// first unanswered line (and any line the events last taken name, but for
+    /// [`Event::Running`]) to the next to send.
+    pub fn line(&self, idx: usize) -> Option<&ProgramLine> {
+        idx.checked_sub(self.base)
+            .and_then(|i| self.window.get(i))
+            .map(|h| &h.line)
+    }
+    /// Lines in the program, when the source knows (else those read so far, once it ended).
+    pub fn total_lines(&self) -> Option<usize> {
+        self.total
+            .or_else(|| self.exhausted.then_some(self.base + self.window.len()))
+    }
+    /// Lines held now.
+    pub fn window_len(&self) -> usize {
+        self.window.len()
+    }
+    /// Most lines ever held at once (the bound memory depends on).
+    pub fn max_window_len(&self) -> usize {
+        self.max_window
+    }
+    /// Planner-block marks held now (surely and likely adding lines).
+    pub fn marks_len(&self) -> usize {
+        self.certain_marks.len() + self.likely_marks.len()
     }
     /// Lines answered so far (ok or error).
     pub fn acked(&self) -> usize {
@@ -340,6 +460,10 @@ impl StreamCore {
     /// The first `n` lines are certainly executed.
     pub fn executed(&self) -> usize {
         self.executed
+    }
+    /// The source line of the last line certainly executed, if any.
+    pub fn last_executed_line(&self) -> Option<usize> {
+        self.executed_before.source_line
     }
     /// Bytes written (program and control lines and real-time bytes).
     pub fn bytes_sent(&self) -> u64 {
@@ -368,24 +492,77 @@ impl StreamCore {
             _ => None,
         }
     }
-    /// Takes the events since the last call.
+    /// Takes the events since the last call. The lines they name stay readable through
+    /// [`StreamCore::line`] until the next call.
     pub fn take_events(&mut self) -> Vec<Event> {
-        std::mem::take(&mut self.events)
+        let events = std::mem::take(&mut self.events);
+        let named = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Sent { idx }
+                | Event::Acked { idx }
+                | Event::Rejected { idx, .. }
+                | Event::ToolChange { idx, .. } => Some(*idx),
+                _ => None,
+            })
+            .min();
+        let keep = self
+            .acked
+            .saturating_sub(HISTORY_LINES)
+            .min(named.unwrap_or(usize::MAX));
+        while self.base < keep && !self.window.is_empty() {
+            self.window.pop_front();
+            self.base += 1;
+        }
+        self.prune_marks();
+        events
     }
     /// Lines the program's journal numbering calls certainly executed (the original
     /// program's index of the first line not certainly executed).
     pub fn executed_origin(&self) -> usize {
-        self.program.lines[..self.executed]
-            .iter()
-            .rev()
-            .find_map(|l| l.origin.map(|o| o + 1))
-            .unwrap_or_else(|| {
-                self.program
-                    .lines
-                    .iter()
-                    .find_map(|l| l.origin)
-                    .unwrap_or(self.program.starts_at)
-            })
+        self.executed_before.origin_end.unwrap_or(self.origin_start)
+    }
+
+    /// Makes line `idx` (at most the next line to come) held, reading it from the source;
+    /// false when the program has no such line. A source that fails stops the stream.
+    fn fetch(&mut self, now: f64, idx: usize) -> bool {
+        while self.base + self.window.len() <= idx {
+            if self.exhausted {
+                return false;
+            }
+            match self.source.next_line() {
+                Ok(Some(line)) => {
+                    let i = self.base + self.window.len();
+                    let before = self.before_next;
+                    self.before_next = before.after(&line);
+                    let blocks = self.classifier.classify(&line.text);
+                    if blocks.likely {
+                        self.likely_marks.push_back(Mark { idx: i, before });
+                    }
+                    if blocks.certain && self.first_rejected.is_none() {
+                        self.certain_marks.push_back(Mark { idx: i, before });
+                    }
+                    self.window.push_back(Held { line, before });
+                    self.max_window = self.max_window.max(self.window.len());
+                }
+                Ok(None) => {
+                    self.exhausted = true;
+                    self.total = Some(self.base + self.window.len());
+                }
+                Err(e) => {
+                    self.exhausted = true;
+                    if !matches!(self.phase, Phase::Done(_) | Phase::Stopping { .. }) {
+                        self.begin_stop(now, Fault::Program(e.to_string()));
+                    }
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    fn held(&self, idx: usize) -> &Held {
+        &self.window[idx - self.base]
     }
 
     /// An operator command.
@@ -402,8 +579,8 @@ impl StreamCore {
             Command::Realtime(b) => self.urgent.push(b),
             Command::Continue => {
                 if let Phase::ToolChange { idx } = self.phase {
-                    let text = self.program.lines[idx].without_tool_change();
-                    self.program.lines[idx].text = text;
+                    let held = &mut self.window[idx - self.base];
+                    held.line.text = held.line.without_tool_change();
                     self.tool_released = Some(idx);
                     self.tool_wait = None;
                     self.status_after_answer = false;
@@ -558,12 +735,25 @@ impl StreamCore {
             },
             Inflight::Line { idx, .. } => {
                 self.acked = idx + 1;
+                let held = self.held(idx);
+                let (before, source_line) = (held.before, held.line.source_line);
+                self.acked_before = before.after(&held.line);
                 match error {
                     None => self.events.push(Event::Acked { idx }),
                     Some(code) => {
                         self.events.push(Event::Rejected { idx, code });
                         self.rejected.push((idx, code));
+                        // A rejected line adds nothing, and from it on the program's own
+                        // idea of where each move starts no longer holds.
+                        self.likely_marks.retain(|m| m.idx != idx);
+                        if self.first_rejected.is_none() {
+                            self.first_rejected = Some((idx, before));
+                            while self.certain_marks.back().is_some_and(|m| m.idx >= idx) {
+                                self.certain_marks.pop_back();
+                            }
+                        }
                         if self.cfg.stop_on_error && !matches!(self.phase, Phase::Stopping { .. }) {
+                            self.fault_line = Some(source_line);
                             let in_controller = self.inflight.len();
                             self.begin_stop(
                                 now,
@@ -576,7 +766,11 @@ impl StreamCore {
                         }
                     }
                 }
-                if self.acked == self.program.len() && matches!(self.phase, Phase::Streaming) {
+                if matches!(self.phase, Phase::Streaming)
+                    && self.acked == self.next
+                    && !self.fetch(now, self.next)
+                    && matches!(self.phase, Phase::Streaming)
+                {
                     self.phase = Phase::Draining;
                     self.urgent.push(realtime::STATUS);
                 }
@@ -584,22 +778,44 @@ impl StreamCore {
         }
     }
 
-    /// Counting back from the last answered line, the index before which `blocks` lines
-    /// that `adds_block` says add a planner block lie (never below `floor`).
+    /// Counting back from the last answered line over `marks` (the lines that add a
+    /// block, ascending), the index before which `blocks` of them lie and what is known of
+    /// the lines before it; `floor` (with `at_floor`) when fewer lie between it and the
+    /// last answered line.
     fn before_blocks(
         &self,
+        marks: &VecDeque<Mark>,
         blocks: usize,
         floor: usize,
-        adds_block: impl Fn(usize) -> bool,
-    ) -> usize {
-        let (mut at, mut k) = (self.acked, blocks);
-        while k > 0 && at > floor {
-            at -= 1;
-            if adds_block(at) {
-                k -= 1;
+        at_floor: Before,
+    ) -> (usize, Before) {
+        if blocks == 0 {
+            return (self.acked.max(floor), self.acked_before);
+        }
+        let mut k = blocks;
+        for m in marks.iter().rev().skip_while(|m| m.idx >= self.acked) {
+            if m.idx < floor {
+                break;
+            }
+            k -= 1;
+            if k == 0 {
+                return (m.idx, m.before);
             }
         }
-        at
+        (floor, at_floor)
+    }
+
+    /// Drops the marks no count back can reach: those before the certain count, and all
+    /// but the last `planner_blocks + prepared_blocks` before the last answered line.
+    fn prune_marks(&mut self) {
+        let keep = self.planner_blocks + self.cfg.prepared_blocks;
+        let (acked, executed) = (self.acked, self.executed);
+        for marks in [&mut self.certain_marks, &mut self.likely_marks] {
+            let answered = marks.iter().take_while(|m| m.idx < acked).count();
+            let drop = answered.saturating_sub(keep);
+            let below = marks.iter().take_while(|m| m.idx < executed).count();
+            marks.drain(..drop.max(below));
+        }
     }
 
     fn on_status(&mut self, now: f64, s: StatusReport) {
@@ -638,15 +854,18 @@ impl StreamCore {
         };
         // A rejected line left the controller's position where it was, so from it on the
         // program's own idea of where each move starts (which says which lines surely add
-        // a block) no longer holds.
-        let first_rejected = self.rejected.iter().map(|&(i, _)| i).min();
-        let mut certain = self.before_blocks(in_planner, 0, |i| {
-            self.blocks[i].certain && first_rejected.is_none_or(|f| i < f)
-        });
+        // a block) no longer holds: no line from it on is a certain mark. Counting below
+        // the certain count would change nothing, so it is the floor.
+        let (mut certain, mut before) = self.before_blocks(
+            &self.certain_marks,
+            in_planner,
+            self.executed,
+            self.executed_before,
+        );
         // A rejected line did nothing: a resume must start at it, not after it.
-        if let Some(&(first, _)) = self.rejected.first() {
-            if self.cfg.stop_on_error {
-                certain = certain.min(first);
+        if let Some((first, at_first)) = self.first_rejected {
+            if self.cfg.stop_on_error && first < certain {
+                (certain, before) = (first, at_first);
             }
         }
         // Once a reset is on its way, or after an alarm, the planner is flushed, not
@@ -661,13 +880,17 @@ impl StreamCore {
             );
         if certain > self.executed && !flushed {
             self.executed = certain;
+            self.executed_before = before;
             self.events.push(Event::Executed { count: certain });
         }
         // The line running now, as best guessed: the first the planner is likely to hold
         // (the block that runs stays in `Bf:` until its last segments are prepared).
-        let running = self.before_blocks(counted, self.executed, |i| {
-            self.blocks[i].likely && !self.rejected.iter().any(|&(r, _)| r == i)
-        });
+        let (running, _) = self.before_blocks(
+            &self.likely_marks,
+            counted,
+            self.executed,
+            Before::default(),
+        );
         if running != self.running && !flushed {
             self.running = running;
             self.events.push(Event::Running { idx: running });
@@ -703,7 +926,7 @@ impl StreamCore {
                     && self.inflight.is_empty() =>
             {
                 let idx = self.tool_wait.expect("checked");
-                let tool = self.program.lines[idx].tool_change.unwrap_or(0);
+                let tool = self.held(idx).line.tool_change.unwrap_or(0);
                 self.phase = Phase::ToolChange { idx };
                 self.events.push(Event::ToolChange { idx, tool });
             }
@@ -747,13 +970,17 @@ impl StreamCore {
         }
     }
 
-    fn setup_step(&mut self, _now: f64, step: u8) {
+    fn setup_step(&mut self, now: f64, step: u8) {
         let in_check = self.status.last.state == Some(MachineState::Check);
         let (cmd, next) = match step {
             0 if self.cfg.query_options => ("$I", 0),
             0 | 1 if self.cfg.check_mode && !in_check => ("$C", 1),
             _ => {
-                self.phase = if self.program.is_empty() {
+                let empty = !self.fetch(now, 0);
+                if matches!(self.phase, Phase::Stopping { .. }) {
+                    return; // the source failed
+                }
+                self.phase = if empty {
                     Phase::Draining
                 } else {
                     Phase::Streaming
@@ -800,7 +1027,7 @@ impl StreamCore {
                 }
             }
             Phase::Streaming => {
-                self.fill(&mut out);
+                self.fill(now, &mut out);
                 self.watchdog(now);
                 self.poll_status(now, &mut out, self.cfg.status_interval);
             }
@@ -842,9 +1069,9 @@ impl StreamCore {
         }
     }
 
-    fn fill(&mut self, out: &mut Vec<u8>) {
-        while self.next < self.program.len() {
-            let line = &self.program.lines[self.next];
+    fn fill(&mut self, now: f64, out: &mut Vec<u8>) {
+        while self.fetch(now, self.next) {
+            let line = &self.held(self.next).line;
             if self.cfg.pause_at_tool_change
                 && line.tool_change.is_some()
                 && self.tool_released != Some(self.next)
@@ -858,9 +1085,7 @@ impl StreamCore {
             let len = line.text.len() + 1;
             let alone = self.cfg.send_and_wait || needs_sync(&line.text);
             let blocked_by_sync = self.inflight.iter().any(|i| match i {
-                Inflight::Line { idx, .. } => {
-                    self.cfg.send_and_wait || needs_sync(&self.program.lines[*idx].text)
-                }
+                Inflight::Line { sync, .. } => *sync,
                 Inflight::Control { .. } => true,
             });
             let fits = if alone {
@@ -877,6 +1102,8 @@ impl StreamCore {
             self.inflight.push_back(Inflight::Line {
                 idx: self.next,
                 len,
+                sync: alone,
+                dwell_s: line.dwell_s,
             });
             self.inflight_bytes += len;
             self.max_inflight_bytes = self.max_inflight_bytes.max(self.inflight_bytes);
@@ -893,7 +1120,7 @@ impl StreamCore {
             .inflight
             .iter()
             .filter_map(|i| match i {
-                Inflight::Line { idx, .. } => Some(self.program.lines[*idx].dwell_s),
+                Inflight::Line { dwell_s, .. } => Some(*dwell_s),
                 _ => None,
             })
             .sum();
@@ -925,6 +1152,7 @@ impl StreamCore {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
     pub outcome: Outcome,
+    /// Lines in the program (those read so far if the source never ended).
     pub lines: usize,
     pub sent: usize,
     pub acked: usize,
@@ -937,15 +1165,12 @@ pub struct Summary {
     pub rx_buffer: usize,
     pub max_inflight_bytes: usize,
     pub rejected: Vec<(usize, u8)>,
-}
-
-impl Summary {
     /// The source-file line of the last line certainly executed, if any.
-    pub fn last_executed_source_line(&self, program: &Program) -> Option<usize> {
-        self.executed
-            .checked_sub(1)
-            .map(|i| program.lines[i].source_line)
-    }
+    pub last_executed_line: Option<usize>,
+    /// The source-file line of the rejected line that stopped the stream, if one did.
+    pub fault_line: Option<usize>,
+    /// Most program lines the streamer held at once.
+    pub max_window: usize,
 }
 
 /// Drives `core` on `link` in real time until it finishes or `limit` passes (then it stops
@@ -1006,7 +1231,7 @@ pub fn summary(core: &StreamCore, elapsed: Duration) -> Summary {
             .outcome()
             .cloned()
             .unwrap_or(Outcome::Failed(Fault::Stopped)),
-        lines: core.program.len(),
+        lines: core.total_lines().unwrap_or(core.base + core.window.len()),
         sent: core.next,
         acked: core.acked,
         executed: core.executed,
@@ -1016,11 +1241,14 @@ pub fn summary(core: &StreamCore, elapsed: Duration) -> Summary {
         rx_buffer: core.rx_buffer,
         max_inflight_bytes: core.max_inflight_bytes,
         rejected: core.rejected.clone(),
+        last_executed_line: core.last_executed_line(),
+        fault_line: core.fault_line,
+        max_window: core.max_window,
     }
 }
 
 /// The error a failed summary stands for (kind Device; Cancelled for an operator stop).
-pub fn outcome_error(s: &Summary, program: &Program) -> Option<Error> {
+pub fn outcome_error(s: &Summary) -> Option<Error> {
     match &s.outcome {
         Outcome::Completed => None,
         Outcome::Failed(f) => {
@@ -1030,11 +1258,11 @@ pub fn outcome_error(s: &Summary, program: &Program) -> Option<Error> {
                 ErrorKind::Device
             };
             let mut e = Error::new(kind, f.to_string());
-            if let Fault::Rejected { idx, .. } = f {
-                e = e.at_line(program.lines[*idx].source_line);
+            if let Some(l) = s.fault_line {
+                e = e.at_line(l);
             }
             let last = s
-                .last_executed_source_line(program)
+                .last_executed_line
                 .map(|l| format!("line {l}"))
                 .unwrap_or_else(|| "none".into());
             Some(e.hint(format!(
