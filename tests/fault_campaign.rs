@@ -227,6 +227,7 @@ fn outcome_name(o: Option<&Outcome>) -> String {
             Fault::AckTimeout { .. } => "answer lost".into(),
             Fault::Unresponsive => "unresponsive".into(),
             Fault::NotReady(_) => "not ready".into(),
+            Fault::Program(_) => "program unreadable".into(),
             Fault::Stopped => "stopped".into(),
         },
     }
