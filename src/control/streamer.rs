@@ -766,13 +766,14 @@ impl StreamCore {
                         }
                     }
                 }
-                if matches!(self.phase, Phase::Streaming)
-                    && self.acked == self.next
-                    && !self.fetch(now, self.next)
-                    && matches!(self.phase, Phase::Streaming)
-                {
-                    self.phase = Phase::Draining;
-                    self.urgent.push(realtime::STATUS);
+                if matches!(self.phase, Phase::Streaming) && self.acked == self.next {
+                    // Every line sent is answered: done once the source has no more (a
+                    // source that fails has begun a stop instead).
+                    let more = self.fetch(now, self.next);
+                    if !more && matches!(self.phase, Phase::Streaming) {
+                        self.phase = Phase::Draining;
+                        self.urgent.push(realtime::STATUS);
+                    }
                 }
             }
         }
