@@ -313,3 +313,60 @@ fn a_long_program_streams_from_a_reader_in_a_bounded_window() {
     assert!(sent.iter().copied().eq(0..whole.len()));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Lines `G1X<i>F500` until `fail_at`, then a read error.
+struct FailingSource {
+    next: usize,
+    fail_at: usize,
+}
+
+impl LineSource for FailingSource {
+    fn next_line(&mut self) -> swarf::Result<Option<swarf::control::ProgramLine>> {
+        if self.next == self.fail_at {
+            return Err(
+                swarf::Error::parse("the line is not valid UTF-8 text").at_line(self.next + 1)
+            );
+        }
+        self.next += 1;
+        let mut l =
+            swarf::control::ProgramLine::new(self.next, format!("G1X{}F500", self.next % 50));
+        l.origin = Some(self.next - 1);
+        Ok(Some(l))
+    }
+}
+
+#[test]
+fn a_source_that_fails_mid_stream_stops_the_job_resumably() {
+    let m = Machine::load("grbl-3018").unwrap();
+    let dir = std::env::temp_dir().join(format!("swarf-sendmem-fail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let source = FailingSource {
+        next: 0,
+        fail_at: 300,
+    };
+    let mut core = StreamCore::from_source(Box::new(source), StreamConfig::default());
+    let events = stream(&mut core, &m, &dir.join("fail.journal"), 0);
+    let outcome = core.outcome().cloned().unwrap();
+    assert!(
+        matches!(&outcome, Outcome::Failed(swarf::control::Fault::Program(m)) if m.contains("line 301")),
+        "{outcome:?}"
+    );
+    assert_eq!(outcome.exit_code(), 1);
+    // What was read went out once, in order; nothing past the failure.
+    let sent: Vec<usize> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Sent { idx } => Some(*idx),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        sent.iter().copied().eq(0..sent.len()) && sent.len() <= 300,
+        "{sent:?}"
+    );
+    // The journal says what certainly ran, and the job stopped short of the end.
+    let st = swarf::control::JournalState::load(&dir.join("fail.journal")).unwrap();
+    assert!(!st.completed);
+    assert!(st.executed <= sent.len() && st.executed == core.executed_origin());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,6 +1,8 @@
 //! `swarf send FILE.nc --port PATH`: pre-flight check, stream with progress, summary;
 //! Ctrl-C holds the machine and asks what to do. `--resume JOURNAL` continues a stopped
-//! job with its modal state rebuilt.
+//! job with its modal state rebuilt. The file is read twice, once for the check and once as
+//! it streams, and never held whole (unless `--adapt` or `--map` rewrite it first); the
+//! ETA is the pre-flight's planned time scaled by the share of lines answered.
 //!
 //! Exit codes: 0 done, 1 bad input or failed pre-flight check, 2 usage, 3 the controller
 //! rejected a line or raised an alarm, 4 the link or controller failed (lost answer,
