@@ -545,13 +545,12 @@ fn a_pocket_within_an_area_cuts_only_the_model_pockets_there_and_stops_at_their_
     let d = dir("within");
     write_stl(&d.join("block.stl"), &feature_block());
     // Pocket A (with its island and stepped pocket) only: B, the slot and the holes are
-    // outside the area. The step-downs fall at −4, −7, −10 and −13, yet A's floor (z 12 → −9), the island's
-    // top (z 16 → −5) and S's floor (z 8 → −13) are each cut at their own height.
-    let text = format!(
-        "machine = \"grbl-3018\"\nmodel = \"block.stl\"\ntools = \"tools.toml\"\n[stock]\nmargin = [2.0, 2.0, 1.0]\n\
+    // outside the area. The step-downs fall at −4, −7, −10 and −13, yet A's floor
+    // (z 12 → −9), the island's top (z 16 → −5) and S's floor (z 8 → −13) are each cut at
+    // their own height.
+    let text = "machine = \"grbl-3018\"\nmodel = \"block.stl\"\ntools = \"tools.toml\"\n[stock]\nmargin = [2.0, 2.0, 1.0]\n\
          [[operation]]\nkind = \"pocket\"\ntool = 1\ntop = -1.0\nbottom = -13.0\nstepdown = 3.5\n\
-         within = {{ rectangle = [11.0, 11.0, 53.0, 43.0] }}\n"
-    );
+         within = { rectangle = [11.0, 11.0, 53.0, 43.0] }\n";
     std::fs::write(d.join("job.toml"), text).unwrap();
     let job = Job::load(&d.join("job.toml")).unwrap();
     let out = job.run(&Progress::none()).unwrap();
