@@ -247,9 +247,24 @@ fn a_step_on_one_side() {
 fn filleted_boss_is_a_fillet_of_its_radius() {
     for r in [2.0, 3.0, 5.0] {
         let f = rec(&filleted_boss_plate(r, 64, 8).unwrap());
+        assert!(f.pockets.is_empty() && f.holes.is_empty(), "{f:?}");
+        // The plate's top round the boss is cleared from the side: a step from the boss's
+        // top down to z 5, its area the plate less the boss's foot (its 64 chords fitted
+        // back to the circle they lie on).
+        assert_eq!(f.steps.len(), 1, "{:?}", f.steps);
+        let st = &f.steps[0];
         assert!(
-            f.pockets.is_empty() && f.steps.is_empty() && f.holes.is_empty(),
-            "{f:?}"
+            near(st.floor, 5.0, 1e-9) && near(st.top, 15.0, 1e-6),
+            "{st:?}"
+        );
+        assert!(
+            near(
+                st.region.area(),
+                2400.0 - std::f64::consts::PI * 100.0,
+                0.05
+            ),
+            "{}",
+            st.region.area()
         );
         assert_eq!(f.surfaces.len(), 1, "{:?}", f.surfaces);
         let s = &f.surfaces[0];

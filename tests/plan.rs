@@ -594,3 +594,62 @@ fn a_pocket_within_an_area_cuts_only_the_model_pockets_there_and_stops_at_their_
     .unwrap();
     assert_eq!(o.verification.unwrap().gouge_count, 0);
 }
+
+#[test]
+fn a_filleted_boss_is_planned_with_a_ball_finish_and_cut_to_the_scallop() {
+    let d = dir("boss");
+    // The boss plate: 60 × 40 × 5, a D20 boss to z 15 whose top edge is rounded R3.
+    let mesh = swarf::geom::extrude::filleted_boss_plate(3.0, 96, 8).unwrap();
+    write_stl(&d.join("boss.stl"), &mesh);
+    let opts = PlanOptions {
+        tools: d.join("tools.toml").to_string_lossy().into_owned(),
+        ..PlanOptions::default()
+    };
+    let out = d.join("job.toml");
+    let p = plan(&d.join("boss.stl"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let fillets: Vec<_> = p
+        .features
+        .surfaces
+        .iter()
+        .filter(|s| s.kind == swarf::plan::features::SurfaceKind::Fillet)
+        .collect();
+    assert_eq!(fillets.len(), 1, "{:?}", p.features.surfaces);
+    // The plate round the boss is a step open to every side; the fillet takes the 6 mm
+    // ball (radius 3, no larger than the fillet's).
+    let kinds: Vec<(&str, u32)> = p
+        .spec
+        .operation
+        .iter()
+        .map(|o| (o.kind.as_str(), o.tool))
+        .collect();
+    assert!(kinds.contains(&("steep_shallow", 4)), "{kinds:?}");
+    assert_eq!(kinds.last(), Some(&("profile", 1)));
+    p.spec.save(&out).unwrap();
+    let part = Job::load(&out).unwrap().model.clone().unwrap();
+    let (_, v) = run_and_verify(&out, &part, 0.2);
+    assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
+    // Besides the four tabs, the vertical dexels see single cells on the fillet's steep
+    // foot, where it turns vertical into the boss's wall: a cut surface a hundredth of a
+    // millimetre off sideways reads there as a tenth in height.
+    let outline = Region::rectangle(DVec2::splat(2.0), DVec2::new(62.0, 42.0));
+    let (tabs, foot): (Vec<_>, Vec<_>) = v
+        .leftovers
+        .iter()
+        .partition(|l| outline.boundary_distance(DVec2::new(l.position[0], l.position[1])) < 4.0);
+    assert_eq!(tabs.len(), 4, "{tabs:?}");
+    for l in &foot {
+        let r = DVec2::new(l.position[0], l.position[1]).distance(DVec2::new(32.0, 22.0));
+        assert!(
+            (9.0..=10.2).contains(&r)
+                && l.position[2] < -3.0
+                && l.area_mm2 <= 0.08
+                && l.thickness_mm < 0.15,
+            "leftover {l:?} is neither a tab nor a cell on the fillet's foot"
+        );
+    }
+    assert!(
+        v.leftover_count < v.config.max_listed,
+        "{} leftovers",
+        v.leftover_count
+    );
+}

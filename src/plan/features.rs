@@ -114,7 +114,8 @@ pub struct Slot {
 /// A step cut from the side of the part.
 #[derive(Debug, Clone)]
 pub struct Step {
-    /// The area removed, in plan (it reaches the outline).
+    /// The area removed, in plan (it reaches the outline), as it is just above the floor:
+    /// clear of whatever stands on the floor at every height.
     pub region: Region,
     pub top: f64,
     pub floor: f64,

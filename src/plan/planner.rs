@@ -741,40 +741,14 @@ impl Planner<'_> {
             ),
             _ => format!("{} is the smallest ball end mill", describe(t)),
         };
-        if s.kind == SurfaceKind::Freeform {
-            self.freeform(s, t, &label, &why);
-            return;
-        }
-        let area = s.region.offset(t.cutter.radius());
-        for (k, face) in area.faces().into_iter().enumerate() {
-            let mut o = op(
-                "raster",
-                t,
-                match k {
-                    0 => format!("finish {label}"),
-                    _ => format!("finish {label} ({})", k + 1),
-                },
-                format!(
-                    "{label} from Z {} to {}: {why}; lines spaced for a {} mm scallop",
-                    mm(s.z_min),
-                    mm(s.z_max),
-                    mm(SCALLOP)
-                ),
-            );
-            set(
-                &mut o,
-                "region",
-                points(&face.outer.to_polyline(self.ctx.tolerance)),
-            );
-            set(&mut o, "scallop_height", SCALLOP);
-            self.push(o);
-        }
+        self.finish_3d(s, t, &label, &why);
     }
 
-    /// A freeform area: z-level roughing with the largest end mill that reaches (where
-    /// its relief is more than the ball should take at once), then steep-and-shallow
-    /// finishing with the ball `t` over its bounds.
-    fn freeform(&mut self, s: &Surface3d, t: &Tool, label: &str, why: &str) {
+    /// A 3D area finished by steep-and-shallow with the ball `t` over its bounds
+    /// (waterlines where it is steep, as a fillet is where it meets its wall); a freeform
+    /// one first roughed by z-level with the largest end mill that reaches, where its
+    /// relief is more than the ball should take at once.
+    fn finish_3d(&mut self, s: &Surface3d, t: &Tool, label: &str, why: &str) {
         let b = s.region.bounds();
         let grow = t.cutter.radius();
         let bounds = Value::Array(
@@ -789,7 +763,7 @@ impl Planner<'_> {
             .collect(),
         );
         let relief = self.ctx.stock_top - s.z_min;
-        if relief > t.cutter.radius() {
+        if s.kind == SurfaceKind::Freeform && relief > t.cutter.radius() {
             let reach = relief;
             match largest_end_mill(self.ctx.tools, f64::INFINITY, reach) {
                 Some(r) => {

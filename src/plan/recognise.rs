@@ -6,8 +6,8 @@
 //! 1. One pass over the triangles ([`facets`]): unit normal, class (flat up / flat down /
 //!    vertical / sloped), the neighbour across each edge (edge keys sorted in parallel).
 //! 2. Flat up-facing faces ([`floors`]) grouped by edge and height. The highest at the
-//!    part's top is the top face. A floor whose outer boundary has a wall rising from it
-//!    stands at the bottom of a cavity.
+//!    part's top is the top face. A floor with a wall rising from its boundary (round
+//!    its outside, or round a boss standing on it) stands at the bottom of a cavity.
 //! 3. Holes: `cam::drill::find_holes` (vertical cylinders, through or blind). A floor
 //!    inside a hole at its bottom belongs to the hole.
 //! 4. Each cavity floor is followed up through the sections of the part
@@ -406,8 +406,10 @@ fn read_column(
         }
     }
     if !c.at_top.closed {
+        // Taken just above the floor, the area is clear of everything standing on the
+        // floor at every height (a boss's fillet or draft narrows it only higher up).
         out.steps.push(Step {
-            region,
+            region: fit_arcs(&at_floor, tol),
             top: c.top,
             floor: c.floor,
         });

@@ -113,9 +113,14 @@ impl<'a> Sections<'a> {
             let grown = match self.cavity(z + tol, point) {
                 None => true,
                 Some(above) => {
+                    let slack = tol * under.face.outer.perimeter();
+                    // A closed cavity ends where its outline widens (an island ending
+                    // inside it does not end it); an open one also where material
+                    // standing in it ends (the top of a boss on a floor cleared from the
+                    // side).
                     (above.closed != under.closed)
-                        || above.face.outer.signed_area()
-                            > under.face.outer.signed_area() + tol * under.face.outer.perimeter()
+                        || above.face.outer.signed_area() > under.face.outer.signed_area() + slack
+                        || (!under.closed && above.face.area() > under.face.area() + slack)
                 }
             };
             below = under;

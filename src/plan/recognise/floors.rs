@@ -1,11 +1,10 @@
 //! Flat up-facing faces ("floors"): edge-connected triangles of one height, with their
-//! plan area, a point inside, and whether walls rise from their outer boundary (the floor
-//! of a cavity: a pocket, slot or step) or fall away from it (a top face, an island's top,
-//! a shelf seen from below).
+//! plan area, a point inside, and whether walls rise from their boundary (the floor of a
+//! cavity: a pocket, slot or step, or the ground a boss stands on) or only fall away from
+//! it (a top face, an island's top, a shelf seen from below).
 
 use super::facets::{plan_area, Class, Facets, NONE};
 use crate::geom::{DVec2, Mesh};
-use std::collections::HashMap;
 
 /// One flat up-facing face.
 #[derive(Debug, Clone)]
@@ -15,7 +14,7 @@ pub struct Floor {
     pub area: f64,
     /// A point of the face (the centroid of its largest triangle).
     pub point: DVec2,
-    /// Some wall rises from the face's outer boundary.
+    /// Some wall rises from the face's boundary (outside or round a hole in it).
     pub rising: bool,
     /// The triangles.
     pub triangles: Vec<u32>,
@@ -48,7 +47,7 @@ pub fn floors(mesh: &Mesh, f: &Facets, tol: f64) -> Vec<Floor> {
             } else {
                 zt(tris[0] as usize)
             };
-            let rising = outer_rises(mesh, f, &tris, z, tol);
+            let rising = wall_rises(mesh, f, &tris, z);
             Floor {
                 z,
                 area,
@@ -60,11 +59,11 @@ pub fn floors(mesh: &Mesh, f: &Facets, tol: f64) -> Vec<Floor> {
         .collect()
 }
 
-/// Whether a wall rises from the outer boundary loop of the face `tris` at height `z`:
-/// the boundary edges (directed as the up-facing triangles run them, counter-clockwise)
-/// are chained into loops, the outer one is the loop of largest positive area, and an
-/// edge rises when the triangle across it has its third corner above `z`.
-fn outer_rises(mesh: &Mesh, f: &Facets, tris: &[u32], z: f64, tol: f64) -> bool {
+/// Whether a wall rises from the boundary of the face `tris` at height `z`, round its
+/// outside (a pocket's or a step's floor) or round a hole in it (a boss standing on it,
+/// cleared round from the side): an edge rises when the triangle across it has its third
+/// corner above `z`.
+fn wall_rises(mesh: &Mesh, f: &Facets, tris: &[u32], z: f64) -> bool {
     let inside: std::collections::HashSet<
         u32,
         std::hash::BuildHasherDefault<crate::geom::mesh::FxHasher>,
@@ -84,45 +83,14 @@ fn outer_rises(mesh: &Mesh, f: &Facets, tris: &[u32], z: f64, tol: f64) -> bool 
                     .iter()
                     .copied()
                     .find(|&v| v != a && v != b);
-                other.is_some_and(|v| mesh.vertices[v as usize].z > z + tol)
+                // Any height above the floor counts: a wall may be split just above it
+                // (where a neighbouring floor lies within the tolerance).
+                other.is_some_and(|v| mesh.vertices[v as usize].z > z + 1e-6)
             };
             edges.push((a, b, rises));
         }
     }
-    let mut from: HashMap<u32, Vec<usize>> = HashMap::new();
-    for (i, e) in edges.iter().enumerate() {
-        from.entry(e.0).or_default().push(i);
-    }
-    let mut used = vec![false; edges.len()];
-    let mut best = (0.0, false);
-    for s in 0..edges.len() {
-        if used[s] {
-            continue;
-        }
-        let (mut area, mut rises) = (0.0, false);
-        let mut e = s;
-        loop {
-            used[e] = true;
-            let (a, b, r) = edges[e];
-            rises |= r;
-            let (pa, pb) = (
-                mesh.vertices[a as usize].truncate(),
-                mesh.vertices[b as usize].truncate(),
-            );
-            area += 0.5 * pa.perp_dot(pb);
-            match from
-                .get(&b)
-                .and_then(|v| v.iter().copied().find(|&i| !used[i]))
-            {
-                Some(next) => e = next,
-                None => break,
-            }
-        }
-        if area > best.0 {
-            best = (area, rises);
-        }
-    }
-    best.1
+    edges.iter().any(|e| e.2)
 }
 
 #[cfg(test)]
