@@ -5,6 +5,7 @@
 //! The STL is the case that was slow: a closed solid under a smooth height field sampled
 //! on a regular 0.1 mm grid (1000 × 1000 cells, walls and a fan bottom: 2,012,000
 //! triangles), so every vertex lies on the grid.
+//! `plan_grid_stl` is the whole of `swarf plan` on it.
 //! Run: `cargo bench --no-default-features --bench mesh`.
 
 use std::sync::atomic::Ordering;
@@ -182,4 +183,25 @@ fn validity_report_grid(b: divan::Bencher) {
 fn bvh_build_grid(b: divan::Bencher) {
     let m = load();
     b.bench(|| Bvh::build(&m).node_count());
+}
+
+/// `swarf plan` on the 2M-triangle solid, whole: the job's setup loaded (the STL read,
+/// welded, placed on its stock), features recognised, operations planned, and the
+/// planned job loaded once more to check it.
+#[divan::bench(sample_count = 3)]
+fn plan_grid_stl(b: divan::Bencher) {
+    let dir = std::env::temp_dir();
+    let tools = dir.join("swarf-bench-plan-tools.toml");
+    std::fs::write(
+        &tools,
+        "[[tool]]\nnumber = 1\nkind = \"flat\"\ndiameter = 6.0\nflute_length = 30.0\n\
+         [[tool]]\nnumber = 2\nkind = \"ball\"\ndiameter = 6.0\nflute_length = 30.0\n",
+    )
+    .unwrap();
+    let opts = swarf::plan::PlanOptions {
+        tools: tools.to_string_lossy().into_owned(),
+        ..swarf::plan::PlanOptions::default()
+    };
+    let out = dir.join("swarf-bench-plan.toml");
+    b.bench(|| swarf::plan::plan(&stl_path(), &out, &opts).unwrap());
 }
