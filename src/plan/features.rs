@@ -84,17 +84,8 @@ pub struct Island {
     pub top: f64,
 }
 
-/// A vertical cylindrical hole.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hole {
-    pub center: DVec2,
-    pub diameter: f64,
-    /// Z of the mouth and of the bottom of the cylindrical wall.
-    pub top: f64,
-    pub bottom: f64,
-    /// True when the hole goes through the part.
-    pub through: bool,
-}
+/// A vertical cylindrical hole, as the drill strategy finds it.
+pub use crate::cam::drill::Hole;
 
 /// A slot.
 #[derive(Debug, Clone)]
