@@ -3,12 +3,15 @@
 //! inside it are pockets of a given depth (or, without one, cut-outs through the plate),
 //! and shapes inside those are islands. Open chains are left out with a note.
 
-use super::features::{
-    corner_radius, entry_width, Features, Hole, Island, Outline, Pocket, TopFace,
-};
+use super::features::{Features, Hole, Island, Outline, Pocket, TopFace};
+use super::recognise::shape::{corner_radius, min_width};
 use crate::error::{Error, Result};
 use crate::geom::drawing::{Drawing, Shape};
 use crate::geom::region::Region;
+use glam::DVec2;
+
+/// The tolerance (mm) pockets' corners and widths are measured within.
+const MEASURE_TOLERANCE: f64 = 0.01;
 
 /// The features of the drawing `d` cut from a plate whose top is at `top` and bottom at
 /// `bottom` (work coordinates). `pocket_depth` is how deep inner shapes are cut; `None`
@@ -47,36 +50,21 @@ pub fn drawing_features(
         .iter()
         .map(|s| Region::from_loops(vec![s.contour()]))
         .collect();
-    // Nesting depth: how many larger shapes hold a point of the shape.
-    let depth: Vec<usize> = (0..closed.len())
-        .map(|i| {
-            let p = closed[i]
-                .contour()
-                .segments()
-                .next()
-                .map(|s| s.point_at(0.5));
-            let a = regions[i].area();
-            (0..closed.len())
-                .filter(|&j| {
-                    j != i
-                        && regions[j].area() > a
-                        && p.is_some_and(|p| regions[j].winding_number(p) != 0)
-                })
-                .count()
-        })
+    // A point on each shape and its area: the nesting depth is how many larger shapes
+    // hold the point, the parent the one of them a level up.
+    let probe: Vec<Option<DVec2>> = closed
+        .iter()
+        .map(|s| s.contour().segments().next().map(|g| g.point_at(0.5)))
         .collect();
-    let parent = |i: usize| {
-        (0..closed.len())
-            .filter(|&j| depth[j] + 1 == depth[i])
-            .find(|&j| {
-                let p = closed[i]
-                    .contour()
-                    .segments()
-                    .next()
-                    .map(|s| s.point_at(0.5));
-                p.is_some_and(|p| regions[j].winding_number(p) != 0)
-            })
+    let areas: Vec<f64> = regions.iter().map(Region::area).collect();
+    let holds = |j: usize, i: usize| {
+        j != i && areas[j] > areas[i] && probe[i].is_some_and(|p| regions[j].winding_number(p) != 0)
     };
+    let n = closed.len();
+    let depth: Vec<usize> = (0..n)
+        .map(|i| (0..n).filter(|&j| holds(j, i)).count())
+        .collect();
+    let parent = |i: usize| (0..n).find(|&j| depth[j] + 1 == depth[i] && holds(j, i));
     let mut outline = Region::new();
     for i in (0..closed.len()).filter(|&i| depth[i] == 0) {
         outline = outline.union(&regions[i]);
@@ -130,8 +118,8 @@ pub fn drawing_features(
         }
         let floor = pocket_depth.map_or(bottom, |p| top - p);
         f.pockets.push(Pocket {
-            corner_radius: corner_radius(&area),
-            min_width: entry_width(&area, 0.01),
+            corner_radius: corner_radius(&area, MEASURE_TOLERANCE),
+            min_width: min_width(&area, MEASURE_TOLERANCE, 256),
             region: area,
             top,
             floor,

@@ -135,44 +135,6 @@ pub struct Surface3d {
     pub radius: Option<f64>,
 }
 
-/// The smallest radius of the corners of `region` that a tool must turn inside: arcs
-/// that curve round the area (counter-clockwise with the area on the left, as every loop
-/// of a region runs), and 0 where two segments meet at a corner pointing out of the area.
-/// Infinite for a region with no such corner (a rectangle's outside seen from a hole).
-pub fn corner_radius(region: &Region) -> f64 {
-    let mut min = f64::INFINITY;
-    for l in region.loops() {
-        let segs: Vec<_> = l.segments().collect();
-        for (k, s) in segs.iter().enumerate() {
-            if let crate::geom::region::Segment::Arc { ccw: true, .. } = s {
-                min = min.min(s.radius());
-            }
-            let next = &segs[(k + 1) % segs.len()];
-            let (a, b) = (s.tangent_at(1.0), next.tangent_at(0.0));
-            // A left turn sharper than 1° is a corner the tool cannot get into.
-            if a.perp_dot(b) > 0.0 && a.angle_to(b).abs() > 1f64.to_radians() {
-                min = 0.0;
-            }
-        }
-    }
-    min
-}
-
-/// The width of the widest place of `region` (twice the radius of the largest circle in
-/// it, within `tolerance`): a tool narrower than this can enter.
-pub fn entry_width(region: &Region, tolerance: f64) -> f64 {
-    let b = region.bounds();
-    let (mut lo, mut hi) = (0.0, (b.max - b.min).max_element() / 2.0);
-    while hi - lo > tolerance {
-        let mid = (lo + hi) / 2.0;
-        match region.offset(-mid).is_empty() {
-            true => hi = mid,
-            false => lo = mid,
-        }
-    }
-    2.0 * lo
-}
-
 /// Holes grouped by through/blind (through first) and by diameter within `tolerance` of
 /// the group's largest, largest first.
 pub fn hole_groups(holes: &[Hole], tolerance: f64) -> Vec<Vec<Hole>> {
@@ -210,40 +172,6 @@ mod tests {
             bottom: -5.0,
             through,
         }
-    }
-
-    #[test]
-    fn corner_radius_of_rounded_and_sharp_pockets_and_islands() {
-        let rr = Region::from_contour(crate::geom::region::Contour::rounded_rectangle(
-            DVec2::ZERO,
-            DVec2::new(40.0, 30.0),
-            5.0,
-        ));
-        assert!((corner_radius(&rr) - 5.0).abs() < 1e-9);
-        let sharp = Region::rectangle(DVec2::ZERO, DVec2::new(40.0, 30.0));
-        assert_eq!(corner_radius(&sharp), 0.0);
-        // A round island in a rounded pocket: the island's arcs run clockwise and do not
-        // limit the tool; the pocket's corners do.
-        let with_island = rr.difference(&Region::circle(DVec2::new(20.0, 15.0), 3.0));
-        let with_island = crate::cam::area::fit_arcs(&with_island, 0.001);
-        assert!(
-            (corner_radius(&with_island) - 5.0).abs() < 1e-3,
-            "{}",
-            corner_radius(&with_island)
-        );
-        // A square island has only corners pointing into the area: no limit from it.
-        let sq = Region::from_contour(crate::geom::region::Contour::circle(DVec2::ZERO, 50.0))
-            .difference(&Region::rectangle(DVec2::splat(-5.0), DVec2::splat(5.0)));
-        let sq = crate::cam::area::fit_arcs(&sq, 0.001);
-        assert!(corner_radius(&sq) > 49.0, "{}", corner_radius(&sq));
-    }
-
-    #[test]
-    fn entry_width_is_the_largest_inscribed_circle() {
-        let r = Region::rectangle(DVec2::ZERO, DVec2::new(40.0, 30.0));
-        assert!((entry_width(&r, 1e-3) - 30.0).abs() < 3e-3);
-        let c = Region::circle(DVec2::ZERO, 5.0);
-        assert!((entry_width(&c, 1e-3) - 10.0).abs() < 3e-3);
     }
 
     #[test]

@@ -32,7 +32,7 @@
 mod cavity;
 mod facets;
 mod floors;
-mod shape;
+pub(super) mod shape;
 mod surfaces;
 
 use self::cavity::{Column, Sections};

@@ -96,8 +96,12 @@ impl LoopTurns {
 /// as polylines), the largest disc inside the region that touches the wall at its
 /// middle; the smallest of these, doubled. Chords of concave corner arcs are left out
 /// (their limit is [`corner_radius`]) unless the region has nothing else (a round
-/// pocket). At most `max_samples` walls are asked (evenly spread).
+/// pocket). At most `max_samples` walls are asked (evenly spread). Arcs are read as the
+/// polylines within a tenth of `tolerance`.
 pub fn min_width(region: &Region, tolerance: f64, max_samples: usize) -> f64 {
+    // The discs are measured against the polylines themselves: a chord's middle lies
+    // inside a true arc, so against the arc no disc would fit there.
+    let region = &Region::from_polylines(region.to_polylines(tolerance * 0.1));
     let mut all: Vec<(DVec2, DVec2)> = Vec::new();
     let mut walls: Vec<(DVec2, DVec2)> = Vec::new();
     for c in region.loops() {
