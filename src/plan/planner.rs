@@ -88,6 +88,28 @@ pub fn plan_operations(f: &Features, ctx: &PlanContext) -> Planned {
     p.out
 }
 
+/// What a roughing pass and the rest pass finishing after it share: the name, the key
+/// naming the area (`within` or `region`) with its value, the heights, and keys such as
+/// the pattern and the entry.
+struct Clearing {
+    label: String,
+    area: (&'static str, Value),
+    top: f64,
+    floor: f64,
+    shared: Vec<(&'static str, Value)>,
+}
+
+/// "`what` W × H at (x, y)" for an area's bounds.
+fn area_label(what: &str, b: crate::geom::Aabb2) -> String {
+    format!(
+        "{what} {:.0} × {:.0} at ({:.1}, {:.1})",
+        b.max.x - b.min.x,
+        b.max.y - b.min.y,
+        (b.min.x + b.max.x) / 2.0,
+        (b.min.y + b.max.y) / 2.0
+    )
+}
+
 /// An area cut down from a side: its plan region, heights, and the largest tool for it.
 struct OpenArea<'r> {
     region: &'r Region,
@@ -141,34 +163,31 @@ fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
-/// A closed loop as a region table: a circle when it is one, else a polygon within `tol`.
-fn loop_table(c: &Contour, tol: f64) -> toml::Table {
+/// `[x, y, r]` of a circle, as region tables write it.
+fn circle_value(c: glam::DVec2, r: f64) -> Value {
+    Value::Array(vec![
+        round3(c.x).into(),
+        round3(c.y).into(),
+        round3(r).into(),
+    ])
+}
+
+/// A region table naming one circle.
+fn circle_table(c: glam::DVec2, r: f64) -> toml::Table {
     let mut t = toml::Table::new();
-    if let Some((centre, r)) = as_circle(c) {
-        t.insert(
-            "circle".into(),
-            Value::Array(vec![
-                round3(centre.x).into(),
-                round3(centre.y).into(),
-                round3(r).into(),
-            ]),
-        );
-        return t;
-    }
-    let mut pts = c.to_polyline(tol);
-    if c.is_ccw() != (pts.len() < 3 || signed_area(&pts) > 0.0) {
-        pts.reverse();
-    }
-    t.insert("polygon".into(), points(&pts));
+    t.insert("circle".into(), circle_value(c, r));
     t
 }
 
-fn signed_area(pts: &[glam::DVec2]) -> f64 {
-    let n = pts.len();
-    (0..n)
-        .map(|i| pts[i].perp_dot(pts[(i + 1) % n]))
-        .sum::<f64>()
-        / 2.0
+/// A closed loop as a region table: a circle when it is one, else a polygon within `tol`
+/// (a region polygon may run either way round).
+fn loop_table(c: &Contour, tol: f64) -> toml::Table {
+    if let Some((centre, r)) = as_circle(c) {
+        return circle_table(centre, r);
+    }
+    let mut t = toml::Table::new();
+    t.insert("polygon".into(), points(&c.to_polyline(tol)));
+    t
 }
 
 fn points(pts: &[glam::DVec2]) -> Value {
@@ -211,11 +230,7 @@ fn region_tables(r: &Region, tol: f64) -> Vec<toml::Table> {
         let mut circles = Vec::new();
         for h in &face.holes {
             match as_circle(h) {
-                Some((c, rad)) => circles.push(Value::Array(vec![
-                    round3(c.x).into(),
-                    round3(c.y).into(),
-                    round3(rad).into(),
-                ])),
+                Some((c, rad)) => circles.push(circle_value(c, rad)),
                 None => polys.push(points(&h.to_polyline(tol))),
             }
         }
@@ -255,8 +270,8 @@ impl Planner<'_> {
     /// What names a closed feature's area in its operations: `within` its mouth grown by
     /// `margin` when the job has the model (which gives the walls at every level), else
     /// the area itself.
-    fn area_keys(&self, r: &Region, margin: f64) -> impl Fn(&mut OperationSpec) {
-        let value = match self.ctx.from_model {
+    fn area_key(&self, r: &Region, margin: f64) -> (&'static str, Value) {
+        match self.ctx.from_model {
             true => ("within", within_value(r, margin)),
             false => {
                 let tables = region_tables(r, self.ctx.tolerance / 2.0);
@@ -265,8 +280,34 @@ impl Planner<'_> {
                     Value::Table(tables.into_iter().next().unwrap_or_default()),
                 )
             }
-        };
-        move |o: &mut OperationSpec| set(o, value.0, value.1.clone())
+        }
+    }
+
+    /// A pocket operation of `c` for `stage` ("rough" or "finish").
+    fn clearing_op(c: &Clearing, stage: &str, t: &Tool, comment: String) -> OperationSpec {
+        let mut o = op("pocket", t, format!("{stage} {}", c.label), comment);
+        set(&mut o, c.area.0, c.area.1.clone());
+        set(&mut o, "top", round3(c.top));
+        set(&mut o, "bottom", round3(c.floor));
+        for (k, v) in &c.shared {
+            set(&mut o, k, v.clone());
+        }
+        o
+    }
+
+    /// Roughs `c` with `t`, leaving the stock to leave on walls and floor.
+    fn rough(&mut self, c: &Clearing, t: &Tool, comment: String) {
+        let mut o = Self::clearing_op(c, "rough", t, comment);
+        set(&mut o, "stock_to_leave", self.ctx.stock_to_leave);
+        set(&mut o, "axial_stock_to_leave", self.ctx.stock_to_leave);
+        self.push(o);
+    }
+
+    /// Finishes `c` with `t` where the operations before left stock (a rest pass).
+    fn finish(&mut self, c: &Clearing, t: &Tool, comment: String) {
+        let mut o = Self::clearing_op(c, "finish", t, comment);
+        set(&mut o, "rest", "previous");
+        self.push(o);
     }
 
     fn note(&mut self, s: String) {
@@ -329,14 +370,7 @@ impl Planner<'_> {
             .iter()
             .map(|p| p.corner_radius)
             .fold(f64::INFINITY, f64::min);
-        let b = ps[0].region.bounds();
-        let label = format!(
-            "pocket {:.0} × {:.0} at ({:.1}, {:.1})",
-            b.max.x - b.min.x,
-            b.max.y - b.min.y,
-            (b.min.x + b.max.x) / 2.0,
-            (b.min.y + b.max.y) / 2.0
-        );
+        let label = area_label("pocket", ps[0].region.bounds());
         let depth = top - floor;
         let reach = self.ctx.stock_top - floor;
         let Some(rough) = largest_end_mill(self.ctx.tools, width - PASS_CLEARANCE, reach) else {
@@ -348,7 +382,13 @@ impl Planner<'_> {
             return;
         };
         let s = self.ctx.stock_to_leave;
-        let area = self.area_keys(&ps[0].region, WITHIN_MARGIN);
+        let c = Clearing {
+            label: label.clone(),
+            area: self.area_key(&ps[0].region, WITHIN_MARGIN),
+            top,
+            floor,
+            shared: vec![("pattern", "contour".into()), ("entry", "helix".into())],
+        };
         let steps = if ps.len() > 1 {
             format!(", with {} stepped pocket(s) in its floor", ps.len() - 1)
         } else {
@@ -360,10 +400,9 @@ impl Planner<'_> {
         } else {
             String::new()
         };
-        let mut o = op(
-            "pocket",
+        self.rough(
+            &c,
             rough,
-            format!("rough {label}"),
             format!(
                 "{label}, {} mm deep{steps}{isl}, narrowest {} mm: {} is the largest end mill that passes and reaches; {} mm left for finishing",
                 mm(depth),
@@ -372,14 +411,6 @@ impl Planner<'_> {
                 mm(s)
             ),
         );
-        area(&mut o);
-        set(&mut o, "top", round3(top));
-        set(&mut o, "bottom", round3(floor));
-        set(&mut o, "pattern", "contour");
-        set(&mut o, "entry", "helix");
-        set(&mut o, "stock_to_leave", s);
-        set(&mut o, "axial_stock_to_leave", s);
-        self.push(o);
         let fits = |t: &Tool| corner > 0.0 && t.cutter.radius() <= corner + CORNER_TOLERANCE;
         let finish = if fits(rough) {
             Some((rough, "its radius fits the corners".to_string()))
@@ -418,22 +449,14 @@ impl Planner<'_> {
                 mm(t.cutter.radius())
             ));
         }
-        let mut o = op(
-            "pocket",
+        self.finish(
+            &c,
             t,
-            format!("finish {label}"),
             format!(
                 "walls and floor to size where the roughing left stock: {}, {why}",
                 describe(t)
             ),
         );
-        area(&mut o);
-        set(&mut o, "top", round3(top));
-        set(&mut o, "bottom", round3(floor));
-        set(&mut o, "pattern", "contour");
-        set(&mut o, "entry", "helix");
-        set(&mut o, "rest", "previous");
-        self.push(o);
     }
 
     /// An area open to a side: the region grown past the outline (where there is no part)
@@ -461,33 +484,26 @@ impl Planner<'_> {
         };
         let tables = region_tables(&region, self.ctx.tolerance / 2.0);
         for (k, table) in tables.into_iter().enumerate() {
-            let name = |stage: &str| match k {
-                0 => format!("{stage} {label}"),
-                _ => format!("{stage} {label} ({})", k + 1),
+            let c = Clearing {
+                label: match k {
+                    0 => label.clone(),
+                    _ => format!("{label} ({})", k + 1),
+                },
+                area: ("region", Value::Table(table)),
+                top,
+                floor,
+                shared: Vec::new(),
             };
-            let mut o = op(
-                "pocket",
+            self.rough(
+                &c,
                 t,
-                name("rough"),
                 format!("{what}: {} is the largest end mill that fits and reaches; the area runs past the outline so the tool clears to the edge", describe(t)),
             );
-            set(&mut o, "region", Value::Table(table.clone()));
-            set(&mut o, "top", round3(top));
-            set(&mut o, "bottom", round3(floor));
-            set(&mut o, "stock_to_leave", self.ctx.stock_to_leave);
-            set(&mut o, "axial_stock_to_leave", self.ctx.stock_to_leave);
-            self.push(o);
-            let mut o = op(
-                "pocket",
+            self.finish(
+                &c,
                 t,
-                name("finish"),
                 "walls and floor to size where the roughing left stock".into(),
             );
-            set(&mut o, "region", Value::Table(table));
-            set(&mut o, "top", round3(top));
-            set(&mut o, "bottom", round3(floor));
-            set(&mut o, "rest", "previous");
-            self.push(o);
         }
     }
 
@@ -519,46 +535,30 @@ impl Planner<'_> {
             ));
             return;
         };
-        let area = self.area_keys(&s.region, WITHIN_MARGIN);
-        let mut o = op(
-            "pocket",
+        let c = Clearing {
+            label: label.clone(),
+            area: self.area_key(&s.region, WITHIN_MARGIN),
+            top: s.top,
+            floor: s.floor,
+            shared: vec![("entry", "ramp".into())],
+        };
+        self.rough(
+            &c,
             t,
-            format!("rough {label}"),
             format!(
                 "{what}: {} is the largest end mill narrower than the slot",
                 describe(t)
             ),
         );
-        area(&mut o);
-        set(&mut o, "top", round3(s.top));
-        set(&mut o, "bottom", round3(s.floor));
-        set(&mut o, "entry", "ramp");
-        set(&mut o, "stock_to_leave", self.ctx.stock_to_leave);
-        set(&mut o, "axial_stock_to_leave", self.ctx.stock_to_leave);
-        self.push(o);
-        let mut o = op(
-            "pocket",
+        self.finish(
+            &c,
             t,
-            format!("finish {label}"),
             "walls and floor to size where the roughing left stock".into(),
         );
-        area(&mut o);
-        set(&mut o, "top", round3(s.top));
-        set(&mut o, "bottom", round3(s.floor));
-        set(&mut o, "entry", "ramp");
-        set(&mut o, "rest", "previous");
-        self.push(o);
     }
 
     fn step(&mut self, f: &Features, s: &Step) {
-        let b = s.region.bounds();
-        let label = format!(
-            "step {:.0} × {:.0} at ({:.1}, {:.1})",
-            b.max.x - b.min.x,
-            b.max.y - b.min.y,
-            (b.min.x + b.max.x) / 2.0,
-            (b.min.y + b.max.y) / 2.0
-        );
+        let label = area_label("step", s.region.bounds());
         let what = format!(
             "{label}, {} mm down to Z {}",
             mm(s.top - s.floor),
@@ -614,12 +614,7 @@ impl Planner<'_> {
                 set(&mut o, "points", points(&pts));
                 set(&mut o, "top", round3(top));
                 // The tip goes below the hole by the drill's point and the breakthrough.
-                let point = match t.cutter.shape {
-                    CutterShape::Drill { point_angle } => {
-                        t.cutter.radius() / (point_angle.to_radians() / 2.0).tan()
-                    }
-                    _ => 0.0,
-                };
+                let point = t.cutter.profile_height();
                 set(&mut o, "bottom", round3(deepest - point - BREAKTHROUGH));
             }
             if depth > 3.0 * d {
@@ -629,9 +624,9 @@ impl Planner<'_> {
             self.push(o);
             return;
         }
-        let why = match (h0.through, drill) {
-            (false, _) => "a flat-bottomed blind hole: a drill's point would leave its floor uncut",
-            (true, _) => "no drill of this size in the library",
+        let why = match h0.through {
+            false => "a flat-bottomed blind hole: a drill's point would leave its floor uncut",
+            true => "no drill of this size in the library",
         };
         let reach = self.ctx.stock_top - deepest;
         let Some(t) = largest_end_mill(self.ctx.tools, HELIX_TOOL_FRACTION * d, reach) else {
@@ -642,18 +637,8 @@ impl Planner<'_> {
             ));
             return;
         };
-        let circle = |h: &Hole, grow: f64| {
-            let mut c = toml::Table::new();
-            c.insert(
-                "circle".into(),
-                Value::Array(vec![
-                    round3(h.center.x).into(),
-                    round3(h.center.y).into(),
-                    round3(h.diameter / 2.0 + grow).into(),
-                ]),
-            );
-            Value::Table(c)
-        };
+        let circle =
+            |h: &Hole, grow: f64| Value::Table(circle_table(h.center, h.diameter / 2.0 + grow));
         let comment = format!(
             "{label} holes, {} mm deep, helix-milled: {why}; {} fits with room for a helix",
             mm(depth),
@@ -716,19 +701,12 @@ impl Planner<'_> {
                 .copied()
                 .rfind(|t| t.cutter.flute_length >= reach),
         };
-        let b = s.region.bounds();
-        let label = format!(
-            "{} {:.0} × {:.0} at ({:.1}, {:.1})",
-            match s.kind {
-                SurfaceKind::Fillet => "fillet",
-                SurfaceKind::Chamfer => "slope",
-                SurfaceKind::Freeform => "3D surface",
-            },
-            b.max.x - b.min.x,
-            b.max.y - b.min.y,
-            (b.min.x + b.max.x) / 2.0,
-            (b.min.y + b.max.y) / 2.0
-        );
+        let what = match s.kind {
+            SurfaceKind::Fillet => "fillet",
+            SurfaceKind::Chamfer => "slope",
+            SurfaceKind::Freeform => "3D surface",
+        };
+        let label = area_label(what, s.region.bounds());
         let Some(t) = pick else {
             self.note(format!("{label}: no ball end mill fits it; not planned"));
             return;
