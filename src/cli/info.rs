@@ -18,11 +18,6 @@ pub struct InfoArgs {
     pub json: bool,
 }
 
-fn is_drawing(p: &std::path::Path) -> bool {
-    let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
-    ext.eq_ignore_ascii_case("dxf") || ext.eq_ignore_ascii_case("svg")
-}
-
 fn drawing_info(a: &InfoArgs, scale: f64) -> crate::Result<i32> {
     let opts = geom::drawing::LoadOptions {
         unitless_scale: scale,
@@ -56,7 +51,7 @@ fn drawing_info(a: &InfoArgs, scale: f64) -> crate::Result<i32> {
 
 pub fn run(a: InfoArgs) -> crate::Result<i32> {
     let scale = super::units_scale(&a.units)?;
-    if is_drawing(&a.model) {
+    if geom::drawing::is_drawing(&a.model) {
         return drawing_info(&a, scale);
     }
     let spin = super::spinner("loading");

@@ -64,17 +64,6 @@ pub struct Plan {
     pub notes: Vec<String>,
 }
 
-/// Whether a file is a drawing (by its extension) rather than a model.
-pub fn is_drawing(path: &Path) -> bool {
-    matches!(
-        path.extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase())
-            .as_deref(),
-        Some("dxf" | "svg")
-    )
-}
-
 /// Plans a job for the model or drawing `source`, to be saved at `out`: file names in the
 /// spec are relative to `out`'s folder. The plan is loaded once more as a job to check
 /// it before it is returned.
@@ -85,7 +74,7 @@ pub fn plan(source: &Path, out: &Path, opts: &PlanOptions) -> Result<Plan> {
         .and_then(|s| s.to_str())
         .unwrap_or("part")
         .to_string();
-    let drawing = is_drawing(source);
+    let drawing = crate::geom::drawing::is_drawing(source);
     let margin = opts.margin.unwrap_or(if drawing {
         [2.0, 2.0, 0.0]
     } else {

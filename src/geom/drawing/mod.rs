@@ -684,6 +684,12 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Drawing> {
     load_bytes(&bytes, path, opts)
 }
 
+/// Whether `path` names a drawing (DXF or SVG, by its extension) rather than a model.
+pub fn is_drawing(path: &Path) -> bool {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    ext.eq_ignore_ascii_case("dxf") || ext.eq_ignore_ascii_case("svg")
+}
+
 /// Loads a drawing from its bytes; `path` gives the kind (by extension) and names errors.
 pub fn load_bytes(bytes: &[u8], path: &Path, opts: &LoadOptions) -> Result<Drawing> {
     let ext = path
