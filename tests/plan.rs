@@ -94,35 +94,56 @@ fn circle(c: [f64; 2], r: f64) -> String {
     )
 }
 
-/// Runs the planned job and simulates it at `resolution` against `part` (work
-/// coordinates); returns the job and the verification.
+/// `toolpath` of `job` simulated on its stock at `resolution`, verified against `part`
+/// when given.
+fn simulate(
+    job: &Job,
+    toolpath: &swarf::toolpath::Toolpath,
+    part: Option<&Mesh>,
+    resolution: f64,
+) -> swarf::sim::Outcome {
+    let cfg = SimConfig {
+        resolution,
+        ..SimConfig::default()
+    };
+    swarf::sim::run_program(
+        "plan",
+        toolpath,
+        &SimTools::library(&job.tools),
+        &job.stock,
+        None,
+        part,
+        &cfg,
+        &VerifyConfig::default(),
+        &Progress::none(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Runs the planned job, each operation cutting all it was asked to, and simulates it at
+/// `resolution` against `part` (work coordinates), or against the job's own model.
 fn run_and_verify(
     job_path: &Path,
-    part: &Mesh,
+    part: Option<&Mesh>,
     resolution: f64,
-) -> (Job, swarf::sim::verify::Verification) {
+) -> swarf::sim::verify::Verification {
     let job = Job::load(job_path).unwrap_or_else(|e| panic!("{e}"));
     let out = job.run(&Progress::none()).unwrap_or_else(|e| panic!("{e}"));
     for r in &out.reports {
         assert!(r.uncut.is_empty(), "{}: {:?}", r.name, r.uncut);
     }
-    let cfg = SimConfig {
-        resolution,
-        ..SimConfig::default()
-    };
-    let o = swarf::sim::run_program(
-        "plan",
-        &out.toolpath,
-        &SimTools::library(&job.tools),
-        &job.stock,
-        Some(&job.machine),
-        Some(part),
-        &cfg,
-        &VerifyConfig::default(),
-        &Progress::none(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    (job, o.verification.expect("verified against the part"))
+    let part = part.or(job.model.as_ref());
+    let o = simulate(&job, &out.toolpath, part, resolution);
+    o.verification.expect("verified against the part")
+}
+
+/// The planned operations' kinds and tools, in order.
+fn kinds(p: &swarf::plan::Plan) -> Vec<(&str, u32)> {
+    p.spec
+        .operation
+        .iter()
+        .map(|o| (o.kind.as_str(), o.tool))
+        .collect()
 }
 
 /// Every leftover is a holding tab: at the outline, no higher than the tab above the
@@ -186,12 +207,7 @@ fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover()
 
     // Cutting order and tools: rough and finish the pocket with the 6 mm, drill the two
     // D10s, mill the D6 with the 3 mm, the outline last with tabs.
-    let kinds: Vec<(&str, u32)> = p
-        .spec
-        .operation
-        .iter()
-        .map(|o| (o.kind.as_str(), o.tool))
-        .collect();
+    let kinds = kinds(&p);
     assert_eq!(
         kinds,
         [
@@ -248,7 +264,7 @@ fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover()
         0.005,
     )
     .unwrap();
-    let (_, v) = run_and_verify(&out, &part, 0.2);
+    let v = run_and_verify(&out, Some(&part), 0.2);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
     let tab = profile.params["tab_height"].as_float().unwrap();
     assert_eq!(
@@ -436,12 +452,7 @@ fn a_feature_block_is_recognised_planned_and_cut_without_gouge_or_leftover() {
 
     // Face, the pockets (A with its step and island in one pair; B roughed by the 6 mm
     // and finished by the 3 mm for its R2 corners), the slot, the holes, the outline.
-    let plan: Vec<(&str, u32)> = p
-        .spec
-        .operation
-        .iter()
-        .map(|o| (o.kind.as_str(), o.tool))
-        .collect();
+    let plan = kinds(&p);
     assert_eq!(
         plan,
         [
@@ -465,9 +476,7 @@ fn a_feature_block_is_recognised_planned_and_cut_without_gouge_or_leftover() {
             .collect::<Vec<_>>()
     );
     p.spec.save(&out).unwrap();
-    let job = Job::load(&out).unwrap();
-    let part = job.model.clone().unwrap();
-    let (_, v) = run_and_verify(&out, &part, 0.2);
+    let v = run_and_verify(&out, None, 0.2);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
     let outline = Region::rectangle(DVec2::splat(2.0), DVec2::new(122.0, 82.0));
     assert_eq!(
@@ -488,12 +497,7 @@ fn the_pocket_block_is_planned_like_the_hand_written_example() {
     };
     let out = d.join("planned.toml");
     let p = plan(&root.join("pocket_block.stl"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
-    let kinds: Vec<(&str, u32)> = p
-        .spec
-        .operation
-        .iter()
-        .map(|o| (o.kind.as_str(), o.tool))
-        .collect();
+    let kinds = kinds(&p);
     assert_eq!(
         kinds,
         [
@@ -505,9 +509,7 @@ fn the_pocket_block_is_planned_like_the_hand_written_example() {
         ]
     );
     p.spec.save(&out).unwrap();
-    let planned = Job::load(&out).unwrap();
-    let part = planned.model.clone().unwrap();
-    let (_, v) = run_and_verify(&out, &part, 0.25);
+    let v = run_and_verify(&out, None, 0.25);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
     assert_eq!(
         v.leftover_count, 4,
@@ -518,20 +520,11 @@ fn the_pocket_block_is_planned_like_the_hand_written_example() {
     // the tabs' difference in size and the simulation's resolution.
     let removed = |job: &Job| {
         let out = job.run(&Progress::none()).unwrap();
-        let o = swarf::sim::run_program(
-            "x",
-            &out.toolpath,
-            &SimTools::library(&job.tools),
-            &job.stock,
-            None,
-            None,
-            &SimConfig::default(),
-            &VerifyConfig::default(),
-            &Progress::none(),
-        )
-        .unwrap();
-        o.report.removed_volume_mm3
+        simulate(job, &out.toolpath, None, 0.25)
+            .report
+            .removed_volume_mm3
     };
+    let planned = Job::load(&out).unwrap();
     let hand = Job::load(&root.join("pocket_block.toml")).unwrap();
     let (a, b) = (removed(&planned), removed(&hand));
     assert!(
@@ -570,28 +563,9 @@ fn a_pocket_within_an_area_cuts_only_the_model_pockets_there_and_stops_at_their_
     zs.sort_unstable();
     zs.dedup();
     for z in [-5000, -9000, -13000] {
-        assert!(
-            zs.contains(&z),
-            "no pass at Z {}: {zs:?}",
-            z as f64 / 1000.0
-        );
+        assert!(zs.contains(&z), "no pass at Z {}", z as f64 / 1000.0);
     }
-    let part = job.model.clone().unwrap();
-    let o = swarf::sim::run_program(
-        "w",
-        &out.toolpath,
-        &SimTools::library(&job.tools),
-        &job.stock,
-        None,
-        Some(&part),
-        &SimConfig {
-            resolution: 0.25,
-            ..SimConfig::default()
-        },
-        &VerifyConfig::default(),
-        &Progress::none(),
-    )
-    .unwrap();
+    let o = simulate(&job, &out.toolpath, job.model.as_ref(), 0.25);
     assert_eq!(o.verification.unwrap().gouge_count, 0);
 }
 
@@ -616,17 +590,11 @@ fn a_filleted_boss_is_planned_with_a_ball_finish_and_cut_to_the_scallop() {
     assert_eq!(fillets.len(), 1, "{:?}", p.features.surfaces);
     // The plate round the boss is a step open to every side; the fillet takes the 6 mm
     // ball (radius 3, no larger than the fillet's).
-    let kinds: Vec<(&str, u32)> = p
-        .spec
-        .operation
-        .iter()
-        .map(|o| (o.kind.as_str(), o.tool))
-        .collect();
+    let kinds = kinds(&p);
     assert!(kinds.contains(&("steep_shallow", 4)), "{kinds:?}");
     assert_eq!(kinds.last(), Some(&("profile", 1)));
     p.spec.save(&out).unwrap();
-    let part = Job::load(&out).unwrap().model.clone().unwrap();
-    let (_, v) = run_and_verify(&out, &part, 0.2);
+    let v = run_and_verify(&out, None, 0.2);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
     // Besides the four tabs, the vertical dexels see single cells on the fillet's steep
     // foot, where it turns vertical into the boss's wall: a cut surface a hundredth of a
