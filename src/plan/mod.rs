@@ -94,8 +94,7 @@ pub fn plan(source: &Path, out: &Path, opts: &PlanOptions) -> Result<Plan> {
         })?;
         spec.drawing = Some(source_name);
         let bounds = drawing_bounds(source)?;
-        let m = margin;
-        let r = |v: f64| (v * 1000.0).round() / 1000.0;
+        let (m, r) = (margin, planner::round3);
         spec.stock = Some(StockSpec {
             min: Some([r(bounds.min.x - m[0]), r(bounds.min.y - m[1]), -thickness]),
             max: Some([r(bounds.max.x + m[0]), r(bounds.max.y + m[1]), m[2]]),
@@ -155,14 +154,10 @@ pub fn plan(source: &Path, out: &Path, opts: &PlanOptions) -> Result<Plan> {
     })
 }
 
-/// The bounds of the drawing at `path`, read as a job reads it (millimetres, no setup).
+/// The bounds of the drawing at `path`, read as the planned job reads it (millimetres,
+/// no setup, the default tolerances it is given).
 fn drawing_bounds(path: &Path) -> Result<crate::geom::Aabb2> {
-    let opts = crate::geom::drawing::LoadOptions {
-        tolerance: 0.01,
-        join_tolerance: 0.01,
-        ..Default::default()
-    };
-    let d = crate::geom::drawing::load(path, &opts)?;
+    let d = crate::geom::drawing::load(path, &crate::geom::drawing::LoadOptions::default())?;
     if d.shapes.is_empty() {
         return Err(Error::invalid("the drawing has no shapes").in_file(path));
     }

@@ -159,7 +159,8 @@ fn mm(v: f64) -> String {
     format!("{v:.3}")
 }
 
-fn round3(v: f64) -> f64 {
+/// `v` to the thousandth of a millimetre the planned job is written in.
+pub(super) fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
