@@ -621,3 +621,37 @@ fn a_filleted_boss_is_planned_with_a_ball_finish_and_cut_to_the_scallop() {
         v.leftover_count
     );
 }
+
+#[test]
+fn the_plan_command_writes_the_job_with_its_margins_and_refuses_negative_ones() {
+    let d = dir("cli");
+    write_stl(&d.join("pb.stl"), &swarf::geom::extrude::pocket_block(64));
+    let run = |margin: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_swarf"))
+            .current_dir(&d)
+            .args([
+                "plan",
+                "pb.stl",
+                "--machine",
+                "grbl-3018",
+                "--tools",
+                "tools.toml",
+            ])
+            .args(["-o", "job.toml", "--margin", margin])
+            .output()
+            .unwrap()
+    };
+    let ok = run("3,3,1");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("outside profile"));
+    let job = Job::load(&d.join("job.toml")).unwrap();
+    assert_eq!(job.spec.stock.unwrap().margin, Some([3.0, 3.0, 1.0]));
+    let bad = run("-1,2,2");
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("must not be negative"));
+    assert_eq!(run("1,2").status.code(), Some(2));
+}

@@ -27,8 +27,8 @@ pub struct PlanArgs {
     pub output: PathBuf,
     /// Stock around the part: x,y,z-above-the-top (mm); default 2,2,1 around a model,
     /// 2,2,0 around a drawing.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
-    pub margin: Option<Vec<f64>>,
+    #[arg(long, value_parser = super::check::parse_xyz, allow_hyphen_values = true)]
+    pub margin: Option<glam::DVec3>,
     /// Stock the roughing passes leave for finishing (mm).
     #[arg(long, default_value_t = 0.2)]
     pub stock_to_leave: f64,
@@ -46,17 +46,11 @@ pub struct PlanArgs {
 
 /// Runs `swarf plan`.
 pub fn run(a: PlanArgs) -> crate::Result<super::ExitCode> {
-    let margin = a.margin.as_deref().map(|m| [m[0], m[1], m[2]]);
-    if !(a.stock_to_leave >= 0.0 && margin.iter().flatten().all(|m| *m >= 0.0)) {
-        return Err(crate::Error::invalid(
-            "--stock-to-leave and --margin must not be negative",
-        ));
-    }
     let opts = PlanOptions {
         machine: a.machine,
         tools: a.tools.to_string_lossy().into_owned(),
         material: a.material,
-        margin,
+        margin: a.margin.map(|m| m.to_array()),
         stock_to_leave: a.stock_to_leave,
         tabs: a.tabs,
         thickness: a.thickness,

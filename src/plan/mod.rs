@@ -74,6 +74,11 @@ pub fn plan(source: &Path, out: &Path, opts: &PlanOptions) -> Result<Plan> {
         .and_then(|s| s.to_str())
         .unwrap_or("part")
         .to_string();
+    if !(opts.stock_to_leave >= 0.0 && opts.margin.iter().flatten().all(|m| *m >= 0.0)) {
+        return Err(Error::invalid(
+            "the stock to leave and the stock's margins must not be negative",
+        ));
+    }
     let drawing = crate::geom::drawing::is_drawing(source);
     let margin = opts.margin.unwrap_or(if drawing {
         [2.0, 2.0, 0.0]
