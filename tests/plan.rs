@@ -148,14 +148,61 @@ fn kinds(p: &swarf::plan::Plan) -> Vec<(&str, u32)> {
 
 /// Every leftover is a holding tab: at the outline, no higher than the tab above the
 /// profile's bottom.
-fn only_tabs_left(v: &swarf::sim::verify::Verification, outline: &Region, bottom: f64, tab: f64) {
-    for l in &v.leftovers {
+fn only_tabs_left<'a>(
+    leftovers: impl IntoIterator<Item = &'a swarf::sim::verify::Leftover>,
+    outline: &Region,
+    bottom: f64,
+    tab: f64,
+) {
+    for l in leftovers {
         let p = DVec2::new(l.position[0], l.position[1]);
         assert!(
             outline.boundary_distance(p) < 4.0 && l.thickness_mm <= tab + 0.3 + 1e-9,
             "leftover {l:?} is not a tab (outline bottom {bottom})"
         );
     }
+}
+
+/// The plate of the drawing tests in work coordinates (2 mm margin), 6 mm thick: below the
+/// pocket floor the outline, above it the outline without the pocket but with its island;
+/// holes through both. With the outline, for telling tabs.
+fn plate_part() -> (Mesh, Region) {
+    let at = |x: f64, y: f64| DVec2::new(x + 2.0, y + 2.0);
+    let outline = Region::from_contour(Contour::rounded_rectangle(
+        at(0.0, 0.0),
+        at(100.0, 60.0),
+        4.0,
+    ));
+    let holes = Region::from_loops(vec![
+        Contour::circle(at(75.0, 15.0), 5.0),
+        Contour::circle(at(75.0, 45.0), 5.0),
+        Contour::circle(at(90.0, 30.0), 3.0),
+    ]);
+    let pocket = Region::from_contour(Contour::rounded_rectangle(
+        at(10.0, 10.0),
+        at(50.0, 40.0),
+        5.0,
+    ))
+    .difference(&Region::circle(at(30.0, 25.0), 4.0));
+    let lower = outline.difference(&holes);
+    let upper = lower.difference(&pocket);
+    let part = stack(
+        &[
+            Layer {
+                z0: -6.0,
+                z1: -3.0,
+                region: lower,
+            },
+            Layer {
+                z0: -3.0,
+                z1: 0.0,
+                region: upper,
+            },
+        ],
+        0.005,
+    )
+    .unwrap();
+    (part, outline)
 }
 
 #[test]
@@ -227,43 +274,7 @@ fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover()
     assert_eq!(profile.params["tabs"].as_integer(), Some(4));
     p.spec.save(&out).unwrap();
 
-    // The part: the plate below the pocket floor, and above it the plate without the
-    // pocket but with its island; holes through both.
-    let at = |x: f64, y: f64| DVec2::new(x + 2.0, y + 2.0);
-    let outline = Region::from_contour(Contour::rounded_rectangle(
-        at(0.0, 0.0),
-        at(100.0, 60.0),
-        4.0,
-    ));
-    let holes = Region::from_loops(vec![
-        Contour::circle(at(75.0, 15.0), 5.0),
-        Contour::circle(at(75.0, 45.0), 5.0),
-        Contour::circle(at(90.0, 30.0), 3.0),
-    ]);
-    let pocket = Region::from_contour(Contour::rounded_rectangle(
-        at(10.0, 10.0),
-        at(50.0, 40.0),
-        5.0,
-    ))
-    .difference(&Region::circle(at(30.0, 25.0), 4.0));
-    let lower = outline.difference(&holes);
-    let upper = lower.difference(&pocket);
-    let part = stack(
-        &[
-            Layer {
-                z0: -6.0,
-                z1: -3.0,
-                region: lower,
-            },
-            Layer {
-                z0: -3.0,
-                z1: 0.0,
-                region: upper,
-            },
-        ],
-        0.005,
-    )
-    .unwrap();
+    let (part, outline) = plate_part();
     let v = run_and_verify(&out, Some(&part), 0.2);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
     let tab = profile.params["tab_height"].as_float().unwrap();
@@ -272,7 +283,152 @@ fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover()
         "one leftover per tab: {:?}",
         v.leftovers
     );
-    only_tabs_left(&v, &outline, -6.5, tab);
+    only_tabs_left(&v.leftovers, &outline, -6.5, tab);
+}
+
+#[test]
+fn an_svg_plate_is_planned_as_the_same_dxf_plate_is_and_cut_without_gouge_or_leftover() {
+    let d = dir("svg");
+    // The DXF test's plate drawn in SVG, whose Y runs down the 60 mm page: usvg turns the
+    // rounded rectangles and circles into Béziers, which the loader fits back to arcs.
+    let svg = r##"<svg xmlns="http://www.w3.org/2000/svg" width="100mm" height="60mm" viewBox="0 0 100 60">
+      <rect x="0" y="0" width="100" height="60" rx="4" fill="none" stroke="#000"/>
+      <rect x="10" y="20" width="40" height="30" rx="5" fill="none" stroke="#000"/>
+      <circle cx="30" cy="35" r="4" fill="none" stroke="#000"/>
+      <circle cx="75" cy="45" r="5" fill="none" stroke="#000"/>
+      <circle cx="75" cy="15" r="5" fill="none" stroke="#000"/>
+      <circle cx="90" cy="30" r="3" fill="none" stroke="#000"/></svg>"##;
+    std::fs::write(d.join("plate.svg"), svg).unwrap();
+    let opts = PlanOptions {
+        tools: d.join("tools.toml").to_string_lossy().into_owned(),
+        thickness: Some(6.0),
+        pocket_depth: Some(3.0),
+        ..PlanOptions::default()
+    };
+    let out = d.join("job.toml");
+    let p = plan(&d.join("plate.svg"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let f = &p.features;
+    assert_eq!(f.pockets.len(), 1);
+    let pk = &f.pockets[0];
+    assert!(
+        (pk.corner_radius - 5.0).abs() < 0.01,
+        "{}",
+        pk.corner_radius
+    );
+    assert_eq!(pk.islands.len(), 1);
+    let mut ds: Vec<f64> = f.holes.iter().map(|h| h.diameter).collect();
+    ds.sort_by(f64::total_cmp);
+    assert_eq!(ds.len(), 3);
+    assert!(
+        (ds[0] - 6.0).abs() < 0.01 && (ds[1] - 10.0).abs() < 0.01 && (ds[2] - 10.0).abs() < 0.01,
+        "{ds:?}"
+    );
+    assert!(f
+        .holes
+        .iter()
+        .any(|h| (h.center - DVec2::new(92.0, 32.0)).length() < 0.01));
+    assert_eq!(
+        kinds(&p),
+        [
+            ("pocket", 1),
+            ("pocket", 1),
+            ("drill", 2),
+            ("pocket", 3),
+            ("profile", 1)
+        ]
+    );
+    p.spec.save(&out).unwrap();
+    let (part, outline) = plate_part();
+    let v = run_and_verify(&out, Some(&part), 0.2);
+    assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
+    assert_eq!(
+        v.leftover_count, 4,
+        "one leftover per tab: {:?}",
+        v.leftovers
+    );
+    let tab = p.spec.operation.last().unwrap().params["tab_height"]
+        .as_float()
+        .unwrap();
+    only_tabs_left(&v.leftovers, &outline, -6.5, tab);
+}
+
+#[test]
+fn a_drawing_of_two_parts_gets_a_profile_with_tabs_round_each() {
+    let d = dir("two");
+    // Two 40 × 30 plates with R3 corners, 10 mm apart, a D10 hole through each.
+    let text = dxf(&[
+        rounded_rect([0.0, 0.0], [40.0, 30.0], 3.0),
+        rounded_rect([50.0, 0.0], [90.0, 30.0], 3.0),
+        circle([20.0, 15.0], 5.0),
+        circle([70.0, 15.0], 5.0),
+    ]
+    .concat());
+    std::fs::write(d.join("two.dxf"), text).unwrap();
+    let opts = PlanOptions {
+        tools: d.join("tools.toml").to_string_lossy().into_owned(),
+        thickness: Some(4.0),
+        ..PlanOptions::default()
+    };
+    let out = d.join("job.toml");
+    let p = plan(&d.join("two.dxf"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(p.features.holes.len(), 2);
+    assert_eq!(kinds(&p), [("drill", 2), ("profile", 1), ("profile", 1)]);
+    let profiles: Vec<_> = p
+        .spec
+        .operation
+        .iter()
+        .filter(|o| o.kind == "profile")
+        .collect();
+    assert!(profiles
+        .iter()
+        .all(|o| o.params["tabs"].as_integer() == Some(4)));
+    assert_ne!(profiles[0].params["region"], profiles[1].params["region"]);
+    p.spec.save(&out).unwrap();
+
+    let at = |x: f64, y: f64| DVec2::new(x + 2.0, y + 2.0);
+    let plate = |x0: f64| {
+        Region::from_contour(Contour::rounded_rectangle(
+            at(x0, 0.0),
+            at(x0 + 40.0, 30.0),
+            3.0,
+        ))
+        .difference(&Region::circle(at(x0 + 20.0, 15.0), 5.0))
+    };
+    let outline = plate(0.0).union(&plate(50.0));
+    let part = stack(
+        &[Layer {
+            z0: -4.0,
+            z1: 0.0,
+            region: outline.clone(),
+        }],
+        0.005,
+    )
+    .unwrap();
+    let v = run_and_verify(&out, Some(&part), 0.2);
+    assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
+    // Eight tabs; the two facing each other across the 10 mm gap meet in one region.
+    // Besides them, the two profiles' corner arcs leave a needle of waste at each stock
+    // edge in the gap, far from both parts.
+    let in_gap = |l: &swarf::sim::verify::Leftover| (44.0..54.0).contains(&l.position[0]);
+    let (tabs, waste): (Vec<_>, Vec<_>) = v
+        .leftovers
+        .iter()
+        .partition(|l| outline.boundary_distance(DVec2::new(l.position[0], l.position[1])) < 4.0);
+    assert_eq!(tabs.len(), 7, "{:?}", v.leftovers);
+    assert_eq!(tabs.iter().filter(|l| in_gap(l)).count(), 1, "{tabs:?}");
+    let tab = profiles[0].params["tab_height"].as_float().unwrap();
+    only_tabs_left(tabs.iter().copied(), &outline, -4.5, tab);
+    assert_eq!(waste.len(), 2, "{waste:?}");
+    for l in waste {
+        let p = DVec2::new(l.position[0], l.position[1]);
+        assert!(
+            in_gap(l)
+                && (p.y < 0.5 || p.y > 33.5)
+                && l.area_mm2 < 0.1
+                && outline.boundary_distance(p) > 6.0,
+            "{l:?}"
+        );
+    }
 }
 
 #[test]
@@ -484,7 +640,7 @@ fn a_feature_block_is_recognised_planned_and_cut_without_gouge_or_leftover() {
         "one leftover per tab: {:?}",
         v.leftovers
     );
-    only_tabs_left(&v, &outline, w(0.0), 2.0);
+    only_tabs_left(&v.leftovers, &outline, w(0.0), 2.0);
 }
 
 #[test]
@@ -596,30 +752,16 @@ fn a_filleted_boss_is_planned_with_a_ball_finish_and_cut_to_the_scallop() {
     p.spec.save(&out).unwrap();
     let v = run_and_verify(&out, None, 0.2);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
-    // Besides the four tabs, the vertical dexels see single cells on the fillet's steep
-    // foot, where it turns vertical into the boss's wall: a cut surface a hundredth of a
-    // millimetre off sideways reads there as a tenth in height.
+    // The only leftovers are the four tabs. On the fillet's steep foot, where it turns
+    // vertical into the boss's wall, the vertical cells read a cut a hundredth of a
+    // millimetre off sideways as a tenth in height; measured to the surface, as a stock to
+    // leave is, those are within the tolerance.
+    assert_eq!(v.leftover_count, 4, "{:?}", v.leftovers);
     let outline = Region::rectangle(DVec2::splat(2.0), DVec2::new(62.0, 42.0));
-    let (tabs, foot): (Vec<_>, Vec<_>) = v
-        .leftovers
-        .iter()
-        .partition(|l| outline.boundary_distance(DVec2::new(l.position[0], l.position[1])) < 4.0);
-    assert_eq!(tabs.len(), 4, "{tabs:?}");
-    for l in &foot {
-        let r = DVec2::new(l.position[0], l.position[1]).distance(DVec2::new(32.0, 22.0));
-        assert!(
-            (9.0..=10.2).contains(&r)
-                && l.position[2] < -3.0
-                && l.area_mm2 <= 0.08
-                && l.thickness_mm < 0.15,
-            "leftover {l:?} is neither a tab nor a cell on the fillet's foot"
-        );
-    }
-    assert!(
-        v.leftover_count < v.config.max_listed,
-        "{} leftovers",
-        v.leftover_count
-    );
+    let tab = p.spec.operation.last().unwrap().params["tab_height"]
+        .as_float()
+        .unwrap();
+    only_tabs_left(&v.leftovers, &outline, -10.5, tab);
 }
 
 #[test]

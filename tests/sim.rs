@@ -286,9 +286,19 @@ fn pocket_cut_half_a_millimetre_too_deep_is_a_gouge_at_its_line() {
     let good = simulate(&pocket_program(None), Cutter::flat(6.0), &stock, 0.1);
     let v = verify(&good, &part, &VerifyConfig::default());
     assert_eq!(v.gouge_count, 0, "{:?}", v.gouges);
-    // A round tool leaves the four square corners of the pocket, 5 mm tall.
+    // A round tool leaves the four square corners of the pocket, 5 mm tall and, measured
+    // from the walls, 3 − 3/√2 = 0.879 mm thick where the R3 arc is farthest from both;
+    // the nearest cell centre outside the arc on the diagonal is 0.85 mm from each wall.
     assert_eq!(v.leftover_count, 4, "{:?}", v.leftovers);
-    assert!((v.max_leftover_mm - 5.0).abs() < 1e-3);
+    assert!(
+        (v.max_leftover_mm - 0.85).abs() < 1e-3,
+        "{}",
+        v.max_leftover_mm
+    );
+    assert!(v
+        .leftovers
+        .iter()
+        .all(|l| (l.vertical_mm - 5.0).abs() < 1e-3));
 
     let tp = pocket_program(Some(3));
     let bad = simulate(&tp, Cutter::flat(6.0), &stock, 0.1);

@@ -264,17 +264,8 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
     let order = super::linking::order_points(&starts, stock_box.min);
     let zs = levels(top, bottom, stepdown);
     for &i in &order {
-        let base = Pass::from_contour(&loops[i], bottom);
-        let base = start_on_long_edge(&base);
-        let tabs = if want_tabs {
-            let (t, note) = place_tabs(&base, &p, r);
-            if let Some(n) = note {
-                report.warnings.push(n);
-            }
-            t
-        } else {
-            Vec::new()
-        };
+        let (base, tabs, note) = tabbed_loop(&loops[i], bottom, &p, r, want_tabs);
+        report.warnings.extend(note);
         let mut level_top = top;
         for &z in &zs {
             ctx.progress.check()?;
@@ -296,13 +287,8 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
         }
     }
     for c in &finish_loops {
-        let pass = start_on_long_edge(&Pass::from_contour(c, bottom));
-        let pass = if want_tabs {
-            let (tabs, _) = place_tabs(&pass, &p, r);
-            with_tabs(&pass, &tabs, tab_top, p.tab_ramp_angle)
-        } else {
-            pass
-        };
+        let (pass, tabs, _) = tabbed_loop(c, bottom, &p, r, want_tabs);
+        let pass = with_tabs(&pass, &tabs, tab_top, p.tab_ramp_angle);
         let led = pass.with_leads(lead.min(r), free_left);
         // The lead-in start lies in the roughing slot (within a radius of the wall).
         let entry = if lead > 0.0 {
@@ -325,40 +311,66 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
     Ok(OperationOutput { section, report })
 }
 
-/// The loop restarted in the middle of its longest straight edge (leads and ramps then
-/// start away from corners), or unchanged.
-fn start_on_long_edge(pass: &Pass) -> Pass {
-    let mut best = (0.0, None);
-    for (a, s) in pass.iter() {
-        if let Seg::Line(b) = s {
-            let l = a.distance(*b);
-            if l > best.0 {
-                best = (l, Some(a.lerp(*b, 0.5)));
+/// A loop's pass and its tabs (with the note when not all fit). The tabs are placed on
+/// the loop as it runs from a vertex, so that no edge is cut in two; then the loop is
+/// restarted in the middle of its longest straight stretch clear of the tabs and their
+/// ramps, so that leads and ramps start away from corners and tabs.
+fn tabbed_loop(
+    c: &crate::geom::region::Contour,
+    z: f64,
+    p: &ProfileParams,
+    r: f64,
+    want_tabs: bool,
+) -> (Pass, Vec<(f64, f64)>, Option<String>) {
+    let pass = Pass::from_contour(c, z);
+    let (tabs, note) = match want_tabs {
+        true => place_tabs(&pass, p, r),
+        false => (Vec::new(), None),
+    };
+    let ramp = p.tab_height / p.tab_ramp_angle.to_radians().tan();
+    let mut best: (f64, Option<f64>) = (0.0, None);
+    let mut consider = |from: f64, to: f64| {
+        if to - from > best.0 {
+            best = (to - from, Some(0.5 * (from + to)));
+        }
+    };
+    let mut acc = 0.0;
+    for (a, seg) in pass.iter() {
+        let l = seg.length(a);
+        if let Seg::Line(_) = seg {
+            let mut from = acc;
+            for &(t0, t1) in &tabs {
+                let (t0, t1) = (t0 - ramp, t1 + ramp);
+                if t1 <= from || t0 >= acc + l {
+                    continue;
+                }
+                if t0 > from {
+                    consider(from, t0);
+                }
+                from = from.max(t1);
+            }
+            if from < acc + l {
+                consider(from, acc + l);
             }
         }
+        acc += l;
     }
-    match best.1 {
-        Some(m) => {
-            let mut out = Pass::new(m);
-            let (head, tail) = {
-                let mut acc = 0.0;
-                let mut at = 0.0;
-                for (a, s) in pass.iter() {
-                    if let Seg::Line(b) = s {
-                        if (a.lerp(*b, 0.5) - m).length() < 1e-9 {
-                            at = acc + 0.5 * a.distance(*b);
-                        }
-                    }
-                    acc += s.length(a);
-                }
-                pass.split_at_length(at)
-            };
-            out.segs.extend(tail.segs);
-            out.segs.extend(head.segs);
-            out
-        }
-        None => pass.clone(),
-    }
+    let Some(at) = best.1 else {
+        return (pass, tabs, note);
+    };
+    let total = acc;
+    let (head, tail) = pass.split_at_length(at);
+    let mut out = tail;
+    out.segs.extend(head.segs);
+    let mut tabs: Vec<(f64, f64)> = tabs
+        .into_iter()
+        .map(|(a, b)| match a >= at {
+            true => (a - at, b - at),
+            false => (a + total - at, b + total - at),
+        })
+        .collect();
+    tabs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    (out, tabs, note)
 }
 
 /// Tab intervals (arc length from the pass start, of the lifted tool-centre path without
@@ -391,21 +403,22 @@ fn place_tabs(pass: &Pass, p: &ProfileParams, r: f64) -> (Vec<(f64, f64)>, Optio
             )),
         );
     }
+    // Each tab at the place on a long edge nearest its even share of the loop that keeps
+    // clear of the tabs already placed: on its nearest edge if there is room, else the
+    // next nearest (two shares that fall on one short edge would otherwise lose one).
     let mut tabs: Vec<(f64, f64)> = Vec::new();
     for k in 0..count {
         let want = (k as f64 + 0.5) * total / count as f64;
-        let mut best: Option<f64> = None;
-        for &(a, b) in &edges {
-            let c = want.clamp(a + need / 2.0, b - need / 2.0);
-            if best.is_none_or(|x| (x - want).abs() > (c - want).abs()) {
-                best = Some(c);
-            }
-        }
-        let c = best.expect("edges");
-        if tabs
+        let mut places: Vec<f64> = edges
             .iter()
-            .all(|&(a, b)| c + need / 2.0 <= a - ramp || c - need / 2.0 >= b + ramp)
-        {
+            .map(|&(a, b)| want.clamp(a + need / 2.0, b - need / 2.0))
+            .collect();
+        places.sort_by(|a, b| (a - want).abs().total_cmp(&(b - want).abs()));
+        let free = |c: f64| {
+            tabs.iter()
+                .all(|&(a, b)| c + need / 2.0 <= a - ramp || c - need / 2.0 >= b + ramp)
+        };
+        if let Some(c) = places.into_iter().find(|&c| free(c)) {
             tabs.push((c - lifted / 2.0, c + lifted / 2.0));
         }
     }
@@ -467,6 +480,66 @@ mod tests {
         let inn = tool_loops(&b, Side::Inside, 3.0);
         assert!(inn[0].is_ccw());
         assert!((inn[0].signed_area() - 24.0 * 14.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_rounded_rectangle_holds_one_tab_on_each_edge_and_starts_between_them() {
+        // The tool path round a 40 × 30 part with R3 corners, tool radius 3: edges of 34
+        // and 24 mm joined by R6 arcs. A 9 mm tab lifts 15 mm of path and needs 18.5 mm
+        // with its ramps, so each edge holds one. Started in the middle of an edge, as the
+        // leads want, the first edge would be two halves of 17 mm and hold none.
+        let c = crate::geom::region::Contour::rounded_rectangle(
+            DVec2::new(-3.0, -3.0),
+            DVec2::new(43.0, 33.0),
+            6.0,
+        );
+        let p: ProfileParams = params(
+            &toml::from_str::<toml::Table>("tabs = 4\ntab_width = 9.0\ntab_height = 1.0").unwrap(),
+        )
+        .unwrap();
+        let (pass, tabs, note) = tabbed_loop(&c, -5.0, &p, 3.0, true);
+        assert_eq!(tabs.len(), 4, "{tabs:?} {note:?}");
+        assert!(note.is_none());
+        let pts = pass.sample(0.25);
+        let at = |s: f64| {
+            // The point `s` along the pass.
+            let mut acc = 0.0;
+            for w in pts.windows(2) {
+                let l = w[0].distance(w[1]);
+                if acc + l >= s {
+                    return w[0].lerp(w[1], (s - acc) / l);
+                }
+                acc += l;
+            }
+            *pts.last().unwrap()
+        };
+        // Each tab's middle lies on a different straight edge.
+        let mut sides: Vec<&str> = tabs
+            .iter()
+            .map(|&(a, b)| {
+                let m = at(0.5 * (a + b));
+                match () {
+                    _ if (m.y + 3.0).abs() < 1e-6 => "bottom",
+                    _ if (m.y - 33.0).abs() < 1e-6 => "top",
+                    _ if (m.x + 3.0).abs() < 1e-6 => "left",
+                    _ if (m.x - 43.0).abs() < 1e-6 => "right",
+                    _ => "corner",
+                }
+            })
+            .collect();
+        sides.sort_unstable();
+        assert_eq!(sides, ["bottom", "left", "right", "top"]);
+        // The start lies on a straight edge, clear of every tab and its ramps.
+        let ramp = 1.0 / 30f64.to_radians().tan();
+        assert!(tabs.iter().all(|&(a, _)| a - ramp > 0.0));
+        assert!(tabs.iter().all(|&(_, b)| b + ramp < pass.length()));
+        let s = pass.start;
+        assert!(
+            (s.y + 3.0).abs() < 1e-9
+                || (s.y - 33.0).abs() < 1e-9
+                || (s.x + 3.0).abs() < 1e-9
+                || (s.x - 43.0).abs() < 1e-9
+        );
     }
 
     #[test]

@@ -799,38 +799,51 @@ impl Planner<'_> {
         };
         let tabs = self.ctx.tabs;
         let tab_height = (0.25 * (out.top - out.bottom)).clamp(0.5, 2.0);
-        let mut o = op(
-            "profile",
-            t,
-            "outside profile".into(),
-            format!(
-                "the outline last, {} mm deep to {} mm below the part so it comes free; {} is the largest end mill whose flutes reach; {tabs} tabs hold the part",
-                mm(out.top - bottom),
-                mm(BREAKTHROUGH),
-                describe(t)
-            ),
-        );
-        set(&mut o, "side", "outside");
-        if !self.ctx.from_model {
-            let tables = region_tables(&out.region, self.ctx.tolerance / 2.0);
-            if let Some(t) = tables.into_iter().next() {
-                set(&mut o, "region", Value::Table(t));
-            }
-        }
-        set(&mut o, "top", round3(out.top));
-        set(&mut o, "bottom", round3(bottom));
-        set(&mut o, "stock_to_leave", self.ctx.stock_to_leave);
-        set(&mut o, "finish", true);
-        set(&mut o, "lead_radius", round3(t.cutter.radius()));
-        if tabs > 0 {
-            set(&mut o, "tabs", i64::from(tabs));
-            set(
-                &mut o,
-                "tab_width",
-                round3((1.5 * t.cutter.diameter).max(4.0)),
+        // A drawing names each separate part's outline; a model's profile follows the
+        // model's own section, all parts at once.
+        let parts: Vec<Option<toml::Table>> = match self.ctx.from_model {
+            true => vec![None],
+            false => region_tables(&out.region, self.ctx.tolerance / 2.0)
+                .into_iter()
+                .map(Some)
+                .collect(),
+        };
+        let count = parts.len();
+        for (k, region) in parts.into_iter().enumerate() {
+            let name = match count {
+                1 => "outside profile".to_string(),
+                _ => format!("outside profile {} of {count}", k + 1),
+            };
+            let mut o = op(
+                "profile",
+                t,
+                name,
+                format!(
+                    "the outline last, {} mm deep to {} mm below the part so it comes free; {} is the largest end mill whose flutes reach; {tabs} tabs hold the part",
+                    mm(out.top - bottom),
+                    mm(BREAKTHROUGH),
+                    describe(t)
+                ),
             );
-            set(&mut o, "tab_height", round3(tab_height));
+            set(&mut o, "side", "outside");
+            if let Some(region) = region {
+                set(&mut o, "region", Value::Table(region));
+            }
+            set(&mut o, "top", round3(out.top));
+            set(&mut o, "bottom", round3(bottom));
+            set(&mut o, "stock_to_leave", self.ctx.stock_to_leave);
+            set(&mut o, "finish", true);
+            set(&mut o, "lead_radius", round3(t.cutter.radius()));
+            if tabs > 0 {
+                set(&mut o, "tabs", i64::from(tabs));
+                set(
+                    &mut o,
+                    "tab_width",
+                    round3((1.5 * t.cutter.diameter).max(4.0)),
+                );
+                set(&mut o, "tab_height", round3(tab_height));
+            }
+            self.push(o);
         }
-        self.push(o);
     }
 }

@@ -543,23 +543,57 @@ impl<'a> ColumnCaster<'a> {
         &self.items[self.offsets[b] as usize..self.offsets[b + 1] as usize]
     }
 
-    /// The triangles within `radius` (XY) of `p`, possibly repeated.
-    pub fn candidates_near(&self, p: DVec2, radius: f64) -> impl Iterator<Item = u32> + '_ {
-        let c = |v: f64, o: f64, n: usize| {
-            (((v - o) / self.bucket).floor().max(0.0) as usize).min(n - 1)
-        };
-        let x0 = c(p.x - radius, self.origin.x, self.nx);
-        let x1 = c(p.x + radius, self.origin.x, self.nx);
-        let y0 = c(p.y - radius, self.origin.y, self.ny);
-        let y1 = c(p.y + radius, self.origin.y, self.ny);
-        (y0..=y1).flat_map(move |y| {
-            (x0..=x1).flat_map(move |x| {
-                let b = y * self.nx + x;
-                self.items[self.offsets[b] as usize..self.offsets[b + 1] as usize]
-                    .iter()
-                    .copied()
-            })
-        })
+    /// Walks the triangles within `limit` (XY) of `p` in square rings of buckets, nearest
+    /// first. `visit` sees each triangle (possibly more than once) and returns the XY
+    /// distance beyond which nothing more is wanted (negative: stop now); the walk ends
+    /// when every bucket not yet visited lies beyond it, or none is left.
+    pub fn visit_nearest(&self, p: DVec2, limit: f64, mut visit: impl FnMut(u32) -> f64) {
+        let b = self.bucket;
+        let index = |v: f64, o: f64, n: usize| (((v - o) / b).floor().max(0.0) as usize).min(n - 1);
+        let (cx, cy) = (
+            index(p.x, self.origin.x, self.nx),
+            index(p.y, self.origin.y, self.ny),
+        );
+        let mut wanted = limit;
+        for k in 0.. {
+            let (x0, x1) = (cx.saturating_sub(k), (cx + k).min(self.nx - 1));
+            let (y0, y1) = (cy.saturating_sub(k), (cy + k).min(self.ny - 1));
+            for y in y0..=y1 {
+                let whole_row = y.abs_diff(cy) == k;
+                for x in x0..=x1 {
+                    if !whole_row && x.abs_diff(cx) != k {
+                        continue;
+                    }
+                    let bucket = y * self.nx + x;
+                    for &t in &self.items
+                        [self.offsets[bucket] as usize..self.offsets[bucket + 1] as usize]
+                    {
+                        wanted = visit(t);
+                        if wanted < 0.0 {
+                            return;
+                        }
+                    }
+                }
+            }
+            // Every triangle not yet seen lies outside the block's sides that are not the
+            // grid's own.
+            let mut outside = f64::INFINITY;
+            if x0 > 0 {
+                outside = outside.min(p.x - (self.origin.x + x0 as f64 * b));
+            }
+            if x1 + 1 < self.nx {
+                outside = outside.min(self.origin.x + (x1 + 1) as f64 * b - p.x);
+            }
+            if y0 > 0 {
+                outside = outside.min(p.y - (self.origin.y + y0 as f64 * b));
+            }
+            if y1 + 1 < self.ny {
+                outside = outside.min(self.origin.y + (y1 + 1) as f64 * b - p.y);
+            }
+            if outside == f64::INFINITY || outside >= wanted {
+                return;
+            }
+        }
     }
 
     /// Z and upward-ness of every crossing of the vertical line through `p`, sorted by Z.

@@ -8,11 +8,13 @@
 //! missing it is minus the thickness of part material above the cut. A gouge's depth is
 //! the distance from the cut surface point to the part surface (so a 0.5 mm cut into a
 //! wall is 0.5 mm deep, though the missing column is tall); its cause is the canon move
-//! that last cut the deepest cell.
+//! that last cut the deepest cell. A leftover's thickness is measured the same way, from
+//! the stock's top point to the part surface, so that material left on a steep wall
+//! counts by its thickness across the wall, as a stock to leave is meant.
 
 use super::dexel::ColumnCaster;
 use super::{MoveRef, Simulation};
-use crate::geom::{DVec2, DVec3, Mesh};
+use crate::geom::{DVec3, Mesh};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -62,7 +64,11 @@ pub struct Gouge {
 pub struct Leftover {
     /// The thickest point (cell centre at the stock top).
     pub position: [f64; 3],
+    /// Distance from that point to the part surface (mm): a corner 5 mm tall left 0.9 mm
+    /// from its walls is 0.9 thick.
     pub thickness_mm: f64,
+    /// Material above the part along Z at that cell (mm).
+    pub vertical_mm: f64,
     pub area_mm2: f64,
 }
 
@@ -143,14 +149,51 @@ pub fn point_triangle_distance(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> f64 {
     p.distance(a + ab * v + ac * w)
 }
 
-/// Distance from `p` to the mesh surface, searching within `radius` (XY) of `p`;
-/// `radius` if nothing is closer.
-fn surface_distance(caster: &ColumnCaster, p: DVec3, radius: f64) -> f64 {
+/// Distance from `p` to the mesh surface, or `limit` if nothing is nearer; the search
+/// stops at the first triangle within `enough` (a distance that would change nothing).
+fn surface_distance(caster: &ColumnCaster, p: DVec3, limit: f64, enough: f64) -> f64 {
     let mesh = caster.mesh();
-    let mut best = radius;
-    for t in caster.candidates_near(p.truncate(), radius) {
+    let mut best = limit;
+    caster.visit_nearest(p.truncate(), limit, |t| {
         let [a, b, c] = mesh.corners(t as usize);
         best = best.min(point_triangle_distance(p, a, b, c));
+        if best <= enough {
+            -1.0
+        } else {
+            best
+        }
+    });
+    best
+}
+
+/// The greatest surface distance over a region's cells (at most `SAMPLED` of them, evenly
+/// spread), each cell's point at `point(k)` and capped by its vertical deviation
+/// `vertical(k)`, which bounds it: (distance, cell, vertical). Cells are taken tallest
+/// first, so the walk ends at the first whose vertical cannot beat the best.
+fn deepest_by_distance(
+    caster: &ColumnCaster,
+    cells: &[usize],
+    slack: f64,
+    point: impl Fn(usize) -> DVec3,
+    vertical: impl Fn(usize) -> f64,
+) -> (f64, usize, f64) {
+    const SAMPLED: usize = 4000;
+    let step = (cells.len() / SAMPLED).max(1);
+    let mut order: Vec<(f64, usize)> = cells
+        .iter()
+        .step_by(step)
+        .map(|&k| (vertical(k), k))
+        .collect();
+    order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut best = (f64::NEG_INFINITY, order[0].1, order[0].0);
+    for &(v, k) in &order {
+        if v <= best.0 {
+            break;
+        }
+        let d = surface_distance(caster, point(k), v + slack, best.0).min(v);
+        if d > best.0 {
+            best = (d, k, v);
+        }
     }
     best
 }
@@ -253,25 +296,20 @@ pub fn verify(sim: &Simulation, part: &Mesh, cfg: &VerifyConfig) -> Verification
         }
         out
     };
+    // The cut (or uncut) surface's point over cell `k`.
+    let cut_point = |k: usize| {
+        let (i, j) = (k % nx, k / nx);
+        grid.center(i, j)
+            .extend(stock.top(i, j).unwrap_or(stock.z_min))
+    };
     let gouge_regions = regions(&|k| v.is_gouge(k));
     let mut gouges: Vec<Gouge> = gouge_regions
         .par_iter()
         .map(|cells| {
-            // Depth by distance to the surface, over up to 4000 cells of the region.
-            let step = (cells.len() / 4000).max(1);
-            let mut best = (f64::NEG_INFINITY, cells[0], 0.0);
-            for &k in cells.iter().step_by(step) {
-                let (i, j) = (k % nx, k / nx);
-                let vertical = -(v.deviation[k] as f64);
-                let c: DVec2 = grid.center(i, j);
-                let z = stock.top(i, j).unwrap_or(stock.z_min);
-                let d = surface_distance(&caster, c.extend(z), vertical + grid.resolution)
-                    .min(vertical);
-                if d > best.0 {
-                    best = (d, k, vertical);
-                }
-            }
-            let (depth, k, vertical) = best;
+            let (depth, k, vertical) =
+                deepest_by_distance(&caster, cells, grid.resolution, cut_point, |k| {
+                    -(v.deviation[k] as f64)
+                });
             let (i, j) = (k % nx, k / nx);
             let c = grid.center(i, j);
             let z = stock.top(i, j).unwrap_or(stock.z_min);
@@ -299,23 +337,26 @@ pub fn verify(sim: &Simulation, part: &Mesh, cfg: &VerifyConfig) -> Verification
 
     let left_regions = regions(&|k| v.is_leftover(k));
     v.leftover_cells = left_regions.iter().map(Vec::len).sum();
-    v.leftover_count = left_regions.len();
     let mut leftovers: Vec<Leftover> = left_regions
-        .iter()
+        .par_iter()
         .map(|cells| {
-            let &k = cells
-                .iter()
-                .max_by(|a, b| v.deviation[**a].total_cmp(&v.deviation[**b]))
-                .expect("regions are not empty");
-            let (i, j) = (k % nx, k / nx);
-            let c = grid.center(i, j);
+            let (thickness, k, vertical) =
+                deepest_by_distance(&caster, cells, grid.resolution, cut_point, |k| {
+                    v.deviation[k] as f64
+                });
+            let p = cut_point(k);
             Leftover {
-                position: [c.x, c.y, stock.top(i, j).unwrap_or(stock.z_min)],
-                thickness_mm: v.deviation[k] as f64,
+                position: p.to_array(),
+                thickness_mm: thickness,
+                vertical_mm: vertical,
                 area_mm2: cells.len() as f64 * area,
             }
         })
         .collect();
+    // Leftovers no thicker than the stock to leave by surface distance are the vertical
+    // cells' reading of steep walls: a cut a hundredth off sideways reads as a tenth there.
+    leftovers.retain(|l| l.thickness_mm > cfg.stock_to_leave + cfg.leftover_tolerance);
+    v.leftover_count = leftovers.len();
     v.max_leftover_mm = leftovers.iter().map(|l| l.thickness_mm).fold(0.0, f64::max);
     leftovers.sort_by(|a, b| b.thickness_mm.total_cmp(&a.thickness_mm));
     leftovers.truncate(cfg.max_listed);
