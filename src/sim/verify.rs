@@ -383,4 +383,55 @@ mod tests {
                 < 1e-12
         );
     }
+
+    #[test]
+    fn the_ring_search_finds_the_nearest_triangle_of_all() {
+        // Two spheres (one small, so buckets are uneven), points inside, outside and far
+        // off the grid on every side: the ring walk must give the brute-force minimum.
+        let mut mesh = crate::geom::mesh::sphere_mesh(DVec3::new(10.0, 5.0, 0.0), 8.0, 24);
+        mesh.append(&crate::geom::mesh::sphere_mesh(
+            DVec3::new(-6.0, -2.0, 3.0),
+            1.5,
+            12,
+        ));
+        let caster = ColumnCaster::new(&mesh, 0.5);
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..3000 {
+            // Anywhere, or near the big sphere's surface, inside or out.
+            let p = match k % 2 {
+                0 => DVec3::new(
+                    -30.0 + 70.0 * next(),
+                    -30.0 + 60.0 * next(),
+                    -12.0 + 24.0 * next(),
+                ),
+                _ => {
+                    let (a, z) = (std::f64::consts::TAU * next(), 2.0 * next() - 1.0);
+                    let u = DVec3::new(
+                        (1.0 - z * z).sqrt() * a.cos(),
+                        (1.0 - z * z).sqrt() * a.sin(),
+                        z,
+                    );
+                    DVec3::new(10.0, 5.0, 0.0) + (6.0 + 4.0 * next()) * u
+                }
+            };
+            let limit = 40.0 * next();
+            let brute = mesh
+                .triangle_corners()
+                .map(|[a, b, c]| point_triangle_distance(p, a, b, c))
+                .fold(limit, f64::min);
+            let ring = surface_distance(&caster, p, limit, f64::NEG_INFINITY);
+            assert!((ring - brute).abs() < 1e-12, "{p}: {ring} against {brute}");
+            // Told that a distance of `enough` changes nothing, it stops at or below it
+            // or finds the true value above it.
+            let enough = brute * (0.5 + next());
+            let early = surface_distance(&caster, p, limit, enough);
+            assert!(early <= enough || (early - brute).abs() < 1e-12);
+        }
+    }
 }
