@@ -257,3 +257,57 @@ fn adaptive_clearing_at_ten_percent_stepover_holds_36_87_degrees() {
         "{outside}° against {limit}°: {cert:?}"
     );
 }
+
+/// A 48 × 32 pocket, 1 mm deep, round a D10 island and an 8 × 10 one 9 mm apart: the
+/// simulated stock, checked against the part, is not cut into anywhere. The planner's
+/// domain boundary was once sampled by chords 0.06 mm off the arcs that round the
+/// islands, and the chords cut into the island: the rectangle's corner lost 0.05 mm.
+#[test]
+fn adaptive_clearing_round_two_islands_never_cuts_into_them() {
+    use swarf::geom::extrude::{stack, Layer};
+    use swarf::geom::region::{Contour, Region};
+    use swarf::sim::verify::{verify, VerifyConfig};
+    let stock = block(-2.0, -2.0, 50.0, 34.0);
+    let params =
+        "region = { rectangle = [0.0, 0.0, 48.0, 32.0], island_circles = [[14.0, 16.0, 5.0]], \
+                  islands = [[[28.0, 11.0], [36.0, 11.0], [36.0, 21.0], [28.0, 21.0]]] }\n\
+                  depth = 1.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    let all = Region::rectangle(DVec2::new(-2.0, -2.0), DVec2::new(50.0, 34.0));
+    let islands = Region::circle(DVec2::new(14.0, 16.0), 5.0).union(&Region::rectangle(
+        DVec2::new(28.0, 11.0),
+        DVec2::new(36.0, 21.0),
+    ));
+    let pocket = Region::from_contour(Contour::rectangle(DVec2::ZERO, DVec2::new(48.0, 32.0)))
+        .difference(&islands);
+    let part = stack(
+        &[
+            Layer {
+                z0: -6.0,
+                z1: -1.0,
+                region: all.clone(),
+            },
+            Layer {
+                z0: -1.0,
+                z1: 0.0,
+                region: all.difference(&pocket),
+            },
+        ],
+        0.005,
+    )
+    .unwrap();
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let v = verify(&sim, &part, &VerifyConfig::default());
+    assert_eq!(v.gouge_count, 0, "{:?}", v.gouges);
+    // The four square corners are left (the domain keeps a fillet of 1.5 R there).
+    let corners = [(0.0, 0.0), (48.0, 0.0), (48.0, 32.0), (0.0, 32.0)];
+    for (x, y) in corners {
+        assert!(
+            v.leftovers
+                .iter()
+                .any(|l| DVec2::new(l.position[0], l.position[1]).distance(DVec2::new(x, y)) < 2.0),
+            "corner ({x}, {y}) is not left: {:?}",
+            v.leftovers
+        );
+    }
+}

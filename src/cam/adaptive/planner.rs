@@ -42,6 +42,12 @@ pub const LEFT_EPS: f64 = 0.01;
 /// reported (slivers on the walls beside the rounded corners).
 pub const REPORT_EPS: f64 = 0.05;
 
+/// Chord tolerance of the domain's boundary, in tool radii. Chords cut into an island's
+/// rounding (an arc bulging into the domain) by up to this, so a centre on the boundary
+/// cuts that deep into the island: 0.006 mm at R = 3, within a verification's 0.02 mm
+/// gouge tolerance (0.02 R took 0.05 mm off an island's corner).
+const CHORD: f64 = 0.002;
+
 /// Rounds of retrying the starts given up.
 const RETRIES: usize = 3;
 
@@ -226,7 +232,7 @@ impl<'a> Planner<'a> {
         let g = self.grid;
         let inside = super::rasterise(self.domain, g.origin, g.h, g.nx, g.ny);
         let mut d = vec![self.band as f32; g.nx * g.ny];
-        for pl in self.domain.to_polylines(0.02 * self.s.r) {
+        for pl in self.domain.to_polylines(CHORD * self.s.r) {
             for k in 0..pl.len() {
                 let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
                 let (i0, i1, j0, j1) = g.span(
@@ -252,6 +258,7 @@ impl<'a> Planner<'a> {
         d
     }
 
+    /// True when `p` lies in the domain (as its boundary's chords bound it: [`CHORD`]).
     fn inside(&self, p: DVec2) -> bool {
         self.grid.sample(&self.sdf, p, -self.band) >= 0.0
     }
