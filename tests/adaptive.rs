@@ -12,9 +12,12 @@
 
 use glam::{DVec2, DVec3};
 use swarf::cam::{strategy, CamContext, Heights, OperationOutput, Tolerances};
+use swarf::geom::extrude::{stack, Layer};
+use swarf::geom::region::{Contour, Region};
 use swarf::geom::{Aabb3, Stock};
 use swarf::progress::Progress;
 use swarf::sim::engagement::{certificates, Certificate};
+use swarf::sim::verify::{verify, VerifyConfig};
 use swarf::sim::{SimConfig, SimTools, Simulation};
 use swarf::tool::{Cutter, Tool, ToolSpec};
 use swarf::toolpath::{Move, Section, Toolpath};
@@ -259,28 +262,49 @@ fn adaptive_clearing_at_ten_percent_stepover_holds_36_87_degrees() {
 }
 
 /// A 48 × 32 pocket, 1 mm deep, round a D10 island and an 8 × 10 one 9 mm apart: the
-/// simulated stock, checked against the part, is not cut into anywhere. The planner's
+/// simulated stock, checked against the part, is not cut into anywhere and is left only in
+/// the pocket's square corners. The planner's
 /// domain boundary was once sampled by chords 0.06 mm off the arcs that round the
 /// islands, and the chords cut into the island: the rectangle's corner lost 0.05 mm.
 #[test]
-fn adaptive_clearing_round_two_islands_never_cuts_into_them() {
-    use swarf::geom::extrude::{stack, Layer};
-    use swarf::geom::region::{Contour, Region};
-    use swarf::sim::verify::{verify, VerifyConfig};
+fn adaptive_clearing_round_two_islands_never_cuts_into_them_and_leaves_only_the_corners() {
     let stock = block(-2.0, -2.0, 50.0, 34.0);
     let params =
         "region = { rectangle = [0.0, 0.0, 48.0, 32.0], island_circles = [[14.0, 16.0, 5.0]], \
                   islands = [[[28.0, 11.0], [36.0, 11.0], [36.0, 21.0], [28.0, 21.0]]] }\n\
                   depth = 1.0\nmax_engagement_deg = 60.0";
     let out = run("adaptive", &stock, params);
-    let all = Region::rectangle(DVec2::new(-2.0, -2.0), DVec2::new(50.0, 34.0));
     let islands = Region::circle(DVec2::new(14.0, 16.0), 5.0).union(&Region::rectangle(
         DVec2::new(28.0, 11.0),
         DVec2::new(36.0, 21.0),
     ));
-    let pocket = Region::from_contour(Contour::rectangle(DVec2::ZERO, DVec2::new(48.0, 32.0)))
-        .difference(&islands);
-    let part = stack(
+    let part = pocket_part(&stock, DVec2::new(48.0, 32.0), &islands);
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let v = verify(&sim, &part, &VerifyConfig::default());
+    assert_eq!(v.gouge_count, 0, "{:?}", v.gouges);
+    // Nothing is left but the four square corners (the domain keeps a fillet of 1.5 R
+    // there): the walls' scallops between the nodes the fronts reach are taken off by
+    // the wall runs at the end.
+    let corners = [(0.0, 0.0), (48.0, 0.0), (48.0, 32.0), (0.0, 32.0)];
+    assert_eq!(v.leftover_count, 4, "{:?}", v.leftovers);
+    for l in &v.leftovers {
+        let p = DVec2::new(l.position[0], l.position[1]);
+        assert!(
+            corners
+                .iter()
+                .any(|&(x, y)| p.distance(DVec2::new(x, y)) < 2.0),
+            "{l:?} is not a corner"
+        );
+    }
+}
+
+/// The part of the island tests: `stock` with a pocket 1 mm deep over (0, 0)–`size`
+/// round `islands`.
+fn pocket_part(stock: &Stock, size: DVec2, islands: &Region) -> swarf::geom::Mesh {
+    let b = stock.bounds();
+    let all = Region::rectangle(b.min.truncate(), b.max.truncate());
+    let pocket = Region::from_contour(Contour::rectangle(DVec2::ZERO, size)).difference(islands);
+    stack(
         &[
             Layer {
                 z0: -6.0,
@@ -295,19 +319,47 @@ fn adaptive_clearing_round_two_islands_never_cuts_into_them() {
         ],
         0.005,
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// A neck of 8 mm between a D8 island and the wall leaves the 6 mm tool's centre a
+/// channel of 2 mm, narrower than the domain's opening (2 × 0.5 R = 3 mm). The fronts
+/// reach into it from both sides and leave the cusps the opening's fillets leave, no
+/// larger than the pocket's corners' (4.3 mm² each), on the wall and on the island.
+#[test]
+fn adaptive_clearing_through_a_neck_narrower_than_its_opening_leaves_only_cusps() {
+    let stock = block(-2.0, -2.0, 42.0, 30.0);
+    let params =
+        "region = { rectangle = [0.0, 0.0, 40.0, 28.0], island_circles = [[12.0, 14.0, 4.0]] }\n\
+                  depth = 1.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let part = pocket_part(
+        &stock,
+        DVec2::new(40.0, 28.0),
+        &Region::circle(DVec2::new(12.0, 14.0), 4.0),
+    );
     let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
     let v = verify(&sim, &part, &VerifyConfig::default());
     assert_eq!(v.gouge_count, 0, "{:?}", v.gouges);
-    // The four square corners are left (the domain keeps a fillet of 1.5 R there).
-    let corners = [(0.0, 0.0), (48.0, 0.0), (48.0, 32.0), (0.0, 32.0)];
-    for (x, y) in corners {
-        assert!(
-            v.leftovers
-                .iter()
-                .any(|l| DVec2::new(l.position[0], l.position[1]).distance(DVec2::new(x, y)) < 2.0),
-            "corner ({x}, {y}) is not left: {:?}",
-            v.leftovers
-        );
+    let corners = [(0.0, 0.0), (40.0, 0.0), (40.0, 28.0), (0.0, 28.0)];
+    let corner_area = v.leftovers[0].area_mm2;
+    let (mut at_corners, mut in_neck) = (0, 0);
+    for l in &v.leftovers {
+        let p = DVec2::new(l.position[0], l.position[1]);
+        if corners
+            .iter()
+            .any(|&(x, y)| p.distance(DVec2::new(x, y)) < 2.0)
+        {
+            at_corners += 1;
+            assert!((l.area_mm2 - corner_area).abs() < 0.1, "{l:?}");
+        } else {
+            assert!(
+                p.x < 8.0 && (p.y - 14.0).abs() < 2.0 && l.area_mm2 < 1.5 * corner_area,
+                "{l:?} is neither a corner nor a cusp in the neck"
+            );
+            in_neck += 1;
+        }
     }
+    assert_eq!((at_corners, in_neck), (4, 2), "{:?}", v.leftovers);
 }

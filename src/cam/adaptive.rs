@@ -31,12 +31,13 @@
 //!
 //! **Met, and not yet.** The certificate holds on square pockets: `tests/adaptive.rs`
 //! simulates the result and finds every move outside the helices at or below the limit
-//! within 2° (60.95° for 60°, 37.14° for 36.87°). Not yet: a small pocket with two close
-//! islands (40 × 28 with a R4 and a 6 × 8 island) runs out of its step budget; a region
-//! running past the stock's edge leaves a strip the fronts do not reach (it is
-//! reported); planning is still too slow for the 2 s on the 200 × 150 bench
-//! pocket (16.5 s quiet in a release build before the narrowed stamping and the cached
-//! boundary tests; the bisected heading search is most of what is left).
+//! within 2° (60.95° for 60°, 37.14° for 36.87°). Round islands the stock is cut to the
+//! part (no gouge; left only the square corners, and in a neck narrower than the opening
+//! the cusps its fillets leave), and the walls are finished by the wall runs at the end
+//! of each face ([`planner`]). Not yet: beside islands 9 mm apart the simulator reads up
+//! to 74° where the planner held 59°; a region running past the stock's edge leaves a
+//! strip the fronts do not reach (it is reported); planning is still too slow for the
+//! issue's 2 s on the 200 × 150 bench pocket.
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, parts no
 //! helix fits in, material that no step reaches within the limit, a floor below the

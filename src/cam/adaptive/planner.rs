@@ -29,7 +29,10 @@
 //! tool, heading along the cleared boundary. The link to it stays at feed when the
 //! planner's own measure keeps it within the target, else the linker lifts. Material
 //! that no centre in the domain reaches and starts that cut nothing are given up and
-//! reported; a region no front reaches gets its own helix.
+//! reported; a region no front reaches gets its own helix. Last, every loop of the
+//! domain is followed once with the walls on the cutting side, where each step holds the
+//! target: the fronts touch the walls only at the nodes they clear, and leave scallops
+//! between them.
 
 use crate::geom::region::Region;
 use crate::geom::{Aabb2, DVec2};
@@ -47,6 +50,10 @@ pub const REPORT_EPS: f64 = 0.05;
 /// cuts that deep into the island: 0.006 mm at R = 3, within a verification's 0.02 mm
 /// gouge tolerance (0.02 R took 0.05 mm off an island's corner).
 const CHORD: f64 = 0.002;
+
+/// A wall run starts only where the path came within this fraction of R: the tool
+/// goes straight down there, into cleared material.
+const ENTRY_EPS: f64 = 0.02;
 
 /// Rounds of retrying the starts given up.
 const RETRIES: usize = 3;
@@ -669,6 +676,68 @@ impl<'a> Planner<'a> {
         (n, at / n.max(1) as f64)
     }
 
+    /// The walls last: every loop of the domain followed with the walls on the cutting
+    /// side, wherever the model holds each step within the target. The fronts reach the
+    /// walls only at the nodes they clear, and leave scallops between them (0.25 mm on
+    /// an island's straight side at R = 3); this takes them off. Each run starts where
+    /// the path already ran on the boundary, so it is entered straight down in cleared
+    /// material, and ends where a step would exceed the target.
+    fn finish_walls(&mut self, pieces: &mut Vec<Piece>) {
+        let r = self.s.r;
+        for pl in self.domain.to_polylines(CHORD * r) {
+            let mut pts = Vec::new();
+            for k in 0..pl.len() {
+                let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
+                let n = (a.distance(b) / self.step).ceil().max(1.0) as usize;
+                pts.extend((0..n).map(|i| a.lerp(b, i as f64 / n as f64)));
+            }
+            if !self.s.climb {
+                pts.reverse();
+            }
+            let entered =
+                |p: &Planner, q: DVec2| p.grid.sample(&p.cut, q, f64::INFINITY) <= ENTRY_EPS * r;
+            let Some(first) = (0..pts.len()).find(|&i| entered(self, pts[i])) else {
+                continue;
+            };
+            pts.rotate_left(first);
+            let closing = pts[0];
+            pts.push(closing);
+            let mut run: Vec<DVec2> = Vec::new();
+            for p in pts {
+                let ok = match run.last().copied() {
+                    None => entered(self, p),
+                    Some(a) => {
+                        let d = (p - a).normalize_or_zero();
+                        self.within_target(a, d) && self.within_target(p, d)
+                    }
+                };
+                match (ok, run.is_empty()) {
+                    (true, true) => {
+                        self.pts.push(p);
+                        run.push(p);
+                    }
+                    (true, false) => {
+                        self.push_point(p);
+                        run.push(p);
+                    }
+                    (false, _) => {
+                        if run.len() > 1 {
+                            pieces.push(Piece::Path(std::mem::take(&mut run)));
+                        }
+                        run.clear();
+                        if entered(self, p) {
+                            self.pts.push(p);
+                            run.push(p);
+                        }
+                    }
+                }
+            }
+            if run.len() > 1 {
+                pieces.push(Piece::Path(run));
+            }
+        }
+    }
+
     /// Plans the whole face.
     pub fn plan(mut self) -> Planned {
         let mut out = Planned::default();
@@ -759,6 +828,7 @@ impl<'a> Planner<'a> {
         if path.len() > 1 {
             out.pieces.push(Piece::Path(path));
         }
+        self.finish_walls(&mut out.pieces);
         // What was given up and is still there, thicker than the tolerance.
         let left: Vec<usize> = (0..self.cut.len())
             .filter(|&k| {
