@@ -597,6 +597,7 @@ impl Job {
             section.tool_description = Some(tool.name.clone());
             section.feed = Some(ctx.feed);
             section.spindle_rpm = Some(ctx.spindle_rpm);
+            section.engagement_limit_deg = out.section.engagement_limit_deg;
             section.push(Move::Comment(format!(
                 "{} ({}), T{} {}",
                 op.name, op.kind, tool.number, tool.name

@@ -406,6 +406,9 @@ pub struct Section {
     /// Source line of each move when the canon came from a G-code file (empty otherwise,
     /// else the same length as `moves`).
     pub source_lines: Vec<u32>,
+    /// The radial engagement (degrees) the section was planned to hold outside its
+    /// entries (adaptive clearing), which the simulator's certificate checks it against.
+    pub engagement_limit_deg: Option<f64>,
 }
 
 impl Section {

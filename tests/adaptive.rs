@@ -363,3 +363,56 @@ fn adaptive_clearing_through_a_neck_narrower_than_its_opening_leaves_only_cusps(
     }
     assert_eq!((at_corners, in_neck), (4, 2), "{:?}", v.leftovers);
 }
+
+/// The section carries the limit it was planned to, so a simulation given no limits of
+/// its own checks it: the report names the moves over 60° (the helix entry among them)
+/// and every one outside the entry is within the test's 2°.
+#[test]
+fn the_simulation_checks_an_adaptive_section_against_its_own_limit() {
+    let stock = block(-2.0, -2.0, 26.0, 26.0);
+    let out = run(
+        "adaptive",
+        &stock,
+        &format!("{SQUARE}max_engagement_deg = 60.0"),
+    );
+    assert_eq!(out.section.engagement_limit_deg, Some(60.0));
+    let tp = Toolpath {
+        name: "test".into(),
+        sections: vec![out.section.clone()],
+    };
+    let cfg = SimConfig {
+        resolution: 0.05,
+        start: Some(DVec3::new(0.0, 0.0, 20.0)),
+        ..Default::default()
+    };
+    let o = swarf::sim::run_program(
+        "test",
+        &tp,
+        &SimTools::one(Cutter::flat(2.0 * R)),
+        &stock,
+        None,
+        None,
+        &cfg,
+        &VerifyConfig::default(),
+        &Progress::none(),
+    )
+    .unwrap();
+    let c = &o.report.engagement[0];
+    assert_eq!(c.limit_deg, Some(60.0));
+    assert!(
+        !c.over_limit.is_empty(),
+        "the helix entry meets more than 60°"
+    );
+    let entries = helices(&out.section.moves);
+    let on_entry = |p: [f64; 3]| {
+        entries
+            .iter()
+            .any(|(c, r)| (DVec2::new(p[0], p[1]).distance(*c) - r).abs() < 1e-6)
+    };
+    for m in &c.over_limit {
+        assert!(
+            on_entry(m.at.from) || m.engagement_deg <= 62.0,
+            "{m:?} is over the limit outside the entry"
+        );
+    }
+}

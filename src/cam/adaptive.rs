@@ -218,6 +218,7 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
     dedup(&mut report.uncut);
     let mut section = Section::new("adaptive");
     section.moves = link.finish(&mut report);
+    section.engagement_limit_deg = Some(theta_deg);
     Ok(OperationOutput { section, report })
 }
 

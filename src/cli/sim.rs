@@ -216,6 +216,23 @@ fn print_summary(out: &Outcome) {
             println!("  … {} more: {what}", list.len() - 20);
         }
     }
+    for c in r.engagement.iter().filter(|c| c.limit_deg.is_some()) {
+        let limit = c.limit_deg.unwrap_or_default();
+        let worst = c
+            .over_limit
+            .iter()
+            .map(|o| o.engagement_deg)
+            .fold(limit, f64::max);
+        println!(
+            "engagement of {}: {} moves over its {limit:.2}° limit, its helix entries among them{}",
+            c.name,
+            c.over_limit.len(),
+            match c.over_limit.first() {
+                Some(o) => format!(" (the first at {}, the largest {worst:.2}°)", line(&o.at)),
+                None => String::new(),
+            }
+        );
+    }
     if r.gouges.checked {
         println!(
             "gouges: {} (deepest {:.3} mm); leftovers: {} regions (thickest {:.3} mm)",

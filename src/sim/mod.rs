@@ -96,7 +96,8 @@ pub struct SimConfig {
     pub stream_batch: usize,
     /// Measure every feed move's engagement ([`engagement`]) as the stock is cut.
     pub measure_engagement: bool,
-    /// Per section: the operation's engagement limit (degrees) the report checks.
+    /// Per section: the operation's engagement limit (degrees) the report checks; when
+    /// empty, each section's own [`crate::toolpath::Section::engagement_limit_deg`].
     pub engagement_limits_deg: Vec<Option<f64>>,
 }
 
@@ -800,6 +801,13 @@ impl Simulation {
             .measure_engagement
             .then(|| engagement::Meter::new(&sweeps, &sim.tools, &grid, sim.stock.z_max));
         sim.section_names = toolpath.sections.iter().map(|s| s.name.clone()).collect();
+        if sim.config.engagement_limits_deg.is_empty() {
+            sim.config.engagement_limits_deg = toolpath
+                .sections
+                .iter()
+                .map(|s| s.engagement_limit_deg)
+                .collect();
+        }
         sim.sweeps = sweeps;
         sim.moves = moves;
         Ok(sim)

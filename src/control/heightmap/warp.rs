@@ -100,6 +100,7 @@ pub fn warp(tp: &Toolpath, s: &Surface, opts: &WarpOptions) -> Result<Toolpath> 
             spindle_rpm: sec.spindle_rpm,
             moves: Vec::with_capacity(sec.moves.len()),
             source_lines: Vec::new(),
+            engagement_limit_deg: sec.engagement_limit_deg,
         };
         let lines = sec.source_lines.len() == sec.moves.len();
         for (i, m) in sec.moves.iter().enumerate() {
