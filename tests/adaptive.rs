@@ -257,3 +257,50 @@ fn adaptive_clearing_at_ten_percent_stepover_holds_36_87_degrees() {
         "{outside}° against {limit}°: {cert:?}"
     );
 }
+
+/// A realistic certificate run: adaptive clearing of a 60 × 40 pocket round an island,
+/// simulated at 0.25 mm with and without the meter. The meter only reads the stock, so
+/// both runs cut the same stock. (Also the case to count instructions on: the meter's cost is the
+/// second run's over the first's.)
+#[test]
+fn the_meter_reads_the_stock_and_changes_nothing_it_cuts() {
+    let stock = block(-3.0, -3.0, 63.0, 43.0);
+    let params = "region = { rectangle = [0.0, 0.0, 60.0, 40.0], corner_radius = 5.0, \
+                  island_circles = [[30.0, 20.0, 6.0]] }\ndepth = 2.0\nstepover = 0.6";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let tp = Toolpath {
+        name: "adaptive".into(),
+        sections: vec![out.section.clone()],
+    };
+    let simulate_with = |measure: bool| {
+        let cfg = SimConfig {
+            resolution: 0.25,
+            measure_engagement: measure,
+            ..Default::default()
+        };
+        let tools = SimTools::one(tool().cutter);
+        let mut sim = Simulation::new(&tp, &tools, &stock, &cfg).unwrap();
+        sim.run(&Progress::none()).unwrap();
+        sim
+    };
+    let plain = simulate_with(false);
+    let measured = simulate_with(true);
+    assert!(plain.engagement().is_none());
+    assert!(plain.removed_volume() > 0.9 * (60.0 * 40.0 - 36.0 * std::f64::consts::PI) * 2.0);
+    assert_eq!(plain.removed_volume(), measured.removed_volume());
+    assert_eq!(plain.stock().heights(), measured.stock().heights());
+    let cert = certificates(&measured, &[None]).remove(0);
+    let per = measured.engagement().unwrap();
+    let digest: f64 = per
+        .iter()
+        .enumerate()
+        .map(|(k, e)| (k as f64 + 1.0) * (e.engagement_deg + 7.0 * e.axial_mm))
+        .sum();
+    eprintln!("island pocket: digest {digest}, {cert:?}");
+    // At 0.25 mm the ring's points are 360° / 76 = 4.7° apart: 99 % of the moves read
+    // below 40° (the step-over's 36.87° and a point).
+    let measured_moves: usize = cert.histogram_10deg.iter().sum();
+    let below_40: usize = cert.histogram_10deg.iter().take(4).sum();
+    assert!(100 * below_40 >= 99 * measured_moves, "{cert:?}");
+}

@@ -25,7 +25,7 @@
 //! A sample on a flat arc that circles inside the cutter (radius below R) leaves out
 //! the points its own earlier part of the arc has already cut.
 
-use super::dexel::{Grid, Tile};
+use super::dexel::Grid;
 use super::sweep::{Geo, Sweep, ToolModel};
 use super::{MoveRef, Simulation};
 use crate::geom::{DVec2, DVec3};
@@ -46,14 +46,9 @@ pub struct Hit {
     depth: f32,
 }
 
-/// Ring points visited together: the box of their arc is tested against the tile first,
-/// so a circle that straddles tiles has each tile look only at its own points.
-const CHUNK: usize = 8;
-
-/// Slack on every box test against a tile's edges (in the test's units, cells or mm),
-/// far above the rounding of the point arithmetic: a point this close to an edge is
-/// decided by its cell test.
-const EDGE_SLACK: f64 = 1e-7;
+/// Half a cell's diagonal (in cells) and room for rounding: a ring point lies within this
+/// of the centre of the cell that holds it.
+const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
 
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
@@ -66,9 +61,6 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
-    /// How far the arc through one chunk's points reaches beyond the box of its first
-    /// and last point (its sagitta), in cells, plus [`EDGE_SLACK`].
-    bulge: f64,
 }
 
 impl Ring {
@@ -81,14 +73,12 @@ impl Ring {
             .map(|j| DVec2::from_angle(-0.25 * TAU + (j as f64 + 0.5) * step))
             .collect();
         let in_cells = radius / resolution;
-        let half_span = 0.5 * (CHUNK - 1) as f64 * step;
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
             cells: units.iter().map(|&u| in_cells * u).collect(),
             units,
-            bulge: in_cells * (1.0 - half_span.cos()) + EDGE_SLACK,
         }
     }
     fn degrees_per_point(&self) -> f64 {
@@ -228,140 +218,41 @@ impl Meter {
         self.first.capacity() * 4 + self.points.capacity() * 4 + self.depth.capacity() * 4
     }
 
-    /// Measures sweep `si` in `tile` before the tile applies it, appending to `hits`.
-    ///
-    /// Only the tile's own share is visited: samples whose circle lies beyond the tile
-    /// are passed over (with those that cannot have come back within it, given how far
-    /// the tip moves per sample), and of a circle that straddles tiles only the chunks
-    /// of ring points whose arc reaches into this tile are looked at. A point is placed
-    /// in its cell from the centre and the ring's offsets in cells (no division per
-    /// point); of a circle wholly inside the tile no point is tested against its edges.
-    pub fn measure(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
+    /// The measure of sweep `si` (`None` for a rapid), to be shown the cells of one tile
+    /// as [`super::sweep::apply`] visits them, before it cuts them.
+    pub fn probe<'a>(
+        &'a self,
+        grid: &Grid,
+        si: usize,
+        sweep: &Sweep,
+        scratch: &'a mut Scratch,
+    ) -> Option<Probe<'a>> {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
-            return;
+            return None;
         }
         let ring = &self.rings[sweep.tool as usize];
-        let res = grid.resolution;
-        let x0 = grid.origin.x + tile.i0 as f64 * res;
-        let y0 = grid.origin.y + tile.j0 as f64 * res;
-        let (x1, y1) = (x0 + tile.w as f64 * res, y0 + tile.h as f64 * res);
         let n = (hi - lo) as usize;
-        let rad = ring.radius;
-        let ds = tip_spacing(&sweep.geo, n);
-        let mut i = 0;
-        while i < n {
-            let p = pose(&sweep.geo, i, n, rad);
-            let bottom = p.tip.z + ring.edge;
-            let c = p.tip.truncate();
-            let beyond = c.x + rad < x0 || c.x - rad >= x1 || c.y + rad < y0 || c.y - rad >= y1;
-            if beyond {
-                // The tip moves at most `ds` per sample: the next `skip` samples' circles
-                // are beyond the tile on the same side.
-                let gap = (x0 - (c.x + rad))
-                    .max(c.x - rad - x1)
-                    .max(y0 - (c.y + rad))
-                    .max(c.y - rad - y1);
-                let skip = ((gap - EDGE_SLACK) / ds).floor();
-                i += 1 + if skip >= 1.0 {
-                    (skip as usize).min(n)
-                } else {
-                    0
-                };
-                continue;
-            }
-            if bottom + ENGAGED_EPS >= self.z_max {
-                i += 1;
-                continue;
-            }
-            let half = if p.dir == DVec2::ZERO {
-                ring.cells.len()
-            } else {
-                ring.cells.len() / 2
-            };
-            let dir = if p.dir == DVec2::ZERO {
-                DVec2::X
-            } else {
-                p.dir
-            };
-            // Everything in cells from here: the centre, the tile's cell range, the
-            // offsets of the ring (rotated to the direction of travel).
-            let g = (c - grid.origin) / res;
-            let (ti0, ti1) = (tile.i0 as f64, (tile.i0 + tile.w) as f64);
-            let (tj0, tj1) = (tile.j0 as f64, (tile.j0 + tile.h) as f64);
-            let at = |w: DVec2| g + dir.rotate(w);
-            let rc = rad / res;
-            let whole = g.x - rc >= ti0 + EDGE_SLACK
-                && g.x + rc < ti1 - EDGE_SLACK
-                && g.y - rc >= tj0 + EDGE_SLACK
-                && g.y + rc < tj1 - EDGE_SLACK;
-            let mut count = 0u32;
-            let mut top_max = f64::NEG_INFINITY;
-            // Per chunk: the ring index and local cell of each of its points in the tile.
-            let mut inside = [(0usize, 0usize); CHUNK];
-            for (k, chunk) in ring.cells[..half].chunks(CHUNK).enumerate() {
-                let mut m = 0;
-                if whole {
-                    // Every point of the circle is in this tile.
-                    for (j, &w) in chunk.iter().enumerate() {
-                        let f = at(w);
-                        inside[j] = (j, tile.local(f.x as usize, f.y as usize));
-                    }
-                    m = chunk.len();
-                } else {
-                    let (fa, fb) = (at(chunk[0]), at(chunk[chunk.len() - 1]));
-                    let (bl, bh) = (
-                        fa.min(fb) - DVec2::splat(ring.bulge),
-                        fa.max(fb) + DVec2::splat(ring.bulge),
-                    );
-                    if bh.x < ti0 || bl.x >= ti1 || bh.y < tj0 || bl.y >= tj1 {
-                        continue;
-                    }
-                    for (j, &w) in chunk.iter().enumerate() {
-                        let f = at(w);
-                        if f.x < 0.0 || f.y < 0.0 {
-                            continue;
-                        }
-                        let (ci, cj) = (f.x as usize, f.y as usize);
-                        if ci < tile.i0
-                            || ci >= tile.i0 + tile.w
-                            || cj < tile.j0
-                            || cj >= tile.j0 + tile.h
-                        {
-                            continue;
-                        }
-                        inside[m] = (j, tile.local(ci, cj));
-                        m += 1;
-                    }
-                }
-                for &(j, cell) in &inside[..m] {
-                    let Some(top) = tile.top(cell) else {
-                        continue;
-                    };
-                    let top = top as f64;
-                    if top <= bottom + ENGAGED_EPS {
-                        continue;
-                    }
-                    if let Some(arc) = p.own {
-                        let u = ring.units[k * CHUNK + j];
-                        if on_own_arc(c + rad * dir.rotate(u), arc, rad) {
-                            continue;
-                        }
-                    }
-                    count += 1;
-                    top_max = top_max.max(top);
-                }
-            }
-            let depth = (top_max - p.tip.z).min(ring.flute).max(0.0);
-            if count > 0 {
-                hits.push(Hit {
-                    sample: lo + i as u32,
-                    points: count,
-                    depth: depth as f32,
-                });
-            }
-            i += 1;
-        }
+        let res = grid.resolution;
+        let z_low = match sweep.geo {
+            Geo::Line { a, b } => a.z.min(b.z),
+            Geo::Arc { za, zb, .. } => za.min(zb),
+        };
+        Some(Probe {
+            ring,
+            geo: sweep.geo,
+            origin: grid.origin,
+            res,
+            rc: ring.radius / res,
+            z_max: self.z_max,
+            lo,
+            n,
+            floor: z_low + ring.edge - 1e-9,
+            spacing: tip_spacing(&sweep.geo, n) / res + 1e-9,
+            line: None,
+            ready: false,
+            scratch,
+        })
     }
 
     /// Adds the hits of one tile.
@@ -402,6 +293,235 @@ impl Meter {
     /// Sample spacing along a move (mm).
     pub fn step(&self) -> f64 {
         self.step
+    }
+}
+
+/// One sample of a sweep, ready for the cell test.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    /// Tip centre in cells from the grid's origin.
+    g: DVec2,
+    /// Tip centre (mm), for the own-arc test.
+    c: DVec2,
+    /// Direction the ring is turned to (X for a plunge).
+    dir: DVec2,
+    /// Ring points that count: the front half, or the whole ring for a plunge.
+    half: usize,
+    bottom: f64,
+    tip_z: f64,
+    /// The cutting edge is above all the stock: it meets nothing.
+    clear: bool,
+    own: Option<(DVec2, f64, f64, f64)>,
+}
+
+/// Buffers one tile reuses from sweep to sweep.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    samples: Vec<Sample>,
+    points: Vec<u32>,
+    tops: Vec<f64>,
+}
+
+/// The measure of one sweep in one tile, made from the cells the removal visits: each
+/// cell with material above the sweep's lowest cutting edge is asked which samples'
+/// ring points it holds. Cells the sweep does not reach above its edge (most of them, in
+/// cleared stock) cost nothing beyond the removal's own look at them. The points counted
+/// are those a sample-by-sample walk round the ring counts: the same ring offsets, placed
+/// by the same arithmetic, tested against the same top.
+pub struct Probe<'a> {
+    ring: &'a Ring,
+    geo: Geo,
+    origin: DVec2,
+    res: f64,
+    /// The ring's radius in cells.
+    rc: f64,
+    z_max: f64,
+    lo: u32,
+    n: usize,
+    /// Below every sample's cutting edge: material at or under it meets nothing.
+    floor: f64,
+    /// An upper bound on the distance between consecutive samples' centres (cells).
+    spacing: f64,
+    /// A straight sweep's first centre, unit direction and sample step (cells).
+    line: Option<(DVec2, DVec2, f64)>,
+    /// The samples are placed (on the first cell that might meet one).
+    ready: bool,
+    scratch: &'a mut Scratch,
+}
+
+impl Probe<'_> {
+    /// How far from the path (mm) the cells to be shown reach: a ring point's cell
+    /// centre is within half a diagonal of it.
+    pub fn reach(&self) -> f64 {
+        self.ring.radius + HALF_DIAG * self.res
+    }
+
+    fn prepare(&mut self) {
+        let (n, rad) = (self.n, self.ring.radius);
+        let sc = &mut *self.scratch;
+        sc.samples.clear();
+        for k in 0..n {
+            let p = pose(&self.geo, k, n, rad);
+            let bottom = p.tip.z + self.ring.edge;
+            let c = p.tip.truncate();
+            let plunge = p.dir == DVec2::ZERO;
+            sc.samples.push(Sample {
+                g: (c - self.origin) / self.res,
+                c,
+                dir: if plunge { DVec2::X } else { p.dir },
+                half: if plunge {
+                    self.ring.cells.len()
+                } else {
+                    self.ring.cells.len() / 2
+                },
+                bottom,
+                tip_z: p.tip.z,
+                clear: bottom + ENGAGED_EPS >= self.z_max,
+                own: p.own,
+            });
+        }
+        sc.points.clear();
+        sc.points.resize(n, 0);
+        sc.tops.clear();
+        sc.tops.resize(n, f64::NEG_INFINITY);
+        if let (Geo::Line { .. }, true) = (self.geo, n >= 2) {
+            let (g0, g1) = (sc.samples[0].g, sc.samples[n - 1].g);
+            let len = g0.distance(g1);
+            if len > 1e-6 {
+                self.line = Some((g0, (g1 - g0) / len, len / (n - 1) as f64));
+            }
+        }
+        self.ready = true;
+    }
+
+    /// Cell (i, j) of the tile, whose material reaches up to `top` before the sweep.
+    #[inline]
+    pub fn cell(&mut self, i: usize, j: usize, top: f64) {
+        if top <= self.floor + ENGAGED_EPS {
+            return;
+        }
+        if !self.ready {
+            self.prepare();
+        }
+        let q = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
+        let (rc, last) = (self.rc, self.n - 1);
+        // Samples whose ring can pass through the cell: on a line, those whose centre is
+        // within rc ± HALF_DIAG of the cell's and not past it by more than HALF_DIAG
+        // (the front half), a sample either side for rounding; otherwise all of them.
+        let (k0, k1) = match self.line {
+            Some((g0, u, step)) => {
+                let rel = q - g0;
+                let (along, across) = (rel.dot(u), u.perp_dot(rel).abs());
+                let outer = rc + HALF_DIAG;
+                if across > outer {
+                    return;
+                }
+                let inner = rc - HALF_DIAG;
+                let w_in = if inner > across {
+                    (inner * inner - across * across).sqrt()
+                } else {
+                    0.0
+                };
+                let s_lo = along - (outer * outer - across * across).sqrt();
+                let s_hi = if w_in < HALF_DIAG {
+                    along + HALF_DIAG
+                } else {
+                    along - w_in
+                };
+                let k0 = ((s_lo / step).floor() - 1.0).max(0.0);
+                let k1 = ((s_hi / step).ceil() + 1.0).min(last as f64);
+                if k0 > k1 {
+                    return;
+                }
+                (k0 as usize, k1 as usize)
+            }
+            None => (0, last),
+        };
+        let mut k = k0;
+        while k <= k1 {
+            let s = self.scratch.samples[k];
+            let d = q - s.g;
+            let dist = d.length();
+            let gap = (dist - rc).abs() - HALF_DIAG;
+            if gap > 0.0 {
+                // Centres move at most `spacing` per sample: the next ones are no nearer.
+                k += 1 + (gap / self.spacing).min(self.n as f64) as usize;
+                continue;
+            }
+            if !(s.clear
+                || top <= s.bottom + ENGAGED_EPS
+                || (s.half < self.ring.cells.len() && s.dir.dot(d) <= -HALF_DIAG))
+            {
+                self.points_of(k, &s, d, dist, (i, j), top);
+            }
+            k += 1;
+        }
+    }
+
+    /// Counts the ring points of sample `k` (`d` from its centre to the cell's centre,
+    /// `dist` long) that fall in `cell`.
+    fn points_of(
+        &mut self,
+        k: usize,
+        s: &Sample,
+        d: DVec2,
+        dist: f64,
+        cell: (usize, usize),
+        top: f64,
+    ) {
+        let ring = self.ring;
+        let count = ring.cells.len();
+        let step = TAU / count as f64;
+        // Point j sits at -90° + (j + ½) step from the direction of travel; the cell is
+        // seen from the centre within asin(HALF_DIAG / dist) of its own centre's angle.
+        let (ja, jb) = if dist > HALF_DIAG {
+            let theta = s.dir.perp_dot(d).atan2(s.dir.dot(d));
+            let jc = (theta + 0.25 * TAU) / step - 0.5;
+            let spread = (HALF_DIAG / dist).min(1.0).asin() / step + 1e-6;
+            ((jc - spread).floor() as i64, (jc + spread).ceil() as i64)
+        } else {
+            (0, count as i64 - 1)
+        };
+        let (ja, jb) = if jb - ja + 1 >= count as i64 {
+            (0, s.half as i64 - 1)
+        } else {
+            (ja, jb)
+        };
+        for jj in ja..=jb {
+            let j = jj.rem_euclid(count as i64) as usize;
+            if j >= s.half {
+                continue;
+            }
+            let f = s.g + s.dir.rotate(ring.cells[j]);
+            if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
+                continue;
+            }
+            if let Some(arc) = s.own {
+                let u = ring.units[j];
+                if on_own_arc(s.c + ring.radius * s.dir.rotate(u), arc, ring.radius) {
+                    continue;
+                }
+            }
+            self.scratch.points[k] += 1;
+            self.scratch.tops[k] = self.scratch.tops[k].max(top);
+        }
+    }
+
+    /// Appends the sweep's hits in this tile, by sample.
+    pub fn finish(self, hits: &mut Vec<Hit>) {
+        if !self.ready {
+            return;
+        }
+        let sc = &*self.scratch;
+        for (k, s) in sc.samples.iter().enumerate() {
+            if sc.points[k] > 0 {
+                hits.push(Hit {
+                    sample: self.lo + k as u32,
+                    points: sc.points[k],
+                    depth: (sc.tops[k] - s.tip_z).min(self.ring.flute).max(0.0) as f32,
+                });
+            }
+        }
     }
 }
 
