@@ -50,6 +50,9 @@ pub struct Hit {
 /// of the centre of the cell that holds it.
 const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
 
+/// Width of the bins of [`Ring::front_near`] (cells).
+const LAT_BIN: f64 = 0.25;
+
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
 #[derive(Debug, Clone)]
@@ -61,6 +64,11 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
+    /// Per [`LAT_BIN`] of lateral offset (cells, left of travel) from `lat0`: the run of
+    /// front points whose lateral offset is within [`HALF_DIAG`] of some offset in the
+    /// bin (lateral offsets rise with j over the front half).
+    lateral: Vec<(u32, u32)>,
+    lat0: f64,
 }
 
 impl Ring {
@@ -73,12 +81,39 @@ impl Ring {
             .map(|j| DVec2::from_angle(-0.25 * TAU + (j as f64 + 0.5) * step))
             .collect();
         let in_cells = radius / resolution;
+        let cells: Vec<DVec2> = units.iter().map(|&u| in_cells * u).collect();
+        let front = &cells[..n / 2];
+        let lat0 = -(in_cells + HALF_DIAG) - LAT_BIN;
+        let bins = ((2.0 * (in_cells + HALF_DIAG) + 2.0 * LAT_BIN) / LAT_BIN).ceil() as usize;
+        let lateral = (0..bins)
+            .map(|b| {
+                let lo = lat0 + b as f64 * LAT_BIN - HALF_DIAG;
+                let hi = lat0 + (b + 1) as f64 * LAT_BIN + HALF_DIAG;
+                let j0 = front.partition_point(|w| w.y < lo);
+                let j1 = front.partition_point(|w| w.y <= hi);
+                (j0 as u32, j1.max(j0) as u32)
+            })
+            .collect();
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
-            cells: units.iter().map(|&u| in_cells * u).collect(),
+            cells,
             units,
+            lateral,
+            lat0,
+        }
+    }
+    /// The front points whose lateral offset is within [`HALF_DIAG`] of `lat` (cells),
+    /// as a range of indices (a few more near the bin's edges).
+    #[inline]
+    fn front_near(&self, lat: f64) -> (usize, usize) {
+        let b = ((lat - self.lat0) / LAT_BIN).floor();
+        if b >= 0.0 && b < self.lateral.len() as f64 {
+            let (j0, j1) = self.lateral[b as usize];
+            (j0 as usize, j1 as usize)
+        } else {
+            (0, 0)
         }
     }
     fn degrees_per_point(&self) -> f64 {
@@ -305,8 +340,8 @@ struct Sample {
     c: DVec2,
     /// Direction the ring is turned to (X for a plunge).
     dir: DVec2,
-    /// Ring points that count: the front half, or the whole ring for a plunge.
-    half: usize,
+    /// A plunge: the whole ring counts, not only its front half.
+    plunge: bool,
     bottom: f64,
     tip_z: f64,
     /// The cutting edge is above all the stock: it meets nothing.
@@ -342,7 +377,8 @@ pub struct Probe<'a> {
     floor: f64,
     /// An upper bound on the distance between consecutive samples' centres (cells).
     spacing: f64,
-    /// A straight sweep's first centre, unit direction and sample step (cells).
+    /// A straight sweep of two samples or more: its first centre, unit direction and
+    /// step between samples (cells).
     line: Option<(DVec2, DVec2, f64)>,
     /// The samples are placed (on the first cell that might meet one).
     ready: bool,
@@ -369,11 +405,7 @@ impl Probe<'_> {
                 g: (c - self.origin) / self.res,
                 c,
                 dir: if plunge { DVec2::X } else { p.dir },
-                half: if plunge {
-                    self.ring.cells.len()
-                } else {
-                    self.ring.cells.len() / 2
-                },
+                plunge,
                 bottom,
                 tip_z: p.tip.z,
                 clear: bottom + ENGAGED_EPS >= self.z_max,
@@ -404,41 +436,48 @@ impl Probe<'_> {
             self.prepare();
         }
         let q = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
-        let (rc, last) = (self.rc, self.n - 1);
-        // Samples whose ring can pass through the cell: on a line, those whose centre is
-        // within rc ± HALF_DIAG of the cell's and not past it by more than HALF_DIAG
-        // (the front half), a sample either side for rounding; otherwise all of them.
-        let (k0, k1) = match self.line {
-            Some((g0, u, step)) => {
-                let rel = q - g0;
-                let (along, across) = (rel.dot(u), u.perp_dot(rel).abs());
-                let outer = rc + HALF_DIAG;
-                if across > outer {
-                    return;
-                }
-                let inner = rc - HALF_DIAG;
-                let w_in = if inner > across {
-                    (inner * inner - across * across).sqrt()
-                } else {
-                    0.0
-                };
-                let s_lo = along - (outer * outer - across * across).sqrt();
-                let s_hi = if w_in < HALF_DIAG {
-                    along + HALF_DIAG
-                } else {
-                    along - w_in
-                };
-                let k0 = ((s_lo / step).floor() - 1.0).max(0.0);
-                let k1 = ((s_hi / step).ceil() + 1.0).min(last as f64);
-                if k0 > k1 {
-                    return;
-                }
-                (k0 as usize, k1 as usize)
+        match self.line {
+            Some(frame) => self.line_cell(frame, q, (i, j), top),
+            None => self.any_cell(q, (i, j), top),
+        }
+    }
+
+    /// A straight sweep: ring point j of sample k lies at (s_k + x_j, y_j) in the frame
+    /// of travel (x along, y to the left, s_k = k · step), with (x_j, y_j) the ring's
+    /// offsets in cells. A point in the cell is within HALF_DIAG of its centre in both, so
+    /// the cell's lateral place picks the ring points and its place along them the
+    /// samples, with no angle worked out.
+    fn line_cell(
+        &mut self,
+        (g0, u, step): (DVec2, DVec2, f64),
+        q: DVec2,
+        cell: (usize, usize),
+        top: f64,
+    ) {
+        let rel = q - g0;
+        let (along, lat) = (rel.dot(u), u.perp_dot(rel));
+        let ring = self.ring;
+        let (j0, j1) = ring.front_near(lat);
+        let last = (self.n - 1) as f64;
+        for j in j0..j1 {
+            let x = along - ring.cells[j].x;
+            let k0 = ((x - HALF_DIAG) / step - 1e-6).ceil().max(0.0);
+            let k1 = ((x + HALF_DIAG) / step + 1e-6).floor().min(last);
+            let mut k = k0;
+            while k <= k1 {
+                self.count(k as usize, j, cell, top);
+                k += 1.0;
             }
-            None => (0, last),
-        };
-        let mut k = k0;
-        while k <= k1 {
+        }
+    }
+
+    /// Any other sweep (arcs, plunges): the samples whose ring passes within HALF_DIAG
+    /// of the cell's centre, walked with skips, and of each the ring points beside the
+    /// cell's lateral place in its frame of travel (round its angle, for a plunge).
+    fn any_cell(&mut self, q: DVec2, cell: (usize, usize), top: f64) {
+        let rc = self.rc;
+        let mut k = 0;
+        while k < self.n {
             let s = self.scratch.samples[k];
             let d = q - s.g;
             let dist = d.length();
@@ -448,19 +487,26 @@ impl Probe<'_> {
                 k += 1 + (gap / self.spacing).min(self.n as f64) as usize;
                 continue;
             }
-            if !(s.clear
-                || top <= s.bottom + ENGAGED_EPS
-                || (s.half < self.ring.cells.len() && s.dir.dot(d) <= -HALF_DIAG))
-            {
-                self.points_of(k, &s, d, dist, (i, j), top);
+            if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
+                if s.plunge {
+                    self.plunge_points(k, &s, d, dist, cell, top);
+                } else if s.dir.dot(d) > -HALF_DIAG {
+                    // Front points have a positive offset along the travel.
+                    let (j0, j1) = self.ring.front_near(s.dir.perp_dot(d));
+                    for j in j0..j1 {
+                        self.count(k, j, cell, top);
+                    }
+                }
             }
             k += 1;
         }
     }
 
-    /// Counts the ring points of sample `k` (`d` from its centre to the cell's centre,
-    /// `dist` long) that fall in `cell`.
-    fn points_of(
+    /// Counts the ring points of plunging sample `k` (`d` from its centre to the cell's
+    /// centre, `dist` long) that fall in `cell`: point j sits at −90° + (j + ½) step from
+    /// X, and the cell is seen from the centre within asin(HALF_DIAG / dist) of its own
+    /// centre's angle.
+    fn plunge_points(
         &mut self,
         k: usize,
         s: &Sample,
@@ -469,11 +515,8 @@ impl Probe<'_> {
         cell: (usize, usize),
         top: f64,
     ) {
-        let ring = self.ring;
-        let count = ring.cells.len();
+        let count = self.ring.cells.len();
         let step = TAU / count as f64;
-        // Point j sits at -90° + (j + ½) step from the direction of travel; the cell is
-        // seen from the centre within asin(HALF_DIAG / dist) of its own centre's angle.
         let (ja, jb) = if dist > HALF_DIAG {
             let theta = s.dir.perp_dot(d).atan2(s.dir.dot(d));
             let jc = (theta + 0.25 * TAU) / step - 0.5;
@@ -483,28 +526,36 @@ impl Probe<'_> {
             (0, count as i64 - 1)
         };
         let (ja, jb) = if jb - ja + 1 >= count as i64 {
-            (0, s.half as i64 - 1)
+            (0, count as i64 - 1)
         } else {
             (ja, jb)
         };
         for jj in ja..=jb {
-            let j = jj.rem_euclid(count as i64) as usize;
-            if j >= s.half {
-                continue;
-            }
-            let f = s.g + s.dir.rotate(ring.cells[j]);
-            if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
-                continue;
-            }
-            if let Some(arc) = s.own {
-                let u = ring.units[j];
-                if on_own_arc(s.c + ring.radius * s.dir.rotate(u), arc, ring.radius) {
-                    continue;
-                }
-            }
-            self.scratch.points[k] += 1;
-            self.scratch.tops[k] = self.scratch.tops[k].max(top);
+            self.count(k, jj.rem_euclid(count as i64) as usize, cell, top);
         }
+    }
+
+    /// Counts ring point j of sample k if it falls in `cell` (whose material reaches up
+    /// to `top`), meets material there and is not on the sample's own arc.
+    #[inline]
+    fn count(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
+        let s = &self.scratch.samples[k];
+        if s.clear || top <= s.bottom + ENGAGED_EPS {
+            return;
+        }
+        let ring = self.ring;
+        let f = s.g + s.dir.rotate(ring.cells[j]);
+        if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
+            return;
+        }
+        if let Some(arc) = s.own {
+            let u = ring.units[j];
+            if on_own_arc(s.c + ring.radius * s.dir.rotate(u), arc, ring.radius) {
+                return;
+            }
+        }
+        self.scratch.points[k] += 1;
+        self.scratch.tops[k] = self.scratch.tops[k].max(top);
     }
 
     /// Appends the sweep's hits in this tile, by sample.
