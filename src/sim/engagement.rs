@@ -490,11 +490,17 @@ impl Probe<'_> {
             if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
                 if s.plunge {
                     self.plunge_points(k, &s, d, dist, cell, top);
-                } else if s.dir.dot(d) > -HALF_DIAG {
-                    // Front points have a positive offset along the travel.
-                    let (j0, j1) = self.ring.front_near(s.dir.perp_dot(d));
-                    for j in j0..j1 {
-                        self.count(k, j, cell, top);
+                } else {
+                    // Front points have a positive offset along the travel; a point in
+                    // the cell is within HALF_DIAG of its centre along and across it.
+                    let along = s.dir.dot(d);
+                    if along > -HALF_DIAG {
+                        let (j0, j1) = self.ring.front_near(s.dir.perp_dot(d));
+                        for j in j0..j1 {
+                            if (self.ring.cells[j].x - along).abs() <= HALF_DIAG {
+                                self.count(k, j, cell, top);
+                            }
+                        }
                     }
                 }
             }
