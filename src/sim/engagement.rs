@@ -670,6 +670,203 @@ pub fn certificates(sim: &Simulation, limits: &[Option<f64>]) -> Vec<Certificate
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::{Aabb3, Stock};
+    use crate::sim::dexel::Tile;
+    use crate::sim::{build_sweeps, sweep, DexelStock, SimConfig, SimTools};
+    use crate::tool::Cutter;
+    use crate::toolpath::{ArcDir, Move, Plane, Section, Toolpath};
+
+    /// The measure by its definition: every sample's ring walked point by point, each
+    /// point in this tile tested against the stock as it is.
+    fn walked(meter: &Meter, tile: &Tile, grid: &Grid, si: usize, s: &Sweep) -> Vec<Hit> {
+        let (lo, hi) = (meter.first[si], meter.first[si + 1]);
+        let ring = &meter.rings[s.tool as usize];
+        let n = (hi - lo) as usize;
+        let mut out = Vec::new();
+        for i in 0..n {
+            let p = pose(&s.geo, i, n, ring.radius);
+            let bottom = p.tip.z + ring.edge;
+            if bottom + ENGAGED_EPS >= meter.z_max {
+                continue;
+            }
+            let c = p.tip.truncate();
+            let (dir, all) = if p.dir == DVec2::ZERO {
+                (DVec2::X, ring.cells.len())
+            } else {
+                (p.dir, ring.cells.len() / 2)
+            };
+            let g = (c - grid.origin) / grid.resolution;
+            let (mut count, mut top_max) = (0, f64::NEG_INFINITY);
+            for j in 0..all {
+                let f = g + dir.rotate(ring.cells[j]);
+                if f.x < 0.0 || f.y < 0.0 {
+                    continue;
+                }
+                let (ci, cj) = (f.x as usize, f.y as usize);
+                let inside = (tile.i0..tile.i0 + tile.w).contains(&ci)
+                    && (tile.j0..tile.j0 + tile.h).contains(&cj);
+                let Some(top) = inside.then(|| tile.top(tile.local(ci, cj))).flatten() else {
+                    continue;
+                };
+                let top = top as f64;
+                if top <= bottom + ENGAGED_EPS {
+                    continue;
+                }
+                if let Some(arc) = p.own {
+                    let q = c + ring.radius * dir.rotate(ring.units[j]);
+                    if on_own_arc(q, arc, ring.radius) {
+                        continue;
+                    }
+                }
+                count += 1;
+                top_max = top_max.max(top);
+            }
+            if count > 0 {
+                out.push(Hit {
+                    sample: lo + i as u32,
+                    points: count,
+                    depth: (top_max - p.tip.z).min(ring.flute).max(0.0) as f32,
+                });
+            }
+        }
+        out
+    }
+
+    /// A small deterministic generator (64-bit LCG) for the random programs.
+    struct Lcg(u64);
+    impl Lcg {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.unit()
+        }
+    }
+
+    /// A random program over a 20 × 16 block: lines (level, ramps, plunges, short
+    /// hops), arcs both ways inside and outside the cutter's radius, helices of up to
+    /// two extra turns.
+    fn random_program(seed: u64, moves: usize) -> Toolpath {
+        let mut rng = Lcg(seed);
+        let mut at = DVec3::new(
+            rng.range(0.0, 20.0),
+            rng.range(0.0, 16.0),
+            rng.range(-3.0, 0.5),
+        );
+        let mut section = Section::new("random");
+        section.moves.push(Move::Rapid { to: at });
+        for _ in 0..moves {
+            let z = (at.z + rng.range(-1.5, 1.0)).clamp(-4.0, 0.5);
+            let kind = rng.unit();
+            let mv = if kind < 0.1 {
+                Move::Linear {
+                    to: DVec3::new(at.x, at.y, z),
+                    feed: 300.0,
+                }
+            } else if kind < 0.5 {
+                let len = if rng.unit() < 0.2 {
+                    rng.range(0.0, 0.3)
+                } else {
+                    rng.range(0.3, 14.0)
+                };
+                let a = rng.range(0.0, TAU);
+                let to = DVec3::new(at.x + len * a.cos(), at.y + len * a.sin(), z);
+                Move::Linear { to, feed: 600.0 }
+            } else {
+                let r = if rng.unit() < 0.4 {
+                    rng.range(0.1, 2.9)
+                } else {
+                    rng.range(3.0, 9.0)
+                };
+                let a = rng.range(0.0, TAU);
+                let center = DVec3::new(at.x + r * a.cos(), at.y + r * a.sin(), 0.0);
+                let b = a + std::f64::consts::PI + rng.range(-2.5, 2.5);
+                let to = DVec3::new(center.x + r * b.cos(), center.y + r * b.sin(), z);
+                let helix = rng.unit() < 0.25;
+                Move::Arc {
+                    to: if helix { DVec3::new(at.x, at.y, z) } else { to },
+                    center,
+                    plane: Plane::XY,
+                    dir: if rng.unit() < 0.5 {
+                        ArcDir::Cw
+                    } else {
+                        ArcDir::Ccw
+                    },
+                    extra_turns: if helix {
+                        1 + (rng.unit() * 2.0) as u32
+                    } else {
+                        0
+                    },
+                    feed: 600.0,
+                }
+            };
+            if let Some(t) = mv.target() {
+                at = t;
+            }
+            section.moves.push(mv);
+        }
+        Toolpath {
+            name: "random".into(),
+            sections: vec![section],
+        }
+    }
+
+    /// The probe, fed the cells the removal visits, counts exactly the points the walk
+    /// round every sample's ring counts, tile by tile, sweep after sweep as the stock is
+    /// cut: flat, ball and a cutter smaller than two cells, on tiles of 8 cells so that
+    /// most circles straddle tiles.
+    #[test]
+    fn the_probe_counts_what_walking_every_ring_counts() {
+        let stock = Stock::Box(Aabb3::new(
+            DVec3::new(0.0, 0.0, -5.0),
+            DVec3::new(20.0, 16.0, 0.0),
+        ));
+        let cases = [
+            (Cutter::flat(6.0), 0.25),
+            (Cutter::ball(4.0), 0.2),
+            (Cutter::flat(0.4), 0.25),
+        ];
+        let mut hits_seen = 0;
+        for (seed, (cutter, res)) in cases.into_iter().enumerate() {
+            let cfg = SimConfig {
+                resolution: res,
+                tile: 8,
+                ..Default::default()
+            };
+            let tp = random_program(seed as u64 + 1, 120);
+            let (sweeps, _, models) = build_sweeps(&tp, &SimTools::one(cutter), &cfg).unwrap();
+            let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
+            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+            let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+            let mut scratch = Scratch::default();
+            for (si, s) in sweeps.iter().enumerate() {
+                let model = &models[s.tool as usize];
+                for tile in ds.tiles.iter_mut() {
+                    let want = walked(&meter, tile, &grid, si, s);
+                    let mut got = Vec::new();
+                    match meter.probe(&grid, si, s, &mut scratch) {
+                        Some(mut p) => {
+                            sweep::apply(tile, &grid, s, model, 1.0, p.reach(), |i, j, top| {
+                                p.cell(i, j, top)
+                            });
+                            p.finish(&mut got);
+                        }
+                        None => {
+                            sweep::apply(tile, &grid, s, model, 1.0, 0.0, |_, _, _| {});
+                        }
+                    }
+                    let at = (tile.i0, tile.j0);
+                    assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
+                    hits_seen += want.len();
+                }
+            }
+        }
+        assert!(hits_seen > 1000, "{hits_seen}");
+    }
 
     #[test]
     fn own_arc_covers_its_run_and_nothing_beyond() {
