@@ -323,6 +323,9 @@ fn parallel_runs_are_deterministic_and_playback_rewinds() {
         .install(|| simulate(&tp, Cutter::ball(6.0), &stock, 0.2));
     assert_eq!(one.stock().heights(), two.stock().heights());
     assert_eq!(one.records(), two.records());
+    // The engagement certificate is a sum over tiles of whole point counts.
+    assert!(one.engagement().is_some());
+    assert_eq!(one.engagement(), two.engagement());
 
     let mut c = cfg(0.2);
     c.checkpoint_every = 7;
