@@ -50,8 +50,14 @@ pub struct Hit {
 /// of the centre of the cell that holds it.
 const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
 
-/// Width of the bins of [`Ring::front_near`] (cells).
-const LAT_BIN: f64 = 0.25;
+/// Half the extent of a cell along (and across) the unit direction `u`, with room for
+/// rounding: a point in a cell is within this of its centre in both.
+fn half_width(u: DVec2) -> f64 {
+    0.5 * (u.x.abs() + u.y.abs()) + 1e-6
+}
+
+/// Spacing of the lateral offsets [`Ring::front_within`] looks up (cells).
+const LAT_BIN: f64 = 1.0 / 16.0;
 
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
@@ -64,10 +70,9 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
-    /// Per [`LAT_BIN`] of lateral offset (cells, left of travel) from `lat0`: the run of
-    /// front points whose lateral offset is within [`HALF_DIAG`] of some offset in the
-    /// bin (lateral offsets rise with j over the front half).
-    lateral: Vec<(u32, u32)>,
+    /// At lateral offsets `lat0 + b · LAT_BIN` (cells, left of travel): the first front
+    /// point at or beyond it (lateral offsets rise with j over the front half).
+    first_at: Vec<u32>,
     lat0: f64,
 }
 
@@ -83,16 +88,10 @@ impl Ring {
         let in_cells = radius / resolution;
         let cells: Vec<DVec2> = units.iter().map(|&u| in_cells * u).collect();
         let front = &cells[..n / 2];
-        let lat0 = -(in_cells + HALF_DIAG) - LAT_BIN;
-        let bins = ((2.0 * (in_cells + HALF_DIAG) + 2.0 * LAT_BIN) / LAT_BIN).ceil() as usize;
-        let lateral = (0..bins)
-            .map(|b| {
-                let lo = lat0 + b as f64 * LAT_BIN - HALF_DIAG;
-                let hi = lat0 + (b + 1) as f64 * LAT_BIN + HALF_DIAG;
-                let j0 = front.partition_point(|w| w.y < lo);
-                let j1 = front.partition_point(|w| w.y <= hi);
-                (j0 as u32, j1.max(j0) as u32)
-            })
+        let lat0 = -(in_cells + 1.0);
+        let edges = (2.0 * (in_cells + 1.0) / LAT_BIN).ceil() as usize + 2;
+        let first_at = (0..edges)
+            .map(|b| front.partition_point(|w| w.y < lat0 + b as f64 * LAT_BIN) as u32)
             .collect();
         Ring {
             radius,
@@ -100,21 +99,21 @@ impl Ring {
             flute: tool.cutter.flute_length,
             cells,
             units,
-            lateral,
+            first_at,
             lat0,
         }
     }
-    /// The front points whose lateral offset is within [`HALF_DIAG`] of `lat` (cells),
-    /// as a range of indices (a few more near the bin's edges).
+    /// The front points whose lateral offset may lie in [lo, hi] (cells), as a range of
+    /// indices (a few more at the ends).
     #[inline]
-    fn front_near(&self, lat: f64) -> (usize, usize) {
-        let b = ((lat - self.lat0) / LAT_BIN).floor();
-        if b >= 0.0 && b < self.lateral.len() as f64 {
-            let (j0, j1) = self.lateral[b as usize];
-            (j0 as usize, j1 as usize)
-        } else {
-            (0, 0)
-        }
+    fn front_within(&self, lo: f64, hi: f64) -> (usize, usize) {
+        let last = (self.first_at.len() - 1) as f64;
+        let b0 = ((lo - self.lat0) / LAT_BIN).floor().clamp(0.0, last);
+        let b1 = ((hi - self.lat0) / LAT_BIN).floor().clamp(-1.0, last - 1.0) + 1.0;
+        (
+            self.first_at[b0 as usize] as usize,
+            self.first_at[b1 as usize] as usize,
+        )
     }
     fn degrees_per_point(&self) -> f64 {
         360.0 / self.units.len() as f64
@@ -342,6 +341,9 @@ struct Sample {
     dir: DVec2,
     /// A plunge: the whole ring counts, not only its front half.
     plunge: bool,
+    /// Half the cell's extent along and across `dir`: a point in a cell is within this
+    /// of its centre in both.
+    hw: f64,
     bottom: f64,
     tip_z: f64,
     /// The cutting edge is above all the stock: it meets nothing.
@@ -377,9 +379,9 @@ pub struct Probe<'a> {
     floor: f64,
     /// An upper bound on the distance between consecutive samples' centres (cells).
     spacing: f64,
-    /// A straight sweep of two samples or more: its first centre, unit direction and
-    /// step between samples (cells).
-    line: Option<(DVec2, DVec2, f64)>,
+    /// A straight sweep of two samples or more: its first centre, unit direction, step
+    /// between samples (cells) and [`half_width`] of the direction.
+    line: Option<(DVec2, DVec2, f64, f64)>,
     /// The samples are placed (on the first cell that might meet one).
     ready: bool,
     scratch: &'a mut Scratch,
@@ -406,6 +408,7 @@ impl Probe<'_> {
                 c,
                 dir: if plunge { DVec2::X } else { p.dir },
                 plunge,
+                hw: half_width(if plunge { DVec2::X } else { p.dir }),
                 bottom,
                 tip_z: p.tip.z,
                 clear: bottom + ENGAGED_EPS >= self.z_max,
@@ -420,7 +423,8 @@ impl Probe<'_> {
             let (g0, g1) = (sc.samples[0].g, sc.samples[n - 1].g);
             let len = g0.distance(g1);
             if len > 1e-6 {
-                self.line = Some((g0, (g1 - g0) / len, len / (n - 1) as f64));
+                let u = (g1 - g0) / len;
+                self.line = Some((g0, u, len / (n - 1) as f64, half_width(u)));
             }
         }
         self.ready = true;
@@ -444,12 +448,12 @@ impl Probe<'_> {
 
     /// A straight sweep: ring point j of sample k lies at (s_k + x_j, y_j) in the frame
     /// of travel (x along, y to the left, s_k = k · step), with (x_j, y_j) the ring's
-    /// offsets in cells. A point in the cell is within HALF_DIAG of its centre in both, so
+    /// offsets in cells. A point in the cell is within [`half_width`] of its centre in both, so
     /// the cell's lateral place picks the ring points and its place along them the
     /// samples, with no angle worked out.
     fn line_cell(
         &mut self,
-        (g0, u, step): (DVec2, DVec2, f64),
+        (g0, u, step, hw): (DVec2, DVec2, f64, f64),
         q: DVec2,
         cell: (usize, usize),
         top: f64,
@@ -457,12 +461,12 @@ impl Probe<'_> {
         let rel = q - g0;
         let (along, lat) = (rel.dot(u), u.perp_dot(rel));
         let ring = self.ring;
-        let (j0, j1) = ring.front_near(lat);
+        let (j0, j1) = ring.front_within(lat - hw, lat + hw);
         let last = (self.n - 1) as f64;
         for j in j0..j1 {
             let x = along - ring.cells[j].x;
-            let k0 = ((x - HALF_DIAG) / step - 1e-6).ceil().max(0.0);
-            let k1 = ((x + HALF_DIAG) / step + 1e-6).floor().min(last);
+            let k0 = ((x - hw) / step - 1e-6).ceil().max(0.0);
+            let k1 = ((x + hw) / step + 1e-6).floor().min(last);
             let mut k = k0;
             while k <= k1 {
                 self.count(k as usize, j, cell, top);
@@ -493,11 +497,11 @@ impl Probe<'_> {
                 } else {
                     // Front points have a positive offset along the travel; a point in
                     // the cell is within HALF_DIAG of its centre along and across it.
-                    let along = s.dir.dot(d);
-                    if along > -HALF_DIAG {
-                        let (j0, j1) = self.ring.front_near(s.dir.perp_dot(d));
+                    let (along, lat, hw) = (s.dir.dot(d), s.dir.perp_dot(d), s.hw);
+                    if along > -hw {
+                        let (j0, j1) = self.ring.front_within(lat - hw, lat + hw);
                         for j in j0..j1 {
-                            if (self.ring.cells[j].x - along).abs() <= HALF_DIAG {
+                            if (self.ring.cells[j].x - along).abs() <= hw {
                                 self.count(k, j, cell, top);
                             }
                         }
