@@ -125,7 +125,7 @@ impl Ring {
 struct Pose {
     tip: DVec3,
     dir: DVec2,
-    own: Option<(DVec2, f64, f64, f64)>,
+    own: Option<OwnArc>,
 }
 
 /// Samples of a sweep at spacing `step`: the count and the pose of sample `i`.
@@ -177,7 +177,7 @@ fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
             let u = DVec2::from_angle(ang);
             let dir = if sweep >= 0.0 { u.perp() } else { -u.perp() };
             let flat = (za - zb).abs() <= ENGAGED_EPS;
-            let own = (flat && r < radius).then_some((c, r, a0, sweep * t));
+            let own = (flat && r < radius).then(|| OwnArc::new(c, r, a0, sweep * t));
             Pose {
                 tip: (c + r * u).extend(za + (zb - za) * t),
                 dir: if r * sweep.abs() > 1e-9 {
@@ -191,23 +191,48 @@ fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
     }
 }
 
-/// True when `q` is within `radius` of the arc about `c` of radius `r` from angle `a0`
-/// through `sweep` (already cut by the cutter's earlier positions on it).
-fn on_own_arc(q: DVec2, (c, r, a0, sweep): (DVec2, f64, f64, f64), radius: f64) -> bool {
-    let d = q - c;
-    let rel = (d.to_angle() - a0).rem_euclid(TAU);
-    let within = if sweep >= 0.0 {
-        rel <= sweep
-    } else {
-        rel == 0.0 || rel >= TAU + sweep
-    };
-    let inside = radius * (1.0 - 1e-9);
-    if within && (d.length() - r).abs() < inside {
-        return true;
+/// The part of a flat arc inside the cutter that a sample has already run: about `c`
+/// of radius `r` from angle `a0` through `sweep`, with its end points.
+#[derive(Debug, Clone, Copy)]
+struct OwnArc {
+    c: DVec2,
+    r: f64,
+    a0: f64,
+    sweep: f64,
+    start: DVec2,
+    end: DVec2,
+}
+
+impl OwnArc {
+    fn new(c: DVec2, r: f64, a0: f64, sweep: f64) -> OwnArc {
+        OwnArc {
+            c,
+            r,
+            a0,
+            sweep,
+            start: c + r * DVec2::from_angle(a0),
+            end: c + r * DVec2::from_angle(a0 + sweep),
+        }
     }
-    let end = c + r * DVec2::from_angle(a0 + sweep);
-    let start = c + r * DVec2::from_angle(a0);
-    q.distance(start) < inside || q.distance(end) < inside
+
+    /// True when `q` is within `radius` of the arc (already cut by the cutter's earlier
+    /// positions on it); the angle is worked out only for points beside the arc.
+    fn covers(&self, q: DVec2, radius: f64) -> bool {
+        let inside = radius * (1.0 - 1e-9);
+        if q.distance(self.start) < inside || q.distance(self.end) < inside {
+            return true;
+        }
+        let d = q - self.c;
+        if (d.length() - self.r).abs() >= inside {
+            return false;
+        }
+        let rel = (d.to_angle() - self.a0).rem_euclid(TAU);
+        if self.sweep >= 0.0 {
+            rel <= self.sweep
+        } else {
+            rel == 0.0 || rel >= TAU + self.sweep
+        }
+    }
 }
 
 /// Accumulates the engagement of every feed sweep of a simulation.
@@ -348,7 +373,7 @@ struct Sample {
     tip_z: f64,
     /// The cutting edge is above all the stock: it meets nothing.
     clear: bool,
-    own: Option<(DVec2, f64, f64, f64)>,
+    own: Option<OwnArc>,
 }
 
 /// Buffers one tile reuses from sweep to sweep.
@@ -560,7 +585,7 @@ impl Probe<'_> {
         }
         if let Some(arc) = s.own {
             let u = ring.units[j];
-            if on_own_arc(s.c + ring.radius * s.dir.rotate(u), arc, ring.radius) {
+            if arc.covers(s.c + ring.radius * s.dir.rotate(u), ring.radius) {
                 return;
             }
         }
@@ -718,7 +743,7 @@ mod tests {
                 }
                 if let Some(arc) = p.own {
                     let q = c + ring.radius * dir.rotate(ring.units[j]);
-                    if on_own_arc(q, arc, ring.radius) {
+                    if arc.covers(q, ring.radius) {
                         continue;
                     }
                 }
@@ -874,12 +899,14 @@ mod tests {
 
     #[test]
     fn own_arc_covers_its_run_and_nothing_beyond() {
-        let arc = (DVec2::ZERO, 1.0, 0.0, 1.0);
-        assert!(on_own_arc(DVec2::from_angle(0.5) * 1.5, arc, 1.0));
-        assert!(!on_own_arc(DVec2::from_angle(3.0) * 3.5, arc, 1.0));
-        let cw = (DVec2::ZERO, 1.0, 0.0, -1.0);
-        assert!(on_own_arc(DVec2::from_angle(-0.5) * 1.5, cw, 1.0));
-        assert!(!on_own_arc(DVec2::from_angle(2.0) * 2.5, cw, 1.0));
+        let arc = OwnArc::new(DVec2::ZERO, 1.0, 0.0, 1.0);
+        assert!(arc.covers(DVec2::from_angle(0.5) * 1.5, 1.0));
+        assert!(!arc.covers(DVec2::from_angle(3.0) * 3.5, 1.0));
+        // Near its start, beyond the angles it ran.
+        assert!(arc.covers(DVec2::new(1.2, -0.5), 1.0));
+        let cw = OwnArc::new(DVec2::ZERO, 1.0, 0.0, -1.0);
+        assert!(cw.covers(DVec2::from_angle(-0.5) * 1.5, 1.0));
+        assert!(!cw.covers(DVec2::from_angle(2.0) * 2.5, 1.0));
     }
 
     #[test]
