@@ -18,12 +18,18 @@
 //! full-width slot reads 180°; air reads 0.
 //!
 //! **How it runs.** The stock is cut tile by tile in parallel, each tile applying its
-//! sweeps in program order; [`Meter::measure`] is called for a sweep in a tile just before
-//! the tile applies it, so it sees that tile exactly as it is at that moment. Every
-//! sampled point lies in one tile, so a sample's engaged angle is a sum over tiles of
-//! integer point counts: the result does not depend on the thread count or tile order.
-//! A sample on a flat arc that circles inside the cutter (radius below R) leaves out
-//! the points its own earlier part of the arc has already cut.
+//! sweeps in program order. The meter has no pass of its own: [`super::sweep::apply`]
+//! shows each cell it visits (out to half a cell's diagonal beyond the cutter's radius)
+//! to the sweep's [`Probe`] with the cell's top as it is before the cut, and the probe
+//! asks which samples' ring points that cell holds — by the cell's place across and
+//! along the travel for a line, by walking the samples whose ring passes the cell for an
+//! arc or a plunge — and counts each such point exactly as a walk round every ring
+//! would (the same offsets, the same arithmetic). Cells with no material above the
+//! sweep's cutting edge, nearly all of them behind an adaptive path, cost nothing more.
+//! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
+//! of integer point counts: the result does not depend on the thread count or tile
+//! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
+//! out the points its own earlier part of the arc has already cut.
 
 use super::dexel::Grid;
 use super::sweep::{Geo, Sweep, ToolModel};
