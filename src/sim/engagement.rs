@@ -56,6 +56,20 @@ pub struct Hit {
 /// of the centre of the cell that holds it.
 const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
 
+/// ⌊x⌋ without a call into the maths library (x well within ±2⁵³).
+#[inline]
+fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
+}
+
+/// ⌈x⌉ likewise.
+#[inline]
+fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t + i64::from((t as f64) < x)
+}
+
 /// Half the extent of a cell along (and across) the unit direction `u`, with room for
 /// rounding: a point in a cell is within this of its centre in both.
 fn half_width(u: DVec2) -> f64 {
@@ -113,9 +127,9 @@ impl Ring {
     /// indices (a few more at the ends).
     #[inline]
     fn front_within(&self, lo: f64, hi: f64) -> (usize, usize) {
-        let last = (self.first_at.len() - 1) as f64;
-        let b0 = ((lo - self.lat0) / LAT_BIN).floor().clamp(0.0, last);
-        let b1 = ((hi - self.lat0) / LAT_BIN).floor().clamp(-1.0, last - 1.0) + 1.0;
+        let last = self.first_at.len() as i64 - 1;
+        let b0 = floor_i((lo - self.lat0) / LAT_BIN).clamp(0, last);
+        let b1 = floor_i((hi - self.lat0) / LAT_BIN).clamp(-1, last - 1) + 1;
         (
             self.first_at[b0 as usize] as usize,
             self.first_at[b1 as usize] as usize,
@@ -493,15 +507,13 @@ impl Probe<'_> {
         let (along, lat) = (rel.dot(u), u.perp_dot(rel));
         let ring = self.ring;
         let (j0, j1) = ring.front_within(lat - hw, lat + hw);
-        let last = (self.n - 1) as f64;
+        let (last, per) = (self.n as i64 - 1, 1.0 / step);
         for j in j0..j1 {
             let x = along - ring.cells[j].x;
-            let k0 = ((x - hw) / step - 1e-6).ceil().max(0.0);
-            let k1 = ((x + hw) / step + 1e-6).floor().min(last);
-            let mut k = k0;
-            while k <= k1 {
+            let k0 = ceil_i((x - hw) * per - 1e-6).max(0);
+            let k1 = floor_i((x + hw) * per + 1e-6).min(last);
+            for k in k0..=k1 {
                 self.count(k as usize, j, cell, top);
-                k += 1.0;
             }
         }
     }
@@ -913,6 +925,14 @@ mod tests {
         let cw = OwnArc::new(DVec2::ZERO, 1.0, 0.0, -1.0);
         assert!(cw.covers(DVec2::from_angle(-0.5) * 1.5, 1.0));
         assert!(!cw.covers(DVec2::from_angle(2.0) * 2.5, 1.0));
+    }
+
+    #[test]
+    fn floor_and_ceil_without_the_library() {
+        for x in [-2.5, -2.0, -0.3, 0.0, 0.3, 1.0, 7.9999, 1e12 + 0.5] {
+            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
+        }
     }
 
     #[test]
