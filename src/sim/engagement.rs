@@ -18,14 +18,20 @@
 //! full-width slot reads 180°; air reads 0.
 //!
 //! **How it runs.** The stock is cut tile by tile in parallel, each tile applying its
-//! sweeps in program order; [`Meter::measure`] is called for a sweep in a tile just before
-//! the tile applies it, so it sees that tile exactly as it is at that moment. Every
-//! sampled point lies in one tile, so a sample's engaged angle is a sum over tiles of
-//! integer point counts: the result does not depend on the thread count or tile order.
-//! A sample on a flat arc that circles inside the cutter (radius below R) leaves out
-//! the points its own earlier part of the arc has already cut.
+//! sweeps in program order. The meter has no pass of its own: [`super::sweep::apply`]
+//! shows each cell it visits (out to half a cell's diagonal beyond the cutter's radius)
+//! to the sweep's [`Probe`] with the cell's top as it is before the cut, and the probe
+//! asks which samples' ring points that cell holds — by the cell's place across and
+//! along the travel for a line, by walking the samples whose ring passes the cell for an
+//! arc or a plunge — and counts each such point exactly as a walk round every ring
+//! would (the same offsets, the same arithmetic). Cells with no material above the
+//! sweep's cutting edge, nearly all of them behind an adaptive path, cost nothing more.
+//! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
+//! of integer point counts: the result does not depend on the thread count or tile
+//! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
+//! out the points its own earlier part of the arc has already cut.
 
-use super::dexel::{Grid, Tile};
+use super::dexel::Grid;
 use super::sweep::{Geo, Sweep, ToolModel};
 use super::{MoveRef, Simulation};
 use crate::geom::{DVec2, DVec3};
@@ -46,14 +52,32 @@ pub struct Hit {
     depth: f32,
 }
 
-/// Ring points visited together: the box of their arc is tested against the tile first,
-/// so a circle that straddles tiles has each tile look only at its own points.
-const CHUNK: usize = 8;
+/// Half a cell's diagonal (in cells) and room for rounding: a ring point lies within this
+/// of the centre of the cell that holds it.
+const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
 
-/// Slack on every box test against a tile's edges (in the test's units, cells or mm),
-/// far above the rounding of the point arithmetic: a point this close to an edge is
-/// decided by its cell test.
-const EDGE_SLACK: f64 = 1e-7;
+/// ⌊x⌋ without a call into the maths library (x well within ±2⁵³).
+#[inline]
+fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
+}
+
+/// ⌈x⌉ likewise.
+#[inline]
+fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t + i64::from((t as f64) < x)
+}
+
+/// Half the extent of a cell along (and across) the unit direction `u`, with room for
+/// rounding: a point in a cell is within this of its centre in both.
+fn half_width(u: DVec2) -> f64 {
+    0.5 * (u.x.abs() + u.y.abs()) + 1e-6
+}
+
+/// Spacing of the lateral offsets [`Ring::front_within`] looks up (cells).
+const LAT_BIN: f64 = 1.0 / 16.0;
 
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
@@ -66,9 +90,10 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
-    /// How far the arc through one chunk's points reaches beyond the box of its first
-    /// and last point (its sagitta), in cells, plus [`EDGE_SLACK`].
-    bulge: f64,
+    /// At lateral offsets `lat0 + b · LAT_BIN` (cells, left of travel): the first front
+    /// point at or beyond it (lateral offsets rise with j over the front half).
+    first_at: Vec<u32>,
+    lat0: f64,
 }
 
 impl Ring {
@@ -81,15 +106,34 @@ impl Ring {
             .map(|j| DVec2::from_angle(-0.25 * TAU + (j as f64 + 0.5) * step))
             .collect();
         let in_cells = radius / resolution;
-        let half_span = 0.5 * (CHUNK - 1) as f64 * step;
+        let cells: Vec<DVec2> = units.iter().map(|&u| in_cells * u).collect();
+        let front = &cells[..n / 2];
+        let lat0 = -(in_cells + 1.0);
+        let edges = (2.0 * (in_cells + 1.0) / LAT_BIN).ceil() as usize + 2;
+        let first_at = (0..edges)
+            .map(|b| front.partition_point(|w| w.y < lat0 + b as f64 * LAT_BIN) as u32)
+            .collect();
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
-            cells: units.iter().map(|&u| in_cells * u).collect(),
+            cells,
             units,
-            bulge: in_cells * (1.0 - half_span.cos()) + EDGE_SLACK,
+            first_at,
+            lat0,
         }
+    }
+    /// The front points whose lateral offset may lie in [lo, hi] (cells), as a range of
+    /// indices (a few more at the ends).
+    #[inline]
+    fn front_within(&self, lo: f64, hi: f64) -> (usize, usize) {
+        let last = self.first_at.len() as i64 - 1;
+        let b0 = floor_i((lo - self.lat0) / LAT_BIN).clamp(0, last);
+        let b1 = floor_i((hi - self.lat0) / LAT_BIN).clamp(-1, last - 1) + 1;
+        (
+            self.first_at[b0 as usize] as usize,
+            self.first_at[b1 as usize] as usize,
+        )
     }
     fn degrees_per_point(&self) -> f64 {
         360.0 / self.units.len() as f64
@@ -101,7 +145,7 @@ impl Ring {
 struct Pose {
     tip: DVec3,
     dir: DVec2,
-    own: Option<(DVec2, f64, f64, f64)>,
+    own: Option<OwnArc>,
 }
 
 /// Samples of a sweep at spacing `step`: the count and the pose of sample `i`.
@@ -153,7 +197,7 @@ fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
             let u = DVec2::from_angle(ang);
             let dir = if sweep >= 0.0 { u.perp() } else { -u.perp() };
             let flat = (za - zb).abs() <= ENGAGED_EPS;
-            let own = (flat && r < radius).then_some((c, r, a0, sweep * t));
+            let own = (flat && r < radius).then(|| OwnArc::new(c, r, a0, sweep * t));
             Pose {
                 tip: (c + r * u).extend(za + (zb - za) * t),
                 dir: if r * sweep.abs() > 1e-9 {
@@ -167,23 +211,48 @@ fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
     }
 }
 
-/// True when `q` is within `radius` of the arc about `c` of radius `r` from angle `a0`
-/// through `sweep` (already cut by the cutter's earlier positions on it).
-fn on_own_arc(q: DVec2, (c, r, a0, sweep): (DVec2, f64, f64, f64), radius: f64) -> bool {
-    let d = q - c;
-    let rel = (d.to_angle() - a0).rem_euclid(TAU);
-    let within = if sweep >= 0.0 {
-        rel <= sweep
-    } else {
-        rel == 0.0 || rel >= TAU + sweep
-    };
-    let inside = radius * (1.0 - 1e-9);
-    if within && (d.length() - r).abs() < inside {
-        return true;
+/// The part of a flat arc inside the cutter that a sample has already run: about `c`
+/// of radius `r` from angle `a0` through `sweep`, with its end points.
+#[derive(Debug, Clone, Copy)]
+struct OwnArc {
+    c: DVec2,
+    r: f64,
+    a0: f64,
+    sweep: f64,
+    start: DVec2,
+    end: DVec2,
+}
+
+impl OwnArc {
+    fn new(c: DVec2, r: f64, a0: f64, sweep: f64) -> OwnArc {
+        OwnArc {
+            c,
+            r,
+            a0,
+            sweep,
+            start: c + r * DVec2::from_angle(a0),
+            end: c + r * DVec2::from_angle(a0 + sweep),
+        }
     }
-    let end = c + r * DVec2::from_angle(a0 + sweep);
-    let start = c + r * DVec2::from_angle(a0);
-    q.distance(start) < inside || q.distance(end) < inside
+
+    /// True when `q` is within `radius` of the arc (already cut by the cutter's earlier
+    /// positions on it); the angle is worked out only for points beside the arc.
+    fn covers(&self, q: DVec2, radius: f64) -> bool {
+        let inside = radius * (1.0 - 1e-9);
+        if q.distance(self.start) < inside || q.distance(self.end) < inside {
+            return true;
+        }
+        let d = q - self.c;
+        if (d.length() - self.r).abs() >= inside {
+            return false;
+        }
+        let rel = (d.to_angle() - self.a0).rem_euclid(TAU);
+        if self.sweep >= 0.0 {
+            rel <= self.sweep
+        } else {
+            rel == 0.0 || rel >= TAU + self.sweep
+        }
+    }
 }
 
 /// Accumulates the engagement of every feed sweep of a simulation.
@@ -228,140 +297,41 @@ impl Meter {
         self.first.capacity() * 4 + self.points.capacity() * 4 + self.depth.capacity() * 4
     }
 
-    /// Measures sweep `si` in `tile` before the tile applies it, appending to `hits`.
-    ///
-    /// Only the tile's own share is visited: samples whose circle lies beyond the tile
-    /// are passed over (with those that cannot have come back within it, given how far
-    /// the tip moves per sample), and of a circle that straddles tiles only the chunks
-    /// of ring points whose arc reaches into this tile are looked at. A point is placed
-    /// in its cell from the centre and the ring's offsets in cells (no division per
-    /// point); of a circle wholly inside the tile no point is tested against its edges.
-    pub fn measure(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
+    /// The measure of sweep `si` (`None` for a rapid), to be shown the cells of one tile
+    /// as [`super::sweep::apply`] visits them, before it cuts them.
+    pub fn probe<'a>(
+        &'a self,
+        grid: &Grid,
+        si: usize,
+        sweep: &Sweep,
+        scratch: &'a mut Scratch,
+    ) -> Option<Probe<'a>> {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
-            return;
+            return None;
         }
         let ring = &self.rings[sweep.tool as usize];
-        let res = grid.resolution;
-        let x0 = grid.origin.x + tile.i0 as f64 * res;
-        let y0 = grid.origin.y + tile.j0 as f64 * res;
-        let (x1, y1) = (x0 + tile.w as f64 * res, y0 + tile.h as f64 * res);
         let n = (hi - lo) as usize;
-        let rad = ring.radius;
-        let ds = tip_spacing(&sweep.geo, n);
-        let mut i = 0;
-        while i < n {
-            let p = pose(&sweep.geo, i, n, rad);
-            let bottom = p.tip.z + ring.edge;
-            let c = p.tip.truncate();
-            let beyond = c.x + rad < x0 || c.x - rad >= x1 || c.y + rad < y0 || c.y - rad >= y1;
-            if beyond {
-                // The tip moves at most `ds` per sample: the next `skip` samples' circles
-                // are beyond the tile on the same side.
-                let gap = (x0 - (c.x + rad))
-                    .max(c.x - rad - x1)
-                    .max(y0 - (c.y + rad))
-                    .max(c.y - rad - y1);
-                let skip = ((gap - EDGE_SLACK) / ds).floor();
-                i += 1 + if skip >= 1.0 {
-                    (skip as usize).min(n)
-                } else {
-                    0
-                };
-                continue;
-            }
-            if bottom + ENGAGED_EPS >= self.z_max {
-                i += 1;
-                continue;
-            }
-            let half = if p.dir == DVec2::ZERO {
-                ring.cells.len()
-            } else {
-                ring.cells.len() / 2
-            };
-            let dir = if p.dir == DVec2::ZERO {
-                DVec2::X
-            } else {
-                p.dir
-            };
-            // Everything in cells from here: the centre, the tile's cell range, the
-            // offsets of the ring (rotated to the direction of travel).
-            let g = (c - grid.origin) / res;
-            let (ti0, ti1) = (tile.i0 as f64, (tile.i0 + tile.w) as f64);
-            let (tj0, tj1) = (tile.j0 as f64, (tile.j0 + tile.h) as f64);
-            let at = |w: DVec2| g + dir.rotate(w);
-            let rc = rad / res;
-            let whole = g.x - rc >= ti0 + EDGE_SLACK
-                && g.x + rc < ti1 - EDGE_SLACK
-                && g.y - rc >= tj0 + EDGE_SLACK
-                && g.y + rc < tj1 - EDGE_SLACK;
-            let mut count = 0u32;
-            let mut top_max = f64::NEG_INFINITY;
-            // Per chunk: the ring index and local cell of each of its points in the tile.
-            let mut inside = [(0usize, 0usize); CHUNK];
-            for (k, chunk) in ring.cells[..half].chunks(CHUNK).enumerate() {
-                let mut m = 0;
-                if whole {
-                    // Every point of the circle is in this tile.
-                    for (j, &w) in chunk.iter().enumerate() {
-                        let f = at(w);
-                        inside[j] = (j, tile.local(f.x as usize, f.y as usize));
-                    }
-                    m = chunk.len();
-                } else {
-                    let (fa, fb) = (at(chunk[0]), at(chunk[chunk.len() - 1]));
-                    let (bl, bh) = (
-                        fa.min(fb) - DVec2::splat(ring.bulge),
-                        fa.max(fb) + DVec2::splat(ring.bulge),
-                    );
-                    if bh.x < ti0 || bl.x >= ti1 || bh.y < tj0 || bl.y >= tj1 {
-                        continue;
-                    }
-                    for (j, &w) in chunk.iter().enumerate() {
-                        let f = at(w);
-                        if f.x < 0.0 || f.y < 0.0 {
-                            continue;
-                        }
-                        let (ci, cj) = (f.x as usize, f.y as usize);
-                        if ci < tile.i0
-                            || ci >= tile.i0 + tile.w
-                            || cj < tile.j0
-                            || cj >= tile.j0 + tile.h
-                        {
-                            continue;
-                        }
-                        inside[m] = (j, tile.local(ci, cj));
-                        m += 1;
-                    }
-                }
-                for &(j, cell) in &inside[..m] {
-                    let Some(top) = tile.top(cell) else {
-                        continue;
-                    };
-                    let top = top as f64;
-                    if top <= bottom + ENGAGED_EPS {
-                        continue;
-                    }
-                    if let Some(arc) = p.own {
-                        let u = ring.units[k * CHUNK + j];
-                        if on_own_arc(c + rad * dir.rotate(u), arc, rad) {
-                            continue;
-                        }
-                    }
-                    count += 1;
-                    top_max = top_max.max(top);
-                }
-            }
-            let depth = (top_max - p.tip.z).min(ring.flute).max(0.0);
-            if count > 0 {
-                hits.push(Hit {
-                    sample: lo + i as u32,
-                    points: count,
-                    depth: depth as f32,
-                });
-            }
-            i += 1;
-        }
+        let res = grid.resolution;
+        let z_low = match sweep.geo {
+            Geo::Line { a, b } => a.z.min(b.z),
+            Geo::Arc { za, zb, .. } => za.min(zb),
+        };
+        Some(Probe {
+            ring,
+            geo: sweep.geo,
+            origin: grid.origin,
+            res,
+            rc: ring.radius / res,
+            z_max: self.z_max,
+            lo,
+            n,
+            floor: z_low + ring.edge - 1e-9,
+            spacing: tip_spacing(&sweep.geo, n) / res + 1e-9,
+            line: None,
+            ready: false,
+            scratch,
+        })
     }
 
     /// Adds the hits of one tile.
@@ -402,6 +372,260 @@ impl Meter {
     /// Sample spacing along a move (mm).
     pub fn step(&self) -> f64 {
         self.step
+    }
+}
+
+/// One sample of a sweep, ready for the cell test.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    /// Tip centre in cells from the grid's origin.
+    g: DVec2,
+    /// Tip centre (mm), for the own-arc test.
+    c: DVec2,
+    /// Direction the ring is turned to (X for a plunge).
+    dir: DVec2,
+    /// A plunge: the whole ring counts, not only its front half.
+    plunge: bool,
+    /// Half the cell's extent along and across `dir`: a point in a cell is within this
+    /// of its centre in both.
+    hw: f64,
+    bottom: f64,
+    tip_z: f64,
+    /// The cutting edge is above all the stock: it meets nothing.
+    clear: bool,
+    own: Option<OwnArc>,
+}
+
+/// Buffers one tile reuses from sweep to sweep.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    samples: Vec<Sample>,
+    points: Vec<u32>,
+    tops: Vec<f64>,
+}
+
+/// The measure of one sweep in one tile, made from the cells the removal visits: each
+/// cell with material above the sweep's lowest cutting edge is asked which samples'
+/// ring points it holds. Cells the sweep does not reach above its edge (most of them, in
+/// cleared stock) cost nothing beyond the removal's own look at them. The points counted
+/// are those a sample-by-sample walk round the ring counts: the same ring offsets, placed
+/// by the same arithmetic, tested against the same top.
+pub struct Probe<'a> {
+    ring: &'a Ring,
+    geo: Geo,
+    origin: DVec2,
+    res: f64,
+    /// The ring's radius in cells.
+    rc: f64,
+    z_max: f64,
+    lo: u32,
+    n: usize,
+    /// Below every sample's cutting edge: material at or under it meets nothing.
+    floor: f64,
+    /// An upper bound on the distance between consecutive samples' centres (cells).
+    spacing: f64,
+    /// A straight sweep of two samples or more: its first centre, unit direction, step
+    /// between samples (cells) and [`half_width`] of the direction.
+    line: Option<(DVec2, DVec2, f64, f64)>,
+    /// The samples are placed (on the first cell that might meet one).
+    ready: bool,
+    scratch: &'a mut Scratch,
+}
+
+impl Probe<'_> {
+    /// How far from the path (mm) the cells to be shown reach: a ring point's cell
+    /// centre is within half a diagonal of it.
+    pub fn reach(&self) -> f64 {
+        self.ring.radius + HALF_DIAG * self.res
+    }
+
+    fn prepare(&mut self) {
+        let (n, rad) = (self.n, self.ring.radius);
+        let sc = &mut *self.scratch;
+        sc.samples.clear();
+        for k in 0..n {
+            let p = pose(&self.geo, k, n, rad);
+            let bottom = p.tip.z + self.ring.edge;
+            let c = p.tip.truncate();
+            let plunge = p.dir == DVec2::ZERO;
+            sc.samples.push(Sample {
+                g: (c - self.origin) / self.res,
+                c,
+                dir: if plunge { DVec2::X } else { p.dir },
+                plunge,
+                hw: half_width(if plunge { DVec2::X } else { p.dir }),
+                bottom,
+                tip_z: p.tip.z,
+                clear: bottom + ENGAGED_EPS >= self.z_max,
+                own: p.own,
+            });
+        }
+        sc.points.clear();
+        sc.points.resize(n, 0);
+        sc.tops.clear();
+        sc.tops.resize(n, f64::NEG_INFINITY);
+        if let (Geo::Line { .. }, true) = (self.geo, n >= 2) {
+            let (g0, g1) = (sc.samples[0].g, sc.samples[n - 1].g);
+            let len = g0.distance(g1);
+            if len > 1e-6 {
+                let u = (g1 - g0) / len;
+                self.line = Some((g0, u, len / (n - 1) as f64, half_width(u)));
+            }
+        }
+        self.ready = true;
+    }
+
+    /// Cell (i, j) of the tile, whose material reaches up to `top` before the sweep.
+    #[inline]
+    pub fn cell(&mut self, i: usize, j: usize, top: f64) {
+        if top <= self.floor + ENGAGED_EPS {
+            return;
+        }
+        if !self.ready {
+            self.prepare();
+        }
+        let q = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
+        match self.line {
+            Some(frame) => self.line_cell(frame, q, (i, j), top),
+            None => self.any_cell(q, (i, j), top),
+        }
+    }
+
+    /// A straight sweep: ring point j of sample k lies at (s_k + x_j, y_j) in the frame
+    /// of travel (x along, y to the left, s_k = k · step), with (x_j, y_j) the ring's
+    /// offsets in cells. A point in the cell is within [`half_width`] of its centre in both, so
+    /// the cell's lateral place picks the ring points and its place along them the
+    /// samples, with no angle worked out.
+    fn line_cell(
+        &mut self,
+        (g0, u, step, hw): (DVec2, DVec2, f64, f64),
+        q: DVec2,
+        cell: (usize, usize),
+        top: f64,
+    ) {
+        let rel = q - g0;
+        let (along, lat) = (rel.dot(u), u.perp_dot(rel));
+        let ring = self.ring;
+        let (j0, j1) = ring.front_within(lat - hw, lat + hw);
+        let (last, per) = (self.n as i64 - 1, 1.0 / step);
+        for j in j0..j1 {
+            let x = along - ring.cells[j].x;
+            let k0 = ceil_i((x - hw) * per - 1e-6).max(0);
+            let k1 = floor_i((x + hw) * per + 1e-6).min(last);
+            for k in k0..=k1 {
+                self.count(k as usize, j, cell, top);
+            }
+        }
+    }
+
+    /// Any other sweep (arcs, plunges): the samples whose ring passes within HALF_DIAG
+    /// of the cell's centre, walked with skips, and of each the ring points beside the
+    /// cell's lateral place in its frame of travel (round its angle, for a plunge).
+    fn any_cell(&mut self, q: DVec2, cell: (usize, usize), top: f64) {
+        let rc = self.rc;
+        let mut k = 0;
+        while k < self.n {
+            let s = self.scratch.samples[k];
+            let d = q - s.g;
+            let dist = d.length();
+            let gap = (dist - rc).abs() - HALF_DIAG;
+            if gap > 0.0 {
+                // Centres move at most `spacing` per sample: the next ones are no nearer.
+                k += 1 + (gap / self.spacing).min(self.n as f64) as usize;
+                continue;
+            }
+            if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
+                if s.plunge {
+                    self.plunge_points(k, &s, d, dist, cell, top);
+                } else {
+                    // Front points have a positive offset along the travel; a point in
+                    // the cell is within HALF_DIAG of its centre along and across it.
+                    let (along, lat, hw) = (s.dir.dot(d), s.dir.perp_dot(d), s.hw);
+                    if along > -hw {
+                        let (j0, j1) = self.ring.front_within(lat - hw, lat + hw);
+                        for j in j0..j1 {
+                            if (self.ring.cells[j].x - along).abs() <= hw {
+                                self.count(k, j, cell, top);
+                            }
+                        }
+                    }
+                }
+            }
+            k += 1;
+        }
+    }
+
+    /// Counts the ring points of plunging sample `k` (`d` from its centre to the cell's
+    /// centre, `dist` long) that fall in `cell`: point j sits at −90° + (j + ½) step from
+    /// X, and the cell is seen from the centre within asin(HALF_DIAG / dist) of its own
+    /// centre's angle.
+    fn plunge_points(
+        &mut self,
+        k: usize,
+        s: &Sample,
+        d: DVec2,
+        dist: f64,
+        cell: (usize, usize),
+        top: f64,
+    ) {
+        let count = self.ring.cells.len();
+        let step = TAU / count as f64;
+        let (ja, jb) = if dist > HALF_DIAG {
+            let theta = s.dir.perp_dot(d).atan2(s.dir.dot(d));
+            let jc = (theta + 0.25 * TAU) / step - 0.5;
+            let spread = (HALF_DIAG / dist).min(1.0).asin() / step + 1e-6;
+            ((jc - spread).floor() as i64, (jc + spread).ceil() as i64)
+        } else {
+            (0, count as i64 - 1)
+        };
+        let (ja, jb) = if jb - ja + 1 >= count as i64 {
+            (0, count as i64 - 1)
+        } else {
+            (ja, jb)
+        };
+        for jj in ja..=jb {
+            self.count(k, jj.rem_euclid(count as i64) as usize, cell, top);
+        }
+    }
+
+    /// Counts ring point j of sample k if it falls in `cell` (whose material reaches up
+    /// to `top`), meets material there and is not on the sample's own arc.
+    #[inline]
+    fn count(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
+        let s = &self.scratch.samples[k];
+        if s.clear || top <= s.bottom + ENGAGED_EPS {
+            return;
+        }
+        let ring = self.ring;
+        let f = s.g + s.dir.rotate(ring.cells[j]);
+        if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
+            return;
+        }
+        if let Some(arc) = s.own {
+            let u = ring.units[j];
+            if arc.covers(s.c + ring.radius * s.dir.rotate(u), ring.radius) {
+                return;
+            }
+        }
+        self.scratch.points[k] += 1;
+        self.scratch.tops[k] = self.scratch.tops[k].max(top);
+    }
+
+    /// Appends the sweep's hits in this tile, by sample.
+    pub fn finish(self, hits: &mut Vec<Hit>) {
+        if !self.ready {
+            return;
+        }
+        let sc = &*self.scratch;
+        for (k, s) in sc.samples.iter().enumerate() {
+            if sc.points[k] > 0 {
+                hits.push(Hit {
+                    sample: self.lo + k as u32,
+                    points: sc.points[k],
+                    depth: (sc.tops[k] - s.tip_z).min(self.ring.flute).max(0.0) as f32,
+                });
+            }
+        }
     }
 }
 
@@ -493,15 +717,222 @@ pub fn certificates(sim: &Simulation, limits: &[Option<f64>]) -> Vec<Certificate
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::{Aabb3, Stock};
+    use crate::sim::dexel::Tile;
+    use crate::sim::{build_sweeps, sweep, DexelStock, SimConfig, SimTools};
+    use crate::tool::Cutter;
+    use crate::toolpath::{ArcDir, Move, Plane, Section, Toolpath};
+
+    /// The measure by its definition: every sample's ring walked point by point, each
+    /// point in this tile tested against the stock as it is.
+    fn walked(meter: &Meter, tile: &Tile, grid: &Grid, si: usize, s: &Sweep) -> Vec<Hit> {
+        let (lo, hi) = (meter.first[si], meter.first[si + 1]);
+        let ring = &meter.rings[s.tool as usize];
+        let n = (hi - lo) as usize;
+        let mut out = Vec::new();
+        for i in 0..n {
+            let p = pose(&s.geo, i, n, ring.radius);
+            let bottom = p.tip.z + ring.edge;
+            if bottom + ENGAGED_EPS >= meter.z_max {
+                continue;
+            }
+            let c = p.tip.truncate();
+            let (dir, all) = if p.dir == DVec2::ZERO {
+                (DVec2::X, ring.cells.len())
+            } else {
+                (p.dir, ring.cells.len() / 2)
+            };
+            let g = (c - grid.origin) / grid.resolution;
+            let (mut count, mut top_max) = (0, f64::NEG_INFINITY);
+            for j in 0..all {
+                let f = g + dir.rotate(ring.cells[j]);
+                if f.x < 0.0 || f.y < 0.0 {
+                    continue;
+                }
+                let (ci, cj) = (f.x as usize, f.y as usize);
+                let inside = (tile.i0..tile.i0 + tile.w).contains(&ci)
+                    && (tile.j0..tile.j0 + tile.h).contains(&cj);
+                let Some(top) = inside.then(|| tile.top(tile.local(ci, cj))).flatten() else {
+                    continue;
+                };
+                let top = top as f64;
+                if top <= bottom + ENGAGED_EPS {
+                    continue;
+                }
+                if let Some(arc) = p.own {
+                    let q = c + ring.radius * dir.rotate(ring.units[j]);
+                    if arc.covers(q, ring.radius) {
+                        continue;
+                    }
+                }
+                count += 1;
+                top_max = top_max.max(top);
+            }
+            if count > 0 {
+                out.push(Hit {
+                    sample: lo + i as u32,
+                    points: count,
+                    depth: (top_max - p.tip.z).min(ring.flute).max(0.0) as f32,
+                });
+            }
+        }
+        out
+    }
+
+    /// A small deterministic generator (64-bit LCG) for the random programs.
+    struct Lcg(u64);
+    impl Lcg {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.unit()
+        }
+    }
+
+    /// A random program over a 20 × 16 block: lines (level, ramps, plunges, short
+    /// hops), arcs both ways inside and outside the cutter's radius, helices of up to
+    /// two extra turns.
+    fn random_program(seed: u64, moves: usize) -> Toolpath {
+        let mut rng = Lcg(seed);
+        let mut at = DVec3::new(
+            rng.range(0.0, 20.0),
+            rng.range(0.0, 16.0),
+            rng.range(-3.0, 0.5),
+        );
+        let mut section = Section::new("random");
+        section.moves.push(Move::Rapid { to: at });
+        for _ in 0..moves {
+            let z = (at.z + rng.range(-1.5, 1.0)).clamp(-4.0, 0.5);
+            let kind = rng.unit();
+            let mv = if kind < 0.1 {
+                Move::Linear {
+                    to: DVec3::new(at.x, at.y, z),
+                    feed: 300.0,
+                }
+            } else if kind < 0.5 {
+                let len = if rng.unit() < 0.2 {
+                    rng.range(0.0, 0.3)
+                } else {
+                    rng.range(0.3, 14.0)
+                };
+                let a = rng.range(0.0, TAU);
+                let to = DVec3::new(at.x + len * a.cos(), at.y + len * a.sin(), z);
+                Move::Linear { to, feed: 600.0 }
+            } else {
+                let r = if rng.unit() < 0.4 {
+                    rng.range(0.1, 2.9)
+                } else {
+                    rng.range(3.0, 9.0)
+                };
+                let a = rng.range(0.0, TAU);
+                let center = DVec3::new(at.x + r * a.cos(), at.y + r * a.sin(), 0.0);
+                let b = a + std::f64::consts::PI + rng.range(-2.5, 2.5);
+                let to = DVec3::new(center.x + r * b.cos(), center.y + r * b.sin(), z);
+                let helix = rng.unit() < 0.25;
+                Move::Arc {
+                    to: if helix { DVec3::new(at.x, at.y, z) } else { to },
+                    center,
+                    plane: Plane::XY,
+                    dir: if rng.unit() < 0.5 {
+                        ArcDir::Cw
+                    } else {
+                        ArcDir::Ccw
+                    },
+                    extra_turns: if helix {
+                        1 + (rng.unit() * 2.0) as u32
+                    } else {
+                        0
+                    },
+                    feed: 600.0,
+                }
+            };
+            if let Some(t) = mv.target() {
+                at = t;
+            }
+            section.moves.push(mv);
+        }
+        Toolpath {
+            name: "random".into(),
+            sections: vec![section],
+        }
+    }
+
+    /// The probe, fed the cells the removal visits, counts exactly the points the walk
+    /// round every sample's ring counts, tile by tile, sweep after sweep as the stock is
+    /// cut: flat, ball and a cutter smaller than two cells, on tiles of 8 cells so that
+    /// most circles straddle tiles.
+    #[test]
+    fn the_probe_counts_what_walking_every_ring_counts() {
+        let stock = Stock::Box(Aabb3::new(
+            DVec3::new(0.0, 0.0, -5.0),
+            DVec3::new(20.0, 16.0, 0.0),
+        ));
+        let cases = [
+            (Cutter::flat(6.0), 0.25),
+            (Cutter::ball(4.0), 0.2),
+            (Cutter::flat(0.4), 0.25),
+        ];
+        let mut hits_seen = 0;
+        for (seed, (cutter, res)) in cases.into_iter().enumerate() {
+            let cfg = SimConfig {
+                resolution: res,
+                tile: 8,
+                ..Default::default()
+            };
+            let tp = random_program(seed as u64 + 1, 120);
+            let (sweeps, _, models) = build_sweeps(&tp, &SimTools::one(cutter), &cfg).unwrap();
+            let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
+            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+            let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+            let mut scratch = Scratch::default();
+            for (si, s) in sweeps.iter().enumerate() {
+                let model = &models[s.tool as usize];
+                for tile in ds.tiles.iter_mut() {
+                    let want = walked(&meter, tile, &grid, si, s);
+                    let mut got = Vec::new();
+                    match meter.probe(&grid, si, s, &mut scratch) {
+                        Some(mut p) => {
+                            sweep::apply(tile, &grid, s, model, 1.0, p.reach(), |i, j, top| {
+                                p.cell(i, j, top)
+                            });
+                            p.finish(&mut got);
+                        }
+                        None => {
+                            sweep::apply(tile, &grid, s, model, 1.0, 0.0, |_, _, _| {});
+                        }
+                    }
+                    let at = (tile.i0, tile.j0);
+                    assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
+                    hits_seen += want.len();
+                }
+            }
+        }
+        assert!(hits_seen > 1000, "{hits_seen}");
+    }
 
     #[test]
     fn own_arc_covers_its_run_and_nothing_beyond() {
-        let arc = (DVec2::ZERO, 1.0, 0.0, 1.0);
-        assert!(on_own_arc(DVec2::from_angle(0.5) * 1.5, arc, 1.0));
-        assert!(!on_own_arc(DVec2::from_angle(3.0) * 3.5, arc, 1.0));
-        let cw = (DVec2::ZERO, 1.0, 0.0, -1.0);
-        assert!(on_own_arc(DVec2::from_angle(-0.5) * 1.5, cw, 1.0));
-        assert!(!on_own_arc(DVec2::from_angle(2.0) * 2.5, cw, 1.0));
+        let arc = OwnArc::new(DVec2::ZERO, 1.0, 0.0, 1.0);
+        assert!(arc.covers(DVec2::from_angle(0.5) * 1.5, 1.0));
+        assert!(!arc.covers(DVec2::from_angle(3.0) * 3.5, 1.0));
+        // Near its start, beyond the angles it ran.
+        assert!(arc.covers(DVec2::new(1.2, -0.5), 1.0));
+        let cw = OwnArc::new(DVec2::ZERO, 1.0, 0.0, -1.0);
+        assert!(cw.covers(DVec2::from_angle(-0.5) * 1.5, 1.0));
+        assert!(!cw.covers(DVec2::from_angle(2.0) * 2.5, 1.0));
+    }
+
+    #[test]
+    fn floor_and_ceil_without_the_library() {
+        for x in [-2.5, -2.0, -0.3, 0.0, 0.3, 1.0, 7.9999, 1e12 + 0.5] {
+            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
+        }
     }
 
     #[test]
