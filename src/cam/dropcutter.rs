@@ -15,13 +15,17 @@
 //!   root of `f′`: closed form for flat, ball and cone, a bracketed one-dimensional solve
 //!   (Illinois regula falsi on a monotone function) for the bull-nose torus.
 //!
-//! Queries go through a [`Bvh`]: a node whose highest point, lowered by the profile at
-//! its nearest XY distance, cannot beat the best height found so far is skipped, and the
-//! most promising nodes are visited first. Batches run in parallel with rayon; each point
-//! is independent, so results do not depend on the number of threads.
+//! Queries go through a [`Bvh`], best first: a node's bound is its highest point lowered
+//! by the profile at its nearest XY distance, the node of highest bound is opened next,
+//! and the walk ends when no waiting bound beats the best height found. Within a
+//! triangle, a vertex or edge whose highest z (an edge's also lowered by the profile at
+//! its line's distance) cannot beat the best is skipped before any root is taken; these
+//! bounds hold bit for bit, so the height is the one testing everything would give.
+//! Batches run in parallel with rayon; each point is independent, so results do not
+//! depend on the number of threads.
 
 use crate::error::{Error, Result};
-use crate::geom::bvh::{Bvh, NodeBounds, Visitor};
+use crate::geom::bvh::{Bvh, NodeBounds, TraversalQueue, Visitor};
 use crate::geom::{DVec2, DVec3, Mesh};
 use crate::tool::{Cutter, CutterShape};
 use rayon::prelude::*;
@@ -94,6 +98,10 @@ pub struct DropCutter {
 
 /// Largest bracketing iterations of the bull-nose edge solve.
 const SOLVE_ITERATIONS: usize = 100;
+
+/// Relative margin of the edge's first rejection: far above the rounding of a point's z
+/// along the edge (a few units of 1e-16 of the ends' z), far below any height that matters.
+const EDGE_MARGIN: f64 = 1e-12;
 
 impl DropCutter {
     /// The drop-cutter form of `cutter`.
@@ -234,6 +242,10 @@ impl DropCutter {
         // Cheap bound: the highest corner lowered by the profile at the box distance.
         let mn = p[0].min(p[1]).min(p[2]);
         let mx = p[0].max(p[1]).max(p[2]);
+        // Every contact is some point's z lowered by the profile (h ≥ 0): none beats best.
+        if mx.z <= best.z {
+            return;
+        }
         let dx = (mn.x - c.x).max(c.x - mx.x).max(0.0);
         let dy = (mn.y - c.y).max(c.y - mx.y).max(0.0);
         let d2 = dx * dx + dy * dy;
@@ -254,6 +266,9 @@ impl DropCutter {
 
     #[inline]
     fn vertex(&self, c: DVec2, v: DVec3, tri: u32, best: &mut Contact) {
+        if v.z <= best.z {
+            return; // v.z − h ≤ v.z
+        }
         let d2 = (v.x - c.x) * (v.x - c.x) + (v.y - c.y) * (v.y - c.y);
         if d2 <= self.radius * self.radius {
             best.offer(v.z - self.height(d2.sqrt()), v, ContactKind::Vertex, tri);
@@ -295,6 +310,12 @@ impl DropCutter {
     }
 
     fn edge(&self, c: DVec2, p0: DVec3, p1: DVec3, tri: u32, best: &mut Contact) {
+        // Before any root: the edge's z along it stays within its ends' (up to rounding,
+        // which the relative margin covers many times over), and the profile is ≥ 0.
+        let top = p0.z.max(p1.z);
+        if top + EDGE_MARGIN * (p0.z.abs() + p1.z.abs()) <= best.z {
+            return;
+        }
         let e = DVec2::new(p1.x - p0.x, p1.y - p0.y);
         let l2 = e.length_squared();
         if l2 <= 0.0 {
@@ -309,15 +330,23 @@ impl DropCutter {
         if d > r {
             return;
         }
+        let m = (p1.z - p0.z) / len;
+        let z_at = |u: f64| p0.z + m * (s0 + u);
+        // A bound every evaluation below obeys bit for bit: z_at is monotone in u, and
+        // every u tried lies in [lo, hi] ⊆ [−s0, len − s0]; d² + u² ≥ d² and the profile
+        // is monotone. Taken before the chord's root, which a skipped edge never needs.
+        let bound = z_at(-s0).max(z_at(len - s0)) - self.height((d * d).sqrt());
+        if bound <= best.z {
+            return;
+        }
         let w = (r * r - d * d).max(0.0).sqrt();
         let lo = (-s0).max(-w);
         let hi = (len - s0).min(w);
         if lo > hi {
             return;
         }
-        let m = (p1.z - p0.z) / len;
         let f = |u: f64| {
-            let z = p0.z + m * (s0 + u);
+            let z = z_at(u);
             (z - self.height((d * d + u * u).sqrt()), z)
         };
         let try_u = |u: f64, best: &mut Contact| {
@@ -442,11 +471,14 @@ struct DropVisitor<'a> {
 impl Visitor for DropVisitor<'_> {
     #[inline]
     fn node(&mut self, b: &NodeBounds) -> Option<f64> {
-        let d = b.distance_xy(self.c);
-        if d > self.s.cutter.radius {
+        // Squared: a node beyond the radius holds only triangles that the triangle test's
+        // own squared check refuses.
+        let d2 = b.distance2_xy(self.c);
+        let r = self.s.cutter.radius;
+        if d2 > r * r {
             return None;
         }
-        let bound = b.zmax - self.s.cutter.height(d);
+        let bound = b.zmax - self.s.cutter.height(d2.sqrt());
         (bound > self.best.z).then_some(bound)
     }
     #[inline]
@@ -454,6 +486,10 @@ impl Visitor for DropVisitor<'_> {
         let p = self.s.mesh.corners(t as usize);
         self.s.cutter.triangle(self.c, &p, t, &mut self.best);
         false
+    }
+    #[inline]
+    fn still_worth(&mut self, bound: f64) -> bool {
+        bound > self.best.z
     }
 }
 
@@ -473,6 +509,10 @@ impl Visitor for AboveVisitor<'_> {
         }
         let bound = b.zmax - self.s.cutter.height(d);
         (bound > self.z).then_some(bound)
+    }
+    #[inline]
+    fn still_worth(&mut self, bound: f64) -> bool {
+        bound > self.z
     }
     #[inline]
     fn triangle(&mut self, t: u32) -> bool {
@@ -499,14 +539,26 @@ impl<'a> DropSurface<'a> {
         Ok(DropSurface { mesh, bvh, cutter })
     }
 
-    /// The contact of the cutter with its axis at `c`.
+    /// The contact of the cutter with its axis at `c`. The tree is walked best first, so
+    /// only nodes whose bound beats the answer are opened.
     pub fn drop(&self, c: DVec2) -> Contact {
+        thread_local! {
+            static QUEUE: std::cell::RefCell<TraversalQueue> = Default::default();
+        }
+        QUEUE.with(|q| match q.try_borrow_mut() {
+            Ok(mut q) => self.drop_with(c, &mut q),
+            Err(_) => self.drop_with(c, &mut TraversalQueue::default()),
+        })
+    }
+
+    /// [`DropSurface::drop`] with the traversal's scratch queue given.
+    pub fn drop_with(&self, c: DVec2, queue: &mut TraversalQueue) -> Contact {
         let mut v = DropVisitor {
             s: self,
             c,
             best: Contact::NONE,
         };
-        self.bvh.traverse(&mut v);
+        self.bvh.traverse_best_first(&mut v, queue);
         v.best
     }
 
@@ -566,7 +618,7 @@ impl<'a> DropSurface<'a> {
         points
             .par_iter()
             .with_min_len(64)
-            .map(|&c| self.drop(c))
+            .map_init(TraversalQueue::default, |q, &c| self.drop_with(c, q))
             .collect()
     }
 }
@@ -681,6 +733,112 @@ mod tests {
         assert_eq!(best.kind, ContactKind::Facet);
         let cos = 1.0 / (1.0f64 + 0.25).sqrt();
         assert!((best.z - (3.0 / cos - 3.0)).abs() < 1e-12, "{best:?}");
+    }
+
+    /// A fixed-seed generator of numbers in [lo, hi).
+    fn uniform(seed: u64) -> impl FnMut(f64, f64) -> f64 {
+        let mut s = seed;
+        move |lo, hi| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((s >> 11) as f64 / (1u64 << 53) as f64)
+        }
+    }
+
+    /// The vertex and edge skips inside a triangle test never lose its answer: with the
+    /// bar set anywhere below it (just below, by one unit in the last place, far below),
+    /// the test gives bit for bit the contact it gives from nothing. Bars are taken below
+    /// the triangle's own first prune (its highest corner lowered by the profile at its
+    /// box), which is older and not exact to the last bit: an edge's rounded z can pass
+    /// the highest corner by a unit in the last place.
+    #[test]
+    fn a_lower_bar_never_hides_a_triangles_contact() {
+        let mut rnd = uniform(11);
+        let mut checked = 0;
+        for c in sample_cutters() {
+            let d = DropCutter::new(&c).unwrap();
+            for _ in 0..3000 {
+                let mut corner = || DVec3::new(rnd(-4.0, 4.0), rnd(-4.0, 4.0), rnd(-3.0, 3.0));
+                let p = [corner(), corner(), corner()];
+                let axis = DVec2::new(rnd(-3.0, 3.0), rnd(-3.0, 3.0));
+                let mut free = Contact::NONE;
+                d.triangle(axis, &p, 5, &mut free);
+                if !free.is_some() {
+                    continue;
+                }
+                let mn = p[0].min(p[1]).min(p[2]);
+                let mx = p[0].max(p[1]).max(p[2]);
+                let dx = (mn.x - axis.x).max(axis.x - mx.x).max(0.0);
+                let dy = (mn.y - axis.y).max(axis.y - mx.y).max(0.0);
+                let first_prune = mx.z - d.height((dx * dx + dy * dy).sqrt());
+                checked += 1;
+                for bar in [
+                    free.z.next_down(),
+                    free.z - 1e-12,
+                    free.z - 1e-6,
+                    free.z - 2.0,
+                ] {
+                    if bar >= first_prune {
+                        continue;
+                    }
+                    let mut got = Contact {
+                        z: bar,
+                        ..Contact::NONE
+                    };
+                    d.triangle(axis, &p, 5, &mut got);
+                    assert_eq!(got, free, "{c:?} {p:?} at {axis} under {bar}");
+                }
+                // And a bar at the answer keeps it out.
+                let mut at = Contact {
+                    z: free.z,
+                    ..Contact::NONE
+                };
+                d.triangle(axis, &p, 5, &mut at);
+                assert!(!at.is_some());
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
+    }
+
+    /// Best first over the index gives bit for bit the height of testing every triangle,
+    /// on a terrain and on a closed sphere, for every cutter, on one thread or many.
+    #[test]
+    fn drops_are_the_exhaustive_heights_bit_for_bit() {
+        use crate::geom::generate::{terrain, terrain_height};
+        use crate::geom::mesh::sphere_mesh;
+        let meshes = [
+            terrain(40, 20.0, terrain_height),
+            sphere_mesh(DVec3::new(1.0, 2.0, 0.5), 6.0, 40),
+        ];
+        let mut rnd = uniform(3);
+        for m in &meshes {
+            let bvh = Bvh::build(m);
+            let b = m.bounds();
+            let pts: Vec<DVec2> = (0..300)
+                .map(|_| {
+                    DVec2::new(
+                        rnd(b.min.x - 2.0, b.max.x + 2.0),
+                        rnd(b.min.y - 2.0, b.max.y + 2.0),
+                    )
+                })
+                .collect();
+            for c in sample_cutters() {
+                let s = DropSurface::new(m, &bvh, DropCutter::new(&c).unwrap()).unwrap();
+                let many = s.drop_many(&pts);
+                let one = rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .build()
+                    .unwrap()
+                    .install(|| s.drop_many(&pts));
+                assert_eq!(many, one);
+                for (q, got) in pts.iter().zip(&many) {
+                    let want = s.drop_brute_force(*q);
+                    assert_eq!(got.z.to_bits(), want.z.to_bits(), "{c:?} at {q}");
+                    assert_eq!(got.is_some(), want.is_some());
+                }
+            }
+        }
     }
 
     #[test]

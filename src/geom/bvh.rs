@@ -1,8 +1,12 @@
 //! A bounding-volume hierarchy over a mesh's triangles, for queries from above: which
 //! triangles lie under a disk (a cutter seen along Z), and how high can they reach.
 //!
-//! Triangles are ordered along a Morton (Z-order) curve of their XY centroids and split at
-//! the middle of each range, so the tree's shape depends only on the mesh. Nodes hold the
+//! Triangles are ordered by size class, then along a Morton (Z-order) curve of their XY box
+//! centres, and split at the middle of each range, so the tree's shape depends only on the
+//! mesh. A triangle whose XY box is many times wider than a leaf of the mesh's density
+//! would have (a fan across a flat bottom, a long sliver of a CAD face) is put in a class
+//! of its own size: mixed into the leaves of small triangles, it would widen every box
+//! above it to its own, and a query would have to open all of them. Nodes hold the
 //! XY box and the Z range of their triangles in `f32`, rounded outwards, so a node's box
 //! always contains its triangles and pruning on it is exact. The build runs in parallel
 //! (rayon) and gives the same tree for any number of threads.
@@ -32,9 +36,15 @@ impl NodeBounds {
     /// Distance in XY from `p` to the box (0 inside).
     #[inline]
     pub fn distance_xy(&self, p: DVec2) -> f64 {
+        self.distance2_xy(p).sqrt()
+    }
+
+    /// The square of [`NodeBounds::distance_xy`] (its root is that distance, bit for bit).
+    #[inline]
+    pub fn distance2_xy(&self, p: DVec2) -> f64 {
         let dx = (self.min.x - p.x).max(p.x - self.max.x).max(0.0);
         let dy = (self.min.y - p.y).max(p.y - self.max.y).max(0.0);
-        (dx * dx + dy * dy).sqrt()
+        dx * dx + dy * dy
     }
 }
 
@@ -71,7 +81,55 @@ pub trait Visitor {
     fn node(&mut self, bounds: &NodeBounds) -> Option<f64>;
     /// Called for each triangle in a visited leaf; return `true` to stop the traversal.
     fn triangle(&mut self, index: u32) -> bool;
+    /// Asked when a node that [`Visitor::node`] gave `priority` is taken from the queue,
+    /// after the triangles visited since may have raised the bar: `false` skips it. For
+    /// [`Bvh::traverse_best_first`] the priority must be an upper bound of what the
+    /// subtree can give and this test monotone in it (a node not worth it means no
+    /// lower priority is). Yes by default.
+    #[inline]
+    fn still_worth(&mut self, _priority: f64) -> bool {
+        true
+    }
 }
+
+/// A node waiting in a best-first traversal: its priority rounded up to `f32` in the high
+/// half, in an order-preserving form, and the complement of its index in the low half, so
+/// comparing keys compares priorities, equal ones the node earlier in the tree first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct Queued(u64);
+
+impl Queued {
+    #[inline]
+    fn new(priority: f64, node: u32) -> Queued {
+        let bits = f32_up(priority).to_bits();
+        let ordered = if bits >> 31 == 1 {
+            !bits
+        } else {
+            bits | 1 << 31
+        };
+        Queued((ordered as u64) << 32 | (u32::MAX - node) as u64)
+    }
+    /// The priority (rounded up: never below the one given).
+    #[inline]
+    fn priority(self) -> f64 {
+        let ordered = (self.0 >> 32) as u32;
+        let bits = if ordered >> 31 == 1 {
+            ordered & !(1 << 31)
+        } else {
+            !ordered
+        };
+        f32::from_bits(bits) as f64
+    }
+    #[inline]
+    fn node(self) -> u32 {
+        u32::MAX - self.0 as u32
+    }
+}
+
+/// The reusable queue of [`Bvh::traverse_best_first`] (so a loop of queries allocates
+/// once).
+#[derive(Debug, Clone, Default)]
+pub struct TraversalQueue(std::collections::BinaryHeap<Queued>);
 
 /// The triangle index of a mesh (see the module documentation).
 #[derive(Debug, Clone, Default)]
@@ -220,6 +278,53 @@ fn build_range(
     b
 }
 
+/// Classes of triangle size: 0 for the triangles that fit the mesh's leaves, then one class
+/// per doubling of the width beyond [`LARGE_WIDTH`] leaves.
+const SIZE_CLASSES: u8 = 16;
+
+/// A triangle is large when its XY box is wider than this many leaf widths.
+const LARGE_WIDTH: f64 = 8.0;
+
+/// The size class of a triangle whose XY box spans the fractions `fx`, `fy` of the mesh's
+/// XY box, in a mesh of `n` triangles: 0 when the box is at most [`LARGE_WIDTH`] times the
+/// side of a square holding [`LEAF_SIZE`] triangles at the mesh's mean density
+/// (√(LEAF_SIZE / n) of the mesh's box), else 1 + ⌊log₂(width / that)⌋, at most
+/// `SIZE_CLASSES − 1`. It depends only on the triangle and `n`, not on thread count.
+fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
+    let limit = LARGE_WIDTH * (LEAF_SIZE as f64 / n.max(1) as f64).sqrt();
+    let ratio = fx.max(fy) / limit;
+    if !(ratio > 1.0) {
+        return 0;
+    }
+    (1.0 + ratio.log2().floor()).min((SIZE_CLASSES - 1) as f64) as u8
+}
+
+/// Orders `(key << 32) | index` values by the class of their index first, keeping the
+/// order given within a class (a stable counting sort).
+fn stable_sort_by_class(values: &mut Vec<u64>, classes: &[u8]) {
+    let class = |v: u64| classes[v as u32 as usize] as usize;
+    let mut counts = [0usize; SIZE_CLASSES as usize];
+    for &v in values.iter() {
+        counts[class(v)] += 1;
+    }
+    if counts[0] == values.len() {
+        return;
+    }
+    let mut sum = 0;
+    for c in &mut counts {
+        let k = *c;
+        *c = sum;
+        sum += k;
+    }
+    let mut sorted = vec![0u64; values.len()];
+    for &v in values.iter() {
+        let c = class(v);
+        sorted[counts[c]] = v;
+        counts[c] += 1;
+    }
+    *values = sorted;
+}
+
 /// Sorts `(key << 32) | index` values by key, ties in the order given (a stable radix
 /// sort, 11 bits a pass: the same result as a comparison sort of the whole values when
 /// the indices ascend).
@@ -268,8 +373,9 @@ impl Bvh {
             (all.max[1] - all.min[1]).max(1e-300),
         );
         let scale = 65535.0;
-        // (Morton code of the triangle box's XY centre, triangle), sorted by code.
-        let mut keyed: Vec<u64> = (0..n)
+        // (Morton code of the triangle box's XY centre, triangle), sorted by size class,
+        // then by code.
+        let (mut keyed, classes): (Vec<u64>, Vec<u8>) = (0..n)
             .into_par_iter()
             .map(|i| {
                 let b = tri_box(mesh.corners(i));
@@ -277,10 +383,20 @@ impl Bvh {
                 let cy = 0.5 * (b.min[1] + b.max[1]);
                 let qx = (((cx - all.min[0]) / span.x) * scale).clamp(0.0, scale) as u32;
                 let qy = (((cy - all.min[1]) / span.y) * scale).clamp(0.0, scale) as u32;
-                ((spread(qx) | (spread(qy) << 1)) as u64) << 32 | i as u64
+                let class = size_class(
+                    (b.max[0] - b.min[0]) / span.x,
+                    (b.max[1] - b.min[1]) / span.y,
+                    n,
+                );
+                (
+                    ((spread(qx) | (spread(qy) << 1)) as u64) << 32 | i as u64,
+                    class,
+                )
             })
-            .collect();
+            .unzip();
         radix_sort_by_key(&mut keyed);
+        stable_sort_by_class(&mut keyed, &classes);
+        drop(classes);
         let order: Vec<u32> = keyed.par_iter().map(|&k| k as u32).collect();
         drop(keyed);
         let mut nodes = vec![Node::default(); node_count(n)];
@@ -314,47 +430,119 @@ impl Bvh {
         if self.nodes.is_empty() {
             return;
         }
-        let mut stack: [u32; 64] = [0; 64];
+        // (node, its priority); the tree is at most ~32 deep, so two entries a level fit.
+        let mut stack: [(u32, f64); 64] = [(0, 0.0); 64];
         let mut top = 0usize;
-        let root = &self.nodes[0];
-        if v.node(&root.bounds()).is_none() {
+        let Some(p) = v.node(&self.nodes[0].bounds()) else {
             return;
-        }
-        stack[0] = 0;
+        };
+        stack[0] = (0, p);
         top += 1;
         while top > 0 {
             top -= 1;
-            let node = &self.nodes[stack[top] as usize];
+            let (index, priority) = stack[top];
+            if !v.still_worth(priority) {
+                continue;
+            }
+            let node = &self.nodes[index as usize];
             if node.count > 0 {
-                let s = node.first as usize;
-                for &t in &self.order[s..s + node.count as usize] {
-                    if v.triangle(t) {
-                        return;
-                    }
+                if self.leaf(node, v) {
+                    return;
                 }
                 continue;
             }
-            let li = stack[top] + 1;
+            let li = index + 1;
             let ri = node.first;
             let pl = v.node(&self.nodes[li as usize].bounds());
             let pr = v.node(&self.nodes[ri as usize].bounds());
             match (pl, pr) {
                 (Some(a), Some(b)) => {
                     // Push the lower priority first so the higher one is popped first.
-                    let (first, second) = if a >= b { (ri, li) } else { (li, ri) };
+                    let (first, second) = if a >= b {
+                        ((ri, b), (li, a))
+                    } else {
+                        ((li, a), (ri, b))
+                    };
                     stack[top] = first;
                     stack[top + 1] = second;
                     top += 2;
                 }
-                (Some(_), None) => {
-                    stack[top] = li;
+                (Some(a), None) => {
+                    stack[top] = (li, a);
                     top += 1;
                 }
-                (None, Some(_)) => {
-                    stack[top] = ri;
+                (None, Some(b)) => {
+                    stack[top] = (ri, b);
                     top += 1;
                 }
                 (None, None) => {}
+            }
+        }
+    }
+
+    /// Visits a leaf's triangles; `true` when the visitor stopped the traversal.
+    #[inline]
+    fn leaf<V: Visitor>(&self, node: &Node, v: &mut V) -> bool {
+        let s = node.first as usize;
+        self.order[s..s + node.count as usize]
+            .iter()
+            .any(|&t| v.triangle(t))
+    }
+
+    /// Walks the tree best first: always opens the waiting node of highest priority, and
+    /// stops when that one is no longer [`Visitor::still_worth`] it (so the priority must
+    /// bound what a subtree can give). Queued priorities are rounded up to `f32`, so a node
+    /// is opened only when its bound is within that rounding of beating the answer,
+    /// however the tree is shaped. `queue` is scratch space.
+    pub fn traverse_best_first<V: Visitor>(&self, v: &mut V, queue: &mut TraversalQueue) {
+        let heap = &mut queue.0;
+        heap.clear();
+        if self.nodes.is_empty() {
+            return;
+        }
+        let Some(p) = v.node(&self.nodes[0].bounds()) else {
+            return;
+        };
+        // The node to open next, when it is known to beat everything queued.
+        let mut next = Some(Queued::new(p, 0));
+        loop {
+            let q = match next.take() {
+                Some(q) => q,
+                None => match heap.pop() {
+                    Some(q) if v.still_worth(q.priority()) => q,
+                    _ => return,
+                },
+            };
+            let index = q.node();
+            let node = &self.nodes[index as usize];
+            if node.count > 0 {
+                if self.leaf(node, v) {
+                    return;
+                }
+                continue;
+            }
+            let li = index + 1;
+            let ri = node.first;
+            let children = [
+                v.node(&self.nodes[li as usize].bounds())
+                    .map(|p| Queued::new(p, li)),
+                v.node(&self.nodes[ri as usize].bounds())
+                    .map(|p| Queued::new(p, ri)),
+            ];
+            for c in children.into_iter().flatten() {
+                // Keep the better child in hand while it beats the queue's top.
+                let c = match next {
+                    Some(n) if n < c => {
+                        next = Some(c);
+                        n
+                    }
+                    None if heap.peek().is_none_or(|top| *top < c) => {
+                        next = Some(c);
+                        continue;
+                    }
+                    _ => c,
+                };
+                heap.push(c);
             }
         }
     }
@@ -515,6 +703,221 @@ mod tests {
             bvh.nodes[0].min,
             [f32_down(all.min[0]), f32_down(all.min[1])]
         );
+    }
+
+    /// A 0.1 mm terrain of `n` × `n` cells with a fan of long triangles from the centre
+    /// to its edge below it (the bottom of a closed height-field solid).
+    fn terrain_with_fan(n: usize) -> Mesh {
+        let h = 0.1;
+        let z = |i: usize, j: usize| 5.0 + (i as f64 * 0.3).sin() + (j as f64 * 0.2).cos();
+        let mut vertices = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                vertices.push(DVec3::new(i as f64 * h, j as f64 * h, z(i, j)));
+            }
+        }
+        let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+        let mut triangles = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        let centre = vertices.len() as u32;
+        vertices.push(DVec3::new(n as f64 * h / 2.0, n as f64 * h / 2.0, 0.0));
+        let first_floor = vertices.len() as u32;
+        for i in 0..=n {
+            vertices.push(DVec3::new(i as f64 * h, 0.0, 0.0));
+        }
+        for i in 0..n as u32 {
+            triangles.push([centre, first_floor + i + 1, first_floor + i]);
+        }
+        Mesh::new(vertices, triangles)
+    }
+
+    /// The rule by hand: the limit is 8 leaf widths, √(4 / n) of the box each; one class
+    /// per doubling beyond it.
+    #[test]
+    fn size_classes_double_beyond_eight_leaf_widths() {
+        // n = 40,000: a leaf is 0.01 of the box, the limit 0.08.
+        assert_eq!(size_class(0.08, 0.0, 40_000), 0);
+        assert_eq!(size_class(0.01, 0.08, 40_000), 0);
+        assert_eq!(size_class(0.0801, 0.0, 40_000), 1);
+        assert_eq!(size_class(0.159, 0.1, 40_000), 1);
+        assert_eq!(size_class(0.0, 0.161, 40_000), 2);
+        assert_eq!(size_class(0.5, 0.2, 40_000), 3); // 6.25 limits
+        assert_eq!(size_class(1.0, 1.0, 40_000), 4); // 12.5 limits
+                                                     // Four triangles: a leaf is the whole box, nothing is large.
+        assert_eq!(size_class(1.0, 1.0, 4), 0);
+        // Capped at the last class.
+        assert_eq!(size_class(1.0, 0.0, usize::MAX), SIZE_CLASSES - 1);
+    }
+
+    /// The fan under a terrain gets classes of its own, after every small triangle, so the
+    /// leaves and subtrees of the terrain keep boxes of their own size.
+    #[test]
+    fn large_triangles_are_ordered_after_the_small_ones() {
+        let m = terrain_with_fan(60);
+        let n = m.triangles.len();
+        let small = 2 * 60 * 60;
+        let bvh = Bvh::build(&m);
+        let pos: Vec<usize> = {
+            let mut p = vec![0; n];
+            for (k, &t) in bvh.order.iter().enumerate() {
+                p[t as usize] = k;
+            }
+            p
+        };
+        assert!(
+            (0..small).all(|t| pos[t] < small),
+            "a terrain triangle after the fan"
+        );
+        // The comparison sort of (class, Morton code, index).
+        let boxes: Vec<TriBox> = m.triangle_corners().map(tri_box).collect();
+        let all = boxes.iter().fold(TriBox::EMPTY, |a, b| a.union(b));
+        let span = |a: usize| all.max[a] - all.min[a];
+        let q = |c: f64, a: usize| (((c - all.min[a]) / span(a)) * 65535.0) as u32;
+        let mut want: Vec<(u8, u32, u32)> = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let (cx, cy) = (0.5 * (b.min[0] + b.max[0]), 0.5 * (b.min[1] + b.max[1]));
+                let class = size_class(
+                    (b.max[0] - b.min[0]) / span(0),
+                    (b.max[1] - b.min[1]) / span(1),
+                    n,
+                );
+                (class, spread(q(cx, 0)) | (spread(q(cy, 1)) << 1), i as u32)
+            })
+            .collect();
+        assert!(want[..small].iter().all(|w| w.0 == 0));
+        assert!(want[small..].iter().all(|w| w.0 > 0));
+        want.sort_unstable();
+        assert_eq!(bvh.order, want.iter().map(|w| w.2).collect::<Vec<_>>());
+        // At most the one leaf where the classes meet mixes them, so no leaf of the
+        // terrain takes a fan triangle's box.
+        let mixed = bvh
+            .nodes
+            .iter()
+            .filter(|n| n.count > 0)
+            .filter(|n| {
+                let ts = &bvh.order[n.first as usize..(n.first + n.count) as usize];
+                let fan = ts.iter().filter(|&&t| t as usize >= small).count();
+                fan > 0 && fan < ts.len()
+            })
+            .count();
+        assert!(mixed <= 1, "{mixed} leaves mix the classes");
+    }
+
+    /// The highest triangle corner: a visitor whose node bound is the box's top.
+    struct Highest<'a> {
+        mesh: &'a Mesh,
+        best: f64,
+        opened: Vec<u32>,
+    }
+    impl Visitor for Highest<'_> {
+        fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+            (b.zmax > self.best).then_some(b.zmax)
+        }
+        fn triangle(&mut self, t: u32) -> bool {
+            self.opened.push(t);
+            for p in self.mesh.corners(t as usize) {
+                self.best = self.best.max(p.z);
+            }
+            false
+        }
+        fn still_worth(&mut self, bound: f64) -> bool {
+            bound > self.best
+        }
+    }
+
+    /// Best first finds the same answer as depth first, and opens only leaves whose
+    /// bound reaches the answer: nodes come out of the queue highest first, so until the
+    /// answer's own leaf is open every opened bound is at least its bound.
+    #[test]
+    fn best_first_opens_only_leaves_that_reach_the_answer() {
+        let m = terrain_with_fan(40);
+        let bvh = Bvh::build(&m);
+        let want = m
+            .vertices
+            .iter()
+            .map(|p| p.z)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let mut queue = TraversalQueue::default();
+        let mut bf = Highest {
+            mesh: &m,
+            best: f64::NEG_INFINITY,
+            opened: Vec::new(),
+        };
+        bvh.traverse_best_first(&mut bf, &mut queue);
+        let mut df = Highest {
+            mesh: &m,
+            best: f64::NEG_INFINITY,
+            opened: Vec::new(),
+        };
+        bvh.traverse(&mut df);
+        assert_eq!(bf.best, want);
+        assert_eq!(df.best, want);
+        let leaf_top: std::collections::HashMap<u32, f64> = bvh
+            .nodes
+            .iter()
+            .filter(|n| n.count > 0)
+            .flat_map(|n| {
+                bvh.order[n.first as usize..(n.first + n.count) as usize]
+                    .iter()
+                    .map(move |&t| (t, n.zmax as f64))
+            })
+            .collect();
+        assert!(bf.opened.iter().all(|t| leaf_top[t] >= want));
+        assert!(bf.opened.len() <= df.opened.len());
+        assert!(
+            bf.opened.len() < m.triangles.len() / 20,
+            "{}",
+            bf.opened.len()
+        );
+        // The queue is reusable: a second walk gives the same visits.
+        let mut again = Highest {
+            mesh: &m,
+            best: f64::NEG_INFINITY,
+            opened: Vec::new(),
+        };
+        bvh.traverse_best_first(&mut again, &mut queue);
+        assert_eq!(again.opened, bf.opened);
+    }
+
+    /// Queue keys order as their priorities do (ties: the lower node first) and never
+    /// round a priority down.
+    #[test]
+    fn queue_keys_order_as_priorities() {
+        let ps = [
+            f64::NEG_INFINITY,
+            -1e30,
+            -12.5,
+            -0.1,
+            -1e-40,
+            -0.0,
+            0.0,
+            1e-40,
+            0.1,
+            1.0 / 3.0,
+            12.5,
+            1e30,
+            f64::INFINITY,
+        ];
+        for (i, &a) in ps.iter().enumerate() {
+            let ka = Queued::new(a, 7);
+            assert!(ka.priority() >= a, "{a}");
+            assert_eq!(ka.node(), 7);
+            assert_eq!(ka.priority(), f32_up(a) as f64);
+            for &b in &ps[i + 1..] {
+                let kb = Queued::new(b, 3);
+                if f32_up(a) < f32_up(b) {
+                    assert!(ka < kb, "{a} {b}");
+                }
+            }
+            assert!(Queued::new(a, 3) > Queued::new(a, 4));
+        }
     }
 
     #[test]
