@@ -332,10 +332,18 @@ impl DropCutter {
         }
         let m = (p1.z - p0.z) / len;
         let z_at = |u: f64| p0.z + m * (s0 + u);
-        // A bound every evaluation below obeys bit for bit: z_at is monotone in u, and
-        // every u tried lies in [lo, hi] ⊆ [−s0, len − s0]; d² + u² ≥ d² and the profile
-        // is monotone. Taken before the chord's root, which a skipped edge never needs.
-        let bound = z_at(-s0).max(z_at(len - s0)) - self.height((d * d).sqrt());
+        // A bound every evaluation below obeys bit for bit: every u tried lies in
+        // [lo, hi] ⊆ [−s0, len − s0], where z_at is monotone and |u| is at least that of
+        // the segment's point nearest the axis, u_near; the profile is monotone. Taken
+        // before the chord's root, which a skipped edge never needs.
+        let u_near = if s0 < 0.0 {
+            -s0
+        } else if s0 > len {
+            len - s0
+        } else {
+            0.0
+        };
+        let bound = z_at(-s0).max(z_at(len - s0)) - self.height((d * d + u_near * u_near).sqrt());
         if bound <= best.z {
             return;
         }
@@ -471,6 +479,9 @@ struct DropVisitor<'a> {
 impl Visitor for DropVisitor<'_> {
     #[inline]
     fn node(&mut self, b: &NodeBounds) -> Option<f64> {
+        if b.zmax <= self.best.z {
+            return None; // the bound below is at most zmax
+        }
         // Squared: a node beyond the radius holds only triangles that the triangle test's
         // own squared check refuses.
         let d2 = b.distance2_xy(self.c);
