@@ -293,7 +293,7 @@ const LARGE_WIDTH: f64 = 8.0;
 fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
     let limit = LARGE_WIDTH * (LEAF_SIZE as f64 / n.max(1) as f64).sqrt();
     let ratio = fx.max(fy) / limit;
-    if !(ratio > 1.0) {
+    if ratio.is_nan() || ratio <= 1.0 {
         return 0;
     }
     (1.0 + ratio.log2().floor()).min((SIZE_CLASSES - 1) as f64) as u8
