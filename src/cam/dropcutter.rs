@@ -353,18 +353,18 @@ impl DropCutter {
         if lo > hi {
             return;
         }
-        let f = |u: f64| {
-            let z = z_at(u);
-            (z - self.height((d * d + u * u).sqrt()), z)
+        let frame = EdgeFrame {
+            cutter: self,
+            p0,
+            dir,
+            s0,
+            d,
+            m,
+            lo,
+            hi,
+            tri,
         };
-        let try_u = |u: f64, best: &mut Contact| {
-            let u = u.clamp(lo, hi);
-            let (t, z) = f(u);
-            if t > best.z {
-                let q = DVec2::new(p0.x, p0.y) + (s0 + u) * dir;
-                best.offer(t, DVec3::new(q.x, q.y, z), ContactKind::Edge, tri);
-            }
-        };
+        let try_u = |u: f64, best: &mut Contact| frame.offer(u, best);
         try_u(lo, best);
         try_u(hi, best);
         try_u(0.0, best);
@@ -446,6 +446,34 @@ impl DropCutter {
                     try_u(sgn * v, best);
                 }
             }
+        }
+    }
+}
+
+/// An edge as one drop sees it: `u` runs along its XY direction from the axis' foot on
+/// its line, at distance `d`, over `[lo, hi]` (the segment within the cutter's radius).
+struct EdgeFrame<'a> {
+    cutter: &'a DropCutter,
+    p0: DVec3,
+    dir: DVec2,
+    s0: f64,
+    d: f64,
+    m: f64,
+    lo: f64,
+    hi: f64,
+    tri: u32,
+}
+
+impl EdgeFrame<'_> {
+    /// Offers the edge's contact at `u` (clamped into the segment).
+    #[inline(always)]
+    fn offer(&self, u: f64, best: &mut Contact) {
+        let u = u.clamp(self.lo, self.hi);
+        let z = self.p0.z + self.m * (self.s0 + u);
+        let t = z - self.cutter.height((self.d * self.d + u * u).sqrt());
+        if t > best.z {
+            let q = DVec2::new(self.p0.x, self.p0.y) + (self.s0 + u) * self.dir;
+            best.offer(t, DVec3::new(q.x, q.y, z), ContactKind::Edge, self.tri);
         }
     }
 }
