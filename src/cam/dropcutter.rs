@@ -19,8 +19,10 @@
 //! by the profile at its nearest XY distance, the node of highest bound is opened next,
 //! and the walk ends when no waiting bound beats the best height found. Within a
 //! triangle, a vertex or edge whose highest z (an edge's also lowered by the profile at
-//! its line's distance) cannot beat the best is skipped before any root is taken; these
-//! bounds hold bit for bit, so the height is the one testing everything would give.
+//! its segment's nearest distance) cannot beat the best is skipped before any root is
+//! taken. These skips hold bit for bit; the triangle's own first prune (its highest
+//! corner lowered by the profile at its box) holds up to a unit in the last place, as it
+//! always has; the tests find the heights of testing every triangle bit for bit.
 //! Batches run in parallel with rayon; each point is independent, so results do not
 //! depend on the number of threads.
 
