@@ -205,6 +205,27 @@ fn plate_part() -> (Mesh, Region) {
     (part, outline)
 }
 
+/// Writes the drawing `text` as `file` in `d` and plans it as a plate `thickness` thick
+/// (pockets `pocket_depth` deep) with the test tools: the plan and the job's path.
+fn plan_drawing(
+    d: &Path,
+    file: &str,
+    text: &str,
+    thickness: f64,
+    pocket_depth: Option<f64>,
+) -> (swarf::plan::Plan, PathBuf) {
+    std::fs::write(d.join(file), text).unwrap();
+    let opts = PlanOptions {
+        tools: d.join("tools.toml").to_string_lossy().into_owned(),
+        thickness: Some(thickness),
+        pocket_depth,
+        ..PlanOptions::default()
+    };
+    let out = d.join("job.toml");
+    let p = plan(&d.join(file), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    (p, out)
+}
+
 #[test]
 fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover() {
     let d = dir("dxf");
@@ -219,15 +240,7 @@ fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover()
         circle([90.0, 30.0], 3.0),
     ]
     .concat());
-    std::fs::write(d.join("plate.dxf"), text).unwrap();
-    let opts = PlanOptions {
-        tools: d.join("tools.toml").to_string_lossy().into_owned(),
-        thickness: Some(6.0),
-        pocket_depth: Some(3.0),
-        ..PlanOptions::default()
-    };
-    let out = d.join("job.toml");
-    let p = plan(&d.join("plate.dxf"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let (p, out) = plan_drawing(&d, "plate.dxf", &text, 6.0, Some(3.0));
     let f = &p.features;
     // Work zero at the stock's corner, 2 mm out from the plate's: the plate is at +2.
     assert_eq!(f.pockets.len(), 1);
@@ -298,15 +311,7 @@ fn an_svg_plate_is_planned_as_the_same_dxf_plate_is_and_cut_without_gouge_or_lef
       <circle cx="75" cy="45" r="5" fill="none" stroke="#000"/>
       <circle cx="75" cy="15" r="5" fill="none" stroke="#000"/>
       <circle cx="90" cy="30" r="3" fill="none" stroke="#000"/></svg>"##;
-    std::fs::write(d.join("plate.svg"), svg).unwrap();
-    let opts = PlanOptions {
-        tools: d.join("tools.toml").to_string_lossy().into_owned(),
-        thickness: Some(6.0),
-        pocket_depth: Some(3.0),
-        ..PlanOptions::default()
-    };
-    let out = d.join("job.toml");
-    let p = plan(&d.join("plate.svg"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let (p, out) = plan_drawing(&d, "plate.svg", &svg, 6.0, Some(3.0));
     let f = &p.features;
     assert_eq!(f.pockets.len(), 1);
     let pk = &f.pockets[0];
@@ -363,14 +368,7 @@ fn a_drawing_of_two_parts_gets_a_profile_with_tabs_round_each() {
         circle([70.0, 15.0], 5.0),
     ]
     .concat());
-    std::fs::write(d.join("two.dxf"), text).unwrap();
-    let opts = PlanOptions {
-        tools: d.join("tools.toml").to_string_lossy().into_owned(),
-        thickness: Some(4.0),
-        ..PlanOptions::default()
-    };
-    let out = d.join("job.toml");
-    let p = plan(&d.join("two.dxf"), &out, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let (p, out) = plan_drawing(&d, "two.dxf", &text, 4.0, None);
     assert_eq!(p.features.holes.len(), 2);
     assert_eq!(kinds(&p), [("drill", 2), ("profile", 1), ("profile", 1)]);
     let profiles: Vec<_> = p
