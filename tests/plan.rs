@@ -311,7 +311,7 @@ fn an_svg_plate_is_planned_as_the_same_dxf_plate_is_and_cut_without_gouge_or_lef
       <circle cx="75" cy="45" r="5" fill="none" stroke="#000"/>
       <circle cx="75" cy="15" r="5" fill="none" stroke="#000"/>
       <circle cx="90" cy="30" r="3" fill="none" stroke="#000"/></svg>"##;
-    let (p, out) = plan_drawing(&d, "plate.svg", &svg, 6.0, Some(3.0));
+    let (p, out) = plan_drawing(&d, "plate.svg", svg, 6.0, Some(3.0));
     let f = &p.features;
     assert_eq!(f.pockets.len(), 1);
     let pk = &f.pockets[0];

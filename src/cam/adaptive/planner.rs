@@ -7,7 +7,9 @@
 //! at each node, the distance to the nearest tool-centre position cut so far (filled in
 //! as segments are cut, within R + 2 cells of them) and the signed distance to the
 //! domain's boundary (positive inside). A point meets material when it lies in the
-//! stock's XY box and its bilinearly interpolated distance to the cut path exceeds R:
+//! stock's XY box and its distance to the cut path exceeds R (bilinear between the nodes,
+//! exact to the nodes' nearest segments within √2 h of R, where a crease between two
+//! passes would read an uncut cusp as cut):
 //! the cut region is the union of the cutter's discs along the path, as in the dexel
 //! stock. A pose's engagement is the angle of the front half of the circle of radius R
 //! (within 90° of the direction of travel) whose points meet material; the circle is
@@ -99,6 +101,21 @@ impl Grid {
         a * (1.0 - ty) + b * ty
     }
 
+    /// The four nodes of the cell holding `p` (row-major: lower left, lower right, upper
+    /// left, upper right), if it lies on the grid.
+    fn corners(&self, p: DVec2) -> Option<[usize; 4]> {
+        let q = (p - self.origin) / self.h;
+        if !(q.x >= 0.0 && q.y >= 0.0) {
+            return None;
+        }
+        let (i, j) = (q.x as usize, q.y as usize);
+        if i + 1 >= self.nx || j + 1 >= self.ny {
+            return None;
+        }
+        let k = j * self.nx + i;
+        Some([k, k + 1, k + self.nx, k + self.nx + 1])
+    }
+
     /// Node index range of the box `lo..hi`, clamped to the grid.
     fn span(&self, lo: DVec2, hi: DVec2) -> (usize, usize, usize, usize) {
         let a = ((lo - self.origin) / self.h).ceil().max(DVec2::ZERO);
@@ -172,6 +189,9 @@ pub struct Planner<'a> {
     /// Nodes stamped at least once (candidates for the next start).
     frontier: Vec<u32>,
     pts: Vec<DVec2>,
+    /// Per point of `pts`: whether the segment from the point before it was cut (a pass
+    /// or helix starts with a point of its own).
+    joined: Vec<bool>,
     /// Index in `pts` of the end of the segment stamped last.
     last_stamped: Option<u32>,
     /// Distance to the domain boundary at every fourth node of every fourth row
@@ -225,6 +245,7 @@ impl<'a> Planner<'a> {
             given_up: vec![false; n],
             frontier: Vec::new(),
             pts: Vec::new(),
+            joined: Vec::new(),
             last_stamped: None,
             deep: vec![f64::NAN; grid.nx.div_ceil(4) * grid.ny.div_ceil(4)],
             ring,
@@ -270,13 +291,47 @@ impl<'a> Planner<'a> {
         self.grid.sample(&self.sdf, p, -self.band) >= 0.0
     }
 
-    /// True when `q` meets material.
+    /// True when `q` meets material. The grid's bilinear distance is within √2 h of the
+    /// true one (distance is 1-Lipschitz); nearer R than that, where the nodes' nearest
+    /// path points disagree (the crease between two passes, where interpolation reads the
+    /// uncut cusp as cut), the distance is taken exactly to the segments at the cell's
+    /// nodes' nearest points.
     fn material(&self, q: DVec2) -> bool {
-        q.x >= self.stock.min.x
+        if !(q.x >= self.stock.min.x
             && q.y >= self.stock.min.y
             && q.x <= self.stock.max.x
-            && q.y <= self.stock.max.y
-            && self.grid.sample(&self.cut, q, f64::INFINITY) > self.s.r
+            && q.y <= self.stock.max.y)
+        {
+            return false;
+        }
+        let r = self.s.r;
+        let d = self.grid.sample(&self.cut, q, f64::INFINITY);
+        if (d - r).abs() > std::f64::consts::SQRT_2 * self.grid.h {
+            return d > r;
+        }
+        self.exact_cut_distance(q).unwrap_or(d) > r
+    }
+
+    /// Distance from `q` to the cut path's segments at the nearest points of the nodes
+    /// round it.
+    fn exact_cut_distance(&self, q: DVec2) -> Option<f64> {
+        let nodes = self.grid.corners(q)?;
+        let mut best = f64::INFINITY;
+        for k in nodes {
+            let i = self.near[k];
+            if i == u32::MAX {
+                return None;
+            }
+            let i = i as usize;
+            best = best.min(q.distance(self.pts[i]));
+            if self.joined[i] {
+                best = best.min(segment_distance(q, self.pts[i - 1], self.pts[i]).0);
+            }
+            if self.joined.get(i + 1) == Some(&true) {
+                best = best.min(segment_distance(q, self.pts[i], self.pts[i + 1]).0);
+            }
+        }
+        Some(best)
     }
 
     /// The engagement (degrees) of the pose at `c` heading `d` (unit); the planner
@@ -473,8 +528,18 @@ impl<'a> Planner<'a> {
             Some(a) => self.stamp(a, p, ib - 1, ib),
             None => self.stamp(p, p, ib, ib),
         };
+        self.joined.push(!self.pts.is_empty());
         self.pts.push(p);
         n
+    }
+
+    /// Starts a new piece of path at `p` (the tool goes down there): a point of its own,
+    /// not joined to the point before.
+    fn start_at(&mut self, p: DVec2) {
+        let ib = self.pts.len() as u32;
+        self.stamp(p, p, ib, ib);
+        self.joined.push(false);
+        self.pts.push(p);
     }
 
     /// The new heading for a turn of `alpha` radians towards the material side, when
@@ -713,7 +778,7 @@ impl<'a> Planner<'a> {
                 };
                 match (ok, run.is_empty()) {
                     (true, true) => {
-                        self.pts.push(p);
+                        self.start_at(p);
                         run.push(p);
                     }
                     (true, false) => {
@@ -726,7 +791,7 @@ impl<'a> Planner<'a> {
                         }
                         run.clear();
                         if entered(self, p) {
-                            self.pts.push(p);
+                            self.start_at(p);
                             run.push(p);
                         }
                     }
@@ -793,7 +858,10 @@ impl<'a> Planner<'a> {
                 let n =
                     ((std::f64::consts::TAU * radius / (0.5 * self.step)).ceil() as usize).max(8);
                 let first = center + DVec2::new(radius, 0.0);
-                for i in 0..=n {
+                // The helix is its own piece: not joined to where the last pass ended
+                // (the linker lifts between them).
+                self.start_at(first);
+                for i in 1..=n {
                     let a = std::f64::consts::TAU * i as f64 / n as f64;
                     self.push_point(center + radius * DVec2::from_angle(a));
                 }
@@ -816,7 +884,7 @@ impl<'a> Planner<'a> {
                     out.pieces.push(Piece::Path(std::mem::take(&mut path)));
                 }
                 path.clear();
-                self.pts.push(p);
+                self.start_at(p);
                 path.push(p);
             }
             if !self.run_pass(p, d0, &mut path, &mut budget) {
@@ -939,7 +1007,7 @@ mod tests {
             DVec2::new(9.0, 3.2),
             DVec2::new(10.0, 3.0),
         ];
-        p.pts.push(restart[0]);
+        p.start_at(restart[0]);
         for w in restart.windows(2) {
             segs.push((w[0], w[1]));
             p.push_point(w[1]);
@@ -987,13 +1055,14 @@ mod tests {
                     // The planner's own sampling of the bore.
                     let n =
                         ((std::f64::consts::TAU * radius / (0.5 * q.step)).ceil() as usize).max(8);
-                    for i in 0..=n {
+                    q.start_at(*center + DVec2::new(*radius, 0.0));
+                    for i in 1..=n {
                         let a = std::f64::consts::TAU * i as f64 / n as f64;
                         q.push_point(*center + *radius * DVec2::from_angle(a));
                     }
                 }
                 Piece::Path(pl) => {
-                    q.pts.push(pl[0]);
+                    q.start_at(pl[0]);
                     for w in pl.windows(2) {
                         let d = (w[1] - w[0]).normalize_or_zero();
                         worst = worst.max(q.engagement(w[1], d)).max(q.engagement(w[0], d));
