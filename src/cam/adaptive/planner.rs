@@ -57,6 +57,10 @@ const CHORD: f64 = 0.002;
 /// goes straight down there, into cleared material.
 const ENTRY_EPS: f64 = 0.02;
 
+/// Path points apart within which the nodes of a cell see one stretch of one pass, whose
+/// distance interpolates well (no crease between passes).
+const CREASE_SPAN: u32 = 4;
+
 /// Rounds of retrying the starts given up.
 const RETRIES: usize = 3;
 
@@ -316,12 +320,18 @@ impl<'a> Planner<'a> {
     /// round it.
     fn exact_cut_distance(&self, q: DVec2) -> Option<f64> {
         let nodes = self.grid.corners(q)?;
+        let near = nodes.map(|k| self.near[k]);
+        if near.contains(&u32::MAX) {
+            return None;
+        }
+        // Nodes that see one stretch of a pass interpolate well; a crease is where they
+        // see different passes.
+        let (lo, hi) = (near.iter().min()?, near.iter().max()?);
+        if hi - lo <= CREASE_SPAN {
+            return None;
+        }
         let mut best = f64::INFINITY;
-        for k in nodes {
-            let i = self.near[k];
-            if i == u32::MAX {
-                return None;
-            }
+        for i in near {
             let i = i as usize;
             best = best.min(q.distance(self.pts[i]));
             if self.joined[i] {
