@@ -146,6 +146,13 @@ fn kinds(p: &swarf::plan::Plan) -> Vec<(&str, u32)> {
         .collect()
 }
 
+/// The tab height a planned profile asks for.
+fn tab_height(profile: &swarf::job::OperationSpec) -> f64 {
+    profile.params["tab_height"]
+        .as_float()
+        .expect("the profile has tabs")
+}
+
 /// Every leftover is a holding tab: at the outline, no higher than the tab above the
 /// profile's bottom.
 fn only_tabs_left<'a>(
@@ -290,7 +297,7 @@ fn a_dxf_plate_is_planned_feature_by_feature_and_cut_without_gouge_or_leftover()
     let (part, outline) = plate_part();
     let v = run_and_verify(&out, Some(&part), 0.2);
     assert_eq!(v.gouge_count, 0, "gouges {:?}", v.gouges);
-    let tab = profile.params["tab_height"].as_float().unwrap();
+    let tab = tab_height(profile);
     assert_eq!(
         v.leftover_count, 4,
         "one leftover per tab: {:?}",
@@ -351,9 +358,7 @@ fn an_svg_plate_is_planned_as_the_same_dxf_plate_is_and_cut_without_gouge_or_lef
         "one leftover per tab: {:?}",
         v.leftovers
     );
-    let tab = p.spec.operation.last().unwrap().params["tab_height"]
-        .as_float()
-        .unwrap();
+    let tab = tab_height(p.spec.operation.last().unwrap());
     only_tabs_left(&v.leftovers, &outline, -6.5, tab);
 }
 
@@ -414,7 +419,7 @@ fn a_drawing_of_two_parts_gets_a_profile_with_tabs_round_each() {
         .partition(|l| outline.boundary_distance(DVec2::new(l.position[0], l.position[1])) < 4.0);
     assert_eq!(tabs.len(), 7, "{:?}", v.leftovers);
     assert_eq!(tabs.iter().filter(|l| in_gap(l)).count(), 1, "{tabs:?}");
-    let tab = profiles[0].params["tab_height"].as_float().unwrap();
+    let tab = tab_height(profiles[0]);
     only_tabs_left(tabs.iter().copied(), &outline, -4.5, tab);
     assert_eq!(waste.len(), 2, "{waste:?}");
     for l in waste {
@@ -756,9 +761,7 @@ fn a_filleted_boss_is_planned_with_a_ball_finish_and_cut_to_the_scallop() {
     // leave is, those are within the tolerance.
     assert_eq!(v.leftover_count, 4, "{:?}", v.leftovers);
     let outline = Region::rectangle(DVec2::splat(2.0), DVec2::new(62.0, 42.0));
-    let tab = p.spec.operation.last().unwrap().params["tab_height"]
-        .as_float()
-        .unwrap();
+    let tab = tab_height(p.spec.operation.last().unwrap());
     only_tabs_left(&v.leftovers, &outline, -10.5, tab);
 }
 

@@ -69,6 +69,13 @@ struct ProfileParams {
     tab_ramp_angle: f64,
 }
 
+impl ProfileParams {
+    /// Path length of a tab's ramp at the bottom pass: the tab's height at its angle.
+    fn tab_ramp(&self) -> f64 {
+        self.tab_height / self.tab_ramp_angle.to_radians().tan()
+    }
+}
+
 fn yes() -> bool {
     true
 }
@@ -327,7 +334,7 @@ fn tabbed_loop(
         true => place_tabs(&pass, p, r),
         false => (Vec::new(), None),
     };
-    let ramp = p.tab_height / p.tab_ramp_angle.to_radians().tan();
+    let ramp = p.tab_ramp();
     let mut best: (f64, Option<f64>) = (0.0, None);
     let mut consider = |from: f64, to: f64| {
         if to - from > best.0 {
@@ -377,7 +384,7 @@ fn tabbed_loop(
 /// its ramps) on edges long enough to hold them; with a note when tabs had to be left out.
 fn place_tabs(pass: &Pass, p: &ProfileParams, r: f64) -> (Vec<(f64, f64)>, Option<String>) {
     let total = pass.length();
-    let ramp = p.tab_height / p.tab_ramp_angle.to_radians().tan();
+    let ramp = p.tab_ramp();
     let lifted = p.tab_width + 2.0 * r;
     let need = lifted + 2.0 * ramp;
     let count = match p.tab_spacing {

@@ -126,6 +126,14 @@ impl Queued {
     }
 }
 
+/// What opening a node gives a walk.
+enum Opened {
+    /// A leaf, its triangles visited; `stopped` when the visitor ended the walk.
+    Leaf { stopped: bool },
+    /// An inner node's children and their priorities (`None`: not worth opening).
+    Inner([(u32, Option<f64>); 2]),
+}
+
 /// The reusable queue of [`Bvh::traverse_best_first`] (so a loop of queries allocates
 /// once).
 #[derive(Debug, Clone, Default)]
@@ -444,17 +452,11 @@ impl Bvh {
             if !v.still_worth(priority) {
                 continue;
             }
-            let node = &self.nodes[index as usize];
-            if node.count > 0 {
-                if self.leaf(node, v) {
-                    return;
-                }
-                continue;
-            }
-            let li = index + 1;
-            let ri = node.first;
-            let pl = v.node(&self.nodes[li as usize].bounds());
-            let pr = v.node(&self.nodes[ri as usize].bounds());
+            let [(li, pl), (ri, pr)] = match self.open(index, v) {
+                Opened::Leaf { stopped: true } => return,
+                Opened::Leaf { stopped: false } => continue,
+                Opened::Inner(children) => children,
+            };
             match (pl, pr) {
                 (Some(a), Some(b)) => {
                     // Push the lower priority first so the higher one is popped first.
@@ -478,6 +480,23 @@ impl Bvh {
                 (None, None) => {}
             }
         }
+    }
+
+    /// Opens node `index` for both walks: a leaf's triangles are visited, an inner node's
+    /// children are given with the visitor's priorities (left child first).
+    #[inline]
+    fn open<V: Visitor>(&self, index: u32, v: &mut V) -> Opened {
+        let node = &self.nodes[index as usize];
+        if node.count > 0 {
+            return Opened::Leaf {
+                stopped: self.leaf(node, v),
+            };
+        }
+        let (li, ri) = (index + 1, node.first);
+        Opened::Inner([
+            (li, v.node(&self.nodes[li as usize].bounds())),
+            (ri, v.node(&self.nodes[ri as usize].bounds())),
+        ])
     }
 
     /// Visits a leaf's triangles; `true` when the visitor stopped the traversal.
@@ -513,23 +532,15 @@ impl Bvh {
                     _ => return,
                 },
             };
-            let index = q.node();
-            let node = &self.nodes[index as usize];
-            if node.count > 0 {
-                if self.leaf(node, v) {
-                    return;
-                }
-                continue;
-            }
-            let li = index + 1;
-            let ri = node.first;
-            let children = [
-                v.node(&self.nodes[li as usize].bounds())
-                    .map(|p| Queued::new(p, li)),
-                v.node(&self.nodes[ri as usize].bounds())
-                    .map(|p| Queued::new(p, ri)),
-            ];
-            for c in children.into_iter().flatten() {
+            let children = match self.open(q.node(), v) {
+                Opened::Leaf { stopped: true } => return,
+                Opened::Leaf { stopped: false } => continue,
+                Opened::Inner(children) => children,
+            };
+            let queued = children
+                .into_iter()
+                .filter_map(|(i, p)| p.map(|p| Queued::new(p, i)));
+            for c in queued {
                 // Keep the better child in hand while it beats the queue's top.
                 let c = match next {
                     Some(n) if n < c => {
