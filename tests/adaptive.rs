@@ -456,3 +456,31 @@ fn the_meter_reads_the_stock_and_changes_nothing_it_cuts() {
     let below_40: usize = cert.histogram_10deg.iter().take(4).sum();
     assert!(100 * below_40 >= 99 * measured_moves, "{cert:?}");
 }
+
+/// Open sides: a region running 7 mm past every side of a 24 × 24 block (the tool-centre
+/// domain 4 mm past it, farther than R) is entered from air beside the stock, with no
+/// helix; every move holds the limit (there is no entry exempt from it), and the block
+/// is cleared to the floor. The simulator reads up to 62.86° here (three of its 0.95° bins
+/// over the limit) where the square pockets read 60.95°: the passes circle a convex core,
+/// and the fitted arcs' tangents stray from the planned chords' headings (at an arc-fit
+/// tolerance of 0.002 mm a third fewer moves read over 61°), so the bound here is 3°.
+#[test]
+fn adaptive_clearing_past_the_stock_enters_from_the_open_sides_without_a_helix() {
+    let stock = block(0.0, 0.0, 24.0, 24.0);
+    let params =
+        "region = { rectangle = [-7.0, -7.0, 31.0, 31.0] }\ndepth = 1.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    assert!(helices(&out.section.moves).is_empty(), "a helix was bored");
+    let (cert, outside) = certify(&out, &stock, 0.05, 60.0);
+    eprintln!("open sides: {outside}°, {cert:?}");
+    assert!(cert.engagement_max_deg <= 63.0, "{cert:?}");
+    assert_eq!(outside, cert.engagement_max_deg);
+    // 1 mm of the 24 × 24 block: 576 mm³, all of it removed (to the grid's cells).
+    let sim = simulate(vec![out.section.clone()], &stock, 0.05, vec![Some(60.0)]);
+    assert!(
+        (sim.removed_volume() - 576.0).abs() < 0.5,
+        "{} mm³ removed of 576",
+        sim.removed_volume()
+    );
+}

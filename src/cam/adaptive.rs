@@ -125,29 +125,12 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
         }
         _ => return Err(Error::invalid("the bottom must be below the top")),
     };
-    let theta_deg = match (p.max_engagement_deg, p.stepover) {
-        (Some(_), Some(_)) => {
-            return Err(Error::invalid(
-                "give `max_engagement_deg` or `stepover`, not both",
-            ))
-        }
-        (Some(a), None) if (MIN_ENGAGEMENT_DEG..180.0).contains(&a) => a,
-        (Some(a), None) => {
-            return Err(Error::invalid(format!(
-                "`max_engagement_deg` must be at least {MIN_ENGAGEMENT_DEG} and below 180, not {a}"
-            )))
-        }
-        (None, Some(s)) if s.is_finite() && s > 0.0 && s < 2.0 * r => {
-            engagement_of_stepover(s, r).max(MIN_ENGAGEMENT_DEG)
-        }
-        (None, Some(s)) => {
-            return Err(Error::invalid(format!(
-                "`stepover` must be positive and below the tool diameter {}, not {s}",
-                2.0 * r
-            )))
-        }
-        (None, None) => engagement_of_stepover(ctx.tool.cutting.stepover.min(r), r),
-    };
+    let theta_deg = engagement_limit(
+        p.max_engagement_deg,
+        p.stepover,
+        r,
+        ctx.tool.cutting.stepover,
+    )?;
     let stepdown = p.stepdown.unwrap_or(ctx.tool.cutting.stepdown);
     super::require_positive(&[("stepdown", stepdown), ("ramp_angle", p.ramp_angle)])?;
     if p.ramp_angle >= 45.0 {
@@ -177,16 +160,90 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
         ));
         bottom = ctx.stock.bottom();
     }
-    let settings = Settings {
-        r,
-        target_deg: (theta_deg - PLAN_MARGIN_DEG).max(0.5 * theta_deg),
-        helix_radius: p.helix_radius.unwrap_or(0.8 * r),
-        climb: p.climb,
-    };
+    let settings = settings(theta_deg, r, p.helix_radius, p.climb, &mut report);
+    let faces = plan_region(ctx, &region, &settings, p.stock_to_leave, true, &mut report)?;
+    let mut link = Linker::new(link_params(ctx));
+    let mut level_top = top;
+    for z in levels(top, bottom, stepdown) {
+        ctx.progress.check()?;
+        emit(&faces, z, level_top, p.ramp_angle, &mut link);
+        level_top = z;
+    }
+    dedup(&mut report.uncut);
+    let mut section = Section::new("adaptive");
+    section.moves = link.finish(&mut report);
+    section.engagement_limit_deg = Some(theta_deg);
+    Ok(OperationOutput { section, report })
+}
+
+/// The linker's settings for adaptive passes: they stay down over longer links (the
+/// planner joined what it could reach within the limit).
+pub(super) fn link_params(ctx: &CamContext) -> LinkParams {
+    let mut params = LinkParams::from_context(ctx);
+    params.max_stay_down = 40.0 * ctx.tool.cutter.radius();
+    params
+}
+
+/// The engagement limit θ (degrees) from the keys `max_engagement_deg` or `stepover`
+/// (one of them), else from the tool's step-over `tool_stepover` (at most R).
+pub(super) fn engagement_limit(
+    max_engagement_deg: Option<f64>,
+    stepover: Option<f64>,
+    r: f64,
+    tool_stepover: f64,
+) -> Result<f64> {
+    match (max_engagement_deg, stepover) {
+        (Some(_), Some(_)) => Err(Error::invalid(
+            "give `max_engagement_deg` or `stepover`, not both",
+        )),
+        (Some(a), None) if (MIN_ENGAGEMENT_DEG..180.0).contains(&a) => Ok(a),
+        (Some(a), None) => Err(Error::invalid(format!(
+            "`max_engagement_deg` must be at least {MIN_ENGAGEMENT_DEG} and below 180, not {a}"
+        ))),
+        (None, Some(s)) if s.is_finite() && s > 0.0 && s < 2.0 * r => {
+            Ok(engagement_of_stepover(s, r).max(MIN_ENGAGEMENT_DEG))
+        }
+        (None, Some(s)) => Err(Error::invalid(format!(
+            "`stepover` must be positive and below the tool diameter {}, not {s}",
+            2.0 * r
+        ))),
+        (None, None) => Ok(engagement_of_stepover(tool_stepover.min(r), r)),
+    }
+}
+
+/// The planner's settings for the limit `theta_deg` (planned [`PLAN_MARGIN_DEG`] below
+/// it); the report says the limit.
+pub(super) fn settings(
+    theta_deg: f64,
+    r: f64,
+    helix_radius: Option<f64>,
+    climb: bool,
+    report: &mut OperationReport,
+) -> Settings {
     report.warnings.push(format!(
         "engagement limit {theta_deg:.2}° (straight-cut step-over {:.3} mm); the helix entries are exempt",
         stepover_of_engagement(theta_deg, r)
     ));
+    Settings {
+        r,
+        target_deg: (theta_deg - PLAN_MARGIN_DEG).max(0.5 * theta_deg),
+        helix_radius: helix_radius.unwrap_or(0.8 * r),
+        climb,
+    }
+}
+
+/// The adaptive plan of every face of `region` (the area the tool may cut, tool
+/// included), once for every level it is cut at. Where the region runs past the stock
+/// by more than the tool's diameter, the passes start there in air (open sides).
+/// `report_narrow`: say which areas are narrower than the tool.
+pub(super) fn plan_region(
+    ctx: &CamContext,
+    region: &Region,
+    settings: &Settings,
+    stock_to_leave: f64,
+    report_narrow: bool,
+    report: &mut OperationReport,
+) -> Result<Vec<FacePlan>> {
     let sb = ctx.stock.bounds();
     let stock = Aabb2::new(sb.min.truncate(), sb.max.truncate());
     let mut faces = Vec::new();
@@ -195,31 +252,24 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
         let face = face.to_region();
         if let Some(f) = plan_face(
             &face,
-            &settings,
-            p.stock_to_leave,
+            settings,
+            stock_to_leave,
             stock,
             ctx.tolerances.arc_fit,
-            &mut report,
+            report_narrow,
+            report,
         ) {
             faces.push(f);
         }
     }
-    let mut params = LinkParams::from_context(ctx);
-    params.max_stay_down = 40.0 * r;
-    let mut link = Linker::new(params);
-    let mut level_top = top;
-    for z in levels(top, bottom, stepdown) {
-        ctx.progress.check()?;
-        for f in &faces {
-            f.emit(z, level_top, p.ramp_angle, &mut link);
-        }
-        level_top = z;
+    Ok(faces)
+}
+
+/// Cuts the planned `faces` at level `z` below `top`: helices at `ramp_angle`.
+pub(super) fn emit(faces: &[FacePlan], z: f64, top: f64, ramp_angle: f64, link: &mut Linker) {
+    for f in faces {
+        f.emit(z, top, ramp_angle, link);
     }
-    dedup(&mut report.uncut);
-    let mut section = Section::new("adaptive");
-    section.moves = link.finish(&mut report);
-    section.engagement_limit_deg = Some(theta_deg);
-    Ok(OperationOutput { section, report })
 }
 
 fn dedup(v: &mut Vec<String>) {
@@ -236,7 +286,7 @@ enum Step {
 }
 
 /// The passes of one face, planned once for every level.
-struct FacePlan {
+pub(super) struct FacePlan {
     /// The tool-centre domain's loops with their boxes: links lifted above the floor
     /// stay over it.
     domain: Vec<(Aabb2, Contour)>,
@@ -309,6 +359,7 @@ fn plan_face(
     stock_to_leave: f64,
     stock: Aabb2,
     arc_fit: f64,
+    report_narrow: bool,
     report: &mut OperationReport,
 ) -> Option<FacePlan> {
     let r = s.r;
@@ -329,7 +380,9 @@ fn plan_face(
         ));
         return None;
     }
-    super::pocket::report_leftovers(face, &sharp, r, stock_to_leave, report);
+    if report_narrow {
+        super::pocket::report_leftovers(face, &sharp, r, stock_to_leave, report);
+    }
     if sharp.area() - domain.area() > 1e-6 * sharp.area().max(1.0) {
         report.warnings.push(format!(
             "sharp inside corners keep a fillet of radius {:.3} mm (the tool radius and {:.3} mm): \

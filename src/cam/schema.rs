@@ -332,6 +332,16 @@ const POCKET: &[Field] = &[
 /// The smallest engagement limit adaptive clearing takes (degrees).
 pub const MIN_ENGAGEMENT_DEG: f64 = 5.0;
 
+const MAX_ENGAGEMENT: Field = Field::new(
+    "max_engagement_deg",
+    Unit::Degrees,
+    "largest radial engagement (angle of the cutter's circle in material)",
+)
+.min(Limit::Inclusive(MIN_ENGAGEMENT_DEG))
+.max(Limit::Exclusive(180.0))
+.derived("from the step-over")
+.conflicts(&["stepover"]);
+
 const ADAPTIVE: &[Field] = &[
     Field::new("region", Unit::Toml, REGION)
         .required()
@@ -340,15 +350,7 @@ const ADAPTIVE: &[Field] = &[
     BOTTOM,
     TOP,
     STEPDOWN,
-    Field::new(
-        "max_engagement_deg",
-        Unit::Degrees,
-        "largest radial engagement (angle of the cutter's circle in material)",
-    )
-    .min(Limit::Inclusive(MIN_ENGAGEMENT_DEG))
-    .max(Limit::Exclusive(180.0))
-    .derived("from the step-over")
-    .conflicts(&["stepover"]),
+    MAX_ENGAGEMENT,
     Field::new(
         "stepover",
         Unit::Mm,
@@ -754,7 +756,12 @@ const ZLEVEL: &[Field] = &[
     Field::new("bottom", Unit::Mm, "absolute Z of the last level")
         .derived("the model's bottom")
         .example("-6.0"),
-    CLEARING_PATTERN,
+    Field::choice(
+        "pattern",
+        &["contour", "zigzag", "adaptive"],
+        "contour-parallel offsets, zigzag rows, or adaptive clearing at a bounded engagement",
+    ),
+    MAX_ENGAGEMENT,
     ANGLE,
     CLIMB,
     ENTRY,

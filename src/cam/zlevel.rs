@@ -6,8 +6,14 @@
 //! - `stepdown`, `stepover` (mm): default the tool's.
 //! - `stock_to_leave` (mm, radial) and `axial_stock_to_leave` (mm, on flat areas).
 //! - `top`, `bottom` (absolute Z): default the stock top and the model's bottom.
-//! - `pattern` (`"contour"` default or `"zigzag"`), `angle`, `climb`, `entry`,
-//!   `ramp_angle`, `helix_radius`, `allow_plunge`: as for `pocket`.
+//! - `pattern` (`"contour"` default, `"zigzag"` or `"adaptive"`), `angle`, `climb`,
+//!   `entry`, `ramp_angle`, `helix_radius`, `allow_plunge`: as for `pocket`.
+//! - `max_engagement_deg` (with `pattern = "adaptive"`): the engagement limit, as for
+//!   `adaptive`; without it `stepover` gives the limit (a straight cut's step-over).
+//!   Each level is cleared by adaptive clearing ([`super::adaptive`]) entered from the
+//!   open sides: the level's area runs past the stock, so the passes start in air beside
+//!   it and no helix is needed where the material is reached from outside. Levels with
+//!   the same area (above the part) share one plan.
 //!
 //! The tool never goes inside the part plus stock to leave: at each level the keep-out
 //! area is the union of the part's sections at that level, at two heights between it and
@@ -17,6 +23,7 @@
 //! the level (a mesh stock — a casting — is sliced), and the tool centre runs at most a
 //! radius + 0.5 mm outside it.
 
+use super::adaptive;
 use super::area::slice_options;
 use super::linking::{LinkParams, Linker};
 use super::pocket::{clear_level, Clearing, EntryKind, Pattern};
@@ -41,7 +48,8 @@ struct ZLevelParams {
     top: Option<f64>,
     bottom: Option<f64>,
     #[serde(default)]
-    pattern: Pattern,
+    pattern: LevelPattern,
+    max_engagement_deg: Option<f64>,
     #[serde(default)]
     angle: f64,
     #[serde(default = "yes")]
@@ -56,6 +64,19 @@ struct ZLevelParams {
     rest: RestSource,
     rest_threshold: Option<f64>,
     rest_resolution: Option<f64>,
+}
+
+/// How each level is cleared.
+#[derive(Debug, Default, Deserialize, Clone, Copy, PartialEq)]
+#[serde(rename_all = "snake_case")]
+enum LevelPattern {
+    /// Contour-parallel offsets, as `pocket` cuts them.
+    #[default]
+    Contour,
+    /// Zigzag rows and a finishing contour.
+    Zigzag,
+    /// Adaptive clearing at a bounded engagement, entered from the open sides.
+    Adaptive,
 }
 
 fn yes() -> bool {
@@ -136,12 +157,34 @@ pub fn zlevel_on(
             rep.boundary_edges
         ));
     }
-    let pattern_stepover = match p.pattern {
+    let adaptive = match p.pattern {
+        LevelPattern::Adaptive => {
+            let theta = adaptive::engagement_limit(
+                p.max_engagement_deg,
+                p.stepover,
+                r,
+                ctx.tool.cutting.stepover,
+            )?;
+            let settings = adaptive::settings(theta, r, p.helix_radius, p.climb, &mut report);
+            Some((theta, settings))
+        }
+        _ if p.max_engagement_deg.is_some() => {
+            return Err(Error::invalid(
+                "`max_engagement_deg` is for `pattern = \"adaptive\"`",
+            ))
+        }
+        _ => None,
+    };
+    let pattern = match p.pattern {
+        LevelPattern::Zigzag => Pattern::Zigzag,
+        LevelPattern::Contour | LevelPattern::Adaptive => Pattern::Contour,
+    };
+    let pattern_stepover = match pattern {
         Pattern::Contour => stepover.min(r),
         Pattern::Zigzag => stepover.min(2.0 * r),
     };
     let clearing = Clearing {
-        pattern: p.pattern,
+        pattern,
         stepover: pattern_stepover,
         angle: p.angle,
         climb: p.climb,
@@ -164,7 +207,12 @@ pub fn zlevel_on(
         }
         _ => None,
     };
-    let mut link = Linker::new(LinkParams::from_context(ctx));
+    let mut link = Linker::new(match adaptive {
+        Some(_) => adaptive::link_params(ctx),
+        None => LinkParams::from_context(ctx),
+    });
+    // The adaptive plan of the last level's region: levels above the part share it.
+    let mut planned: Option<(Region, Vec<adaptive::FacePlan>)> = None;
     let mut level_top = top;
     for &z in &zs {
         ctx.progress.check()?;
@@ -201,15 +249,32 @@ pub fn zlevel_on(
             None => region,
         };
         let region = super::area::fit_arcs(&region, ctx.tolerances.arc_fit);
-        clear_level(
-            ctx,
-            &region,
-            z,
-            level_top,
-            &clearing,
-            &mut link,
-            &mut report,
-        );
+        match &adaptive {
+            Some((_, settings)) => {
+                let faces = match planned.take() {
+                    Some((same, faces)) if same == region => faces,
+                    _ => adaptive::plan_region(
+                        ctx,
+                        &region,
+                        settings,
+                        0.0,
+                        clearing.report_leftovers,
+                        &mut report,
+                    )?,
+                };
+                adaptive::emit(&faces, z, level_top, p.ramp_angle, &mut link);
+                planned = Some((region, faces));
+            }
+            None => clear_level(
+                ctx,
+                &region,
+                z,
+                level_top,
+                &clearing,
+                &mut link,
+                &mut report,
+            ),
+        }
         level_top = z;
     }
     if let Some(f) = finder {
@@ -219,6 +284,7 @@ pub fn zlevel_on(
     dedup(&mut report.uncut);
     let mut section = Section::new("zlevel");
     section.moves = link.finish(&mut report);
+    section.engagement_limit_deg = adaptive.map(|(theta, _)| theta);
     Ok(OperationOutput { section, report })
 }
 

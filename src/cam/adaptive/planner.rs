@@ -25,7 +25,10 @@
 //! within reach per row); the boundary distances the helix search needs are computed
 //! once per node.
 //!
-//! **Passes.** The first pass starts on a helix bored where the domain is widest; each
+//! **Passes.** Where the domain runs past the stock (an open side), a pass starts in air
+//! at a node just beyond the stock's edge that no path has come near, beside material
+//! still uncut, heading along the edge with the stock on the cutting side; only a region
+//! no open side and no front reaches starts on a helix bored where it is widest. Each
 //! next pass starts at the cut-path point nearest to material still left (a node
 //! farther than R + `LEFT_EPS` R from the path, within reach of the domain) nearest the
 //! tool, heading along the cleared boundary. The link to it stays at feed when the
@@ -140,6 +143,11 @@ fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
         0.0
     };
     (p.distance(a + ab * t), t)
+}
+
+/// Distance from `p` to the box `b` (0 inside).
+fn box_distance(p: DVec2, b: Aabb2) -> f64 {
+    p.distance(p.clamp(b.min, b.max))
 }
 
 /// What the planner is asked for.
@@ -605,6 +613,44 @@ impl<'a> Planner<'a> {
             && p.y <= self.stock.max.y
     }
 
+    /// The domain's nodes just outside the stock: the cutter there clears the stock's
+    /// edge by at most three cells, in air (an open side).
+    fn air_band(&self) -> Vec<u32> {
+        let r = self.s.r;
+        let (lo, hi) = (r * (1.0 + LEFT_EPS), r + 3.0 * self.grid.h);
+        (0..self.cut.len())
+            .filter(|&k| {
+                let d = box_distance(self.grid.node(k), self.stock);
+                self.sdf[k] > 0.0 && d >= lo && d <= hi
+            })
+            .map(|k| k as u32)
+            .collect()
+    }
+
+    /// An open-side start: the untouched node of `band` nearest `here` (the first when
+    /// there is no `here`) beside material still uncut at the stock's edge, and the
+    /// heading along the edge with the stock on the cutting side. The tool goes down
+    /// there in air and enters the material sideways, so no helix is needed.
+    fn air_start(&self, band: &mut Vec<u32>, here: Option<DVec2>) -> Option<(usize, DVec2)> {
+        band.retain(|&k| !self.cut[k as usize].is_finite() && !self.given_up[k as usize]);
+        let h = self.grid.h;
+        let mut best: Option<(f64, usize, DVec2)> = None;
+        for &k in band.iter() {
+            let k = k as usize;
+            let p = self.grid.node(k);
+            let score = here.map_or(k as f64, |q| p.distance_squared(q));
+            if best.is_some_and(|(s, _, _)| s <= score) {
+                continue;
+            }
+            let q = p.clamp(self.stock.min, self.stock.max);
+            let u = (q - p).normalize_or_zero();
+            if self.material(q + 0.5 * h * u) {
+                best = Some((score, k, u));
+            }
+        }
+        best.map(|(_, k, u)| (k, if self.s.climb { u.perp() } else { -u.perp() }))
+    }
+
     /// The frontier node with material left whose nearest path point is nearest `here`.
     fn next_start(&mut self, here: DVec2) -> Option<usize> {
         let mut frontier = std::mem::take(&mut self.frontier);
@@ -827,6 +873,7 @@ impl<'a> Planner<'a> {
         let mut path: Vec<DVec2> = Vec::new();
         let mut here: Option<DVec2> = None;
         let mut retries = 0;
+        let mut band = self.air_band();
         loop {
             if budget == 0 {
                 out.uncut
@@ -835,7 +882,22 @@ impl<'a> Planner<'a> {
             }
             let next = here.and_then(|h| self.next_start(h));
             let Some(m) = next else {
-                // A region no front reaches: a new helix, or give it up.
+                // A region no front reaches: entered from an open side if one is beside
+                // it, else by a new helix, or given up.
+                if let Some((k, d0)) = self.air_start(&mut band, here) {
+                    if path.len() > 1 {
+                        out.pieces.push(Piece::Path(std::mem::take(&mut path)));
+                    }
+                    path.clear();
+                    let p = g.node(k);
+                    self.start_at(p);
+                    path.push(p);
+                    if !self.run_pass(p, d0, &mut path, &mut budget) {
+                        self.given_up[k] = true;
+                    }
+                    here = path.last().copied();
+                    continue;
+                }
                 let Some((site, room)) = self.helix_site() else {
                     // Starts given up may work now that more is cut round them.
                     if retries < RETRIES && self.retry_given_up() {
