@@ -1,0 +1,137 @@
+//! Z-level roughing with adaptive clearing at every level (`kind = "zlevel"`,
+//! `pattern = "adaptive"`): each level's area runs past the stock, so the passes enter
+//! from the open sides in air, with no helix, and the engagement certificate holds at
+//! every level.
+
+use glam::DVec3;
+use swarf::geom::generate::hemisphere_on_base;
+use swarf::job::{Job, JobOutput};
+use swarf::progress::Progress;
+use swarf::sim::verify::VerifyConfig;
+use swarf::sim::{run_program, Outcome, SimConfig, SimTools};
+use swarf::toolpath::Move;
+
+const TOOLS: &str = r#"
+[[tool]]
+number = 1
+kind = "flat"
+diameter = 6.0
+flute_length = 20.0
+feed = 800.0
+plunge_feed = 200.0
+stepdown = 3.0
+stepover = 2.4
+"#;
+
+/// A dome of radius 10 on a 28 × 28 × 2 base (top Z 12), in 3 mm margins of stock, roughed
+/// to 0.5 mm by z-level with `pattern` and the extra keys `keys`.
+fn rough(dir_name: &str, pattern: &str, keys: &str) -> (Job, JobOutput) {
+    let dir = std::env::temp_dir().join(format!("swarf-zad-{dir_name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mesh = hemisphere_on_base(10.0, 2.0, 14.0, 64);
+    let mut f = std::fs::File::create(dir.join("dome.stl")).unwrap();
+    swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
+    let text = format!(
+        "machine = \"grbl-3018\"\nmodel = \"dome.stl\"\n{TOOLS}\n[stock]\nmargin = [3.0, 3.0, 1.0]\n\
+         [[operation]]\nkind = \"zlevel\"\ntool = 1\nstock_to_leave = 0.5\npattern = \"{pattern}\"\n{keys}\n"
+    );
+    let job = Job::parse(&text, &dir.join("job.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    (job, out)
+}
+
+/// The program simulated at 0.05 mm against the part, with the engagement certificate.
+fn simulate(job: &Job, out: &JobOutput) -> Outcome {
+    let cfg = SimConfig {
+        resolution: 0.05,
+        ..Default::default()
+    };
+    run_program(
+        "zlevel",
+        &out.toolpath,
+        &SimTools::library(&job.tools),
+        &job.stock,
+        None,
+        job.model.as_ref(),
+        &cfg,
+        &VerifyConfig::default(),
+        &Progress::none(),
+    )
+    .unwrap()
+}
+
+/// Arcs bored at the plunge feed going down: helix entries.
+fn helix_arcs(moves: &[Move]) -> usize {
+    let mut from = DVec3::ZERO;
+    let mut n = 0;
+    for m in moves {
+        if let Move::Arc { to, feed, .. } = m {
+            if *feed == 200.0 && to.z < from.z {
+                n += 1;
+            }
+        }
+        if let Some(t) = m.target() {
+            from = t;
+        }
+    }
+    n
+}
+
+#[test]
+fn adaptive_zlevel_enters_every_level_from_the_open_sides_and_holds_its_limit() {
+    let (job, out) = rough("a", "adaptive", "max_engagement_deg = 60.0");
+    let r = &out.reports[0];
+    assert!(r.uncut.is_empty(), "{r:?}");
+    let section = &out.toolpath.sections[0];
+    assert_eq!(section.engagement_limit_deg, Some(60.0));
+    assert_eq!(helix_arcs(&section.moves), 0, "a helix was bored");
+    let o = simulate(&job, &out);
+    assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
+    let c = &o.report.engagement[0];
+    eprintln!(
+        "adaptive zlevel: {:.2}° max, {} over, removed {:.1} of {:.1} mm³",
+        c.engagement_max_deg,
+        c.over_limit.len(),
+        o.report.removed_volume_mm3,
+        o.report.stock_volume_mm3
+    );
+    // Every move, entries included, within 3° of the limit (the open-side bound of
+    // tests/adaptive.rs).
+    assert!(c.engagement_max_deg <= 63.0, "{c:?}");
+    assert_eq!(c.limit_deg, Some(60.0));
+
+    // The contour pattern of the same roughing: the same terraces, so adaptive leaves
+    // no more than it (within 1 % of the stock removed), and it slots its entries.
+    let (cjob, cout) = rough("c", "contour", "");
+    let co = simulate(&cjob, &cout);
+    assert_eq!(co.report.gouges.count, 0);
+    eprintln!(
+        "contour zlevel: {:.2}° max, remaining {:.1} against adaptive {:.1} mm³",
+        co.report.engagement[0].engagement_max_deg,
+        co.report.remaining_volume_mm3,
+        o.report.remaining_volume_mm3
+    );
+    assert!(
+        o.report.remaining_volume_mm3
+            <= co.report.remaining_volume_mm3 + 0.01 * co.report.removed_volume_mm3,
+        "adaptive left {:.1} mm³, contour {:.1}",
+        o.report.remaining_volume_mm3,
+        co.report.remaining_volume_mm3
+    );
+}
+
+#[test]
+fn max_engagement_needs_the_adaptive_pattern() {
+    let dir = std::env::temp_dir().join(format!("swarf-zad-e-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mesh = hemisphere_on_base(10.0, 2.0, 14.0, 32);
+    let mut f = std::fs::File::create(dir.join("dome.stl")).unwrap();
+    swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
+    let text = format!(
+        "machine = \"grbl-3018\"\nmodel = \"dome.stl\"\n{TOOLS}\n[stock]\nmargin = [3.0, 3.0, 1.0]\n\
+         [[operation]]\nkind = \"zlevel\"\ntool = 1\nmax_engagement_deg = 60.0\n"
+    );
+    let job = Job::parse(&text, &dir.join("job.toml")).unwrap();
+    let err = job.run(&Progress::none()).unwrap_err().to_string();
+    assert!(err.contains("max_engagement_deg"), "{err}");
+}
