@@ -456,8 +456,8 @@ fn example_job_finishes_the_hemisphere_with_raster_and_waterline() {
     assert!(moves.len() > 500, "{} raster moves", moves.len());
     let mut checked = 0;
     for (a, b) in &moves {
-        if a.z >= retract - 1e-9 || b.z >= retract - 1e-9 {
-            continue; // plunge
+        if a.z >= retract - 1e-9 || b.z >= retract - 1e-9 || a.truncate() == b.truncate() {
+            continue; // a descent: fed from the stock top, then plunged
         }
         let z = s.drop(b.truncate()).z;
         assert!(
@@ -492,8 +492,17 @@ fn example_job_finishes_the_hemisphere_with_raster_and_waterline() {
     let (mut arcs, mut points) = (0, 0);
     let mut pos: Option<DVec3> = None;
     let tol = job.tolerances.chordal + job.tolerances.arc_fit;
-    for m in &wl.moves {
+    for (k, m) in wl.moves.iter().enumerate() {
+        // A link between loops of a level runs above it (fed, under the stock top) and
+        // is followed by a descent straight down.
+        let link = m.target().is_some_and(|t| {
+            wl.moves
+                .get(k + 1)
+                .and_then(|n| n.target())
+                .is_some_and(|n| n.truncate() == t.truncate() && n.z < t.z)
+        });
         let samples: Vec<DVec3> = match (m, pos) {
+            _ if link => Vec::new(),
             (swarf::toolpath::Move::Linear { to, .. }, Some(p)) => {
                 (1..=4).map(|k| p.lerp(*to, k as f64 / 4.0)).collect()
             }
@@ -719,4 +728,23 @@ fn surface_command_writes_the_grid() {
     ]);
     assert_eq!(o.status.code(), Some(1));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn example_terrain_stl_is_generated() {
+    let mesh = swarf::geom::generate::example_terrain();
+    let mut bytes = Vec::new();
+    swarf::geom::stl::write_binary(&mesh, &mut bytes).unwrap();
+    let path = example_dir().join("terrain.stl");
+    if std::env::var_os("SWARF_REGENERATE").is_some() {
+        std::fs::write(&path, &bytes).unwrap();
+    }
+    let stored = std::fs::read(&path).expect("examples/terrain.stl");
+    assert!(
+        stored == bytes,
+        "examples/terrain.stl differs from the generator's output"
+    );
+    let loaded = swarf::geom::load_mesh(&path, 1.0).unwrap();
+    assert_eq!(loaded.triangles.len(), mesh.triangles.len());
+    assert!(swarf::geom::validate::report(&loaded).watertight);
 }

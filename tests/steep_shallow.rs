@@ -154,7 +154,15 @@ fn feed_points(moves: &[Move], retract: f64) -> Vec<(bool, DVec3, bool)> {
     let mut out = Vec::new();
     let mut pos: Option<DVec3> = None;
     let mut part: Option<bool> = None;
-    for m in moves {
+    for (k, m) in moves.iter().enumerate() {
+        // A link lifted over the surface (fed under the stock top) is followed by a
+        // descent straight down: not a cut.
+        let link = m.target().is_some_and(|t| {
+            moves[k + 1..]
+                .iter()
+                .find_map(|n| n.target())
+                .is_some_and(|n| n.truncate() == t.truncate() && n.z < t.z)
+        });
         match m {
             Move::Comment(c) if c == STEEP_COMMENT => part = Some(true),
             Move::Comment(c) if c == SHALLOW_COMMENT => part = Some(false),
@@ -183,7 +191,7 @@ fn feed_points(moves: &[Move], retract: f64) -> Vec<(bool, DVec3, bool)> {
         if let (Some(p), Some(t), Some(w)) = (pos, m.target(), part) {
             let level = (t.z - p.z).abs() < 1e-9;
             let vertical = p.truncate().distance(t.truncate()) < 1e-9;
-            if !vertical && p.z < retract - 1e-9 && t.z < retract - 1e-9 {
+            if !vertical && !link && p.z < retract - 1e-9 && t.z < retract - 1e-9 {
                 out.extend(pts.into_iter().map(|q| (w, q, level)));
             }
         }

@@ -120,18 +120,81 @@ fn adaptive_zlevel_enters_every_level_from_the_open_sides_and_holds_its_limit() 
     );
 }
 
+/// `max_engagement_deg` alone asks for adaptive clearing; with another pattern named it
+/// is an error, not a key silently ignored.
 #[test]
-fn max_engagement_needs_the_adaptive_pattern() {
+fn max_engagement_implies_the_adaptive_pattern_and_contradicts_the_others() {
     let dir = std::env::temp_dir().join(format!("swarf-zad-e-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mesh = hemisphere_on_base(10.0, 2.0, 14.0, 32);
     let mut f = std::fs::File::create(dir.join("dome.stl")).unwrap();
     swarf::geom::stl::write_binary(&mesh, &mut f).unwrap();
-    let text = format!(
-        "machine = \"grbl-3018\"\nmodel = \"dome.stl\"\n{TOOLS}\n[stock]\nmargin = [3.0, 3.0, 1.0]\n\
-         [[operation]]\nkind = \"zlevel\"\ntool = 1\nmax_engagement_deg = 60.0\n"
-    );
-    let job = Job::parse(&text, &dir.join("job.toml")).unwrap();
-    let err = job.run(&Progress::none()).unwrap_err().to_string();
+    let job = |pattern: &str| {
+        let text = format!(
+            "machine = \"grbl-3018\"\nmodel = \"dome.stl\"\n{TOOLS}\n[stock]\nmargin = [3.0, 3.0, 1.0]\n\
+             [[operation]]\nkind = \"zlevel\"\ntool = 1\nstepdown = 6.0\n{pattern}max_engagement_deg = 60.0\n"
+        );
+        Job::parse(&text, &dir.join("job.toml")).unwrap()
+    };
+    let out = job("").run(&Progress::none()).unwrap();
+    assert_eq!(out.toolpath.sections[0].engagement_limit_deg, Some(60.0));
+    let err = job("pattern = \"zigzag\"\n")
+        .run(&Progress::none())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("max_engagement_deg"), "{err}");
+}
+
+/// The terrain example (`examples/terrain.toml`) with lighter finishing, so the test stays
+/// quick: all four operations run; the adaptive roughing enters from the open sides and
+/// finds room for every level's plan (nothing left for want of steps); and the whole
+/// program, simulated against the part, cuts into it nowhere.
+#[test]
+fn the_terrain_example_roughs_rests_finishes_and_pencils_without_a_gouge() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let text = std::fs::read_to_string(dir.join("terrain.toml")).unwrap();
+    let light = text
+        .replace(
+            "stepdown = 0.5\nstepover = 0.5",
+            "stepdown = 2.0\nstepover = 2.0",
+        )
+        .replace("min_angle = 20.0", "min_angle = 20.0\nsample = 1.0");
+    assert_ne!(light, text, "the example's finishing keys changed");
+    let job = Job::parse(&light, &dir.join("light-terrain.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    assert_eq!(out.reports.len(), 4);
+    let rough = &out.reports[0];
+    assert!(
+        rough.uncut.iter().all(|u| !u.contains("step budget")),
+        "{:?}",
+        rough.uncut
+    );
+    assert_eq!(out.toolpath.sections[0].engagement_limit_deg, Some(60.0));
+    assert!(
+        out.reports[1].rest.is_some(),
+        "rest roughing reports its rest"
+    );
+    let cfg = SimConfig {
+        resolution: 0.25,
+        measure_engagement: false,
+        ..Default::default()
+    };
+    let o = run_program(
+        "terrain",
+        &out.toolpath,
+        &SimTools::library(&job.tools),
+        &job.stock,
+        None,
+        job.model.as_ref(),
+        &cfg,
+        &VerifyConfig::default(),
+        &Progress::none(),
+    )
+    .unwrap();
+    assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
+    assert!(
+        o.report.rapid_collisions.is_empty(),
+        "{:?}",
+        o.report.rapid_collisions
+    );
 }

@@ -164,9 +164,10 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
     let faces = plan_region(ctx, &region, &settings, p.stock_to_leave, true, &mut report)?;
     let mut link = Linker::new(link_params(ctx));
     let mut level_top = top;
-    for z in levels(top, bottom, stepdown) {
+    for (k, z) in levels(top, bottom, stepdown).into_iter().enumerate() {
         ctx.progress.check()?;
-        emit(&faces, z, level_top, p.ramp_angle, &mut link);
+        let above: &[FacePlan] = if k == 0 { &[] } else { &faces };
+        emit(&faces, above, z, level_top, top, p.ramp_angle, &mut link);
         level_top = z;
     }
     dedup(&mut report.uncut);
@@ -266,9 +267,45 @@ pub(super) fn plan_region(
 }
 
 /// Cuts the planned `faces` at level `z` below `top`: helices at `ramp_angle`.
-pub(super) fn emit(faces: &[FacePlan], z: f64, top: f64, ramp_angle: f64, link: &mut Linker) {
+///
+/// `above`: the plans cut at the level above (none at the first level). A helix bores
+/// from `top` where they swept all the cutter covers on its way down (the disc of the
+/// helix radius and R), else from `stock_top`: material the level above left (an area it
+/// could not reach) is still there.
+pub(super) fn emit(
+    faces: &[FacePlan],
+    above: &[FacePlan],
+    z: f64,
+    top: f64,
+    stock_top: f64,
+    ramp_angle: f64,
+    link: &mut Linker,
+) {
+    let r = faces.first().map_or(0.0, |f| f.r);
+    let entry_top = |c: DVec2, radius: f64| -> f64 {
+        let swept = |p: DVec2| {
+            above
+                .iter()
+                .any(|f| f.swept.as_ref().is_some_and(|s| s.cleared(p)))
+        };
+        // Rings a quarter of R apart, points on each about as far apart.
+        let reach = radius + r;
+        let rings = (reach / (0.25 * r)).ceil() as usize;
+        let disc = (0..=rings).flat_map(|i| {
+            let rho = reach * i as f64 / rings as f64;
+            let n = ((std::f64::consts::TAU * rho / (0.25 * r)).ceil() as usize).max(1);
+            (0..n).map(move |j| {
+                c + rho * DVec2::from_angle(std::f64::consts::TAU * j as f64 / n as f64)
+            })
+        });
+        if above.is_empty() || disc.into_iter().all(swept) {
+            top
+        } else {
+            stock_top.max(top)
+        }
+    };
     for f in faces {
-        f.emit(z, top, ramp_angle, link);
+        f.emit(z, top, ramp_angle, &entry_top, link);
     }
 }
 
@@ -290,12 +327,21 @@ pub(super) struct FacePlan {
     /// The tool-centre domain's loops with their boxes: links lifted above the floor
     /// stay over it.
     domain: Vec<(Aabb2, Contour)>,
+    /// Where the path swept the cutter.
+    swept: Option<planner::Swept>,
     r: f64,
     steps: Vec<Step>,
 }
 
 impl FacePlan {
-    fn emit(&self, z: f64, top: f64, ramp_angle: f64, link: &mut Linker) {
+    fn emit(
+        &self,
+        z: f64,
+        top: f64,
+        ramp_angle: f64,
+        entry_top: &dyn Fn(DVec2, f64) -> f64,
+        link: &mut Linker,
+    ) {
         let ok = LevelLinks {
             domain: &self.domain,
             z,
@@ -306,14 +352,19 @@ impl FacePlan {
             match step {
                 Step::Helix { center } => helix = Some(*center),
                 Step::Cut(pass) => {
-                    let entry = match helix.take() {
-                        Some(center) => Entry::Helix {
-                            center,
-                            angle: ramp_angle,
-                        },
-                        None => Entry::Clear,
+                    let (entry, from) = match helix.take() {
+                        Some(center) => (
+                            Entry::Helix {
+                                center,
+                                angle: ramp_angle,
+                            },
+                            entry_top(center, pass.start.truncate().distance(center)),
+                        ),
+                        // Inside what this level's path has cut (or in air beside the
+                        // stock): the column above was swept with it.
+                        None => (Entry::Clear, top),
                     };
-                    link.cut(&pass.at_z(z), entry, top, &ok);
+                    link.cut(&pass.at_z(z), entry, from, &ok);
                 }
             }
         }
@@ -371,6 +422,10 @@ fn plan_face(
     let round = CORNER_ROUND * r;
     let domain = sharp.offset(-round).offset(round);
     if domain.is_empty() {
+        if !report_narrow {
+            // Rest machining says in one line what its tool cannot reach.
+            return None;
+        }
         report.uncut.push(format!(
             "the area near ({:.3}, {:.3}) ({:.1} mm²) is too small for the D{} tool",
             at.x,
@@ -400,6 +455,7 @@ fn plan_face(
     };
     let planned = planner.plan();
     report.uncut.extend(planned.uncut);
+    let swept = planned.swept;
     let mut steps = Vec::new();
     for piece in planned.pieces {
         match piece {
@@ -416,7 +472,12 @@ fn plan_face(
         .iter()
         .map(|c| (c.bounds(), c.clone()))
         .collect();
-    Some(FacePlan { domain, r, steps })
+    Some(FacePlan {
+        domain,
+        r,
+        steps,
+        swept,
+    })
 }
 
 /// Which nodes of the grid lie in `domain` (scan lines over its flattened loops).

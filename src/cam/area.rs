@@ -357,10 +357,15 @@ pub fn model_pockets(
     Region::from_loops(holes).difference(&level.region)
 }
 
+/// Height variation (mm) within which an up-facing triangle is a flat: a floor or a ledge
+/// is modelled level, while a near-level facet of a freeform surface (a hilltop of a
+/// terrain) is not a floor, and must not add a level of its own.
+pub const FLAT_WITHIN: f64 = 1e-3;
+
 /// Step-down levels from `top` to `bottom` (as [`super::linking::levels`]) plus the Z of
-/// every flat up-facing area of `mesh` between them, raised by `axial_stock`: so that a
-/// floor, a ledge or an island's top between two step-downs is cut at its own height.
-/// Highest first.
+/// every flat up-facing area of `mesh` between them (its corners within [`FLAT_WITHIN`]),
+/// raised by `axial_stock`: so that a floor, a ledge or an island's top between two
+/// step-downs is cut at its own height. Highest first.
 pub fn levels_with_flats(
     mesh: &Mesh,
     top: f64,
@@ -370,8 +375,14 @@ pub fn levels_with_flats(
 ) -> Vec<f64> {
     let mut zs = super::linking::levels(top, bottom, step);
     for (t, n) in mesh.face_normals().iter().enumerate() {
-        if n.z > 0.999 {
-            let z = mesh.corners(t)[0].z + axial_stock;
+        let c = mesh.corners(t);
+        let (lo, hi) = c
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.z), hi.max(p.z))
+            });
+        if n.z > 0.0 && hi - lo <= FLAT_WITHIN {
+            let z = c[0].z + axial_stock;
             if z < top - 1e-6 && z > bottom + 1e-6 {
                 zs.push(z);
             }

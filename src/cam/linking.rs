@@ -469,6 +469,10 @@ pub struct LinkParams {
     pub plunge_feed: f64,
     /// Longest link (mm, in XY) that may stay down instead of retracting.
     pub max_stay_down: f64,
+    /// Rapids stay at or above this Z; below it links and descents are fed. For an
+    /// operation that does not know what the ones before it cut (3D finishing), the
+    /// stock top: the material there may be anywhere above the part.
+    pub rapid_floor: f64,
 }
 
 impl LinkParams {
@@ -482,6 +486,7 @@ impl LinkParams {
             feed: ctx.feed,
             plunge_feed: ctx.plunge_feed,
             max_stay_down: 2.0 * ctx.tool.cutter.diameter,
+            rapid_floor: f64::NEG_INFINITY,
         }
     }
 }
@@ -601,7 +606,7 @@ impl Linker {
         let feed_z = (top + self.params.feed_clearance).max(p.z);
         let Some(cur) = self.pos else {
             self.rapid(p.truncate().extend(self.params.clearance_z));
-            self.rapid(p.truncate().extend(feed_z));
+            self.descend(p.truncate(), self.params.clearance_z, feed_z);
             return;
         };
         let short = cur.truncate().distance(p.truncate()) <= self.params.max_stay_down;
@@ -618,14 +623,29 @@ impl Linker {
         {
             self.stay_downs += 1;
             self.rapid(cur.truncate().extend(lift));
-            self.rapid(p.truncate().extend(lift));
+            if lift < self.params.rapid_floor {
+                self.feed_to(p.truncate().extend(lift), self.params.feed, Class::Air);
+            } else {
+                self.rapid(p.truncate().extend(lift));
+            }
             return;
         }
         self.retracts += 1;
         let up = self.params.retract_z.max(cur.z).max(feed_z);
         self.rapid(cur.truncate().extend(up));
         self.rapid(p.truncate().extend(up));
-        self.rapid(p.truncate().extend(feed_z));
+        self.descend(p.truncate(), up, feed_z);
+    }
+
+    /// Down at `p` from `from` to `to`: rapid, and fed below the rapid floor.
+    fn descend(&mut self, p: DVec2, from: f64, to: f64) {
+        let floor = self.params.rapid_floor.min(from);
+        if to < floor {
+            self.rapid(p.extend(floor));
+            self.feed_to(p.extend(to), self.params.plunge_feed, Class::Air);
+        } else {
+            self.rapid(p.extend(to));
+        }
     }
 
     /// Cuts `pass`, entering it by `entry` from `top` (the Z of the material top above the
@@ -997,6 +1017,7 @@ mod tests {
             feed: 1000.0,
             plunge_feed: 300.0,
             max_stay_down: 10.0,
+            rapid_floor: f64::NEG_INFINITY,
         }
     }
 
@@ -1025,6 +1046,37 @@ mod tests {
         fn link_ok(&self, _: DVec3, _: DVec3) -> bool {
             true
         }
+    }
+
+    /// Below the rapid floor nothing moves at rapid: the first descent, the descents after
+    /// a retract and a link that stays down are fed there.
+    #[test]
+    fn no_rapid_runs_below_the_rapid_floor() {
+        let mut p = params();
+        p.rapid_floor = 0.0;
+        let mut l = Linker::new(p);
+        // Two passes on a surface at Z −6 (start 6 mm under the stock top), one 30 mm away.
+        l.cut(&square(-6.0, 4.0), Entry::Plunge, -6.0, &Everywhere);
+        let far = Pass::polyline(&[DVec3::new(30.0, 0.0, -6.0), DVec3::new(34.0, 0.0, -6.0)]);
+        l.cut(&square(-6.0, 4.0), Entry::Plunge, -6.0, &Everywhere);
+        l.cut(&far, Entry::Plunge, -6.0, &AlwaysRetract);
+        let mut r = OperationReport::default();
+        let moves = l.finish(&mut r);
+        let mut pos = DVec3::new(0.0, 0.0, 20.0);
+        let mut fed_below = 0;
+        for m in &moves {
+            let to = m.target().unwrap_or(pos);
+            if matches!(m, Move::Rapid { .. }) {
+                assert!(
+                    pos.z.min(to.z) >= -1e-12 || (pos.truncate() == to.truncate() && to.z > pos.z),
+                    "rapid from {pos} to {to} below the floor"
+                );
+            } else if pos.z.max(to.z) < 0.0 && pos.z != to.z {
+                fed_below += 1;
+            }
+            pos = to;
+        }
+        assert!(fed_below >= 2, "{moves:?}");
     }
 
     #[test]

@@ -499,6 +499,10 @@ pub fn clear_level(
         let domain = face.offset(-(r + c.stock_to_leave));
         let at = mid(face.bounds());
         if domain.is_empty() {
+            if !c.report_leftovers {
+                // Rest machining says in one line what its tool cannot reach.
+                continue;
+            }
             report.uncut.push(format!(
                 "the pocket near ({:.3}, {:.3}) ({:.1} mm²) is too small for the D{} tool{}",
                 at.x,

@@ -652,7 +652,8 @@ impl Cleared for SurfaceClear<'_> {
 }
 
 /// Links 3D finishing passes with the shared [`Linker`] (plunging at each pass start,
-/// staying down across links up to `max_stay_down` that keep clear of the surface), then
+/// staying down across links up to `max_stay_down` that keep clear of the surface, fed
+/// wherever they run below the stock top), then
 /// arc-fits every run of cutting moves that lies in a principal plane (waterline loops in
 /// XY; raster lines at 0° or 90° in XZ or YZ) within `arc_fit`. This is the one place
 /// where raster and waterline passes are linked.
@@ -666,6 +667,9 @@ pub fn link(
 ) -> Section {
     let mut params = LinkParams::from_context(ctx);
     params.max_stay_down = max_stay_down;
+    // The stock the operations before left is not known here: below its top, links and
+    // descents are fed.
+    params.rapid_floor = ctx.stock.top();
     let mut linker = Linker::new(params);
     let clear = SurfaceClear { sampler };
     for pass in passes {

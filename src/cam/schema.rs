@@ -759,7 +759,8 @@ const ZLEVEL: &[Field] = &[
     Field::choice(
         "pattern",
         &["contour", "zigzag", "adaptive"],
-        "contour-parallel offsets, zigzag rows, or adaptive clearing at a bounded engagement",
+        "contour-parallel offsets, zigzag rows, or adaptive clearing at a bounded engagement \
+         (the default when `max_engagement_deg` is given)",
     ),
     MAX_ENGAGEMENT,
     ANGLE,

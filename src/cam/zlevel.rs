@@ -8,8 +8,9 @@
 //! - `top`, `bottom` (absolute Z): default the stock top and the model's bottom.
 //! - `pattern` (`"contour"` default, `"zigzag"` or `"adaptive"`), `angle`, `climb`,
 //!   `entry`, `ramp_angle`, `helix_radius`, `allow_plunge`: as for `pocket`.
-//! - `max_engagement_deg` (with `pattern = "adaptive"`): the engagement limit, as for
-//!   `adaptive`; without it `stepover` gives the limit (a straight cut's step-over).
+//! - `max_engagement_deg` (with `pattern = "adaptive"`, which it implies when `pattern` is
+//!   not given): the engagement limit, as for `adaptive`; without it `stepover` gives the
+//!   limit (a straight cut's step-over).
 //!   Each level is cleared by adaptive clearing ([`super::adaptive`]) entered from the
 //!   open sides: the level's area runs past the stock, so the passes start in air beside
 //!   it and no helix is needed where the material is reached from outside. Levels with
@@ -47,8 +48,7 @@ struct ZLevelParams {
     axial_stock_to_leave: f64,
     top: Option<f64>,
     bottom: Option<f64>,
-    #[serde(default)]
-    pattern: LevelPattern,
+    pattern: Option<LevelPattern>,
     max_engagement_deg: Option<f64>,
     #[serde(default)]
     angle: f64,
@@ -67,11 +67,10 @@ struct ZLevelParams {
 }
 
 /// How each level is cleared.
-#[derive(Debug, Default, Deserialize, Clone, Copy, PartialEq)]
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq)]
 #[serde(rename_all = "snake_case")]
 enum LevelPattern {
     /// Contour-parallel offsets, as `pocket` cuts them.
-    #[default]
     Contour,
     /// Zigzag rows and a finishing contour.
     Zigzag,
@@ -157,7 +156,12 @@ pub fn zlevel_on(
             rep.boundary_edges
         ));
     }
-    let adaptive = match p.pattern {
+    // `max_engagement_deg` alone asks for adaptive clearing.
+    let level_pattern = p.pattern.unwrap_or(match p.max_engagement_deg {
+        Some(_) => LevelPattern::Adaptive,
+        None => LevelPattern::Contour,
+    });
+    let adaptive = match level_pattern {
         LevelPattern::Adaptive => {
             let theta = adaptive::engagement_limit(
                 p.max_engagement_deg,
@@ -175,7 +179,7 @@ pub fn zlevel_on(
         }
         _ => None,
     };
-    let pattern = match p.pattern {
+    let pattern = match level_pattern {
         LevelPattern::Zigzag => Pattern::Zigzag,
         LevelPattern::Contour | LevelPattern::Adaptive => Pattern::Contour,
     };
@@ -207,12 +211,22 @@ pub fn zlevel_on(
         }
         _ => None,
     };
+    // How far the level's area runs past the stock. The tool centre may run up to a
+    // radius and a half outside it, so every bit of stock next to the part is in reach;
+    // adaptive clearing needs room beyond that for its tool-centre domain to pass round
+    // the part in air (wider than R where the part meets the stock's edge, which the
+    // domain's corner rounding keeps), where its passes start.
+    let reach = match adaptive {
+        Some(_) => 3.0 * r + p.stock_to_leave + 1.0,
+        None => 2.0 * r + 0.5,
+    };
     let mut link = Linker::new(match adaptive {
         Some(_) => adaptive::link_params(ctx),
         None => LinkParams::from_context(ctx),
     });
     // The adaptive plan of the last level's region: levels above the part share it.
     let mut planned: Option<(Region, Vec<adaptive::FacePlan>)> = None;
+    let mut first_level = true;
     let mut level_top = top;
     for &z in &zs {
         ctx.progress.check()?;
@@ -231,9 +245,7 @@ pub fn zlevel_on(
                 };
             }
         }
-        // The tool centre may run up to a radius and a half outside the stock, so every
-        // bit of stock next to the part is in reach.
-        let material = stock_section(ctx.stock, z, ctx.tolerances.chordal).offset(2.0 * r + 0.5);
+        let material = stock_section(ctx.stock, z, ctx.tolerances.chordal).offset(reach);
         let guard = if p.stock_to_leave > 0.0 && !keep_out.is_empty() {
             keep_out.offset(p.stock_to_leave)
         } else {
@@ -251,18 +263,29 @@ pub fn zlevel_on(
         let region = super::area::fit_arcs(&region, ctx.tolerances.arc_fit);
         match &adaptive {
             Some((_, settings)) => {
-                let faces = match planned.take() {
-                    Some((same, faces)) if same == region => faces,
-                    _ => adaptive::plan_region(
-                        ctx,
-                        &region,
-                        settings,
-                        0.0,
-                        clearing.report_leftovers,
-                        &mut report,
-                    )?,
+                // The level above's plans: a helix bores from its floor only where
+                // they swept the helix's circle.
+                let (faces, above) = match planned.take() {
+                    // The same area as the level above: the same plan, which swept it.
+                    Some((same, f)) if same == region => (f, None),
+                    other => (
+                        adaptive::plan_region(
+                            ctx,
+                            &region,
+                            settings,
+                            0.0,
+                            clearing.report_leftovers,
+                            &mut report,
+                        )?,
+                        other.map(|(_, f)| f),
+                    ),
                 };
-                adaptive::emit(&faces, z, level_top, p.ramp_angle, &mut link);
+                let above: &[adaptive::FacePlan] = match (&above, first_level) {
+                    (_, true) => &[],
+                    (Some(f), false) => f,
+                    (None, false) => &faces,
+                };
+                adaptive::emit(&faces, above, z, level_top, top, p.ramp_angle, &mut link);
                 planned = Some((region, faces));
             }
             None => clear_level(
@@ -276,6 +299,7 @@ pub fn zlevel_on(
             ),
         }
         level_top = z;
+        first_level = false;
     }
     if let Some(f) = finder {
         super::rest::conclude(f, &mut report);

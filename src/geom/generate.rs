@@ -120,6 +120,72 @@ pub fn terrain(n: usize, size: f64, f: impl Fn(f64, f64) -> f64 + Sync) -> Mesh 
     Mesh::new(vertices, triangles)
 }
 
+/// A closed solid under the height field `z = f(x, y)` (positive) over
+/// [0, `nx`·`cell`] × [0, `ny`·`cell`]: `nx` × `ny` quads of two triangles on top, four
+/// walls down to z = 0 and a bottom fan from its centre. Top vertices lie exactly on the
+/// surface; outward normals, watertight, genus 0.
+pub fn terrain_solid(nx: usize, ny: usize, cell: f64, f: impl Fn(f64, f64) -> f64) -> Mesh {
+    let (nx, ny) = (nx.max(1), ny.max(1));
+    let top = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+    let mut v: Vec<DVec3> = Vec::with_capacity((nx + 1) * (ny + 1) + 2 * (nx + ny) + 1);
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let (x, y) = (i as f64 * cell, j as f64 * cell);
+            v.push(DVec3::new(x, y, f(x, y)));
+        }
+    }
+    let mut t = Vec::with_capacity(2 * nx * ny + 6 * (nx + ny));
+    for j in 0..ny {
+        for i in 0..nx {
+            let (a, b, c, d) = (top(i, j), top(i + 1, j), top(i + 1, j + 1), top(i, j + 1));
+            t.push([a, b, c]);
+            t.push([a, c, d]);
+        }
+    }
+    // The boundary counter-clockwise seen from above, each top vertex with one below it.
+    let ring: Vec<u32> = (0..nx)
+        .map(|i| top(i, 0))
+        .chain((0..ny).map(|j| top(nx, j)))
+        .chain((1..=nx).rev().map(|i| top(i, ny)))
+        .chain((1..=ny).rev().map(|j| top(0, j)))
+        .collect();
+    let below0 = v.len() as u32;
+    for &k in &ring {
+        let p = v[k as usize];
+        v.push(DVec3::new(p.x, p.y, 0.0));
+    }
+    let centre = v.len() as u32;
+    v.push(DVec3::new(
+        0.5 * nx as f64 * cell,
+        0.5 * ny as f64 * cell,
+        0.0,
+    ));
+    let n = ring.len();
+    for k in 0..n {
+        let (t0, t1) = (ring[k], ring[(k + 1) % n]);
+        let (b0, b1) = (below0 + k as u32, below0 + ((k + 1) % n) as u32);
+        t.push([b0, b1, t1]);
+        t.push([b0, t1, t0]);
+        t.push([centre, b1, b0]);
+    }
+    Mesh::new(v, t)
+}
+
+/// The example terrain's height: [`terrain_height`] on a 4 mm base, with a winding
+/// V-shaped river valley (walls at 31°) cut into it along y ≈ 40 — its bottom is a
+/// concave crease for pencil passes.
+pub fn example_terrain_height(x: f64, y: f64) -> f64 {
+    let land = 4.0 + terrain_height(x, y);
+    let river = 5.0 + 0.6 * (y - 40.0 - 8.0 * (x / 15.0).sin()).abs();
+    land.min(river)
+}
+
+/// The example freeform part: [`example_terrain_height`] over 100 × 80 mm on a 1 mm grid
+/// (16,000 top triangles).
+pub fn example_terrain() -> Mesh {
+    terrain_solid(100, 80, 1.0, example_terrain_height)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,6 +212,22 @@ mod tests {
             m.volume()
         );
         assert_eq!(m.bounds().max, DVec3::new(30.0, 30.0, 25.0));
+    }
+
+    #[test]
+    fn terrain_solid_is_closed_with_the_volume_under_its_surface() {
+        // A plane z = 2 + x/10 over 10 × 5: the volume is the mean height times the area.
+        let m = terrain_solid(10, 5, 1.0, |x, _| 2.0 + 0.1 * x);
+        let r = validate::report(&m);
+        assert!(r.watertight, "{r:?}");
+        assert_eq!((r.genus, r.inconsistent_edges), (0, 0));
+        assert_eq!(m.triangles.len(), 2 * 50 + 3 * 30);
+        assert!((m.volume() - 2.5 * 50.0).abs() < 1e-9, "{}", m.volume());
+        let e = example_terrain();
+        assert!(validate::report(&e).watertight);
+        let b = e.bounds();
+        assert_eq!((b.max.x, b.max.y, b.min.z), (100.0, 80.0, 0.0));
+        assert!(b.min.z < 1e-12 && b.max.z < 16.0, "{b:?}");
     }
 
     #[test]

@@ -20,7 +20,7 @@
 //! travel when climbing) is the largest for which the step end stays in the domain
 //! and both the pose at c heading the new way and the pose at the step end meet at most
 //! the target (bisection between a feasible and an infeasible turn). A pass ends when
-//! no turn is feasible, or after 2 R of travel meeting (almost) nothing.
+//! no turn is feasible, or after 2 R of travel or half a turn meeting (almost) nothing.
 //! Stamping a step visits only the nodes it can bring nearer (ahead of its start,
 //! within reach per row); the boundary distances the helix search needs are computed
 //! once per node.
@@ -180,6 +180,26 @@ pub struct Planned {
     pub pieces: Vec<Piece>,
     /// What could not be cut, said for the report.
     pub uncut: Vec<String>,
+    /// Where the planned path's cutter swept.
+    pub swept: Option<Swept>,
+}
+
+/// Where a face's planned path swept the cutter: its distance field, kept after planning
+/// so that a level below can ask whether a place was cleared above it.
+#[derive(Debug)]
+pub struct Swept {
+    grid: Grid,
+    cut: Vec<f32>,
+    r: f64,
+}
+
+impl Swept {
+    /// True when the cutter's disc surely swept `p`: the path within R of it by a cell's
+    /// margin (the interpolated distance may be off by that much), so a place at the
+    /// edge of what was swept does not count.
+    pub fn cleared(&self, p: DVec2) -> bool {
+        self.grid.sample(&self.cut, p, f64::INFINITY) <= self.r - self.grid.h
+    }
 }
 
 /// The stepper's state for one face.
@@ -614,7 +634,8 @@ impl<'a> Planner<'a> {
     }
 
     /// The domain's nodes just outside the stock: the cutter there clears the stock's
-    /// edge by at most three cells, in air (an open side).
+    /// edge by at most three cells, in air (an open side). Nearer than that a pass
+    /// turning towards the material meets it at once; farther, in air, it would circle.
     fn air_band(&self) -> Vec<u32> {
         let r = self.s.r;
         let (lo, hi) = (r * (1.0 + LEFT_EPS), r + 3.0 * self.grid.h);
@@ -629,8 +650,8 @@ impl<'a> Planner<'a> {
 
     /// An open-side start: the untouched node of `band` nearest `here` (the first when
     /// there is no `here`) beside material still uncut at the stock's edge, and the
-    /// heading along the edge with the stock on the cutting side. The tool goes down
-    /// there in air and enters the material sideways, so no helix is needed.
+    /// direction to the stock. The tool goes down there in air and enters the material
+    /// sideways, so no helix is needed.
     fn air_start(&self, band: &mut Vec<u32>, here: Option<DVec2>) -> Option<(usize, DVec2)> {
         band.retain(|&k| !self.cut[k as usize].is_finite() && !self.given_up[k as usize]);
         let h = self.grid.h;
@@ -648,7 +669,25 @@ impl<'a> Planner<'a> {
                 best = Some((score, k, u));
             }
         }
-        best.map(|(_, k, u)| (k, if self.s.climb { u.perp() } else { -u.perp() }))
+        best.map(|(_, k, u)| (k, u))
+    }
+
+    /// From an open-side start `c`, straight towards the stock (`u`) while the pose holds
+    /// the target (head on, the cutter meets the edge symmetrically); appends to `path`
+    /// and returns where it stopped. A pass that turned towards the stock from the start
+    /// instead would, in air, turn round in a circle.
+    fn approach(&mut self, mut c: DVec2, u: DVec2, path: &mut Vec<DVec2>) -> DVec2 {
+        let most = (4.0 * self.s.r / self.step).ceil() as usize;
+        for _ in 0..most {
+            let q = c + self.step * u;
+            if !self.inside(q) || !self.within_target(q, u) {
+                break;
+            }
+            self.push_point(q);
+            path.push(q);
+            c = q;
+        }
+        c
     }
 
     /// The frontier node with material left whose nearest path point is nearest `here`.
@@ -684,6 +723,7 @@ impl<'a> Planner<'a> {
         budget: &mut usize,
     ) -> bool {
         let mut air = 0.0;
+        let mut air_turn = 0.0;
         let mut engaged = false;
         let mut span = FRAC_PI_2;
         while *budget > 0 {
@@ -697,11 +737,14 @@ impl<'a> Planner<'a> {
             path.push(p);
             if cleared == 0 {
                 air += self.step;
-                if air > 2.0 * self.s.r {
+                // Turning towards material that never comes, the pass would circle in air.
+                air_turn += d.angle_to(dn).abs();
+                if air > 2.0 * self.s.r || air_turn > std::f64::consts::PI {
                     break;
                 }
             } else {
                 air = 0.0;
+                air_turn = 0.0;
                 engaged = true;
             }
             c = p;
@@ -865,9 +908,11 @@ impl<'a> Planner<'a> {
         let r = self.s.r;
         let g = self.grid;
         let cell_area = g.h * g.h;
-        // A generous bound on the steps: ten times the area over the straight step-over.
+        // A generous bound on the steps: forty times the area over the straight
+        // step-over (the wake of an island is cut by many short passes, each ending in
+        // up to 2 R of air).
         let s_straight = r * (1.0 - self.target.to_radians().cos());
-        let mut budget = (10.0 * self.domain.area().max(1.0)
+        let mut budget = (40.0 * self.domain.area().max(1.0)
             / (s_straight.max(1e-3 * r) * self.step)) as usize
             + 10_000;
         let mut path: Vec<DVec2> = Vec::new();
@@ -884,7 +929,7 @@ impl<'a> Planner<'a> {
             let Some(m) = next else {
                 // A region no front reaches: entered from an open side if one is beside
                 // it, else by a new helix, or given up.
-                if let Some((k, d0)) = self.air_start(&mut band, here) {
+                if let Some((k, u)) = self.air_start(&mut band, here) {
                     if path.len() > 1 {
                         out.pieces.push(Piece::Path(std::mem::take(&mut path)));
                     }
@@ -892,7 +937,10 @@ impl<'a> Planner<'a> {
                     let p = g.node(k);
                     self.start_at(p);
                     path.push(p);
-                    if !self.run_pass(p, d0, &mut path, &mut budget) {
+                    let c = self.approach(p, u, &mut path);
+                    // Along the edge with the stock on the cutting side.
+                    let d0 = if self.s.climb { u.perp() } else { -u.perp() };
+                    if !self.run_pass(c, d0, &mut path, &mut budget) {
                         self.given_up[k] = true;
                     }
                     here = path.last().copied();
@@ -987,6 +1035,11 @@ impl<'a> Planner<'a> {
                 at.y
             ));
         }
+        out.swept = Some(Swept {
+            grid: g,
+            cut: self.cut,
+            r,
+        });
         out
     }
 }
