@@ -16,6 +16,7 @@
 
 use super::{DVec2, DVec3, Mesh};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Most triangles in a leaf.
 pub const LEAF_SIZE: usize = 4;
@@ -307,59 +308,108 @@ fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
     (1.0 + ratio.log2().floor()).min((SIZE_CLASSES - 1) as f64) as u8
 }
 
-/// Orders `(key << 32) | index` values by the class of their index first, keeping the
-/// order given within a class (a stable counting sort).
-fn stable_sort_by_class(values: &mut Vec<u64>, classes: &[u8]) {
-    let class = |v: u64| classes[v as u32 as usize] as usize;
-    let mut counts = [0usize; SIZE_CLASSES as usize];
-    for &v in values.iter() {
-        counts[class(v)] += 1;
-    }
-    if counts[0] == values.len() {
-        return;
-    }
-    let mut sum = 0;
-    for c in &mut counts {
-        let k = *c;
-        *c = sum;
-        sum += k;
-    }
-    let mut sorted = vec![0u64; values.len()];
-    for &v in values.iter() {
-        let c = class(v);
-        sorted[counts[c]] = v;
-        counts[c] += 1;
-    }
-    *values = sorted;
-}
+/// Values sorted per parallel counting pass chunk (a fixed size: the result of a stable
+/// sort does not depend on how it is split, so neither does the tree).
+const SORT_CHUNK: usize = 1 << 16;
 
-/// Sorts `(key << 32) | index` values by key, ties in the order given (a stable radix
-/// sort, 11 bits a pass: the same result as a comparison sort of the whole values when
-/// the indices ascend).
-fn radix_sort_by_key(values: &mut Vec<u64>) {
-    const BITS: u32 = 11;
-    const BUCKETS: usize = 1 << BITS;
-    let mut scratch = vec![0u64; values.len()];
-    for pass in 0..3 {
-        let shift = 32 + pass * BITS;
-        let digit = |v: u64| ((v >> shift) as usize) & (BUCKETS - 1);
-        let mut counts = vec![0usize; BUCKETS];
-        for &v in values.iter() {
-            counts[digit(v)] += 1;
-        }
-        let mut sum = 0;
-        for c in &mut counts {
-            let k = *c;
-            *c = sum;
+/// One stable counting pass, in parallel: the values of `src` into `dst` (as long) ordered
+/// by `digit` (below `buckets`), ties in the order of `src`. Each chunk counts its digits,
+/// the counts give every chunk its place in each bucket, and the chunks scatter at once.
+/// Returns false, writing nothing, when every value has the same digit.
+fn counting_pass(
+    src: &[AtomicU64],
+    dst: &[AtomicU64],
+    buckets: usize,
+    digit: impl Fn(u64) -> usize + Sync,
+) -> bool {
+    let load = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let mut starts: Vec<Vec<usize>> = src
+        .par_chunks(SORT_CHUNK)
+        .map(|chunk| {
+            let mut counts = vec![0usize; buckets];
+            for v in chunk {
+                counts[digit(load(v))] += 1;
+            }
+            counts
+        })
+        .collect();
+    if starts
+        .first()
+        .is_some_and(|c| c.iter().any(|&k| k == src.len()))
+    {
+        return false;
+    }
+    // Bucket by bucket, chunk by chunk: where each chunk's share of a bucket begins.
+    let mut sum = 0;
+    for d in 0..buckets {
+        for counts in starts.iter_mut() {
+            let k = counts[d];
+            counts[d] = sum;
             sum += k;
         }
-        for &v in values.iter() {
-            let d = digit(v);
-            scratch[counts[d]] = v;
-            counts[d] += 1;
-        }
-        std::mem::swap(values, &mut scratch);
     }
+    src.par_chunks(SORT_CHUNK)
+        .zip(starts.par_iter_mut())
+        .for_each(|(chunk, next)| {
+            for v in chunk {
+                let v = load(v);
+                let d = digit(v);
+                dst[next[d]].store(v, Ordering::Relaxed);
+                next[d] += 1;
+            }
+        });
+    true
+}
+
+/// Sorts `(key << 32) | index` values, given with indices ascending, by the size class of
+/// their index, then by key, ties by index: the class split first (a stable counting
+/// pass), then each class's range radix-sorted on the key, 11 bits a pass. Every pass runs
+/// in parallel and the result is the same for any number of threads.
+fn sort_by_class_then_key(values: Vec<AtomicU64>, classes: &[u8]) -> Vec<AtomicU64> {
+    const BITS: u32 = 11;
+    const BUCKETS: usize = 1 << BITS;
+    let mut a = values;
+    let mut b: Vec<AtomicU64> = (0..a.len())
+        .into_par_iter()
+        .map(|_| AtomicU64::new(0))
+        .collect();
+    let class = |v: u64| classes[v as u32 as usize] as usize;
+    if counting_pass(&a, &b, SIZE_CLASSES as usize, class) {
+        std::mem::swap(&mut a, &mut b);
+    }
+    // The classes' ranges, now in order.
+    let mut totals = [0usize; SIZE_CLASSES as usize];
+    for &c in classes {
+        totals[c as usize] += 1;
+    }
+    let mut start = 0;
+    for total in totals {
+        let range = start..start + total;
+        start += total;
+        if total < 2 {
+            continue;
+        }
+        // The range's values end in `a` after the passes that moved them (an odd number
+        // of moves leaves them in `b`, copied back).
+        let (mut src, mut dst) = (&a[range.clone()], &b[range.clone()]);
+        let mut in_b = false;
+        for pass in 0..3 {
+            let shift = 32 + pass * BITS;
+            if counting_pass(src, dst, BUCKETS, |v| {
+                ((v >> shift) as usize) & (BUCKETS - 1)
+            }) {
+                std::mem::swap(&mut src, &mut dst);
+                in_b = !in_b;
+            }
+        }
+        if in_b {
+            a[range]
+                .par_iter()
+                .zip(&b[start - total..start])
+                .for_each(|(x, y)| x.store(y.load(Ordering::Relaxed), Ordering::Relaxed));
+        }
+    }
+    a
 }
 
 impl Bvh {
@@ -383,7 +433,7 @@ impl Bvh {
         let scale = 65535.0;
         // (Morton code of the triangle box's XY centre, triangle), sorted by size class,
         // then by code.
-        let (mut keyed, classes): (Vec<u64>, Vec<u8>) = (0..n)
+        let (keyed, classes): (Vec<AtomicU64>, Vec<u8>) = (0..n)
             .into_par_iter()
             .map(|i| {
                 let b = tri_box(mesh.corners(i));
@@ -396,18 +446,21 @@ impl Bvh {
                     (b.max[1] - b.min[1]) / span.y,
                     n,
                 );
-                (
-                    ((spread(qx) | (spread(qy) << 1)) as u64) << 32 | i as u64,
-                    class,
-                )
+                let code = (spread(qx) | (spread(qy) << 1)) as u64;
+                (AtomicU64::new(code << 32 | i as u64), class)
             })
             .unzip();
-        radix_sort_by_key(&mut keyed);
-        stable_sort_by_class(&mut keyed, &classes);
+        let keyed = sort_by_class_then_key(keyed, &classes);
         drop(classes);
-        let order: Vec<u32> = keyed.par_iter().map(|&k| k as u32).collect();
+        let order: Vec<u32> = keyed
+            .par_iter()
+            .map(|k| k.load(Ordering::Relaxed) as u32)
+            .collect();
         drop(keyed);
-        let mut nodes = vec![Node::default(); node_count(n)];
+        let mut nodes: Vec<Node> = (0..node_count(n))
+            .into_par_iter()
+            .map(|_| Node::default())
+            .collect();
         build_range(mesh, &order, 0, &mut nodes, 0);
         Bvh { nodes, order }
     }
@@ -667,25 +720,58 @@ mod tests {
     }
 
     #[test]
-    fn radix_sort_is_the_comparison_sort_of_key_then_index() {
+    fn radix_sort_is_the_comparison_sort_of_class_key_then_index_for_1_and_2_threads() {
         let mut s = 99u64;
-        let mut keys = Vec::new();
-        for i in 0..50_000u64 {
+        let mut next = || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
+            s
+        };
+        // More values than several sort chunks, so chunks meet in every bucket.
+        let n = 3 * SORT_CHUNK + 1234;
+        let mut keys = Vec::new();
+        for i in 0..n as u64 {
+            let r = next();
             // Few distinct keys (ties) in half of them, any 32-bit key in the rest.
             let key = if i % 2 == 0 {
-                (s >> 60) as u32
+                (r >> 60) as u32
             } else {
-                (s >> 32) as u32
+                (r >> 32) as u32
             };
             keys.push((key as u64) << 32 | i);
         }
-        let mut want = keys.clone();
-        want.sort_unstable();
-        radix_sort_by_key(&mut keys);
-        assert_eq!(keys, want);
+        let one_class = vec![0u8; n];
+        // Mostly class 0, a few in each higher class (one class with a single value).
+        let mut classes: Vec<u8> = (0..n)
+            .map(|_| {
+                let r = next() >> 40;
+                if r % 10 < 8 {
+                    0
+                } else {
+                    (r % (SIZE_CLASSES as u64 - 2)) as u8 + 2
+                }
+            })
+            .collect();
+        classes[777] = 1;
+        for classes in [one_class, classes] {
+            let mut want = keys.clone();
+            want.sort_unstable_by_key(|&v| (classes[v as u32 as usize], v));
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got: Vec<u64> = pool.install(|| {
+                    let values = keys.iter().map(|&v| AtomicU64::new(v)).collect();
+                    sort_by_class_then_key(values, &classes)
+                        .into_iter()
+                        .map(AtomicU64::into_inner)
+                        .collect()
+                });
+                assert_eq!(got, want, "{threads} threads");
+            }
+        }
     }
 
     #[test]

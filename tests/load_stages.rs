@@ -1,0 +1,113 @@
+//! The stages of loading a large binary STL (read + parse + weld, validity report, BVH
+//! build), on a 200k-triangle grid-aligned solid like the 2M one of `benches/mesh.rs`.
+//! Each stage's result is checked against what the solid must give; the test is also the
+//! harness for counting instructions per stage:
+//! `STAGE_THREADS=1 valgrind --tool=callgrind <test binary> --test-threads=1`, then
+//! `callgrind_annotate --inclusive=yes` on `load_mesh`, `finish`, `report`, `Bvh::build`
+//! (with one thread the stages run on the test's own thread, so each stage's count is the
+//! inclusive count of its function).
+
+use swarf::geom::bvh::Bvh;
+use swarf::geom::{stl, validate, DVec3, Mesh};
+
+/// The closed solid under a height field on an `n` × `n` grid of 0.1 mm, corners rounded to
+/// `f32`, as an indexed mesh built directly (no weld): top vertices first (row by row),
+/// then the floor ring, then the bottom centre. Walls and a bottom fan close it.
+fn grid_solid(n: usize) -> Mesh {
+    let h = 0.1;
+    let round = |p: DVec3| p.as_vec3().as_dvec3();
+    let mut vertices = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, y) = (i as f64 * h, j as f64 * h);
+            vertices.push(round(DVec3::new(
+                x,
+                y,
+                10.0 + 5.0 * (x * 0.07).sin() * (y * 0.05).cos() + 0.3 * (x * 1.3 + y * 0.7).sin(),
+            )));
+        }
+    }
+    let top = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+    let mut triangles = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (top(i, j), top(i + 1, j), top(i + 1, j + 1), top(i, j + 1));
+            triangles.push([a, b, c]);
+            triangles.push([a, c, d]);
+        }
+    }
+    let ring: Vec<(usize, usize)> = (0..n)
+        .map(|i| (i, 0))
+        .chain((0..n).map(|j| (n, j)))
+        .chain((1..=n).rev().map(|i| (i, n)))
+        .chain((1..=n).rev().map(|j| (0, j)))
+        .collect();
+    let floor0 = vertices.len() as u32;
+    for &(i, j) in &ring {
+        let p = vertices[top(i, j) as usize];
+        vertices.push(DVec3::new(p.x, p.y, 0.0));
+    }
+    let centre = vertices.len() as u32;
+    vertices.push(round(DVec3::new(
+        n as f64 * h / 2.0,
+        n as f64 * h / 2.0,
+        0.0,
+    )));
+    let m = ring.len();
+    for k in 0..m {
+        let (i0, j0) = ring[k];
+        let (i1, j1) = ring[(k + 1) % m];
+        let (t0, t1) = (top(i0, j0), top(i1, j1));
+        let (f0, f1) = (floor0 + k as u32, floor0 + ((k + 1) % m) as u32);
+        triangles.push([f0, f1, t1]);
+        triangles.push([f0, t1, t0]);
+        triangles.push([centre, f1, f0]);
+    }
+    Mesh::new(vertices, triangles)
+}
+
+/// Runs `f` in a pool of `STAGE_THREADS` threads (2 if unset) that includes this thread.
+fn in_stage_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    let threads = std::env::var("STAGE_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .use_current_thread()
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+#[test]
+fn stages_of_loading_a_200k_triangle_grid_stl_give_the_solid() {
+    in_stage_pool(stages);
+}
+
+fn stages() {
+    let n = 316;
+    let solid = grid_solid(n);
+    let path = std::env::temp_dir().join(format!("swarf-load-stages-{}.stl", std::process::id()));
+    let mut bytes = Vec::new();
+    stl::write_binary(&solid, &mut bytes).unwrap();
+    std::fs::write(&path, &bytes).unwrap();
+    drop(bytes);
+
+    let loaded = swarf::geom::load_mesh(&path, 1.0).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    // Every distinct corner is one vertex: (n + 1)² on top, 4n on the floor, the centre.
+    assert_eq!(loaded.vertices.len(), (n + 1) * (n + 1) + 4 * n + 1);
+    assert_eq!(loaded.triangles.len(), 2 * n * n + 12 * n);
+    for t in (0..solid.triangles.len()).step_by(97) {
+        assert_eq!(loaded.corners(t), solid.corners(t), "triangle {t}");
+    }
+
+    let report = validate::report(&loaded);
+    assert!(report.watertight && report.genus == 0, "{report:?}");
+
+    let bvh = Bvh::build(&loaded);
+    assert_eq!(bvh.triangle_count(), loaded.triangles.len());
+    let b = bvh.bounds().unwrap();
+    assert!(b.min.x <= 0.0 && b.max.x >= n as f64 * 0.1 - 1e-4, "{b:?}");
+}
