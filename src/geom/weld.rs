@@ -96,20 +96,23 @@ impl Cells {
         }
         let q = p * self.inv_cell;
         let mut step = [0i64; 3];
+        // The axes along which `p` is within reach of its cell's side.
+        let mut axes = 0u8;
         for a in 0..3 {
             let f = q[a] - key[a] as f64;
             // Slack for the rounding of q (a few units in its last place).
             let reach = 1.0 + 1e-6 + CELL_TOLERANCES * q[a].abs() * f64::EPSILON * 4.0;
             if f * CELL_TOLERANCES <= reach {
                 step[a] = -1;
+                axes |= 1 << a;
             } else if (1.0 - f) * CELL_TOLERANCES <= reach {
                 step[a] = 1;
+                axes |= 1 << a;
             }
         }
-        for mask in 1u8..8 {
-            if (0..3).any(|a| mask & (1 << a) != 0 && step[a] == 0) {
-                continue;
-            }
+        // Every non-empty subset of those axes: a face, edge or corner neighbour.
+        let mut mask = axes;
+        while mask != 0 {
             let mut k = key;
             for a in 0..3 {
                 if mask & (1 << a) != 0 {
@@ -119,6 +122,7 @@ impl Cells {
                 }
             }
             f(k);
+            mask = (mask - 1) & axes;
         }
     }
 }
@@ -182,7 +186,10 @@ impl Grid {
         if self.nodes.len() < need {
             let grown = need.max(self.nodes.len() + self.nodes.len() / 2);
             self.nodes.reserve_exact(grown - self.nodes.len());
-            self.nodes.resize_with(grown, Node::default);
+            // Filled in parallel: the pool is the weld's largest array.
+            let more = grown - self.nodes.len();
+            self.nodes
+                .par_extend((0..more).into_par_iter().map(|_| Node::default()));
         }
         // At most 80 % of the slots in use keeps probing short and always ends.
         let cells = *self.occupied.get_mut() + more;
@@ -193,7 +200,10 @@ impl Grid {
 
     fn rehash(&mut self, len: usize) {
         let old = std::mem::take(&mut self.slots);
-        self.slots = (0..len).map(|_| AtomicU64::new(EMPTY_SLOT)).collect();
+        self.slots = (0..len)
+            .into_par_iter()
+            .map(|_| AtomicU64::new(EMPTY_SLOT))
+            .collect();
         let mask = len - 1;
         for s in old.into_iter().map(AtomicU64::into_inner) {
             if s == EMPTY_SLOT {
@@ -501,7 +511,7 @@ impl ParallelWelder {
             .enumerate()
             .for_each(|(r, &o)| map[o as u32 as usize].store(r as u32, Ordering::Relaxed));
         let crowded = crowded_ranks(&grid, &order);
-        let mut joins: Vec<u32> = (0..order.len() as u32).collect();
+        let mut joins: Vec<u32> = (0..order.len() as u32).into_par_iter().collect();
         for &r in &crowded {
             let mut best = NONE;
             grid.for_each_near(grid.nodes[node_of(r) as usize].point(), |m| {
@@ -521,21 +531,12 @@ impl ParallelWelder {
                 .filter(|&r| joins[r] == r as u32)
                 .map(|r| grid.nodes[node_of(r) as usize].point()),
         );
-        // Rank → vertex: vertices numbered in rank order, each joined point after the
-        // point it joined.
-        let mut count = 0u32;
-        for r in 0..joins.len() {
-            joins[r] = if joins[r] == r as u32 {
-                count += 1;
-                count - 1
-            } else {
-                joins[joins[r] as usize]
-            };
-        }
+        let number = vertex_numbers(&joins, &crowded);
+        drop(joins);
         order
             .par_iter()
-            .enumerate()
-            .for_each(|(r, &o)| map[o as u32 as usize].store(joins[r], Ordering::Relaxed));
+            .zip(&number)
+            .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
             for v in t {
@@ -544,6 +545,48 @@ impl ParallelWelder {
         });
         Mesh::new(vertices, triangles)
     }
+}
+
+/// Points numbered per parallel chunk when turning ranks into vertices.
+const NUMBER_CHUNK: usize = 1 << 16;
+
+/// Rank → vertex, from `joins` (by rank: the rank itself for a point that stays a vertex,
+/// else the earlier rank of the vertex it joined, one that stays; only `crowded` ranks
+/// join). Vertices are numbered in rank order: a point that stays is numbered by how
+/// many stay before it, counted a chunk at a time in parallel.
+fn vertex_numbers(joins: &[u32], crowded: &[usize]) -> Vec<u32> {
+    fn stays(c: usize, chunk: &[u32]) -> impl Iterator<Item = u32> + '_ {
+        let first = (c * NUMBER_CHUNK) as u32;
+        (0..chunk.len() as u32).filter(move |&k| chunk[k as usize] == first + k)
+    }
+    let mut before: Vec<u32> = joins
+        .par_chunks(NUMBER_CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| stays(c, chunk).count() as u32)
+        .collect();
+    let mut sum = 0;
+    for b in &mut before {
+        let k = *b;
+        *b = sum;
+        sum += k;
+    }
+    let mut number = vec![NONE; joins.len()];
+    number
+        .par_chunks_mut(NUMBER_CHUNK)
+        .zip(joins.par_chunks(NUMBER_CHUNK))
+        .enumerate()
+        .for_each(|(c, (out, chunk))| {
+            for (v, k) in (before[c]..).zip(stays(c, chunk)) {
+                out[k as usize] = v;
+            }
+        });
+    for &r in crowded {
+        let j = joins[r] as usize;
+        if j != r {
+            number[r] = number[j];
+        }
+    }
+    number
 }
 
 /// The ranks, ascending, of the points that have another point within tolerance.
@@ -765,6 +808,20 @@ mod tests {
                     assert_eq!(got, expected, "case {k}, {threads} threads, batch {batch}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn joined_points_are_numbered_alike_across_numbering_chunks_for_1_and_2_threads() {
+        // About 180k distinct corners, most joined to others: ranks span several
+        // numbering chunks, and joins reach back across chunk borders.
+        let tol = 1e-3;
+        let soup = clustered_soup(5, 60_000, tol, 2.0);
+        let expected = sequential(&soup, tol);
+        assert!(expected.vertices.len() > NUMBER_CHUNK, "{}", expected.vertices.len());
+        assert!(expected.vertices.len() < 150_000, "{}", expected.vertices.len());
+        for threads in [1, 2] {
+            assert_eq!(parallel_in(threads, &soup, tol, soup.len()), expected, "{threads}");
         }
     }
 
