@@ -46,10 +46,25 @@ fn mix(mut x: u64) -> u64 {
     x ^ (x >> 33)
 }
 
-/// The hash of a cell key.
+/// The hash of a cell key: the coordinates weighted by distinct odd constants (so no
+/// pattern of a regular grid cancels out), then mixed once.
 #[inline]
 fn cell_hash(k: [i64; 3]) -> u64 {
-    mix(mix(mix(k[0] as u64) ^ k[1] as u64) ^ k[2] as u64)
+    mix((k[0] as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ (k[1] as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+        ^ (k[2] as u64).wrapping_mul(0x1656_67b1_9e37_79f9))
+}
+
+/// `x.floor() as i64` (saturating at the `i64` range, 0 for NaN) without a call to
+/// `floor`, which the baseline x86-64 target has no instruction for.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// The cell geometry for one tolerance.
@@ -80,7 +95,7 @@ impl Cells {
     #[inline]
     fn key(&self, p: DVec3) -> [i64; 3] {
         let q = p * self.inv_cell;
-        [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
+        [floor_i64(q.x), floor_i64(q.y), floor_i64(q.z)]
     }
 
     #[inline]
@@ -812,16 +827,57 @@ mod tests {
     }
 
     #[test]
+    fn floor_i64_is_floor_then_a_saturating_cast() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.0 - f64::EPSILON,
+            1.0 - f64::EPSILON / 2.0,
+            (1u64 << 53) as f64,
+            -((1u64 << 53) as f64) - 2.0,
+            9.2e18,
+            -9.2e18,
+            i64::MIN as f64,
+            1e30,
+            -1e30,
+            f64::MAX,
+            f64::MIN,
+            f64::NAN,
+        ];
+        let mut rnd = rng(9);
+        xs.extend((0..10_000).map(|_| (rnd() - 0.5) * 1e7));
+        for x in xs {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+
+    #[test]
     fn joined_points_are_numbered_alike_across_numbering_chunks_for_1_and_2_threads() {
         // About 180k distinct corners, most joined to others: ranks span several
         // numbering chunks, and joins reach back across chunk borders.
         let tol = 1e-3;
         let soup = clustered_soup(5, 60_000, tol, 2.0);
         let expected = sequential(&soup, tol);
-        assert!(expected.vertices.len() > NUMBER_CHUNK, "{}", expected.vertices.len());
-        assert!(expected.vertices.len() < 150_000, "{}", expected.vertices.len());
+        assert!(
+            expected.vertices.len() > NUMBER_CHUNK,
+            "{}",
+            expected.vertices.len()
+        );
+        assert!(
+            expected.vertices.len() < 150_000,
+            "{}",
+            expected.vertices.len()
+        );
         for threads in [1, 2] {
-            assert_eq!(parallel_in(threads, &soup, tol, soup.len()), expected, "{threads}");
+            assert_eq!(
+                parallel_in(threads, &soup, tol, soup.len()),
+                expected,
+                "{threads}"
+            );
         }
     }
 
