@@ -14,7 +14,7 @@
 //! Memory: 32 bytes per node plus 4 per triangle; with leaves of up to [`LEAF_SIZE`]
 //! triangles that is about 20 bytes per triangle, less than the mesh itself.
 
-use super::{DVec2, DVec3, Mesh};
+use super::{radix, DVec2, DVec3, Mesh};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -308,73 +308,15 @@ fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
     (1.0 + ratio.log2().floor()).min((SIZE_CLASSES - 1) as f64) as u8
 }
 
-/// Values sorted per parallel counting pass chunk (a fixed size: the result of a stable
-/// sort does not depend on how it is split, so neither does the tree).
-const SORT_CHUNK: usize = 1 << 16;
-
-/// One stable counting pass, in parallel: the values of `src` into `dst` (as long) ordered
-/// by `digit` (below `buckets`), ties in the order of `src`. Each chunk counts its digits,
-/// the counts give every chunk its place in each bucket, and the chunks scatter at once.
-/// Returns false, writing nothing, when every value has the same digit.
-fn counting_pass(
-    src: &[AtomicU64],
-    dst: &[AtomicU64],
-    buckets: usize,
-    digit: impl Fn(u64) -> usize + Sync,
-) -> bool {
-    let load = |a: &AtomicU64| a.load(Ordering::Relaxed);
-    let mut starts: Vec<Vec<usize>> = src
-        .par_chunks(SORT_CHUNK)
-        .map(|chunk| {
-            let mut counts = vec![0usize; buckets];
-            for v in chunk {
-                counts[digit(load(v))] += 1;
-            }
-            counts
-        })
-        .collect();
-    if starts
-        .first()
-        .is_some_and(|c| c.iter().any(|&k| k == src.len()))
-    {
-        return false;
-    }
-    // Bucket by bucket, chunk by chunk: where each chunk's share of a bucket begins.
-    let mut sum = 0;
-    for d in 0..buckets {
-        for counts in starts.iter_mut() {
-            let k = counts[d];
-            counts[d] = sum;
-            sum += k;
-        }
-    }
-    src.par_chunks(SORT_CHUNK)
-        .zip(starts.par_iter_mut())
-        .for_each(|(chunk, next)| {
-            for v in chunk {
-                let v = load(v);
-                let d = digit(v);
-                dst[next[d]].store(v, Ordering::Relaxed);
-                next[d] += 1;
-            }
-        });
-    true
-}
-
 /// Sorts `(key << 32) | index` values, given with indices ascending, by the size class of
 /// their index, then by key, ties by index: the class split first (a stable counting
 /// pass), then each class's range radix-sorted on the key, 11 bits a pass. Every pass runs
 /// in parallel and the result is the same for any number of threads.
 fn sort_by_class_then_key(values: Vec<AtomicU64>, classes: &[u8]) -> Vec<AtomicU64> {
-    const BITS: u32 = 11;
-    const BUCKETS: usize = 1 << BITS;
     let mut a = values;
-    let mut b: Vec<AtomicU64> = (0..a.len())
-        .into_par_iter()
-        .map(|_| AtomicU64::new(0))
-        .collect();
+    let mut b = radix::zeros(a.len());
     let class = |v: u64| classes[v as u32 as usize] as usize;
-    if counting_pass(&a, &b, SIZE_CLASSES as usize, class) {
+    if radix::counting_pass(&a, &b, SIZE_CLASSES as usize, class) {
         std::mem::swap(&mut a, &mut b);
     }
     // The classes' ranges, now in order.
@@ -389,24 +331,8 @@ fn sort_by_class_then_key(values: Vec<AtomicU64>, classes: &[u8]) -> Vec<AtomicU
         if total < 2 {
             continue;
         }
-        // The range's values end in `a` after the passes that moved them (an odd number
-        // of moves leaves them in `b`, copied back).
-        let (mut src, mut dst) = (&a[range.clone()], &b[range.clone()]);
-        let mut in_b = false;
-        for pass in 0..3 {
-            let shift = 32 + pass * BITS;
-            if counting_pass(src, dst, BUCKETS, |v| {
-                ((v >> shift) as usize) & (BUCKETS - 1)
-            }) {
-                std::mem::swap(&mut src, &mut dst);
-                in_b = !in_b;
-            }
-        }
-        if in_b {
-            a[range]
-                .par_iter()
-                .zip(&b[start - total..start])
-                .for_each(|(x, y)| x.store(y.load(Ordering::Relaxed), Ordering::Relaxed));
+        if radix::sort_bits(&a[range.clone()], &b[range.clone()], 32, 64) {
+            radix::copy(&b[range.clone()], &a[range]);
         }
     }
     a
@@ -729,7 +655,7 @@ mod tests {
             s
         };
         // More values than several sort chunks, so chunks meet in every bucket.
-        let n = 3 * SORT_CHUNK + 1234;
+        let n = 3 * radix::CHUNK + 1234;
         let mut keys = Vec::new();
         for i in 0..n as u64 {
             let r = next();

@@ -11,6 +11,7 @@ pub mod extrude;
 pub mod generate;
 pub mod mesh;
 pub mod obj;
+pub mod radix;
 pub mod region;
 pub mod scanline;
 pub mod silhouette;
