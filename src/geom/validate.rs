@@ -3,8 +3,10 @@
 //! characteristic and genus.
 
 use super::mesh::Mesh;
+use super::radix;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// What [`report`] finds in a mesh. `warnings` says in words what is wrong, if anything.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -71,6 +73,124 @@ impl UnionFind {
     }
 }
 
+/// Bits that hold any number below `n`.
+fn bits_below(n: usize) -> u32 {
+    u64::BITS - (n.max(1) as u64 - 1).leading_zeros()
+}
+
+/// The valid triangles' corners, each triangle's indices sorted ascending.
+fn sorted_corners<'a>(
+    mesh: &'a Mesh,
+    valid: &'a [bool],
+) -> impl ParallelIterator<Item = [u32; 3]> + 'a {
+    mesh.triangles
+        .par_iter()
+        .zip(valid)
+        .filter(|(_, &v)| v)
+        .map(|(t, _)| {
+            let mut s = *t;
+            s.sort_unstable();
+            s
+        })
+}
+
+/// Valid triangles with the same three vertices as another, counted once per repeat: the
+/// sorted index triples sorted, equal neighbours counted. The triples are radix-sorted
+/// packed in a 64-bit value when the vertex indices fit (up to 2²¹ vertices).
+fn duplicate_count(mesh: &Mesh, valid: &[bool], pack: bool) -> usize {
+    let vb = bits_below(mesh.vertices.len());
+    if pack && 3 * vb <= 64 {
+        let packed: Vec<AtomicU64> = sorted_corners(mesh, valid)
+            .map(|s| {
+                let v = ((s[0] as u64) << vb | s[1] as u64) << vb | s[2] as u64;
+                AtomicU64::new(v)
+            })
+            .collect();
+        let sorted = radix::sorted_by_bits(packed, 0, 3 * vb);
+        return sorted
+            .par_windows(2)
+            .filter(|w| w[0].load(Ordering::Relaxed) == w[1].load(Ordering::Relaxed))
+            .count();
+    }
+    let mut sorted: Vec<[u32; 3]> = sorted_corners(mesh, valid).collect();
+    sorted.par_sort_unstable();
+    sorted.par_windows(2).filter(|w| w[0] == w[1]).count()
+}
+
+/// The directed edges of the valid triangles as (undirected key `min << 32 | max`,
+/// triangle, forward?), sorted by key and triangle (a valid triangle has each edge once,
+/// so the order is total).
+enum Edges {
+    /// Packed as `min, max, triangle, forward` in `vb`, `vb`, `tb` and 1 bits and
+    /// radix-sorted on the key's bits (the edges are made in triangle order, and the sort
+    /// is stable), when that fits in 64 bits.
+    Packed {
+        values: Vec<AtomicU64>,
+        vb: u32,
+        tb: u32,
+    },
+    /// Otherwise, sorted by comparison.
+    Tuples(Vec<(u64, u32, bool)>),
+}
+
+impl Edges {
+    /// The sorted edges, `pack`ed when they fit.
+    fn sorted(mesh: &Mesh, valid: &[bool], pack: bool) -> Edges {
+        let directed = || {
+            mesh.triangles
+                .par_iter()
+                .zip(valid)
+                .enumerate()
+                .filter(|(_, (_, &v))| v)
+                .flat_map_iter(|(i, (t, _))| {
+                    (0..3).map(move |k| {
+                        let (a, b) = (t[k], t[(k + 1) % 3]);
+                        (a.min(b), a.max(b), i as u32, a < b)
+                    })
+                })
+        };
+        let vb = bits_below(mesh.vertices.len());
+        let tb = bits_below(mesh.triangles.len());
+        if pack && 2 * vb + tb + 1 <= 64 {
+            let values: Vec<AtomicU64> = directed()
+                .map(|(a, b, t, forward)| {
+                    let key = (a as u64) << vb | b as u64;
+                    AtomicU64::new((key << tb | t as u64) << 1 | forward as u64)
+                })
+                .collect();
+            let values = radix::sorted_by_bits(values, tb + 1, 2 * vb + tb + 1);
+            return Edges::Packed { values, vb, tb };
+        }
+        let mut edges: Vec<(u64, u32, bool)> = directed()
+            .map(|(a, b, t, forward)| (((a as u64) << 32) | b as u64, t, forward))
+            .collect();
+        edges.par_sort_unstable_by_key(|e| (e.0, e.1));
+        Edges::Tuples(edges)
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Edges::Packed { values, .. } => values.len(),
+            Edges::Tuples(e) => e.len(),
+        }
+    }
+
+    /// Edge `i` in order: (key `min << 32 | max`, triangle, forward?).
+    #[inline]
+    fn get(&self, i: usize) -> (u64, u32, bool) {
+        match self {
+            Edges::Packed { values, vb, tb } => {
+                let v = values[i].load(Ordering::Relaxed);
+                let t = (v >> 1) & ((1u64 << tb) - 1);
+                let key = v >> (tb + 1);
+                let (a, b) = (key >> vb, key & ((1u64 << vb) - 1));
+                (a << 32 | b, t as u32, v & 1 == 1)
+            }
+            Edges::Tuples(e) => e[i],
+        }
+    }
+}
+
 /// Analyses `mesh`. Triangles with a repeated vertex index are counted as degenerate and
 /// left out of the topology; zero-area triangles with distinct indices are counted as
 /// degenerate but kept (they still join their neighbours).
@@ -96,39 +216,9 @@ pub fn report(mesh: &Mesh) -> MeshReport {
     let degenerate = kinds.par_iter().filter(|k| k.1).count();
     let valid: Vec<bool> = kinds.into_par_iter().map(|k| k.0).collect();
 
-    let mut sorted: Vec<[u32; 3]> = mesh
-        .triangles
-        .par_iter()
-        .zip(&valid)
-        .filter(|(_, &v)| v)
-        .map(|(t, _)| {
-            let mut s = *t;
-            s.sort_unstable();
-            s
-        })
-        .collect();
-    sorted.par_sort_unstable();
-    let duplicates = sorted.par_windows(2).filter(|w| w[0] == w[1]).count();
-    drop(sorted);
+    let duplicates = duplicate_count(mesh, &valid, true);
 
-    // Directed edges as (undirected key, triangle, forward?), sorted by key and triangle
-    // (a valid triangle has each edge once, so the order is total).
-    let mut edges: Vec<(u64, u32, bool)> = mesh
-        .triangles
-        .par_iter()
-        .zip(&valid)
-        .enumerate()
-        .filter(|(_, (_, &v))| v)
-        .flat_map_iter(|(i, (t, _))| {
-            (0..3).map(move |k| {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
-                (key, i as u32, a < b)
-            })
-        })
-        .collect();
-    edges.par_sort_unstable_by_key(|e| (e.0, e.1));
-
+    let edges = Edges::sorted(mesh, &valid, true);
     let mut tri_sets = UnionFind::new(nt);
     let mut vert_sets = UnionFind::new(mesh.vertices.len());
     let mut boundary = 0;
@@ -139,24 +229,25 @@ pub fn report(mesh: &Mesh) -> MeshReport {
     let mut boundary_vertices: Vec<u32> = Vec::new();
     let mut i = 0;
     while i < edges.len() {
+        let first = edges.get(i);
         let mut j = i + 1;
-        while j < edges.len() && edges[j].0 == edges[i].0 {
+        while j < edges.len() && edges.get(j).0 == first.0 {
             j += 1;
         }
         unique_edges += 1;
-        edge_owner.push(edges[i].1);
-        for e in &edges[i + 1..j] {
-            tri_sets.union(edges[i].1, e.1);
+        edge_owner.push(first.1);
+        for k in i + 1..j {
+            tri_sets.union(first.1, edges.get(k).1);
         }
         match j - i {
             1 => {
                 boundary += 1;
-                let (a, b) = ((edges[i].0 >> 32) as u32, edges[i].0 as u32);
+                let (a, b) = ((first.0 >> 32) as u32, first.0 as u32);
                 vert_sets.union(a, b);
                 boundary_vertices.push(a);
             }
             2 => {
-                if edges[i].2 == edges[i + 1].2 {
+                if first.2 == edges.get(i + 1).2 {
                     inconsistent += 1;
                 }
             }
@@ -164,6 +255,7 @@ pub fn report(mesh: &Mesh) -> MeshReport {
         }
         i = j;
     }
+    drop(edges);
     let mut loop_roots: Vec<u32> = boundary_vertices
         .iter()
         .map(|&v| vert_sets.find(v))
@@ -297,5 +389,43 @@ pub fn report(mesh: &Mesh) -> MeshReport {
         genus,
         shell_details,
         warnings,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::mesh::sphere_mesh;
+    use crate::geom::DVec3;
+
+    #[test]
+    fn packed_sorts_give_the_comparison_sorts() {
+        // A sphere with two triangles repeated (one three times, one flipped), a fin on
+        // an existing edge (non-manifold) and a degenerate triangle left out.
+        let mut m = sphere_mesh(DVec3::ZERO, 3.0, 40);
+        let (t0, t5) = (m.triangles[0], m.triangles[5]);
+        m.triangles.push(t0);
+        m.triangles.push(t0);
+        m.triangles.push([t5[0], t5[2], t5[1]]);
+        m.vertices.push(DVec3::new(0.0, 0.0, 9.0));
+        let apex = (m.vertices.len() - 1) as u32;
+        m.triangles.push([t0[0], t0[1], apex]);
+        m.triangles.push([t0[0], t0[0], apex]);
+        let valid: Vec<bool> = m
+            .triangles
+            .iter()
+            .map(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect();
+        assert_eq!(duplicate_count(&m, &valid, true), 3);
+        assert_eq!(duplicate_count(&m, &valid, false), 3);
+        let (packed, tuples) = (
+            Edges::sorted(&m, &valid, true),
+            Edges::sorted(&m, &valid, false),
+        );
+        assert!(matches!(packed, Edges::Packed { .. }));
+        assert!(matches!(tuples, Edges::Tuples(_)));
+        assert_eq!(packed.len(), 3 * (m.triangles.len() - 1));
+        let all = |e: &Edges| (0..e.len()).map(|i| e.get(i)).collect::<Vec<_>>();
+        assert_eq!(all(&packed), all(&tuples));
     }
 }
