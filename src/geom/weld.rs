@@ -546,11 +546,10 @@ impl ParallelWelder {
                 .filter(|&r| joins[r] == r as u32)
                 .map(|r| grid.nodes[node_of(r) as usize].point()),
         );
-        let number = vertex_numbers(&joins, &crowded);
-        drop(joins);
+        number_vertices(&mut joins, &crowded);
         order
             .par_iter()
-            .zip(&number)
+            .zip(&joins)
             .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
@@ -565,19 +564,24 @@ impl ParallelWelder {
 /// Points numbered per parallel chunk when turning ranks into vertices.
 const NUMBER_CHUNK: usize = 1 << 16;
 
-/// Rank → vertex, from `joins` (by rank: the rank itself for a point that stays a vertex,
-/// else the earlier rank of the vertex it joined, one that stays; only `crowded` ranks
-/// join). Vertices are numbered in rank order: a point that stays is numbered by how
-/// many stay before it, counted a chunk at a time in parallel.
-fn vertex_numbers(joins: &[u32], crowded: &[usize]) -> Vec<u32> {
-    fn stays(c: usize, chunk: &[u32]) -> impl Iterator<Item = u32> + '_ {
-        let first = (c * NUMBER_CHUNK) as u32;
-        (0..chunk.len() as u32).filter(move |&k| chunk[k as usize] == first + k)
-    }
+/// Turns `joins` (by rank: the rank itself for a point that stays a vertex, else the
+/// earlier rank of the vertex it joined, one that stays; only `crowded` ranks join) into
+/// rank → vertex, in place. Vertices are numbered in rank order: a point that stays is
+/// numbered by how many stay before it, counted a chunk at a time in parallel.
+fn number_vertices(joins: &mut [u32], crowded: &[usize]) {
+    let stays = |c: usize, k: usize, j: u32| j as usize == c * NUMBER_CHUNK + k;
+    let joined: Vec<usize> = crowded
+        .iter()
+        .copied()
+        .filter(|&r| joins[r] as usize != r)
+        .collect();
     let mut before: Vec<u32> = joins
         .par_chunks(NUMBER_CHUNK)
         .enumerate()
-        .map(|(c, chunk)| stays(c, chunk).count() as u32)
+        .map(|(c, chunk)| {
+            let n = chunk.iter().enumerate().filter(|&(k, &j)| stays(c, k, j));
+            n.count() as u32
+        })
         .collect();
     let mut sum = 0;
     for b in &mut before {
@@ -585,23 +589,23 @@ fn vertex_numbers(joins: &[u32], crowded: &[usize]) -> Vec<u32> {
         *b = sum;
         sum += k;
     }
-    let mut number = vec![NONE; joins.len()];
-    number
+    // Each entry is read before it is written, and only those that stay are written, so a
+    // joined point still holds the rank it joined.
+    joins
         .par_chunks_mut(NUMBER_CHUNK)
-        .zip(joins.par_chunks(NUMBER_CHUNK))
         .enumerate()
-        .for_each(|(c, (out, chunk))| {
-            for (v, k) in (before[c]..).zip(stays(c, chunk)) {
-                out[k as usize] = v;
+        .for_each(|(c, chunk)| {
+            let mut next = before[c];
+            for (k, j) in chunk.iter_mut().enumerate() {
+                if stays(c, k, *j) {
+                    *j = next;
+                    next += 1;
+                }
             }
         });
-    for &r in crowded {
-        let j = joins[r] as usize;
-        if j != r {
-            number[r] = number[j];
-        }
+    for r in joined {
+        joins[r] = joins[joins[r] as usize];
     }
-    number
 }
 
 /// The ranks, ascending, of the points that have another point within tolerance.
