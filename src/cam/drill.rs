@@ -359,7 +359,7 @@ pub fn drill(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
         if dmax < dmin {
             return Err(Error::invalid("diameter_max is below diameter_min"));
         }
-        let rep = crate::geom::validate::report(mesh);
+        let rep = crate::geom::validate::closure(mesh);
         if !rep.watertight {
             report.warnings.push(format!(
                 "the model is not watertight ({} open edges): holes with gaps in their walls are not found",

@@ -242,7 +242,7 @@ pub fn pocket_on(
     let index = match (&given, ctx.model) {
         (Some(_), _) => None,
         (None, Some(m)) => {
-            let rep = crate::geom::validate::report(m);
+            let rep = crate::geom::validate::closure(m);
             if !rep.watertight {
                 report.warnings.push(format!(
                     "the model is not watertight ({} open edges): its sections may miss pockets",

@@ -158,7 +158,7 @@ pub fn profile(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput>
                     .hint("region = { rectangle = [x0, y0, x1, y1] }"),
             );
         };
-        let rep = crate::geom::validate::report(mesh);
+        let rep = crate::geom::validate::closure(mesh);
         if !rep.watertight {
             report.warnings.push(format!(
                 "the model is not watertight ({} open edges)",

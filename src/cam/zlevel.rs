@@ -129,7 +129,7 @@ pub fn zlevel_on(
     {
         return Err(Error::invalid("stock to leave must not be negative"));
     }
-    let rep = crate::geom::validate::report(mesh);
+    let rep = crate::geom::validate::closure(mesh);
     if !rep.watertight {
         report.warnings.push(format!(
             "the model is not watertight ({} open edges): sections were closed across gaps where possible",

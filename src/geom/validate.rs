@@ -73,6 +73,56 @@ impl UnionFind {
     }
 }
 
+/// What an undirected edge of a mesh is, by the triangles along it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum EdgeKind {
+    /// Two triangles running opposite ways along it.
+    Manifold,
+    /// One triangle.
+    Boundary,
+    /// Two triangles running the same way.
+    Inconsistent,
+    /// Three or more triangles.
+    NonManifold,
+}
+
+/// Triangles whose three indices differ: those the topology is made of.
+fn distinct_indices(mesh: &Mesh) -> Vec<bool> {
+    mesh.triangles
+        .par_iter()
+        .map(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+        .collect()
+}
+
+/// Whether a mesh is closed, without the rest of the report: what a CAM operation warns
+/// about. The same figures as [`report`]'s `watertight` and `boundary_edges`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Closure {
+    pub watertight: bool,
+    pub boundary_edges: usize,
+}
+
+/// The [`Closure`] of `mesh`: its edges sorted and classified in parallel (no shells,
+/// genus, volume or duplicates).
+pub fn closure(mesh: &Mesh) -> Closure {
+    let valid = distinct_indices(mesh);
+    let edges = Edges::sorted(mesh, &valid, true);
+    let starts = (0..edges.len())
+        .into_par_iter()
+        .filter(|&i| i == 0 || edges.get(i - 1).0 != edges.get(i).0);
+    let (boundary, other) = starts
+        .map(|i| match edges.kind(i, edges.end(i)) {
+            EdgeKind::Manifold => (0, 0),
+            EdgeKind::Boundary => (1, 0),
+            EdgeKind::Inconsistent | EdgeKind::NonManifold => (0, 1),
+        })
+        .reduce(|| (0usize, 0usize), |a, b| (a.0 + b.0, a.1 + b.1));
+    Closure {
+        watertight: boundary == 0 && other == 0 && !mesh.triangles.is_empty(),
+        boundary_edges: boundary,
+    }
+}
+
 /// Bits that hold any number below `n`.
 fn bits_below(n: usize) -> u32 {
     u64::BITS - (n.max(1) as u64 - 1).leading_zeros()
@@ -168,6 +218,24 @@ impl Edges {
         Edges::Tuples(edges)
     }
 
+    /// What the edge held at `i..j` (one undirected edge's directed copies) is.
+    fn kind(&self, i: usize, j: usize) -> EdgeKind {
+        match j - i {
+            1 => EdgeKind::Boundary,
+            2 if self.get(i).2 == self.get(i + 1).2 => EdgeKind::Inconsistent,
+            2 => EdgeKind::Manifold,
+            _ => EdgeKind::NonManifold,
+        }
+    }
+
+    /// The end of the edge that starts at `i`.
+    fn end(&self, i: usize) -> usize {
+        let key = self.get(i).0;
+        (i + 1..self.len())
+            .find(|&j| self.get(j).0 != key)
+            .unwrap_or(self.len())
+    }
+
     fn len(&self) -> usize {
         match self {
             Edges::Packed { values, .. } => values.len(),
@@ -239,19 +307,16 @@ pub fn report(mesh: &Mesh) -> MeshReport {
         for k in i + 1..j {
             tri_sets.union(first.1, edges.get(k).1);
         }
-        match j - i {
-            1 => {
+        match edges.kind(i, j) {
+            EdgeKind::Boundary => {
                 boundary += 1;
                 let (a, b) = ((first.0 >> 32) as u32, first.0 as u32);
                 vert_sets.union(a, b);
                 boundary_vertices.push(a);
             }
-            2 => {
-                if first.2 == edges.get(i + 1).2 {
-                    inconsistent += 1;
-                }
-            }
-            _ => non_manifold += 1,
+            EdgeKind::Inconsistent => inconsistent += 1,
+            EdgeKind::NonManifold => non_manifold += 1,
+            EdgeKind::Manifold => {}
         }
         i = j;
     }
@@ -411,11 +476,7 @@ mod tests {
         let apex = (m.vertices.len() - 1) as u32;
         m.triangles.push([t0[0], t0[1], apex]);
         m.triangles.push([t0[0], t0[0], apex]);
-        let valid: Vec<bool> = m
-            .triangles
-            .iter()
-            .map(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-            .collect();
+        let valid = distinct_indices(&m);
         assert_eq!(duplicate_count(&m, &valid, true), 3);
         assert_eq!(duplicate_count(&m, &valid, false), 3);
         let (packed, tuples) = (
@@ -427,5 +488,35 @@ mod tests {
         assert_eq!(packed.len(), 3 * (m.triangles.len() - 1));
         let all = |e: &Edges| (0..e.len()).map(|i| e.get(i)).collect::<Vec<_>>();
         assert_eq!(all(&packed), all(&tuples));
+    }
+
+    #[test]
+    fn closure_is_the_reports_watertightness_and_open_edges() {
+        let closed = sphere_mesh(DVec3::ZERO, 3.0, 24);
+        let mut open = closed.clone();
+        open.triangles.truncate(open.triangles.len() - 3);
+        let mut flipped = closed.clone();
+        flipped.triangles[7].swap(1, 2);
+        let mut fin = closed.clone();
+        fin.vertices.push(DVec3::new(0.0, 0.0, 9.0));
+        let t = fin.triangles[0];
+        fin.triangles
+            .push([t[0], t[1], (fin.vertices.len() - 1) as u32]);
+        let mut degenerate = closed.clone();
+        degenerate.triangles.push([0, 0, 1]);
+        let empty = Mesh::default();
+        for (k, m) in [closed, open, flipped, fin, degenerate, empty]
+            .iter()
+            .enumerate()
+        {
+            let r = report(m);
+            let c = closure(m);
+            assert_eq!(
+                (c.watertight, c.boundary_edges),
+                (r.watertight, r.boundary_edges),
+                "{k}"
+            );
+            assert_eq!(c.watertight, k == 0 || k == 4, "{k}");
+        }
     }
 }
