@@ -201,7 +201,7 @@ impl Edges {
         };
         let vb = bits_below(mesh.vertices.len());
         let tb = bits_below(mesh.triangles.len());
-        if pack && 2 * vb + tb + 1 <= 64 {
+        if pack && 2 * vb + tb < 64 {
             let values: Vec<AtomicU64> = directed()
                 .map(|(a, b, t, forward)| {
                     let key = (a as u64) << vb | b as u64;
