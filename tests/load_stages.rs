@@ -3,7 +3,8 @@
 //! Each stage's result is checked against what the solid must give; the test is also the
 //! harness for counting instructions per stage:
 //! `STAGE_THREADS=1 valgrind --tool=callgrind <test binary> --test-threads=1`, then
-//! `callgrind_annotate --inclusive=yes` on `load_mesh`, `finish`, `report`, `Bvh::build`
+//! `callgrind_annotate --inclusive=yes` on `load_mesh`, `finish`, `report`, `closure`,
+//! `Bvh::build`
 //! (with one thread the stages run on the test's own thread, so each stage's count is the
 //! inclusive count of its function).
 
@@ -105,6 +106,11 @@ fn stages() {
 
     let report = validate::report(&loaded);
     assert!(report.watertight && report.genus == 0, "{report:?}");
+    let closure = validate::closure(&loaded);
+    assert!(
+        closure.watertight && closure.boundary_edges == 0,
+        "{closure:?}"
+    );
 
     let bvh = Bvh::build(&loaded);
     assert_eq!(bvh.triangle_count(), loaded.triangles.len());
