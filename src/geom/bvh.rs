@@ -206,6 +206,41 @@ fn node_count(n: usize) -> usize {
     total
 }
 
+/// The node counts of the ranges a tree over `n` triangles is split into, by depth: all
+/// ranges at depth `d` hold `m` or `m + 1` triangles (`m` = ⌊n / 2^d⌋), so the build looks
+/// a subtree's size up instead of counting it at every node.
+struct SubtreeSizes(Vec<(usize, [usize; 2])>);
+
+impl SubtreeSizes {
+    fn new(n: usize) -> Self {
+        let mut sizes = vec![n];
+        while *sizes.last().unwrap() >= LEAF_SIZE {
+            sizes.push(sizes.last().unwrap() / 2);
+        }
+        let mut levels = vec![(0, [0, 0]); sizes.len()];
+        for d in (0..sizes.len()).rev() {
+            let m = sizes[d];
+            let count = |size: usize| {
+                if size <= LEAF_SIZE {
+                    1
+                } else {
+                    let below = |s: usize| levels[d + 1].1[s - levels[d + 1].0];
+                    1 + below(size / 2) + below(size - size / 2)
+                }
+            };
+            levels[d] = (m, [count(m), count(m + 1)]);
+        }
+        SubtreeSizes(levels)
+    }
+
+    /// Nodes of a subtree over `size` triangles at depth `depth`.
+    #[inline]
+    fn nodes(&self, depth: usize, size: usize) -> usize {
+        let (m, counts) = self.0[depth];
+        counts[size - m]
+    }
+}
+
 /// Per-triangle box used while building: xy min/max, z min/max.
 #[derive(Clone, Copy)]
 struct TriBox {
@@ -252,6 +287,8 @@ fn tri_box(c: [DVec3; 3]) -> TriBox {
 /// index is `base`). Returns the subtree's box; a leaf's box comes from its corners.
 fn build_range(
     mesh: &Mesh,
+    sizes: &SubtreeSizes,
+    depth: usize,
     order: &[u32],
     offset: usize,
     nodes: &mut [Node],
@@ -266,21 +303,28 @@ fn build_range(
         return b;
     }
     let half = n / 2;
-    let left_count = node_count(half);
+    let left_count = sizes.nodes(depth + 1, half);
     let (root, rest) = nodes.split_at_mut(1);
     let (left_nodes, right_nodes) = rest.split_at_mut(left_count);
     let (lo, hi) = order.split_at(half);
     let right_index = base + 1 + left_count;
+    let left =
+        |nodes: &mut [Node]| build_range(mesh, sizes, depth + 1, lo, offset, nodes, base + 1);
+    let right = |nodes: &mut [Node]| {
+        build_range(
+            mesh,
+            sizes,
+            depth + 1,
+            hi,
+            offset + half,
+            nodes,
+            right_index,
+        )
+    };
     let (bl, br) = if n >= PARALLEL_CUTOFF {
-        rayon::join(
-            || build_range(mesh, lo, offset, left_nodes, base + 1),
-            || build_range(mesh, hi, offset + half, right_nodes, right_index),
-        )
+        rayon::join(|| left(left_nodes), || right(right_nodes))
     } else {
-        (
-            build_range(mesh, lo, offset, left_nodes, base + 1),
-            build_range(mesh, hi, offset + half, right_nodes, right_index),
-        )
+        (left(left_nodes), right(right_nodes))
     };
     let b = bl.union(&br);
     root[0] = b.node(right_index as u32, 0);
@@ -387,7 +431,7 @@ impl Bvh {
             .into_par_iter()
             .map(|_| Node::default())
             .collect();
-        build_range(mesh, &order, 0, &mut nodes, 0);
+        build_range(mesh, &SubtreeSizes::new(n), 0, &order, 0, &mut nodes, 0);
         Bvh { nodes, order }
     }
 
@@ -642,6 +686,17 @@ mod tests {
         }
         for n in (0..3000).chain([65_535, 65_536, 65_537, 1_000_001]) {
             assert_eq!(node_count(n), recursive(n), "{n}");
+        }
+        // Every range the halving meets, at every depth, looked up.
+        fn check(sizes: &SubtreeSizes, depth: usize, n: usize) {
+            assert_eq!(sizes.nodes(depth, n), node_count(n), "{n} at depth {depth}");
+            if n > LEAF_SIZE {
+                check(sizes, depth + 1, n / 2);
+                check(sizes, depth + 1, n - n / 2);
+            }
+        }
+        for n in (1..3000).chain([65_535, 65_537, 1_000_001]) {
+            check(&SubtreeSizes::new(n), 0, n);
         }
     }
 
