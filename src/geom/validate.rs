@@ -107,16 +107,32 @@ pub struct Closure {
 pub fn closure(mesh: &Mesh) -> Closure {
     let valid = distinct_indices(mesh);
     let edges = Edges::sorted(mesh, &valid, true);
-    let starts = (0..edges.len())
+    // A chunk at a time, each taking the edges that start in it (running past its end).
+    let n = edges.len();
+    let (boundary, other) = (0..n.div_ceil(radix::CHUNK))
         .into_par_iter()
-        .filter(|&i| i == 0 || edges.get(i - 1).0 != edges.get(i).0);
-    let (boundary, other) = starts
-        .map(|i| match edges.kind(i, edges.end(i)) {
-            EdgeKind::Manifold => (0, 0),
-            EdgeKind::Boundary => (1, 0),
-            EdgeKind::Inconsistent | EdgeKind::NonManifold => (0, 1),
+        .map(|c| {
+            let end = ((c + 1) * radix::CHUNK).min(n);
+            let mut i = c * radix::CHUNK;
+            if i > 0 {
+                let before = edges.get(i - 1).0;
+                while i < end && edges.get(i).0 == before {
+                    i += 1;
+                }
+            }
+            let mut counts = (0usize, 0usize);
+            while i < end {
+                let j = edges.end(i);
+                match edges.kind(i, j) {
+                    EdgeKind::Manifold => {}
+                    EdgeKind::Boundary => counts.0 += 1,
+                    EdgeKind::Inconsistent | EdgeKind::NonManifold => counts.1 += 1,
+                }
+                i = j;
+            }
+            counts
         })
-        .reduce(|| (0usize, 0usize), |a, b| (a.0 + b.0, a.1 + b.1));
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     Closure {
         watertight: boundary == 0 && other == 0 && !mesh.triangles.is_empty(),
         boundary_edges: boundary,
@@ -505,7 +521,14 @@ mod tests {
         let mut degenerate = closed.clone();
         degenerate.triangles.push([0, 0, 1]);
         let empty = Mesh::default();
-        for (k, m) in [closed, open, flipped, fin, degenerate, empty]
+        // Edges over several chunks, holes and flips scattered across them.
+        let mut big = sphere_mesh(DVec3::ZERO, 3.0, 300);
+        assert!(3 * big.triangles.len() > 2 * radix::CHUNK);
+        for t in (0..big.triangles.len()).step_by(997) {
+            big.triangles[t].swap(0, 1);
+        }
+        big.triangles.retain(|t| t[0] % 1009 != 5);
+        for (k, m) in [closed, open, flipped, fin, degenerate, empty, big]
             .iter()
             .enumerate()
         {
@@ -517,6 +540,7 @@ mod tests {
                 "{k}"
             );
             assert_eq!(c.watertight, k == 0 || k == 4, "{k}");
+            assert!(k != 6 || c.boundary_edges > 100, "{c:?}");
         }
     }
 }
