@@ -999,21 +999,29 @@ mod tests {
     }
 
     #[test]
-    fn build_is_deterministic() {
-        let m = sphere_mesh(DVec3::ZERO, 10.0, 256);
-        let a = Bvh::build(&m);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let b = pool.install(|| Bvh::build(&m));
-        assert_eq!(a.order, b.order);
-        assert_eq!(a.nodes.len(), b.nodes.len());
-        for (x, y) in a.nodes.iter().zip(&b.nodes) {
-            assert_eq!(
-                (x.first, x.count, x.zmax.to_bits()),
-                (y.first, y.count, y.zmax.to_bits())
-            );
+    fn build_is_the_same_for_1_and_2_threads() {
+        // A sphere, and a terrain whose fan bottom puts triangles in several size classes
+        // (more of them than a sort chunk, so the parallel passes meet).
+        let terrain = terrain_with_fan(200);
+        assert!(terrain.triangles.len() > radix::CHUNK);
+        for m in [sphere_mesh(DVec3::ZERO, 10.0, 256), terrain] {
+            let in_pool = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| Bvh::build(&m))
+            };
+            let (a, b) = (in_pool(1), in_pool(2));
+            assert_eq!(a.order, b.order);
+            assert_eq!(a.nodes.len(), b.nodes.len());
+            for (x, y) in a.nodes.iter().zip(&b.nodes) {
+                let bits = |n: &Node| {
+                    let f = [n.min[0], n.min[1], n.max[0], n.max[1], n.zmin, n.zmax];
+                    (n.first, n.count, f.map(f32::to_bits))
+                };
+                assert_eq!(bits(x), bits(y));
+            }
         }
     }
 }
