@@ -14,8 +14,9 @@
 //! Memory: 32 bytes per node plus 4 per triangle; with leaves of up to [`LEAF_SIZE`]
 //! triangles that is about 20 bytes per triangle, less than the mesh itself.
 
-use super::{DVec2, DVec3, Mesh};
+use super::{radix, DVec2, DVec3, Mesh};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Most triangles in a leaf.
 pub const LEAF_SIZE: usize = 4;
@@ -205,6 +206,41 @@ fn node_count(n: usize) -> usize {
     total
 }
 
+/// The node counts of the ranges a tree over `n` triangles is split into, by depth: all
+/// ranges at depth `d` hold `m` or `m + 1` triangles (`m` = ⌊n / 2^d⌋), so the build looks
+/// a subtree's size up instead of counting it at every node.
+struct SubtreeSizes(Vec<(usize, [usize; 2])>);
+
+impl SubtreeSizes {
+    fn new(n: usize) -> Self {
+        let mut sizes = vec![n];
+        while *sizes.last().unwrap() >= LEAF_SIZE {
+            sizes.push(sizes.last().unwrap() / 2);
+        }
+        let mut levels = vec![(0, [0, 0]); sizes.len()];
+        for d in (0..sizes.len()).rev() {
+            let m = sizes[d];
+            let count = |size: usize| {
+                if size <= LEAF_SIZE {
+                    1
+                } else {
+                    let below = |s: usize| levels[d + 1].1[s - levels[d + 1].0];
+                    1 + below(size / 2) + below(size - size / 2)
+                }
+            };
+            levels[d] = (m, [count(m), count(m + 1)]);
+        }
+        SubtreeSizes(levels)
+    }
+
+    /// Nodes of a subtree over `size` triangles at depth `depth`.
+    #[inline]
+    fn nodes(&self, depth: usize, size: usize) -> usize {
+        let (m, counts) = self.0[depth];
+        counts[size - m]
+    }
+}
+
 /// Per-triangle box used while building: xy min/max, z min/max.
 #[derive(Clone, Copy)]
 struct TriBox {
@@ -251,6 +287,8 @@ fn tri_box(c: [DVec3; 3]) -> TriBox {
 /// index is `base`). Returns the subtree's box; a leaf's box comes from its corners.
 fn build_range(
     mesh: &Mesh,
+    sizes: &SubtreeSizes,
+    depth: usize,
     order: &[u32],
     offset: usize,
     nodes: &mut [Node],
@@ -265,21 +303,28 @@ fn build_range(
         return b;
     }
     let half = n / 2;
-    let left_count = node_count(half);
+    let left_count = sizes.nodes(depth + 1, half);
     let (root, rest) = nodes.split_at_mut(1);
     let (left_nodes, right_nodes) = rest.split_at_mut(left_count);
     let (lo, hi) = order.split_at(half);
     let right_index = base + 1 + left_count;
+    let left =
+        |nodes: &mut [Node]| build_range(mesh, sizes, depth + 1, lo, offset, nodes, base + 1);
+    let right = |nodes: &mut [Node]| {
+        build_range(
+            mesh,
+            sizes,
+            depth + 1,
+            hi,
+            offset + half,
+            nodes,
+            right_index,
+        )
+    };
     let (bl, br) = if n >= PARALLEL_CUTOFF {
-        rayon::join(
-            || build_range(mesh, lo, offset, left_nodes, base + 1),
-            || build_range(mesh, hi, offset + half, right_nodes, right_index),
-        )
+        rayon::join(|| left(left_nodes), || right(right_nodes))
     } else {
-        (
-            build_range(mesh, lo, offset, left_nodes, base + 1),
-            build_range(mesh, hi, offset + half, right_nodes, right_index),
-        )
+        (left(left_nodes), right(right_nodes))
     };
     let b = bl.union(&br);
     root[0] = b.node(right_index as u32, 0);
@@ -307,59 +352,34 @@ fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
     (1.0 + ratio.log2().floor()).min((SIZE_CLASSES - 1) as f64) as u8
 }
 
-/// Orders `(key << 32) | index` values by the class of their index first, keeping the
-/// order given within a class (a stable counting sort).
-fn stable_sort_by_class(values: &mut Vec<u64>, classes: &[u8]) {
+/// Sorts `(key << 32) | index` values, given with indices ascending, by the size class of
+/// their index, then by key, ties by index: the class split first (a stable counting
+/// pass), then each class's range radix-sorted on the key, 11 bits a pass. Every pass runs
+/// in parallel and the result is the same for any number of threads.
+fn sort_by_class_then_key(values: Vec<AtomicU64>, classes: &[u8]) -> Vec<AtomicU64> {
+    let mut a = values;
+    let mut b = radix::zeros(a.len());
     let class = |v: u64| classes[v as u32 as usize] as usize;
-    let mut counts = [0usize; SIZE_CLASSES as usize];
-    for &v in values.iter() {
-        counts[class(v)] += 1;
+    if radix::counting_pass(&a, &b, SIZE_CLASSES as usize, class) {
+        std::mem::swap(&mut a, &mut b);
     }
-    if counts[0] == values.len() {
-        return;
+    // The classes' ranges, now in order.
+    let mut totals = [0usize; SIZE_CLASSES as usize];
+    for &c in classes {
+        totals[c as usize] += 1;
     }
-    let mut sum = 0;
-    for c in &mut counts {
-        let k = *c;
-        *c = sum;
-        sum += k;
-    }
-    let mut sorted = vec![0u64; values.len()];
-    for &v in values.iter() {
-        let c = class(v);
-        sorted[counts[c]] = v;
-        counts[c] += 1;
-    }
-    *values = sorted;
-}
-
-/// Sorts `(key << 32) | index` values by key, ties in the order given (a stable radix
-/// sort, 11 bits a pass: the same result as a comparison sort of the whole values when
-/// the indices ascend).
-fn radix_sort_by_key(values: &mut Vec<u64>) {
-    const BITS: u32 = 11;
-    const BUCKETS: usize = 1 << BITS;
-    let mut scratch = vec![0u64; values.len()];
-    for pass in 0..3 {
-        let shift = 32 + pass * BITS;
-        let digit = |v: u64| ((v >> shift) as usize) & (BUCKETS - 1);
-        let mut counts = vec![0usize; BUCKETS];
-        for &v in values.iter() {
-            counts[digit(v)] += 1;
+    let mut start = 0;
+    for total in totals {
+        let range = start..start + total;
+        start += total;
+        if total < 2 {
+            continue;
         }
-        let mut sum = 0;
-        for c in &mut counts {
-            let k = *c;
-            *c = sum;
-            sum += k;
+        if radix::sort_bits(&a[range.clone()], &b[range.clone()], 32, 64) {
+            radix::copy(&b[range.clone()], &a[range]);
         }
-        for &v in values.iter() {
-            let d = digit(v);
-            scratch[counts[d]] = v;
-            counts[d] += 1;
-        }
-        std::mem::swap(values, &mut scratch);
     }
+    a
 }
 
 impl Bvh {
@@ -383,7 +403,7 @@ impl Bvh {
         let scale = 65535.0;
         // (Morton code of the triangle box's XY centre, triangle), sorted by size class,
         // then by code.
-        let (mut keyed, classes): (Vec<u64>, Vec<u8>) = (0..n)
+        let (keyed, classes): (Vec<AtomicU64>, Vec<u8>) = (0..n)
             .into_par_iter()
             .map(|i| {
                 let b = tri_box(mesh.corners(i));
@@ -396,19 +416,22 @@ impl Bvh {
                     (b.max[1] - b.min[1]) / span.y,
                     n,
                 );
-                (
-                    ((spread(qx) | (spread(qy) << 1)) as u64) << 32 | i as u64,
-                    class,
-                )
+                let code = (spread(qx) | (spread(qy) << 1)) as u64;
+                (AtomicU64::new(code << 32 | i as u64), class)
             })
             .unzip();
-        radix_sort_by_key(&mut keyed);
-        stable_sort_by_class(&mut keyed, &classes);
+        let keyed = sort_by_class_then_key(keyed, &classes);
         drop(classes);
-        let order: Vec<u32> = keyed.par_iter().map(|&k| k as u32).collect();
+        let order: Vec<u32> = keyed
+            .par_iter()
+            .map(|k| k.load(Ordering::Relaxed) as u32)
+            .collect();
         drop(keyed);
-        let mut nodes = vec![Node::default(); node_count(n)];
-        build_range(mesh, &order, 0, &mut nodes, 0);
+        let mut nodes: Vec<Node> = (0..node_count(n))
+            .into_par_iter()
+            .map(|_| Node::default())
+            .collect();
+        build_range(mesh, &SubtreeSizes::new(n), 0, &order, 0, &mut nodes, 0);
         Bvh { nodes, order }
     }
 
@@ -664,28 +687,72 @@ mod tests {
         for n in (0..3000).chain([65_535, 65_536, 65_537, 1_000_001]) {
             assert_eq!(node_count(n), recursive(n), "{n}");
         }
+        // Every range the halving meets, at every depth, looked up.
+        fn check(sizes: &SubtreeSizes, depth: usize, n: usize) {
+            assert_eq!(sizes.nodes(depth, n), node_count(n), "{n} at depth {depth}");
+            if n > LEAF_SIZE {
+                check(sizes, depth + 1, n / 2);
+                check(sizes, depth + 1, n - n / 2);
+            }
+        }
+        for n in (1..3000).chain([65_535, 65_537, 1_000_001]) {
+            check(&SubtreeSizes::new(n), 0, n);
+        }
     }
 
     #[test]
-    fn radix_sort_is_the_comparison_sort_of_key_then_index() {
+    fn radix_sort_is_the_comparison_sort_of_class_key_then_index_for_1_and_2_threads() {
         let mut s = 99u64;
-        let mut keys = Vec::new();
-        for i in 0..50_000u64 {
+        let mut next = || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
+            s
+        };
+        // More values than several sort chunks, so chunks meet in every bucket.
+        let n = 3 * radix::CHUNK + 1234;
+        let mut keys = Vec::new();
+        for i in 0..n as u64 {
+            let r = next();
             // Few distinct keys (ties) in half of them, any 32-bit key in the rest.
             let key = if i % 2 == 0 {
-                (s >> 60) as u32
+                (r >> 60) as u32
             } else {
-                (s >> 32) as u32
+                (r >> 32) as u32
             };
             keys.push((key as u64) << 32 | i);
         }
-        let mut want = keys.clone();
-        want.sort_unstable();
-        radix_sort_by_key(&mut keys);
-        assert_eq!(keys, want);
+        let one_class = vec![0u8; n];
+        // Mostly class 0, a few in each higher class (one class with a single value).
+        let mut classes: Vec<u8> = (0..n)
+            .map(|_| {
+                let r = next() >> 40;
+                if r % 10 < 8 {
+                    0
+                } else {
+                    (r % (SIZE_CLASSES as u64 - 2)) as u8 + 2
+                }
+            })
+            .collect();
+        classes[777] = 1;
+        for classes in [one_class, classes] {
+            let mut want = keys.clone();
+            want.sort_unstable_by_key(|&v| (classes[v as u32 as usize], v));
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got: Vec<u64> = pool.install(|| {
+                    let values = keys.iter().map(|&v| AtomicU64::new(v)).collect();
+                    sort_by_class_then_key(values, &classes)
+                        .into_iter()
+                        .map(AtomicU64::into_inner)
+                        .collect()
+                });
+                assert_eq!(got, want, "{threads} threads");
+            }
+        }
     }
 
     #[test]
@@ -932,21 +999,29 @@ mod tests {
     }
 
     #[test]
-    fn build_is_deterministic() {
-        let m = sphere_mesh(DVec3::ZERO, 10.0, 256);
-        let a = Bvh::build(&m);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let b = pool.install(|| Bvh::build(&m));
-        assert_eq!(a.order, b.order);
-        assert_eq!(a.nodes.len(), b.nodes.len());
-        for (x, y) in a.nodes.iter().zip(&b.nodes) {
-            assert_eq!(
-                (x.first, x.count, x.zmax.to_bits()),
-                (y.first, y.count, y.zmax.to_bits())
-            );
+    fn build_is_the_same_for_1_and_2_threads() {
+        // A sphere, and a terrain whose fan bottom puts triangles in several size classes
+        // (more of them than a sort chunk, so the parallel passes meet).
+        let terrain = terrain_with_fan(200);
+        assert!(terrain.triangles.len() > radix::CHUNK);
+        for m in [sphere_mesh(DVec3::ZERO, 10.0, 256), terrain] {
+            let in_pool = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| Bvh::build(&m))
+            };
+            let (a, b) = (in_pool(1), in_pool(2));
+            assert_eq!(a.order, b.order);
+            assert_eq!(a.nodes.len(), b.nodes.len());
+            for (x, y) in a.nodes.iter().zip(&b.nodes) {
+                let bits = |n: &Node| {
+                    let f = [n.min[0], n.min[1], n.max[0], n.max[1], n.zmin, n.zmax];
+                    (n.first, n.count, f.map(f32::to_bits))
+                };
+                assert_eq!(bits(x), bits(y));
+            }
         }
     }
 }

@@ -46,10 +46,25 @@ fn mix(mut x: u64) -> u64 {
     x ^ (x >> 33)
 }
 
-/// The hash of a cell key.
+/// The hash of a cell key: the coordinates weighted by distinct odd constants (so no
+/// pattern of a regular grid cancels out), then mixed once.
 #[inline]
 fn cell_hash(k: [i64; 3]) -> u64 {
-    mix(mix(mix(k[0] as u64) ^ k[1] as u64) ^ k[2] as u64)
+    mix((k[0] as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ (k[1] as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+        ^ (k[2] as u64).wrapping_mul(0x1656_67b1_9e37_79f9))
+}
+
+/// `x.floor() as i64` (saturating at the `i64` range, 0 for NaN) without a call to
+/// `floor`, which the baseline x86-64 target has no instruction for.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// The cell geometry for one tolerance.
@@ -80,7 +95,7 @@ impl Cells {
     #[inline]
     fn key(&self, p: DVec3) -> [i64; 3] {
         let q = p * self.inv_cell;
-        [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
+        [floor_i64(q.x), floor_i64(q.y), floor_i64(q.z)]
     }
 
     #[inline]
@@ -96,20 +111,23 @@ impl Cells {
         }
         let q = p * self.inv_cell;
         let mut step = [0i64; 3];
+        // The axes along which `p` is within reach of its cell's side.
+        let mut axes = 0u8;
         for a in 0..3 {
             let f = q[a] - key[a] as f64;
             // Slack for the rounding of q (a few units in its last place).
             let reach = 1.0 + 1e-6 + CELL_TOLERANCES * q[a].abs() * f64::EPSILON * 4.0;
             if f * CELL_TOLERANCES <= reach {
                 step[a] = -1;
+                axes |= 1 << a;
             } else if (1.0 - f) * CELL_TOLERANCES <= reach {
                 step[a] = 1;
+                axes |= 1 << a;
             }
         }
-        for mask in 1u8..8 {
-            if (0..3).any(|a| mask & (1 << a) != 0 && step[a] == 0) {
-                continue;
-            }
+        // Every non-empty subset of those axes: a face, edge or corner neighbour.
+        let mut mask = axes;
+        while mask != 0 {
             let mut k = key;
             for a in 0..3 {
                 if mask & (1 << a) != 0 {
@@ -119,6 +137,7 @@ impl Cells {
                 }
             }
             f(k);
+            mask = (mask - 1) & axes;
         }
     }
 }
@@ -182,7 +201,10 @@ impl Grid {
         if self.nodes.len() < need {
             let grown = need.max(self.nodes.len() + self.nodes.len() / 2);
             self.nodes.reserve_exact(grown - self.nodes.len());
-            self.nodes.resize_with(grown, Node::default);
+            // Filled in parallel: the pool is the weld's largest array.
+            let more = grown - self.nodes.len();
+            self.nodes
+                .par_extend((0..more).into_par_iter().map(|_| Node::default()));
         }
         // At most 80 % of the slots in use keeps probing short and always ends.
         let cells = *self.occupied.get_mut() + more;
@@ -193,7 +215,10 @@ impl Grid {
 
     fn rehash(&mut self, len: usize) {
         let old = std::mem::take(&mut self.slots);
-        self.slots = (0..len).map(|_| AtomicU64::new(EMPTY_SLOT)).collect();
+        self.slots = (0..len)
+            .into_par_iter()
+            .map(|_| AtomicU64::new(EMPTY_SLOT))
+            .collect();
         let mask = len - 1;
         for s in old.into_iter().map(AtomicU64::into_inner) {
             if s == EMPTY_SLOT {
@@ -501,7 +526,7 @@ impl ParallelWelder {
             .enumerate()
             .for_each(|(r, &o)| map[o as u32 as usize].store(r as u32, Ordering::Relaxed));
         let crowded = crowded_ranks(&grid, &order);
-        let mut joins: Vec<u32> = (0..order.len() as u32).collect();
+        let mut joins: Vec<u32> = (0..order.len() as u32).into_par_iter().collect();
         for &r in &crowded {
             let mut best = NONE;
             grid.for_each_near(grid.nodes[node_of(r) as usize].point(), |m| {
@@ -521,21 +546,11 @@ impl ParallelWelder {
                 .filter(|&r| joins[r] == r as u32)
                 .map(|r| grid.nodes[node_of(r) as usize].point()),
         );
-        // Rank → vertex: vertices numbered in rank order, each joined point after the
-        // point it joined.
-        let mut count = 0u32;
-        for r in 0..joins.len() {
-            joins[r] = if joins[r] == r as u32 {
-                count += 1;
-                count - 1
-            } else {
-                joins[joins[r] as usize]
-            };
-        }
+        number_vertices(&mut joins, &crowded);
         order
             .par_iter()
-            .enumerate()
-            .for_each(|(r, &o)| map[o as u32 as usize].store(joins[r], Ordering::Relaxed));
+            .zip(&joins)
+            .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
             for v in t {
@@ -543,6 +558,53 @@ impl ParallelWelder {
             }
         });
         Mesh::new(vertices, triangles)
+    }
+}
+
+/// Points numbered per parallel chunk when turning ranks into vertices.
+const NUMBER_CHUNK: usize = 1 << 16;
+
+/// Turns `joins` (by rank: the rank itself for a point that stays a vertex, else the
+/// earlier rank of the vertex it joined, one that stays; only `crowded` ranks join) into
+/// rank → vertex, in place. Vertices are numbered in rank order: a point that stays is
+/// numbered by how many stay before it, counted a chunk at a time in parallel.
+fn number_vertices(joins: &mut [u32], crowded: &[usize]) {
+    let stays = |c: usize, k: usize, j: u32| j as usize == c * NUMBER_CHUNK + k;
+    let joined: Vec<usize> = crowded
+        .iter()
+        .copied()
+        .filter(|&r| joins[r] as usize != r)
+        .collect();
+    let mut before: Vec<u32> = joins
+        .par_chunks(NUMBER_CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let n = chunk.iter().enumerate().filter(|&(k, &j)| stays(c, k, j));
+            n.count() as u32
+        })
+        .collect();
+    let mut sum = 0;
+    for b in &mut before {
+        let k = *b;
+        *b = sum;
+        sum += k;
+    }
+    // Each entry is read before it is written, and only those that stay are written, so a
+    // joined point still holds the rank it joined.
+    joins
+        .par_chunks_mut(NUMBER_CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| {
+            let mut next = before[c];
+            for (k, j) in chunk.iter_mut().enumerate() {
+                if stays(c, k, *j) {
+                    *j = next;
+                    next += 1;
+                }
+            }
+        });
+    for r in joined {
+        joins[r] = joins[joins[r] as usize];
     }
 }
 
@@ -765,6 +827,61 @@ mod tests {
                     assert_eq!(got, expected, "case {k}, {threads} threads, batch {batch}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn floor_i64_is_floor_then_a_saturating_cast() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.0 - f64::EPSILON,
+            1.0 - f64::EPSILON / 2.0,
+            (1u64 << 53) as f64,
+            -((1u64 << 53) as f64) - 2.0,
+            9.2e18,
+            -9.2e18,
+            i64::MIN as f64,
+            1e30,
+            -1e30,
+            f64::MAX,
+            f64::MIN,
+            f64::NAN,
+        ];
+        let mut rnd = rng(9);
+        xs.extend((0..10_000).map(|_| (rnd() - 0.5) * 1e7));
+        for x in xs {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+
+    #[test]
+    fn joined_points_are_numbered_alike_across_numbering_chunks_for_1_and_2_threads() {
+        // About 180k distinct corners, most joined to others: ranks span several
+        // numbering chunks, and joins reach back across chunk borders.
+        let tol = 1e-3;
+        let soup = clustered_soup(5, 60_000, tol, 2.0);
+        let expected = sequential(&soup, tol);
+        assert!(
+            expected.vertices.len() > NUMBER_CHUNK,
+            "{}",
+            expected.vertices.len()
+        );
+        assert!(
+            expected.vertices.len() < 150_000,
+            "{}",
+            expected.vertices.len()
+        );
+        for threads in [1, 2] {
+            assert_eq!(
+                parallel_in(threads, &soup, tol, soup.len()),
+                expected,
+                "{threads}"
+            );
         }
     }
 
