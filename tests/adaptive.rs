@@ -456,3 +456,28 @@ fn the_meter_reads_the_stock_and_changes_nothing_it_cuts() {
     let below_40: usize = cert.histogram_10deg.iter().take(4).sum();
     assert!(100 * below_40 >= 99 * measured_moves, "{cert:?}");
 }
+
+/// The bench pocket (`benches/cam25d.rs`, `large_pocket_adaptive`) at half size: 100 × 75
+/// with R8 corners round three islands, 10 % step-over, one level. Everything the tool
+/// reaches is cut (nothing reported), from one helix (the pocket is one connected
+/// region), and the path stays over the stock. Also the case to count the planner's
+/// instructions on.
+#[test]
+fn adaptive_clearing_of_the_half_size_bench_pocket_reaches_everything_from_one_helix() {
+    let stock = block(-2.5, -2.5, 102.5, 77.5);
+    let params = "region = { rectangle = [0.0, 0.0, 100.0, 75.0], corner_radius = 8.0, \
+                  island_circles = [[25.0, 25.0, 6.0], [70.0, 45.0, 10.0]], \
+                  islands = [[[45.0, 10.0], [60.0, 10.0], [60.0, 25.0], [45.0, 25.0]]] }\n\
+                  depth = 2.0\nstepover = 0.6";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    // A helix of several turns is several arcs about one centre.
+    let mut centres: Vec<DVec2> = helices(&out.section.moves).iter().map(|h| h.0).collect();
+    centres.dedup_by(|a, b| a.distance(*b) < 1e-9);
+    assert_eq!(centres.len(), 1, "{centres:?}");
+    let b = stock.bounds();
+    for m in &out.section.moves {
+        let p = m.target().unwrap();
+        assert!(p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y, "{m:?}");
+    }
+}
