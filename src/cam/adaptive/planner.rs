@@ -301,19 +301,37 @@ impl<'a> Planner<'a> {
     /// uncut cusp as cut), the distance is taken exactly to the segments at the cell's
     /// nodes' nearest points.
     fn material(&self, q: DVec2) -> bool {
+        self.reading(q).0
+    }
+
+    /// [`Planner::material`] at `q`, and a radius round `q` within which no point meets
+    /// material (0 when the reading does not bound it).
+    ///
+    /// Where the bilinear distance f reads below R − √2 h (so that `material` answers
+    /// from it alone), no point within (R − √2 h − f) / √2 meets material: within the
+    /// cells whose nodes are all finite, f is √2-Lipschitz (its node values are true
+    /// distances, so each cell's edge differences are at most h, and |∂x f| + |∂y f| ≤ 2
+    /// bounds the slope by √2); and a straight line from q cannot reach a cell with an
+    /// infinite node first, since where it would (within √2 h of a node farther than
+    /// R + 2 h) the interpolation reads at least R + 2 h − 2√2 h > R − √2 h.
+    #[inline]
+    fn reading(&self, q: DVec2) -> (bool, f64) {
         if !(q.x >= self.stock.min.x
             && q.y >= self.stock.min.y
             && q.x <= self.stock.max.x
             && q.y <= self.stock.max.y)
         {
-            return false;
+            return (false, 0.0);
         }
         let r = self.s.r;
+        let band = std::f64::consts::SQRT_2 * self.grid.h;
         let d = self.grid.sample(&self.cut, q, f64::INFINITY);
-        if (d - r).abs() > std::f64::consts::SQRT_2 * self.grid.h {
-            return d > r;
+        if (d - r).abs() > band {
+            // The f32 node values' rounding, far below the bound's own slack.
+            let reach = (r - band - d) * std::f64::consts::FRAC_1_SQRT_2 - 1e-6 * r;
+            return (d > r, reach.max(0.0));
         }
-        self.exact_cut_distance(q).unwrap_or(d) > r
+        (self.exact_cut_distance(q).unwrap_or(d) > r, 0.0)
     }
 
     /// Distance from `q` to the cut path's segments at the nearest points of the nodes
@@ -436,8 +454,17 @@ impl<'a> Planner<'a> {
         let (mut lo, mut hi) = (0.0, 0.0);
         let mut open: Option<usize> = None;
         let mut flags = [false; RING];
+        // Samples a reading's clear radius covers are cleared without asking (arc
+        // length bounds the chord).
+        let arc = r * (2.0 * FRAC_PI_2 / RING as f64);
+        let mut skip = 0;
         for (j, &u) in self.ring.iter().enumerate() {
-            let m = self.material(c + r * (d * u.x + left * u.y));
+            if skip > 0 {
+                skip -= 1;
+                continue;
+            }
+            let (m, reach) = self.reading(c + r * (d * u.x + left * u.y));
+            skip = (reach / arc) as usize;
             flags[j] = m;
             match (m, open) {
                 (true, None) => open = Some(j),
