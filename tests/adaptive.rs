@@ -471,7 +471,14 @@ fn adaptive_clearing_of_the_half_size_bench_pocket_reaches_everything_from_one_h
                   depth = 2.0\nstepover = 0.6";
     let out = run("adaptive", &stock, params);
     assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
-    let fp: f64 = out.section.moves.iter().filter_map(|m| m.target()).enumerate().map(|(i, t)| (i % 7 + 1) as f64 * (t.x + 3.0 * t.y)).sum();
+    let fp: f64 = out
+        .section
+        .moves
+        .iter()
+        .filter_map(|m| m.target())
+        .enumerate()
+        .map(|(i, t)| (i % 7 + 1) as f64 * (t.x + 3.0 * t.y))
+        .sum();
     eprintln!("FINGERPRINT {} {fp:.9}", out.section.moves.len());
     // A helix of several turns is several arcs about one centre.
     let mut centres: Vec<DVec2> = helices(&out.section.moves).iter().map(|h| h.0).collect();
@@ -480,6 +487,9 @@ fn adaptive_clearing_of_the_half_size_bench_pocket_reaches_everything_from_one_h
     let b = stock.bounds();
     for m in &out.section.moves {
         let p = m.target().unwrap();
-        assert!(p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y, "{m:?}");
+        assert!(
+            p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y,
+            "{m:?}"
+        );
     }
 }

@@ -592,31 +592,64 @@ impl<'a> Planner<'a> {
         self.within_target(c, dn).then_some(dn)
     }
 
-    /// The most material-ward allowed heading from `c` within ± `span` of `d`.
-    fn best_turn(&self, c: DVec2, d: DVec2, span: f64) -> Option<DVec2> {
-        let mut lo = None;
-        for f in [-1.0, -0.5, 0.0, 0.5] {
-            if let Some(t) = self.try_turn(c, d, f * span) {
-                lo = Some((f * span, t));
-                break;
-            }
-        }
-        let (mut a_lo, mut best) = lo?;
-        if let Some(t) = self.try_turn(c, d, span) {
-            return Some(t);
-        }
-        let mut a_hi = span;
-        for _ in 0..9 {
-            let m = 0.5 * (a_lo + a_hi);
-            match self.try_turn(c, d, m) {
-                Some(t) => {
-                    a_lo = m;
-                    best = t;
+    /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
+    /// heading: a turn allowed with one not allowed at most `span` / 512 beyond it (or
+    /// `span` itself). `guess` (the turn of the step before: the boundary moves little
+    /// from step to step) is tried first and the bracket grown from it fourfold; with
+    /// none, the bracket is found at fixed fractions of the span.
+    fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
+        let tol = span / 512.0;
+        let try_at = |a: f64| self.try_turn(c, d, a).map(|t| (a, t));
+        let (mut lo, mut a_hi) = match guess {
+            Some(g) => {
+                let g = g.clamp(-span, span);
+                let mut delta = 2.0 * tol;
+                match try_at(g) {
+                    Some(mut lo) => loop {
+                        if lo.0 >= span {
+                            return Some(lo);
+                        }
+                        let a = (lo.0 + delta).min(span);
+                        match try_at(a) {
+                            Some(t) => lo = t,
+                            None => break (lo, a),
+                        }
+                        delta *= 4.0;
+                    },
+                    None => {
+                        let mut hi = g;
+                        loop {
+                            if hi <= -span {
+                                return None;
+                            }
+                            let a = (hi - delta).max(-span);
+                            if let Some(t) = try_at(a) {
+                                break (t, hi);
+                            }
+                            hi = a;
+                            delta *= 4.0;
+                        }
+                    }
                 }
+            }
+            None => {
+                let lo = [-1.0, -0.5, 0.0, 0.5]
+                    .into_iter()
+                    .find_map(|f| try_at(f * span))?;
+                if let Some(t) = try_at(span) {
+                    return Some(t);
+                }
+                (lo, span)
+            }
+        };
+        while a_hi - lo.0 > tol {
+            let m = 0.5 * (lo.0 + a_hi);
+            match try_at(m) {
+                Some(t) => lo = t,
                 None => a_hi = m,
             }
         }
-        Some(best)
+        Some(lo)
     }
 
     /// True when node `k` holds material still to cut that a centre in the domain
@@ -667,11 +700,13 @@ impl<'a> Planner<'a> {
         let mut air = 0.0;
         let mut engaged = false;
         let mut span = FRAC_PI_2;
+        let mut turn = None;
         while *budget > 0 {
             *budget -= 1;
-            let Some(dn) = self.best_turn(c, d, span) else {
+            let Some((alpha, dn)) = self.best_turn(c, d, span, turn) else {
                 break;
             };
+            turn = Some(alpha);
             span = 50f64.to_radians();
             let p = c + self.step * dn;
             let cleared = self.push_point(p);
