@@ -1052,6 +1052,47 @@ mod tests {
     }
 
     #[test]
+    fn no_point_within_a_readings_clear_radius_meets_material() {
+        // Three passes side by side (creases between them), a restart, and untouched
+        // stock round them: every point within the clear radius of a reading, on a dense
+        // pattern of directions and distances, must read cleared, and some radii must be
+        // large enough to skip ring samples.
+        let domain = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
+        let stock = Aabb2::new(DVec2::splat(-5.0), DVec2::new(35.0, 25.0));
+        let mut p = Planner::new(settings(40.0), &domain, stock).unwrap();
+        for (k, y) in [6.0, 8.4, 10.8].into_iter().enumerate() {
+            p.start_at(DVec2::new(4.0, y));
+            for i in 1..60 {
+                let t = i as f64 * 0.3;
+                p.push_point(DVec2::new(4.0 + t, y + 0.4 * (0.5 * t + k as f64).sin()));
+            }
+        }
+        p.start_at(DVec2::new(22.0, 4.0));
+        p.push_point(DVec2::new(26.0, 9.0));
+        let (mut checked, mut wide) = (0, 0);
+        for k in 0..2000 {
+            let q = DVec2::new(0.5 + (k % 50) as f64 * 0.61, 0.3 + (k / 50) as f64 * 0.53);
+            let (m, reach) = p.reading(q);
+            assert_eq!(m, p.material(q));
+            if reach <= 0.0 {
+                continue;
+            }
+            assert!(!m, "{q}");
+            if reach > 2.0 * p.s.r * FRAC_PI_2 / RING as f64 {
+                wide += 1;
+            }
+            for a in 0..24 {
+                for f in [0.25, 0.5, 0.75, 0.999] {
+                    let o = q + f * reach * DVec2::from_angle(a as f64 * 0.2618);
+                    assert!(!p.material(o), "{o} within {reach} of {q}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 10_000 && wide > 100, "{checked} {wide}");
+    }
+
+    #[test]
     fn narrowed_stamping_records_the_distance_to_the_whole_path() {
         // A path that turns both ways, doubles back and restarts: every node within
         // reach of it must hold its exact distance, every other node none.
