@@ -38,6 +38,7 @@
 
 use crate::geom::region::Region;
 use crate::geom::{Aabb2, DVec2};
+use std::cell::RefCell;
 use std::f64::consts::FRAC_PI_2;
 
 /// Material thinner than this fraction of R beside the cut path counts as cleared.
@@ -66,6 +67,34 @@ const RETRIES: usize = 3;
 
 /// Samples of the front half circle.
 const RING: usize = 60;
+
+/// A disc where no point meets material. It stays so: the cut path only grows, so the
+/// distances to it only fall.
+#[derive(Debug, Clone, Copy)]
+struct Clear {
+    at: DVec2,
+    /// Squared radius; negative for none.
+    r2: f64,
+}
+
+impl Clear {
+    const NONE: Clear = Clear {
+        at: DVec2::ZERO,
+        r2: -1.0,
+    };
+
+    #[inline]
+    fn holds(&self, q: DVec2) -> bool {
+        q.distance_squared(self.at) <= self.r2
+    }
+}
+
+/// The poses a step tries: where the step ends, and at its start heading the new way.
+#[derive(Debug, Clone, Copy)]
+enum Pose {
+    End = 0,
+    Start = 1,
+}
 
 /// Nodes of the grid: origin, spacing and size.
 #[derive(Debug, Clone, Copy)]
@@ -203,6 +232,10 @@ pub struct Planner<'a> {
     deep: Vec<f64>,
     /// Unit offsets of the front half circle in the frame (forward, left).
     ring: Vec<DVec2>,
+    /// Per kind of pose and ring sample, the last clear disc that covered the sample:
+    /// the poses a step tries lie close together, and so do the steps, so a sample
+    /// inside it needs no reading (speed only: every disc is clear for good).
+    clear: [RefCell<[Clear; RING]>; 2],
     target: f64,
 }
 
@@ -253,6 +286,10 @@ impl<'a> Planner<'a> {
             last_stamped: None,
             deep: vec![f64::NAN; grid.nx.div_ceil(4) * grid.ny.div_ceil(4)],
             ring,
+            clear: [
+                RefCell::new([Clear::NONE; RING]),
+                RefCell::new([Clear::NONE; RING]),
+            ],
             target: s.target_deg,
         };
         p.sdf = p.signed_distance();
@@ -428,8 +465,10 @@ impl<'a> Planner<'a> {
     /// settle it. Each refined change lies between its two samples, so a run of material
     /// samples bounds its arc within a sample each side; the samples stop as soon as the
     /// runs seen already exceed the target, and only where the bounds straddle the target
-    /// are the changes refined.
-    fn within_target(&self, c: DVec2, d: DVec2) -> bool {
+    /// are the changes refined. A sample inside a clear disc (see [`Planner::reading`])
+    /// is cleared without a reading: the disc of this pose's last reading, or the one that
+    /// covered the same sample when a pose of kind `pose` was asked before.
+    fn within_target(&self, c: DVec2, d: DVec2, pose: Pose) -> bool {
         let r = self.s.r;
         let left = d.perp();
         let dth = 180.0 / RING as f64;
@@ -454,17 +493,31 @@ impl<'a> Planner<'a> {
         let (mut lo, mut hi) = (0.0, 0.0);
         let mut open: Option<usize> = None;
         let mut flags = [false; RING];
-        // Samples a reading's clear radius covers are cleared without asking (arc
-        // length bounds the chord).
-        let arc = r * (2.0 * FRAC_PI_2 / RING as f64);
-        let mut skip = 0;
+        // Samples inside a clear disc, this pose's last or the one that covered the
+        // sample in a pose of this kind before, are cleared without a reading.
+        let mut memo = self.clear[pose as usize].borrow_mut();
+        let mut cur = Clear::NONE;
         for (j, &u) in self.ring.iter().enumerate() {
-            if skip > 0 {
-                skip -= 1;
-                continue;
-            }
-            let (m, reach) = self.reading(c + r * (d * u.x + left * u.y));
-            skip = (reach / arc) as usize;
+            let q = c + r * (d * u.x + left * u.y);
+            let m = if cur.holds(q) {
+                memo[j] = cur;
+                false
+            } else if memo[j].holds(q) {
+                cur = memo[j];
+                false
+            } else {
+                let (m, reach) = self.reading(q);
+                cur = if reach > 0.0 {
+                    Clear {
+                        at: q,
+                        r2: reach * reach,
+                    }
+                } else {
+                    Clear::NONE
+                };
+                memo[j] = cur;
+                m
+            };
             flags[j] = m;
             match (m, open) {
                 (true, None) => open = Some(j),
@@ -585,11 +638,11 @@ impl<'a> Planner<'a> {
         let side = if self.s.climb { -1.0 } else { 1.0 };
         let dn = d.rotate(DVec2::from_angle(side * alpha));
         let p = c + self.step * dn;
-        if !self.inside(p) || !self.within_target(p, dn) {
+        if !self.inside(p) || !self.within_target(p, dn, Pose::End) {
             return None;
         }
         // The sweep starts at c already heading the new way.
-        self.within_target(c, dn).then_some(dn)
+        self.within_target(c, dn, Pose::Start).then_some(dn)
     }
 
     /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
@@ -684,7 +737,7 @@ impl<'a> Planner<'a> {
         let n = (a.distance(b) / self.step).ceil().max(1.0) as usize;
         (0..=n).all(|i| {
             let p = a.lerp(b, i as f64 / n as f64);
-            self.inside(p) && self.within_target(p, d)
+            self.inside(p) && self.within_target(p, d, Pose::End)
         })
     }
 
@@ -845,7 +898,7 @@ impl<'a> Planner<'a> {
                     None => entered(self, p),
                     Some(a) => {
                         let d = (p - a).normalize_or_zero();
-                        self.within_target(a, d) && self.within_target(p, d)
+                        self.within_target(a, d, Pose::Start) && self.within_target(p, d, Pose::End)
                     }
                 };
                 match (ok, run.is_empty()) {
@@ -1044,7 +1097,11 @@ mod tests {
                 let c = DVec2::new(1.0 + (k % 20) as f64 * 1.4, 2.0 + (k / 20) as f64 * 0.8);
                 let d = DVec2::from_angle(k as f64 * 0.7);
                 let exact = p.engagement(c, d) <= target;
-                assert_eq!(p.within_target(c, d), exact, "{c} {d} at {target}°");
+                assert_eq!(
+                    p.within_target(c, d, Pose::End),
+                    exact,
+                    "{c} {d} at {target}°"
+                );
                 seen[exact as usize] += 1;
             }
         }
