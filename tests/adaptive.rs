@@ -493,3 +493,23 @@ fn adaptive_clearing_of_the_half_size_bench_pocket_reaches_everything_from_one_h
         );
     }
 }
+
+/// The pieces of a face are fitted on the thread pool: the section is the same move for
+/// move on one thread and on two.
+#[test]
+fn adaptive_clearing_is_the_same_on_one_thread_and_on_two() {
+    let stock = block(-2.0, -2.0, 50.0, 34.0);
+    let params =
+        "region = { rectangle = [0.0, 0.0, 48.0, 32.0], island_circles = [[14.0, 16.0, 5.0]] }\n\
+                  depth = 2.0\nstepover = 0.6";
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run("adaptive", &stock, params).section.moves)
+    };
+    let one = on(1);
+    assert!(one.len() > 100, "{}", one.len());
+    assert_eq!(one, on(2));
+}

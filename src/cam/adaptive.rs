@@ -55,6 +55,7 @@ use crate::geom::region::{Contour, Region, Segment};
 use crate::geom::{Aabb2, DVec2, DVec3};
 use crate::toolpath::{ArcDir, Section};
 use planner::{Piece, Planner, Settings};
+use rayon::prelude::*;
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -347,17 +348,15 @@ fn plan_face(
     };
     let planned = planner.plan();
     report.uncut.extend(planned.uncut);
-    let mut steps = Vec::new();
-    for piece in planned.pieces {
-        match piece {
-            Piece::Helix { center, .. } => steps.push(Step::Helix { center }),
-            Piece::Path(pl) => {
-                if let Some(pass) = fitted(&pl, arc_fit) {
-                    steps.push(Step::Cut(pass));
-                }
-            }
-        }
-    }
+    // The pieces are fitted apart (in order, whatever the thread count).
+    let steps: Vec<Step> = planned
+        .pieces
+        .into_par_iter()
+        .filter_map(|piece| match piece {
+            Piece::Helix { center, .. } => Some(Step::Helix { center }),
+            Piece::Path(pl) => fitted(&pl, arc_fit).map(Step::Cut),
+        })
+        .collect();
     let domain = domain
         .loops()
         .iter()
