@@ -118,8 +118,9 @@ impl Grid {
         if !(q.x >= 0.0 && q.y >= 0.0) {
             return outside;
         }
-        // Truncation is the floor here (non-negative), without a libm call.
-        let (i, j) = (q.x as usize, q.y as usize);
+        // Truncation is the floor here (non-negative), without a libm call; through i32,
+        // whose conversion is one instruction (beyond it saturates, off the grid).
+        let (i, j) = (q.x as i32 as usize, q.y as i32 as usize);
         if i + 1 >= self.nx || j + 1 >= self.ny {
             return outside;
         }
@@ -141,7 +142,7 @@ impl Grid {
         if !(q.x >= 0.0 && q.y >= 0.0) {
             return None;
         }
-        let (i, j) = (q.x as usize, q.y as usize);
+        let (i, j) = (q.x as i32 as usize, q.y as i32 as usize);
         if i + 1 >= self.nx || j + 1 >= self.ny {
             return None;
         }
