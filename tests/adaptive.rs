@@ -274,6 +274,8 @@ fn adaptive_clearing_round_two_islands_never_cuts_into_them_and_leaves_only_the_
                   islands = [[[28.0, 11.0], [36.0, 11.0], [36.0, 21.0], [28.0, 21.0]]] }\n\
                   depth = 1.0\nmax_engagement_deg = 60.0";
     let out = run("adaptive", &stock, params);
+    let (cert, outside) = certify(&out, &stock, 0.05, 60.0);
+    eprintln!("ISLANDS {outside} over {}", cert.over_limit.len());
     let islands = Region::circle(DVec2::new(14.0, 16.0), 5.0).union(&Region::rectangle(
         DVec2::new(28.0, 11.0),
         DVec2::new(36.0, 21.0),

@@ -667,7 +667,7 @@ impl<'a> Planner<'a> {
     /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
     /// heading: a turn allowed with one not allowed at most `span` / 512 beyond it (or
     /// `span` itself). `guess` (the turn of the step before: the boundary moves little
-    /// from step to step) is tried first and the bracket grown from it fourfold; with
+    /// from step to step) is tried first and the bracket grown from it by doubling from 8/512 of the span; with
     /// none, the bracket is found at fixed fractions of the span.
     fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
         let tol = span / 512.0;
@@ -675,7 +675,7 @@ impl<'a> Planner<'a> {
         let (mut lo, mut a_hi) = match guess {
             Some(g) => {
                 let g = g.clamp(-span, span);
-                let mut delta = 2.0 * tol;
+                let mut delta = 8.0 * tol;
                 match try_at(g) {
                     Some(mut lo) => loop {
                         if lo.0 >= span {
@@ -686,7 +686,7 @@ impl<'a> Planner<'a> {
                             Some(t) => lo = t,
                             None => break (lo, a),
                         }
-                        delta *= 4.0;
+                        delta *= 2.0;
                     },
                     None => {
                         let mut hi = g;
@@ -699,7 +699,7 @@ impl<'a> Planner<'a> {
                                 break (t, hi);
                             }
                             hi = a;
-                            delta *= 4.0;
+                            delta *= 2.0;
                         }
                     }
                 }
