@@ -275,7 +275,10 @@ fn adaptive_clearing_round_two_islands_never_cuts_into_them_and_leaves_only_the_
                   depth = 1.0\nmax_engagement_deg = 60.0";
     let out = run("adaptive", &stock, params);
     let (cert, outside) = certify(&out, &stock, 0.05, 60.0);
-    eprintln!("ISLANDS {outside} over {}", cert.over_limit.len());
+    eprintln!(
+        "two islands: {outside}° outside the entry, {} moves over 60°",
+        cert.over_limit.len()
+    );
     let islands = Region::circle(DVec2::new(14.0, 16.0), 5.0).union(&Region::rectangle(
         DVec2::new(28.0, 11.0),
         DVec2::new(36.0, 21.0),
@@ -473,15 +476,6 @@ fn adaptive_clearing_of_the_half_size_bench_pocket_reaches_everything_from_one_h
                   depth = 2.0\nstepover = 0.6";
     let out = run("adaptive", &stock, params);
     assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
-    let fp: f64 = out
-        .section
-        .moves
-        .iter()
-        .filter_map(|m| m.target())
-        .enumerate()
-        .map(|(i, t)| (i % 7 + 1) as f64 * (t.x + 3.0 * t.y))
-        .sum();
-    eprintln!("FINGERPRINT {} {fp:.9}", out.section.moves.len());
     // A helix of several turns is several arcs about one centre.
     let mut centres: Vec<DVec2> = helices(&out.section.moves).iter().map(|h| h.0).collect();
     centres.dedup_by(|a, b| a.distance(*b) < 1e-9);

@@ -35,7 +35,7 @@
 //! part (no gouge; left only the square corners, and in a neck narrower than the opening
 //! the cusps its fillets leave), and the walls are finished by the wall runs at the end
 //! of each face ([`planner`]). Not yet: beside islands 9 mm apart the simulator reads up
-//! to 74° where the planner held 59°; a region running past the stock's edge leaves a
+//! to 64.8° where the planner held 59°; a region running past the stock's edge leaves a
 //! strip the fronts do not reach (it is reported); planning is still too slow for the
 //! issue's 2 s on the 200 × 150 bench pocket.
 //!
