@@ -162,13 +162,6 @@ impl Grid {
 
 /// Distance from `p` to the segment `a`–`b` and the parameter of the nearest point.
 fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
-    let (d2, t) = segment_distance_squared(p, a, b);
-    (d2.sqrt(), t)
-}
-
-/// [`segment_distance`] squared (its square root is `segment_distance`'s, bit for bit).
-#[inline]
-fn segment_distance_squared(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
     let ab = b - a;
     let l2 = ab.length_squared();
     let t = if l2 > 0.0 {
@@ -176,7 +169,7 @@ fn segment_distance_squared(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
     } else {
         0.0
     };
-    (p.distance_squared(a + ab * t), t)
+    (p.distance(a + ab * t), t)
 }
 
 /// What the planner is asked for.
@@ -393,29 +386,18 @@ impl<'a> Planner<'a> {
         if hi - lo <= CREASE_SPAN {
             return None;
         }
-        // Each point and segment once (nodes share nearest points, and neighbouring
-        // points a segment), compared squared: the square root is monotone, so the
-        // least root is the root of the least square.
         let mut best = f64::INFINITY;
-        let mut segs = [u32::MAX; 8];
-        let mut n = 0;
-        for (k, &i) in near.iter().enumerate() {
-            if near[..k].contains(&i) {
-                continue;
+        for i in near {
+            let i = i as usize;
+            best = best.min(q.distance(self.pts[i]));
+            if self.joined[i] {
+                best = best.min(segment_distance(q, self.pts[i - 1], self.pts[i]).0);
             }
-            best = best.min(q.distance_squared(self.pts[i as usize]));
-            for e in [i, i + 1] {
-                if self.joined.get(e as usize) == Some(&true) && !segs[..n].contains(&e) {
-                    segs[n] = e;
-                    n += 1;
-                }
+            if self.joined.get(i + 1) == Some(&true) {
+                best = best.min(segment_distance(q, self.pts[i], self.pts[i + 1]).0);
             }
         }
-        for &e in &segs[..n] {
-            let e = e as usize;
-            best = best.min(segment_distance_squared(q, self.pts[e - 1], self.pts[e]).0);
-        }
-        Some(best.sqrt())
+        Some(best)
     }
 
     /// The engagement (degrees) of the pose at `c` heading `d` (unit); the planner
