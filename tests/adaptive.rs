@@ -274,6 +274,11 @@ fn adaptive_clearing_round_two_islands_never_cuts_into_them_and_leaves_only_the_
                   islands = [[[28.0, 11.0], [36.0, 11.0], [36.0, 21.0], [28.0, 21.0]]] }\n\
                   depth = 1.0\nmax_engagement_deg = 60.0";
     let out = run("adaptive", &stock, params);
+    let (cert, outside) = certify(&out, &stock, 0.05, 60.0);
+    eprintln!(
+        "two islands: {outside}° outside the entry, {} moves over 60°",
+        cert.over_limit.len()
+    );
     let islands = Region::circle(DVec2::new(14.0, 16.0), 5.0).union(&Region::rectangle(
         DVec2::new(28.0, 11.0),
         DVec2::new(36.0, 21.0),
@@ -483,4 +488,52 @@ fn adaptive_clearing_past_the_stock_enters_from_the_open_sides_without_a_helix()
         "{} mm³ removed of 576",
         sim.removed_volume()
     );
+}
+
+/// The bench pocket (`benches/cam25d.rs`, `large_pocket_adaptive`) at half size: 100 × 75
+/// with R8 corners round three islands, 10 % step-over, one level. Everything the tool
+/// reaches is cut (nothing reported), from one helix (the pocket is one connected
+/// region), and the path stays over the stock. Also the case to count the planner's
+/// instructions on.
+#[test]
+fn adaptive_clearing_of_the_half_size_bench_pocket_reaches_everything_from_one_helix() {
+    let stock = block(-2.5, -2.5, 102.5, 77.5);
+    let params = "region = { rectangle = [0.0, 0.0, 100.0, 75.0], corner_radius = 8.0, \
+                  island_circles = [[25.0, 25.0, 6.0], [70.0, 45.0, 10.0]], \
+                  islands = [[[45.0, 10.0], [60.0, 10.0], [60.0, 25.0], [45.0, 25.0]]] }\n\
+                  depth = 2.0\nstepover = 0.6";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    // A helix of several turns is several arcs about one centre.
+    let mut centres: Vec<DVec2> = helices(&out.section.moves).iter().map(|h| h.0).collect();
+    centres.dedup_by(|a, b| a.distance(*b) < 1e-9);
+    assert_eq!(centres.len(), 1, "{centres:?}");
+    let b = stock.bounds();
+    for m in &out.section.moves {
+        let p = m.target().unwrap();
+        assert!(
+            p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y,
+            "{m:?}"
+        );
+    }
+}
+
+/// The pieces of a face are fitted on the thread pool: the section is the same move for
+/// move on one thread and on two.
+#[test]
+fn adaptive_clearing_is_the_same_on_one_thread_and_on_two() {
+    let stock = block(-2.0, -2.0, 50.0, 34.0);
+    let params =
+        "region = { rectangle = [0.0, 0.0, 48.0, 32.0], island_circles = [[14.0, 16.0, 5.0]] }\n\
+                  depth = 2.0\nstepover = 0.6";
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run("adaptive", &stock, params).section.moves)
+    };
+    let one = on(1);
+    assert!(one.len() > 100, "{}", one.len());
+    assert_eq!(one, on(2));
 }

@@ -35,7 +35,7 @@
 //! part (no gouge; left only the square corners, and in a neck narrower than the opening
 //! the cusps its fillets leave), and the walls are finished by the wall runs at the end
 //! of each face ([`planner`]). Not yet: beside islands 9 mm apart the simulator reads up
-//! to 74° where the planner held 59°; a region running past the stock's edge leaves a
+//! to 64.8° where the planner held 59°; a region running past the stock's edge leaves a
 //! strip the fronts do not reach (it is reported); planning is still too slow for the
 //! issue's 2 s on the 200 × 150 bench pocket.
 //!
@@ -55,6 +55,7 @@ use crate::geom::region::{Contour, Region, Segment};
 use crate::geom::{Aabb2, DVec2, DVec3};
 use crate::toolpath::{ArcDir, Section};
 use planner::{Piece, Planner, Settings};
+use rayon::prelude::*;
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -456,17 +457,15 @@ fn plan_face(
     let planned = planner.plan();
     report.uncut.extend(planned.uncut);
     let swept = planned.swept;
-    let mut steps = Vec::new();
-    for piece in planned.pieces {
-        match piece {
-            Piece::Helix { center, .. } => steps.push(Step::Helix { center }),
-            Piece::Path(pl) => {
-                if let Some(pass) = fitted(&pl, arc_fit) {
-                    steps.push(Step::Cut(pass));
-                }
-            }
-        }
-    }
+    // The pieces are fitted apart (in order, whatever the thread count).
+    let steps: Vec<Step> = planned
+        .pieces
+        .into_par_iter()
+        .filter_map(|piece| match piece {
+            Piece::Helix { center, .. } => Some(Step::Helix { center }),
+            Piece::Path(pl) => fitted(&pl, arc_fit).map(Step::Cut),
+        })
+        .collect();
     let domain = domain
         .loops()
         .iter()

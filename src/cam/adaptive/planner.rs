@@ -41,6 +41,7 @@
 
 use crate::geom::region::Region;
 use crate::geom::{Aabb2, DVec2};
+use std::cell::RefCell;
 use std::f64::consts::FRAC_PI_2;
 
 /// Material thinner than this fraction of R beside the cut path counts as cleared.
@@ -70,6 +71,34 @@ const RETRIES: usize = 3;
 /// Samples of the front half circle.
 const RING: usize = 60;
 
+/// A disc where no point meets material. It stays so: the cut path only grows, so the
+/// distances to it only fall.
+#[derive(Debug, Clone, Copy)]
+struct Clear {
+    at: DVec2,
+    /// Squared radius; negative for none.
+    r2: f64,
+}
+
+impl Clear {
+    const NONE: Clear = Clear {
+        at: DVec2::ZERO,
+        r2: -1.0,
+    };
+
+    #[inline]
+    fn holds(&self, q: DVec2) -> bool {
+        q.distance_squared(self.at) <= self.r2
+    }
+}
+
+/// The poses a step tries: where the step ends, and at its start heading the new way.
+#[derive(Debug, Clone, Copy)]
+enum Pose {
+    End = 0,
+    Start = 1,
+}
+
 /// Nodes of the grid: origin, spacing and size.
 #[derive(Debug, Clone, Copy)]
 struct Grid {
@@ -92,8 +121,9 @@ impl Grid {
         if !(q.x >= 0.0 && q.y >= 0.0) {
             return outside;
         }
-        // Truncation is the floor here (non-negative), without a libm call.
-        let (i, j) = (q.x as usize, q.y as usize);
+        // Truncation is the floor here (non-negative), without a libm call; through i32,
+        // whose conversion is one instruction (beyond it saturates, off the grid).
+        let (i, j) = (q.x as i32 as usize, q.y as i32 as usize);
         if i + 1 >= self.nx || j + 1 >= self.ny {
             return outside;
         }
@@ -115,7 +145,7 @@ impl Grid {
         if !(q.x >= 0.0 && q.y >= 0.0) {
             return None;
         }
-        let (i, j) = (q.x as usize, q.y as usize);
+        let (i, j) = (q.x as i32 as usize, q.y as i32 as usize);
         if i + 1 >= self.nx || j + 1 >= self.ny {
             return None;
         }
@@ -231,6 +261,10 @@ pub struct Planner<'a> {
     deep: Vec<f64>,
     /// Unit offsets of the front half circle in the frame (forward, left).
     ring: Vec<DVec2>,
+    /// Per kind of pose and ring sample, the last clear disc that covered the sample:
+    /// the poses a step tries lie close together, and so do the steps, so a sample
+    /// inside it needs no reading (speed only: every disc is clear for good).
+    clear: [RefCell<[Clear; RING]>; 2],
     target: f64,
 }
 
@@ -281,6 +315,10 @@ impl<'a> Planner<'a> {
             last_stamped: None,
             deep: vec![f64::NAN; grid.nx.div_ceil(4) * grid.ny.div_ceil(4)],
             ring,
+            clear: [
+                RefCell::new([Clear::NONE; RING]),
+                RefCell::new([Clear::NONE; RING]),
+            ],
             target: s.target_deg,
         };
         p.sdf = p.signed_distance();
@@ -329,19 +367,37 @@ impl<'a> Planner<'a> {
     /// uncut cusp as cut), the distance is taken exactly to the segments at the cell's
     /// nodes' nearest points.
     fn material(&self, q: DVec2) -> bool {
+        self.reading(q).0
+    }
+
+    /// [`Planner::material`] at `q`, and a radius round `q` within which no point meets
+    /// material (0 when the reading does not bound it).
+    ///
+    /// Where the bilinear distance f reads below R − √2 h (so that `material` answers
+    /// from it alone), no point within (R − √2 h − f) / √2 meets material: within the
+    /// cells whose nodes are all finite, f is √2-Lipschitz (its node values are true
+    /// distances, so each cell's edge differences are at most h, and |∂x f| + |∂y f| ≤ 2
+    /// bounds the slope by √2); and a straight line from q cannot reach a cell with an
+    /// infinite node first, since where it would (within √2 h of a node farther than
+    /// R + 2 h) the interpolation reads at least R + 2 h − 2√2 h > R − √2 h.
+    #[inline]
+    fn reading(&self, q: DVec2) -> (bool, f64) {
         if !(q.x >= self.stock.min.x
             && q.y >= self.stock.min.y
             && q.x <= self.stock.max.x
             && q.y <= self.stock.max.y)
         {
-            return false;
+            return (false, 0.0);
         }
         let r = self.s.r;
+        let band = std::f64::consts::SQRT_2 * self.grid.h;
         let d = self.grid.sample(&self.cut, q, f64::INFINITY);
-        if (d - r).abs() > std::f64::consts::SQRT_2 * self.grid.h {
-            return d > r;
+        if (d - r).abs() > band {
+            // The f32 node values' rounding, far below the bound's own slack.
+            let reach = (r - band - d) * std::f64::consts::FRAC_1_SQRT_2 - 1e-6 * r;
+            return (d > r, reach.max(0.0));
         }
-        self.exact_cut_distance(q).unwrap_or(d) > r
+        (self.exact_cut_distance(q).unwrap_or(d) > r, 0.0)
     }
 
     /// Distance from `q` to the cut path's segments at the nearest points of the nodes
@@ -438,8 +494,10 @@ impl<'a> Planner<'a> {
     /// settle it. Each refined change lies between its two samples, so a run of material
     /// samples bounds its arc within a sample each side; the samples stop as soon as the
     /// runs seen already exceed the target, and only where the bounds straddle the target
-    /// are the changes refined.
-    fn within_target(&self, c: DVec2, d: DVec2) -> bool {
+    /// are the changes refined. A sample inside a clear disc (see [`Planner::reading`])
+    /// is cleared without a reading: the disc of this pose's last reading, or the one that
+    /// covered the same sample when a pose of kind `pose` was asked before.
+    fn within_target(&self, c: DVec2, d: DVec2, pose: Pose) -> bool {
         let r = self.s.r;
         let left = d.perp();
         let dth = 180.0 / RING as f64;
@@ -464,8 +522,31 @@ impl<'a> Planner<'a> {
         let (mut lo, mut hi) = (0.0, 0.0);
         let mut open: Option<usize> = None;
         let mut flags = [false; RING];
+        // Samples inside a clear disc, this pose's last or the one that covered the
+        // sample in a pose of this kind before, are cleared without a reading.
+        let mut memo = self.clear[pose as usize].borrow_mut();
+        let mut cur = Clear::NONE;
         for (j, &u) in self.ring.iter().enumerate() {
-            let m = self.material(c + r * (d * u.x + left * u.y));
+            let q = c + r * (d * u.x + left * u.y);
+            let m = if cur.holds(q) {
+                memo[j] = cur;
+                false
+            } else if memo[j].holds(q) {
+                cur = memo[j];
+                false
+            } else {
+                let (m, reach) = self.reading(q);
+                cur = if reach > 0.0 {
+                    Clear {
+                        at: q,
+                        r2: reach * reach,
+                    }
+                } else {
+                    Clear::NONE
+                };
+                memo[j] = cur;
+                m
+            };
             flags[j] = m;
             match (m, open) {
                 (true, None) => open = Some(j),
@@ -586,38 +667,71 @@ impl<'a> Planner<'a> {
         let side = if self.s.climb { -1.0 } else { 1.0 };
         let dn = d.rotate(DVec2::from_angle(side * alpha));
         let p = c + self.step * dn;
-        if !self.inside(p) || !self.within_target(p, dn) {
+        if !self.inside(p) || !self.within_target(p, dn, Pose::End) {
             return None;
         }
         // The sweep starts at c already heading the new way.
-        self.within_target(c, dn).then_some(dn)
+        self.within_target(c, dn, Pose::Start).then_some(dn)
     }
 
-    /// The most material-ward allowed heading from `c` within ± `span` of `d`.
-    fn best_turn(&self, c: DVec2, d: DVec2, span: f64) -> Option<DVec2> {
-        let mut lo = None;
-        for f in [-1.0, -0.5, 0.0, 0.5] {
-            if let Some(t) = self.try_turn(c, d, f * span) {
-                lo = Some((f * span, t));
-                break;
-            }
-        }
-        let (mut a_lo, mut best) = lo?;
-        if let Some(t) = self.try_turn(c, d, span) {
-            return Some(t);
-        }
-        let mut a_hi = span;
-        for _ in 0..9 {
-            let m = 0.5 * (a_lo + a_hi);
-            match self.try_turn(c, d, m) {
-                Some(t) => {
-                    a_lo = m;
-                    best = t;
+    /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
+    /// heading: a turn allowed with one not allowed at most `span` / 512 beyond it (or
+    /// `span` itself). `guess` (the turn of the step before: the boundary moves little
+    /// from step to step) is tried first and the bracket grown from it by doubling from
+    /// 8/512 of the span; with none, the bracket is found at fixed fractions of the span.
+    fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
+        let tol = span / 512.0;
+        let try_at = |a: f64| self.try_turn(c, d, a).map(|t| (a, t));
+        let (mut lo, mut a_hi) = match guess {
+            Some(g) => {
+                let g = g.clamp(-span, span);
+                let mut delta = 8.0 * tol;
+                match try_at(g) {
+                    Some(mut lo) => loop {
+                        if lo.0 >= span {
+                            return Some(lo);
+                        }
+                        let a = (lo.0 + delta).min(span);
+                        match try_at(a) {
+                            Some(t) => lo = t,
+                            None => break (lo, a),
+                        }
+                        delta *= 2.0;
+                    },
+                    None => {
+                        let mut hi = g;
+                        loop {
+                            if hi <= -span {
+                                return None;
+                            }
+                            let a = (hi - delta).max(-span);
+                            if let Some(t) = try_at(a) {
+                                break (t, hi);
+                            }
+                            hi = a;
+                            delta *= 2.0;
+                        }
+                    }
                 }
+            }
+            None => {
+                let lo = [-1.0, -0.5, 0.0, 0.5]
+                    .into_iter()
+                    .find_map(|f| try_at(f * span))?;
+                if let Some(t) = try_at(span) {
+                    return Some(t);
+                }
+                (lo, span)
+            }
+        };
+        while a_hi - lo.0 > tol {
+            let m = 0.5 * (lo.0 + a_hi);
+            match try_at(m) {
+                Some(t) => lo = t,
                 None => a_hi = m,
             }
         }
-        Some(best)
+        Some(lo)
     }
 
     /// True when node `k` holds material still to cut that a centre in the domain
@@ -680,7 +794,7 @@ impl<'a> Planner<'a> {
         let most = (4.0 * self.s.r / self.step).ceil() as usize;
         for _ in 0..most {
             let q = c + self.step * u;
-            if !self.inside(q) || !self.within_target(q, u) {
+            if !self.inside(q) || !self.within_target(q, u, Pose::End) {
                 break;
             }
             self.push_point(q);
@@ -709,7 +823,7 @@ impl<'a> Planner<'a> {
         let n = (a.distance(b) / self.step).ceil().max(1.0) as usize;
         (0..=n).all(|i| {
             let p = a.lerp(b, i as f64 / n as f64);
-            self.inside(p) && self.within_target(p, d)
+            self.inside(p) && self.within_target(p, d, Pose::End)
         })
     }
 
@@ -726,11 +840,13 @@ impl<'a> Planner<'a> {
         let mut air_turn = 0.0;
         let mut engaged = false;
         let mut span = FRAC_PI_2;
+        let mut turn = None;
         while *budget > 0 {
             *budget -= 1;
-            let Some(dn) = self.best_turn(c, d, span) else {
+            let Some((alpha, dn)) = self.best_turn(c, d, span, turn) else {
                 break;
             };
+            turn = Some(alpha);
             span = 50f64.to_radians();
             let p = c + self.step * dn;
             let cleared = self.push_point(p);
@@ -872,7 +988,7 @@ impl<'a> Planner<'a> {
                     None => entered(self, p),
                     Some(a) => {
                         let d = (p - a).normalize_or_zero();
-                        self.within_target(a, d) && self.within_target(p, d)
+                        self.within_target(a, d, Pose::Start) && self.within_target(p, d, Pose::End)
                     }
                 };
                 match (ok, run.is_empty()) {
@@ -1097,11 +1213,56 @@ mod tests {
                 let c = DVec2::new(1.0 + (k % 20) as f64 * 1.4, 2.0 + (k / 20) as f64 * 0.8);
                 let d = DVec2::from_angle(k as f64 * 0.7);
                 let exact = p.engagement(c, d) <= target;
-                assert_eq!(p.within_target(c, d), exact, "{c} {d} at {target}°");
+                assert_eq!(
+                    p.within_target(c, d, Pose::End),
+                    exact,
+                    "{c} {d} at {target}°"
+                );
                 seen[exact as usize] += 1;
             }
         }
         assert!(seen[0] > 100 && seen[1] > 100, "{seen:?}");
+    }
+
+    #[test]
+    fn no_point_within_a_readings_clear_radius_meets_material() {
+        // Three passes side by side (creases between them), a restart, and untouched
+        // stock round them: every point within the clear radius of a reading, on a dense
+        // pattern of directions and distances, must read cleared, and some radii must be
+        // large enough to skip ring samples.
+        let domain = Region::rectangle(DVec2::ZERO, DVec2::new(30.0, 20.0));
+        let stock = Aabb2::new(DVec2::splat(-5.0), DVec2::new(35.0, 25.0));
+        let mut p = Planner::new(settings(40.0), &domain, stock).unwrap();
+        for (k, y) in [6.0, 8.4, 10.8].into_iter().enumerate() {
+            p.start_at(DVec2::new(4.0, y));
+            for i in 1..60 {
+                let t = i as f64 * 0.3;
+                p.push_point(DVec2::new(4.0 + t, y + 0.4 * (0.5 * t + k as f64).sin()));
+            }
+        }
+        p.start_at(DVec2::new(22.0, 4.0));
+        p.push_point(DVec2::new(26.0, 9.0));
+        let (mut checked, mut wide) = (0, 0);
+        for k in 0..2000 {
+            let q = DVec2::new(0.5 + (k % 50) as f64 * 0.61, 0.3 + (k / 50) as f64 * 0.53);
+            let (m, reach) = p.reading(q);
+            assert_eq!(m, p.material(q));
+            if reach <= 0.0 {
+                continue;
+            }
+            assert!(!m, "{q}");
+            if reach > 2.0 * p.s.r * FRAC_PI_2 / RING as f64 {
+                wide += 1;
+            }
+            for a in 0..24 {
+                for f in [0.25, 0.5, 0.75, 0.999] {
+                    let o = q + f * reach * DVec2::from_angle(a as f64 * 0.2618);
+                    assert!(!p.material(o), "{o} within {reach} of {q}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 10_000 && wide > 100, "{checked} {wide}");
     }
 
     #[test]
