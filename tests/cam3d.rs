@@ -380,25 +380,28 @@ fn stock_to_leave_grows_the_cutter_exactly() {
     assert!((z - 6.0).abs() < 1e-9, "{z}");
 }
 
-/// The example's model is exactly what the generator writes (set SWARF_REGENERATE=1 to
-/// rewrite it).
-#[test]
-fn example_hemisphere_stl_is_generated() {
-    let mesh = example_hemisphere(192);
+/// The example model `examples/NAME` is exactly what the generator writes for `mesh`
+/// (set SWARF_REGENERATE=1 to rewrite it), and loads back closed.
+fn assert_example_is_generated(name: &str, mesh: &swarf::geom::Mesh) {
     let mut bytes = Vec::new();
-    swarf::geom::stl::write_binary(&mesh, &mut bytes).unwrap();
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/hemisphere.stl");
+    swarf::geom::stl::write_binary(mesh, &mut bytes).unwrap();
+    let path = example_dir().join(name);
     if std::env::var_os("SWARF_REGENERATE").is_some() {
         std::fs::write(&path, &bytes).unwrap();
     }
-    let stored = std::fs::read(&path).expect("examples/hemisphere.stl");
+    let stored = std::fs::read(&path).unwrap_or_else(|e| panic!("examples/{name}: {e}"));
     assert!(
         stored == bytes,
-        "examples/hemisphere.stl differs from the generator's output"
+        "examples/{name} differs from the generator's output"
     );
     let loaded = swarf::geom::load_mesh(&path, 1.0).unwrap();
     assert_eq!(loaded.triangles.len(), mesh.triangles.len());
     assert!(swarf::geom::validate::report(&loaded).watertight);
+}
+
+#[test]
+fn example_hemisphere_stl_is_generated() {
+    assert_example_is_generated("hemisphere.stl", &example_hemisphere(192));
 }
 
 fn example_dir() -> std::path::PathBuf {
@@ -732,19 +735,5 @@ fn surface_command_writes_the_grid() {
 
 #[test]
 fn example_terrain_stl_is_generated() {
-    let mesh = swarf::geom::generate::example_terrain();
-    let mut bytes = Vec::new();
-    swarf::geom::stl::write_binary(&mesh, &mut bytes).unwrap();
-    let path = example_dir().join("terrain.stl");
-    if std::env::var_os("SWARF_REGENERATE").is_some() {
-        std::fs::write(&path, &bytes).unwrap();
-    }
-    let stored = std::fs::read(&path).expect("examples/terrain.stl");
-    assert!(
-        stored == bytes,
-        "examples/terrain.stl differs from the generator's output"
-    );
-    let loaded = swarf::geom::load_mesh(&path, 1.0).unwrap();
-    assert_eq!(loaded.triangles.len(), mesh.triangles.len());
-    assert!(swarf::geom::validate::report(&loaded).watertight);
+    assert_example_is_generated("terrain.stl", &swarf::geom::generate::example_terrain());
 }

@@ -40,10 +40,12 @@ fn rough(dir_name: &str, pattern: &str, keys: &str) -> (Job, JobOutput) {
     (job, out)
 }
 
-/// The program simulated at 0.05 mm against the part, with the engagement certificate.
-fn simulate(job: &Job, out: &JobOutput) -> Outcome {
+/// The program simulated at `resolution` against the part, with the engagement
+/// certificate when `engagement`.
+fn simulate(job: &Job, out: &JobOutput, resolution: f64, engagement: bool) -> Outcome {
     let cfg = SimConfig {
-        resolution: 0.05,
+        resolution,
+        measure_engagement: engagement,
         ..Default::default()
     };
     run_program(
@@ -85,7 +87,7 @@ fn adaptive_zlevel_enters_every_level_from_the_open_sides_and_holds_its_limit() 
     let section = &out.toolpath.sections[0];
     assert_eq!(section.engagement_limit_deg, Some(60.0));
     assert_eq!(helix_arcs(&section.moves), 0, "a helix was bored");
-    let o = simulate(&job, &out);
+    let o = simulate(&job, &out, 0.05, true);
     assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
     let c = &o.report.engagement[0];
     eprintln!(
@@ -106,7 +108,7 @@ fn adaptive_zlevel_enters_every_level_from_the_open_sides_and_holds_its_limit() 
     // The contour pattern of the same roughing: the same terraces, so adaptive leaves
     // no more than it (within 1 % of the stock removed), and it slots its entries.
     let (cjob, cout) = rough("c", "contour", "");
-    let co = simulate(&cjob, &cout);
+    let co = simulate(&cjob, &cout, 0.05, true);
     assert_eq!(co.report.gouges.count, 0);
     eprintln!(
         "contour zlevel: {:.2}° max, remaining {:.1} against adaptive {:.1} mm³",
@@ -177,23 +179,7 @@ fn the_terrain_example_roughs_rests_finishes_and_pencils_without_a_gouge() {
         out.reports[1].rest.is_some(),
         "rest roughing reports its rest"
     );
-    let cfg = SimConfig {
-        resolution: 0.25,
-        measure_engagement: false,
-        ..Default::default()
-    };
-    let o = run_program(
-        "terrain",
-        &out.toolpath,
-        &SimTools::library(&job.tools),
-        &job.stock,
-        None,
-        job.model.as_ref(),
-        &cfg,
-        &VerifyConfig::default(),
-        &Progress::none(),
-    )
-    .unwrap();
+    let o = simulate(&job, &out, 0.25, false);
     assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
     assert!(
         o.report.rapid_collisions.is_empty(),
