@@ -9,62 +9,18 @@
 //! inclusive count of its function).
 
 use swarf::geom::bvh::Bvh;
+use swarf::geom::generate::terrain_solid;
 use swarf::geom::{stl, validate, DVec3, Mesh};
 
-/// The closed solid under a height field on an `n` × `n` grid of 0.1 mm, corners rounded to
-/// `f32`, as an indexed mesh built directly (no weld): top vertices first (row by row),
-/// then the floor ring, then the bottom centre. Walls and a bottom fan close it.
+/// The closed solid under a height field on an `n` × `n` grid of 0.1 mm
+/// ([`terrain_solid`]: top vertices first, row by row, then the floor ring, then the
+/// bottom centre), corners rounded to `f32` as an STL holds them.
 fn grid_solid(n: usize) -> Mesh {
-    let h = 0.1;
-    let round = |p: DVec3| p.as_vec3().as_dvec3();
-    let mut vertices = Vec::new();
-    for j in 0..=n {
-        for i in 0..=n {
-            let (x, y) = (i as f64 * h, j as f64 * h);
-            vertices.push(round(DVec3::new(
-                x,
-                y,
-                10.0 + 5.0 * (x * 0.07).sin() * (y * 0.05).cos() + 0.3 * (x * 1.3 + y * 0.7).sin(),
-            )));
-        }
-    }
-    let top = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-    let mut triangles = Vec::new();
-    for j in 0..n {
-        for i in 0..n {
-            let (a, b, c, d) = (top(i, j), top(i + 1, j), top(i + 1, j + 1), top(i, j + 1));
-            triangles.push([a, b, c]);
-            triangles.push([a, c, d]);
-        }
-    }
-    let ring: Vec<(usize, usize)> = (0..n)
-        .map(|i| (i, 0))
-        .chain((0..n).map(|j| (n, j)))
-        .chain((1..=n).rev().map(|i| (i, n)))
-        .chain((1..=n).rev().map(|j| (0, j)))
-        .collect();
-    let floor0 = vertices.len() as u32;
-    for &(i, j) in &ring {
-        let p = vertices[top(i, j) as usize];
-        vertices.push(DVec3::new(p.x, p.y, 0.0));
-    }
-    let centre = vertices.len() as u32;
-    vertices.push(round(DVec3::new(
-        n as f64 * h / 2.0,
-        n as f64 * h / 2.0,
-        0.0,
-    )));
-    let m = ring.len();
-    for k in 0..m {
-        let (i0, j0) = ring[k];
-        let (i1, j1) = ring[(k + 1) % m];
-        let (t0, t1) = (top(i0, j0), top(i1, j1));
-        let (f0, f1) = (floor0 + k as u32, floor0 + ((k + 1) % m) as u32);
-        triangles.push([f0, f1, t1]);
-        triangles.push([f0, t1, t0]);
-        triangles.push([centre, f1, f0]);
-    }
-    Mesh::new(vertices, triangles)
+    let m = terrain_solid(n, n, 0.1, |x, y| {
+        10.0 + 5.0 * (x * 0.07).sin() * (y * 0.05).cos() + 0.3 * (x * 1.3 + y * 0.7).sin()
+    });
+    let round = |p: &DVec3| p.as_vec3().as_dvec3();
+    Mesh::new(m.vertices.iter().map(round).collect(), m.triangles)
 }
 
 /// Runs `f` in a pool of `STAGE_THREADS` threads (2 if unset) that includes this thread.
