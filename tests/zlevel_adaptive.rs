@@ -187,3 +187,27 @@ fn the_terrain_example_roughs_rests_finishes_and_pencils_without_a_gouge() {
         o.report.rapid_collisions
     );
 }
+
+/// Contour z-level beside a part that meets the stock's edge (the terrain, no margin),
+/// with a 3 mm tool and 0.5 mm to leave: the strip outside the stock was once exactly as
+/// wide as the tool, its tool-centre domain had no width, and its offsets came out as a
+/// loop through the part (2.26 mm deep). Simulated against the part: no gouge.
+#[test]
+fn contour_zlevel_beside_a_part_at_the_stock_edge_never_gouges() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let text = concat!(
+        "model = \"terrain.stl\"\nmachine = \"grbl-3018\"\n[origin]\nx = \"min\"\ny = \"min\"\nz = \"top\"\n",
+        "[stock]\nmargin = [0.0, 0.0, 1.0]\n[[tool]]\nnumber = 2\nkind = \"flat\"\ndiameter = 3.0\n",
+        "flute_length = 12.0\nfeed = 700.0\nplunge_feed = 200.0\nstepdown = 1.5\nstepover = 1.2\n",
+        "[[operation]]\nkind = \"zlevel\"\ntool = 2\nstock_to_leave = 0.5\nbottom = -7.0\n"
+    );
+    let job = Job::parse(text, &dir.join("contour-terrain.toml")).unwrap();
+    let out = job.run(&Progress::none()).unwrap();
+    let o = simulate(&job, &out, 0.25, false);
+    assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
+    assert!(
+        o.report.rapid_collisions.is_empty(),
+        "{:?}",
+        o.report.rapid_collisions
+    );
+}

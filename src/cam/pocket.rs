@@ -43,6 +43,7 @@ use crate::geom::slice::SliceIndex;
 use crate::geom::DVec2;
 use crate::toolpath::Section;
 use serde::Deserialize;
+use std::collections::HashMap;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -526,7 +527,7 @@ pub fn clear_level(
             domain: &guard_domain,
             step: 0.5 * r,
         };
-        let passes = face_passes(&domain, z, c);
+        let passes = kept_off_the_walls(face_passes(&domain, z, c), &face, r, c, report);
         cutmap.clear();
         let mut first = true;
         let mut left: Vec<Pass> = passes;
@@ -571,6 +572,85 @@ pub fn clear_level(
             first = false;
         }
         cur = link.position().map_or(cur, |p| p.truncate());
+    }
+}
+
+/// The passes whose every point keeps the tool inside `face` (a radius and the stock to
+/// leave from its boundary, within a hundredth of a millimetre). The offsets of a face
+/// about as wide as the tool are ill-conditioned and have come out as loops through the
+/// part; a pass that strays is dropped and said, never cut. A pass is continuous and
+/// sampled at a quarter radius, so one that starts inside and never comes near the
+/// boundary stays inside.
+fn kept_off_the_walls(
+    passes: Vec<Pass>,
+    face: &Region,
+    r: f64,
+    c: &Clearing,
+    report: &mut OperationReport,
+) -> Vec<Pass> {
+    let keep = r + c.stock_to_leave - 0.01;
+    let walls = Walls::new(face, keep, 0.1 * c.tolerance.max(1e-4));
+    passes
+        .into_iter()
+        .filter(|pass| {
+            let pts = pass.sample(0.25 * r);
+            let stray = pts
+                .iter()
+                .find(|p| walls.nearer_than(p.truncate(), keep))
+                .or(pts.first().filter(|p| !face.contains(p.truncate())));
+            if let Some(p) = stray {
+                report.uncut.push(format!(
+                    "a pass near ({:.3}, {:.3}) would leave the area the tool may cut (its offset failed); it is not cut",
+                    p.x, p.y
+                ));
+            }
+            stray.is_none()
+        })
+        .collect()
+}
+
+/// A face's boundary segments bucketed on a grid of `cell` mm, to ask whether a point
+/// lies within `cell` of the boundary.
+struct Walls {
+    cell: f64,
+    buckets: HashMap<(i64, i64), Vec<(DVec2, DVec2)>>,
+}
+
+impl Walls {
+    fn new(face: &Region, cell: f64, tolerance: f64) -> Walls {
+        let cell = cell.max(1e-3);
+        let mut buckets: HashMap<(i64, i64), Vec<(DVec2, DVec2)>> = HashMap::new();
+        for pl in face.to_polylines(tolerance) {
+            for k in 0..pl.len() {
+                let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
+                let (lo, hi) = (a.min(b), a.max(b));
+                for i in (lo.x / cell).floor() as i64..=(hi.x / cell).floor() as i64 {
+                    for j in (lo.y / cell).floor() as i64..=(hi.y / cell).floor() as i64 {
+                        buckets.entry((i, j)).or_default().push((a, b));
+                    }
+                }
+            }
+        }
+        Walls { cell, buckets }
+    }
+
+    /// True when a boundary segment lies nearer `p` than `d` (at most the cell).
+    fn nearer_than(&self, p: DVec2, d: f64) -> bool {
+        let (i, j) = (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        );
+        (-1..=1).any(|di| {
+            (-1..=1).any(|dj| {
+                self.buckets.get(&(i + di, j + dj)).is_some_and(|v| {
+                    v.iter().any(|&(a, b)| {
+                        let ab = b - a;
+                        let t = ((p - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
+                        p.distance(a + ab * t) < d
+                    })
+                })
+            })
+        })
     }
 }
 

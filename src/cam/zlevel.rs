@@ -212,13 +212,17 @@ pub fn zlevel_on(
         _ => None,
     };
     // How far the level's area runs past the stock. The tool centre may run up to a
-    // radius and a half outside it, so every bit of stock next to the part is in reach;
-    // adaptive clearing needs room beyond that for its tool-centre domain to pass round
-    // the part in air (wider than R where the part meets the stock's edge, which the
-    // domain's corner rounding keeps), where its passes start.
+    // radius and a half outside it (beyond the stock to leave), so every bit of stock next
+    // to the part is in reach, and where the part meets the stock's edge the strip outside
+    // is wider than the tool: a strip exactly as wide as the tool (the stock to leave
+    // eating the half millimetre) has a tool-centre domain of no width, whose offsets came
+    // out as bogus loops through the part (a 2.26 mm gouge on the terrain example with a
+    // 3 mm tool and 0.5 mm to leave). Adaptive clearing needs room beyond that for its
+    // tool-centre domain to pass round the part in air (wider than R, which the domain's
+    // corner rounding keeps), where its passes start.
     let reach = match adaptive {
         Some(_) => 3.0 * r + p.stock_to_leave + 1.0,
-        None => 2.0 * r + 0.5,
+        None => 2.0 * r + p.stock_to_leave + 0.5,
     };
     let mut link = Linker::new(match adaptive {
         Some(_) => adaptive::link_params(ctx),
