@@ -62,6 +62,16 @@ fn simulate(job: &Job, out: &JobOutput, resolution: f64, engagement: bool) -> Ou
     .unwrap()
 }
 
+/// The simulated program cut into the part nowhere and no rapid ran into material.
+fn assert_cuts_clean(o: &Outcome) {
+    assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
+    assert!(
+        o.report.rapid_collisions.is_empty(),
+        "{:?}",
+        o.report.rapid_collisions
+    );
+}
+
 /// Arcs bored at the plunge feed going down: helix entries.
 fn helix_arcs(moves: &[Move]) -> usize {
     let mut from = DVec3::ZERO;
@@ -180,12 +190,7 @@ fn the_terrain_example_roughs_rests_finishes_and_pencils_without_a_gouge() {
         "rest roughing reports its rest"
     );
     let o = simulate(&job, &out, 0.25, false);
-    assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
-    assert!(
-        o.report.rapid_collisions.is_empty(),
-        "{:?}",
-        o.report.rapid_collisions
-    );
+    assert_cuts_clean(&o);
 }
 
 /// Contour z-level beside a part that meets the stock's edge (the terrain, no margin),
@@ -204,10 +209,5 @@ fn contour_zlevel_beside_a_part_at_the_stock_edge_never_gouges() {
     let job = Job::parse(text, &dir.join("contour-terrain.toml")).unwrap();
     let out = job.run(&Progress::none()).unwrap();
     let o = simulate(&job, &out, 0.25, false);
-    assert_eq!(o.report.gouges.count, 0, "{:?}", o.report.gouges);
-    assert!(
-        o.report.rapid_collisions.is_empty(),
-        "{:?}",
-        o.report.rapid_collisions
-    );
+    assert_cuts_clean(&o);
 }

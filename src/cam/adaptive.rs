@@ -34,10 +34,10 @@
 //! within 2° (60.95° for 60°, 37.14° for 36.87°). Round islands the stock is cut to the
 //! part (no gouge; left only the square corners, and in a neck narrower than the opening
 //! the cusps its fillets leave), and the walls are finished by the wall runs at the end
-//! of each face ([`planner`]). Not yet: beside islands 9 mm apart the simulator reads up
-//! to 64.8° where the planner held 59°; a region running past the stock's edge leaves a
-//! strip the fronts do not reach (it is reported); planning is still too slow for the
-//! issue's 2 s on the 200 × 150 bench pocket.
+//! of each face ([`planner`]). A region running past the stock is entered from its open
+//! sides, in air (no helix). Not yet: beside islands 9 mm apart the simulator reads up
+//! to 64.8° where the planner held 59°, and 62.9° past the open sides for 60°; planning
+//! is still too slow for the 2 s on the 200 × 150 bench pocket.
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, parts no
 //! helix fits in, material that no step reaches within the limit, a floor below the
@@ -165,10 +165,10 @@ pub fn adaptive(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput
     let faces = plan_region(ctx, &region, &settings, p.stock_to_leave, true, &mut report)?;
     let mut link = Linker::new(link_params(ctx));
     let mut level_top = top;
-    for (k, z) in levels(top, bottom, stepdown).into_iter().enumerate() {
+    for z in levels(top, bottom, stepdown) {
         ctx.progress.check()?;
-        let above: &[FacePlan] = if k == 0 { &[] } else { &faces };
-        emit(&faces, above, z, level_top, top, p.ramp_angle, &mut link);
+        // Every level cuts the same plan, so it is its own level above.
+        emit(&faces, &faces, z, level_top, top, p.ramp_angle, &mut link);
         level_top = z;
     }
     dedup(&mut report.uncut);
@@ -269,10 +269,10 @@ pub(super) fn plan_region(
 
 /// Cuts the planned `faces` at level `z` below `top`: helices at `ramp_angle`.
 ///
-/// `above`: the plans cut at the level above (none at the first level). A helix bores
-/// from `top` where they swept all the cutter covers on its way down (the disc of the
-/// helix radius and R), else from `stock_top`: material the level above left (an area it
-/// could not reach) is still there.
+/// `above`: the plans cut at the level above (at the first level, where `top` is
+/// `stock_top`, any). A helix bores from `top` where they swept all the cutter covers on
+/// its way down (the disc of the helix radius and R), else from `stock_top`: material the
+/// level above left (an area it could not reach) is still there.
 pub(super) fn emit(
     faces: &[FacePlan],
     above: &[FacePlan],
@@ -284,11 +284,7 @@ pub(super) fn emit(
 ) {
     let r = faces.first().map_or(0.0, |f| f.r);
     let entry_top = |c: DVec2, radius: f64| -> f64 {
-        let swept = |p: DVec2| {
-            above
-                .iter()
-                .any(|f| f.swept.as_ref().is_some_and(|s| s.cleared(p)))
-        };
+        let swept = |p: DVec2| above.iter().any(|f| f.swept.cleared(p));
         // Rings a quarter of R apart, points on each about as far apart.
         let reach = radius + r;
         let rings = (reach / (0.25 * r)).ceil() as usize;
@@ -329,7 +325,7 @@ pub(super) struct FacePlan {
     /// stay over it.
     domain: Vec<(Aabb2, Contour)>,
     /// Where the path swept the cutter.
-    swept: Option<planner::Swept>,
+    swept: planner::Swept,
     r: f64,
     steps: Vec<Step>,
 }

@@ -38,7 +38,7 @@ use super::linking::{levels, CutMap, Entry, InsideDomain, LinkParams, Linker, Pa
 use super::rest::{RestFinder, RestKeys, RestSource};
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
-use crate::geom::region::Region;
+use crate::geom::region::{Region, Segment};
 use crate::geom::slice::SliceIndex;
 use crate::geom::DVec2;
 use crate::toolpath::Section;
@@ -597,7 +597,7 @@ fn kept_off_the_walls(
             let stray = pts
                 .iter()
                 .find(|p| walls.nearer_than(p.truncate(), keep))
-                .or(pts.first().filter(|p| !face.contains(p.truncate())));
+                .or_else(|| pts.first().filter(|p| !face.contains(p.truncate())));
             if let Some(p) = stray {
                 report.uncut.push(format!(
                     "a pass near ({:.3}, {:.3}) would leave the area the tool may cut (its offset failed); it is not cut",
@@ -643,11 +643,8 @@ impl Walls {
         (-1..=1).any(|di| {
             (-1..=1).any(|dj| {
                 self.buckets.get(&(i + di, j + dj)).is_some_and(|v| {
-                    v.iter().any(|&(a, b)| {
-                        let ab = b - a;
-                        let t = ((p - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
-                        p.distance(a + ab * t) < d
-                    })
+                    v.iter()
+                        .any(|&(a, b)| Segment::Line { a, b }.distance_to(p) < d)
                 })
             })
         })

@@ -230,7 +230,6 @@ pub fn zlevel_on(
     });
     // The adaptive plan of the last level's region: levels above the part share it.
     let mut planned: Option<(Region, Vec<adaptive::FacePlan>)> = None;
-    let mut first_level = true;
     let mut level_top = top;
     for &z in &zs {
         ctx.progress.check()?;
@@ -284,11 +283,9 @@ pub fn zlevel_on(
                         other.map(|(_, f)| f),
                     ),
                 };
-                let above: &[adaptive::FacePlan] = match (&above, first_level) {
-                    (_, true) => &[],
-                    (Some(f), false) => f,
-                    (None, false) => &faces,
-                };
+                // At the first level (nothing above; it bores from the top either way)
+                // and under a shared plan, the level's own plan.
+                let above = above.as_deref().unwrap_or(&faces);
                 adaptive::emit(&faces, above, z, level_top, top, p.ramp_angle, &mut link);
                 planned = Some((region, faces));
             }
@@ -303,7 +300,6 @@ pub fn zlevel_on(
             ),
         }
         level_top = z;
-        first_level = false;
     }
     if let Some(f) = finder {
         super::rest::conclude(f, &mut report);

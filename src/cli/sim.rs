@@ -216,8 +216,11 @@ fn print_summary(out: &Outcome) {
             println!("  … {} more: {what}", list.len() - 20);
         }
     }
-    for c in r.engagement.iter().filter(|c| c.limit_deg.is_some()) {
-        let limit = c.limit_deg.unwrap_or_default();
+    for (c, limit) in r
+        .engagement
+        .iter()
+        .filter_map(|c| c.limit_deg.map(|l| (c, l)))
+    {
         let worst = c
             .over_limit
             .iter()

@@ -310,15 +310,12 @@ pub fn verify(sim: &Simulation, part: &Mesh, cfg: &VerifyConfig) -> Verification
                 deepest_by_distance(&caster, cells, grid.resolution, cut_point, |k| {
                     -(v.deviation[k] as f64)
                 });
-            let (i, j) = (k % nx, k / nx);
-            let c = grid.center(i, j);
-            let z = stock.top(i, j).unwrap_or(stock.z_min);
-            let cause = match stock.last_cut(i, j) {
+            let cause = match stock.last_cut(k % nx, k / nx) {
                 0 => None,
                 m => sim.move_ref(m as usize - 1),
             };
             Gouge {
-                position: [c.x, c.y, z],
+                position: cut_point(k).to_array(),
                 depth_mm: depth,
                 vertical_mm: vertical,
                 area_mm2: cells.len() as f64 * area,

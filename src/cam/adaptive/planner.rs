@@ -205,13 +205,13 @@ pub enum Piece {
 }
 
 /// The outcome of planning one face.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Planned {
     pub pieces: Vec<Piece>,
     /// What could not be cut, said for the report.
     pub uncut: Vec<String>,
     /// Where the planned path's cutter swept.
-    pub swept: Option<Swept>,
+    pub swept: Swept,
 }
 
 /// Where a face's planned path swept the cutter: its distance field, kept after planning
@@ -652,6 +652,17 @@ impl<'a> Planner<'a> {
         n
     }
 
+    /// Ends the piece being built (`path`, kept when it has a move) and starts the next
+    /// at `p` ([`Planner::start_at`]).
+    fn begin_piece(&mut self, pieces: &mut Vec<Piece>, path: &mut Vec<DVec2>, p: DVec2) {
+        if path.len() > 1 {
+            pieces.push(Piece::Path(std::mem::take(path)));
+        }
+        path.clear();
+        self.start_at(p);
+        path.push(p);
+    }
+
     /// Starts a new piece of path at `p` (the tool goes down there): a point of its own,
     /// not joined to the point before.
     fn start_at(&mut self, p: DVec2) {
@@ -1020,7 +1031,8 @@ impl<'a> Planner<'a> {
 
     /// Plans the whole face.
     pub fn plan(mut self) -> Planned {
-        let mut out = Planned::default();
+        let mut pieces: Vec<Piece> = Vec::new();
+        let mut uncut: Vec<String> = Vec::new();
         let r = self.s.r;
         let g = self.grid;
         let cell_area = g.h * g.h;
@@ -1037,8 +1049,7 @@ impl<'a> Planner<'a> {
         let mut band = self.air_band();
         loop {
             if budget == 0 {
-                out.uncut
-                    .push("adaptive clearing stopped at its step budget; material is left".into());
+                uncut.push("adaptive clearing stopped at its step budget; material is left".into());
                 break;
             }
             let next = here.and_then(|h| self.next_start(h));
@@ -1046,13 +1057,8 @@ impl<'a> Planner<'a> {
                 // A region no front reaches: entered from an open side if one is beside
                 // it, else by a new helix, or given up.
                 if let Some((k, u)) = self.air_start(&mut band, here) {
-                    if path.len() > 1 {
-                        out.pieces.push(Piece::Path(std::mem::take(&mut path)));
-                    }
-                    path.clear();
                     let p = g.node(k);
-                    self.start_at(p);
-                    path.push(p);
+                    self.begin_piece(&mut pieces, &mut path, p);
                     let c = self.approach(p, u, &mut path);
                     // Along the edge with the stock on the cutting side.
                     let d0 = if self.s.climb { u.perp() } else { -u.perp() };
@@ -1077,7 +1083,7 @@ impl<'a> Planner<'a> {
                 };
                 if !room || radius < 0.25 * r {
                     let (n, at) = self.give_up_untouched();
-                    out.uncut.push(format!(
+                    uncut.push(format!(
                         "no room for a helix into an area of about {:.1} mm² near ({:.3}, {:.3}); it is not cut",
                         n as f64 * cell_area,
                         at.x,
@@ -1085,23 +1091,18 @@ impl<'a> Planner<'a> {
                     ));
                     continue;
                 }
-                if path.len() > 1 {
-                    out.pieces.push(Piece::Path(std::mem::take(&mut path)));
-                }
-                path.clear();
                 let center = g.node(site);
-                out.pieces.push(Piece::Helix { center, radius });
                 let n =
                     ((std::f64::consts::TAU * radius / (0.5 * self.step)).ceil() as usize).max(8);
                 let first = center + DVec2::new(radius, 0.0);
                 // The helix is its own piece: not joined to where the last pass ended
                 // (the linker lifts between them).
-                self.start_at(first);
+                self.begin_piece(&mut pieces, &mut path, first);
+                pieces.push(Piece::Helix { center, radius });
                 for i in 1..=n {
                     let a = std::f64::consts::TAU * i as f64 / n as f64;
                     self.push_point(center + radius * DVec2::from_angle(a));
                 }
-                path.push(first);
                 self.run_pass(first, DVec2::Y, &mut path, &mut budget);
                 here = path.last().copied();
                 continue;
@@ -1116,12 +1117,7 @@ impl<'a> Planner<'a> {
                     path.push(p);
                 }
             } else {
-                if path.len() > 1 {
-                    out.pieces.push(Piece::Path(std::mem::take(&mut path)));
-                }
-                path.clear();
-                self.start_at(p);
-                path.push(p);
+                self.begin_piece(&mut pieces, &mut path, p);
             }
             if !self.run_pass(p, d0, &mut path, &mut budget) {
                 // Nothing cut from here: give up this node.
@@ -1130,9 +1126,9 @@ impl<'a> Planner<'a> {
             here = path.last().copied().or(Some(p));
         }
         if path.len() > 1 {
-            out.pieces.push(Piece::Path(path));
+            pieces.push(Piece::Path(path));
         }
-        self.finish_walls(&mut out.pieces);
+        self.finish_walls(&mut pieces);
         // What was given up and is still there, thicker than the tolerance.
         let left: Vec<usize> = (0..self.cut.len())
             .filter(|&k| {
@@ -1144,19 +1140,22 @@ impl<'a> Planner<'a> {
             .collect();
         if !left.is_empty() {
             let at = left.iter().map(|&k| g.node(k)).sum::<DVec2>() / left.len() as f64;
-            out.uncut.push(format!(
+            uncut.push(format!(
                 "about {:.1} mm² could not be reached within the engagement limit (near ({:.3}, {:.3}))",
                 left.len() as f64 * cell_area,
                 at.x,
                 at.y
             ));
         }
-        out.swept = Some(Swept {
-            grid: g,
-            cut: self.cut,
-            r,
-        });
-        out
+        Planned {
+            pieces,
+            uncut,
+            swept: Swept {
+                grid: g,
+                cut: self.cut,
+                r,
+            },
+        }
     }
 }
 
