@@ -20,7 +20,8 @@
 //! travel when climbing) is the largest for which the step end stays in the domain
 //! and both the pose at c heading the new way and the pose at the step end meet at most
 //! the target (bisection between a feasible and an infeasible turn). A pass ends when
-//! no turn is feasible, or after 2 R of travel or half a turn meeting (almost) nothing.
+//! no turn is feasible, or after 2 R of travel (R before it has cut) or half a turn
+//! meeting (almost) nothing.
 //! Stamping a step visits only the nodes it can bring nearer (ahead of its start,
 //! within reach per row); the boundary distances the helix search needs are computed
 //! once per node.
@@ -34,10 +35,17 @@
 //! tool, heading along the cleared boundary. The link to it stays at feed when the
 //! planner's own measure keeps it within the target, else the linker lifts. Material
 //! that no centre in the domain reaches and starts that cut nothing are given up and
-//! reported; a region no front reaches gets its own helix. Last, every loop of the
-//! domain is followed once with the walls on the cutting side, where each step holds the
-//! target: the fronts touch the walls only at the nodes they clear, and leave scallops
-//! between them.
+//! reported; a region no front reaches gets its own helix. A pass that has cut nothing
+//! yet stops after R of air (2 R once it has cut), and the nodes that would start the
+//! same futile pass again (the same start point, much the same direction) are given up
+//! with it until the retries. Material beyond the domain's boundary, which only the
+//! cutter's side reaches from a centre on the boundary, is not started from while
+//! other material is: the fronts touch the walls only at the nodes they clear and leave
+//! scallops between them, and started from one by one those cost thousands of short
+//! passes. When the fronts are done, every loop of the domain is followed once with the
+//! walls on the cutting side, where each step holds the target; what that leaves is
+//! started from as any other material, and the walls are followed again at the end if
+//! anything was cut after them.
 
 use crate::geom::region::Region;
 use crate::geom::{Aabb2, DVec2};
@@ -816,14 +824,19 @@ impl<'a> Planner<'a> {
     }
 
     /// The frontier node with material left whose nearest path point is nearest `here`.
-    fn next_start(&mut self, here: DVec2) -> Option<usize> {
+    fn next_start(&mut self, here: DVec2, defer_walls: bool) -> Option<usize> {
         let mut frontier = std::mem::take(&mut self.frontier);
         frontier.retain(|&k| !self.given_up[k as usize] && self.left_at(k as usize));
-        let best = frontier.iter().map(|&k| k as usize).min_by(|&a, &b| {
-            let da = self.pts[self.near[a] as usize].distance_squared(here);
-            let db = self.pts[self.near[b] as usize].distance_squared(here);
-            da.total_cmp(&db).then(a.cmp(&b))
-        });
+        let wanted = |k: usize| !defer_walls || self.sdf[k] >= 0.0;
+        let best = frontier
+            .iter()
+            .map(|&k| k as usize)
+            .filter(|&k| wanted(k))
+            .min_by(|&a, &b| {
+                let da = self.pts[self.near[a] as usize].distance_squared(here);
+                let db = self.pts[self.near[b] as usize].distance_squared(here);
+                da.total_cmp(&db).then(a.cmp(&b))
+            });
         self.frontier = frontier;
         best
     }
@@ -866,7 +879,10 @@ impl<'a> Planner<'a> {
                 air += self.step;
                 // Turning towards material that never comes, the pass would circle in air.
                 air_turn += d.angle_to(dn).abs();
-                if air > 2.0 * self.s.r || air_turn > std::f64::consts::PI {
+                // A pass that has cut nothing yet is headed away from the material
+                // it was started for: it gets R of air, not 2 R.
+                let allowance = if engaged { 2.0 } else { 1.0 } * self.s.r;
+                if air > allowance || air_turn > std::f64::consts::PI {
                     break;
                 }
             } else {
@@ -953,6 +969,33 @@ impl<'a> Planner<'a> {
         any
     }
 
+    /// Gives up node `m`, whose pass from `p` heading across `u` (from `p` towards
+    /// `m`) cut nothing, and every node with material left that would start the same
+    /// pass: its nearest cut-path point within a step of `p`, and its direction from
+    /// there within 30° of `u`. (They are tried again when no start is left.)
+    fn give_up_alike(&mut self, m: usize, p: DVec2, u: DVec2) {
+        self.given_up[m] = true;
+        let g = self.grid;
+        let reach = self.s.r + 2.0 * g.h + self.step;
+        let (i0, i1, j0, j1) = g.span(p - DVec2::splat(reach), p + DVec2::splat(reach));
+        let cos_max = 30f64.to_radians().cos();
+        for j in j0..j1 {
+            for i in i0..i1 {
+                let k = j * g.nx + i;
+                let near = self.near[k];
+                if near == u32::MAX || self.given_up[k] || !self.left_at(k) {
+                    continue;
+                }
+                let q = self.pts[near as usize];
+                if q.distance(p) <= self.step
+                    && (g.node(k) - q).normalize_or_zero().dot(u) >= cos_max
+                {
+                    self.given_up[k] = true;
+                }
+            }
+        }
+    }
+
     /// Gives up every node with material left (after a region could not be entered).
     fn give_up_untouched(&mut self) -> (usize, DVec2) {
         let mut n = 0;
@@ -967,12 +1010,13 @@ impl<'a> Planner<'a> {
         (n, at / n.max(1) as f64)
     }
 
-    /// The walls last: every loop of the domain followed with the walls on the cutting
+    /// The walls' pass: every loop of the domain followed with the walls on the cutting
     /// side, wherever the model holds each step within the target. The fronts reach the
     /// walls only at the nodes they clear, and leave scallops between them (0.25 mm on
     /// an island's straight side at R = 3); this takes them off. Each run starts where
     /// the path already ran on the boundary, so it is entered straight down in cleared
-    /// material, and ends where a step would exceed the target.
+    /// material, and ends where a step would exceed the target. A run's first point is
+    /// recorded as cut only with its first step (a run of one point is not cut).
     fn finish_walls(&mut self, pieces: &mut Vec<Piece>) {
         let r = self.s.r;
         for pl in self.domain.to_polylines(CHORD * r) {
@@ -1002,12 +1046,12 @@ impl<'a> Planner<'a> {
                         self.within_target(a, d, Pose::Start) && self.within_target(p, d, Pose::End)
                     }
                 };
-                match (ok, run.is_empty()) {
-                    (true, true) => {
-                        self.start_at(p);
-                        run.push(p);
-                    }
-                    (true, false) => {
+                match (ok, run.len()) {
+                    (true, 0) => run.push(p),
+                    (true, n) => {
+                        if n == 1 {
+                            self.start_at(run[0]);
+                        }
                         self.push_point(p);
                         run.push(p);
                     }
@@ -1017,7 +1061,6 @@ impl<'a> Planner<'a> {
                         }
                         run.clear();
                         if entered(self, p) {
-                            self.start_at(p);
                             run.push(p);
                         }
                     }
@@ -1047,13 +1090,32 @@ impl<'a> Planner<'a> {
         let mut here: Option<DVec2> = None;
         let mut retries = 0;
         let mut band = self.air_band();
+        // Material beyond the domain's boundary (reached by the cutter's side from a
+        // centre on the boundary) is not started from until the walls have had their
+        // pass: most of it is the cusps between fronts that met the wall.
+        let mut defer_walls = true;
+        let mut walls_at = usize::MAX;
         loop {
             if budget == 0 {
                 uncut.push("adaptive clearing stopped at its step budget; material is left".into());
                 break;
             }
-            let next = here.and_then(|h| self.next_start(h));
+            let next = here.and_then(|h| self.next_start(h, defer_walls));
             let Some(m) = next else {
+                if defer_walls && here.is_some() {
+                    // The cusps the fronts left on the walls: the walls' own pass
+                    // takes them, and what it cannot take within the target is
+                    // started from as any other material.
+                    defer_walls = false;
+                    if path.len() > 1 {
+                        pieces.push(Piece::Path(std::mem::take(&mut path)));
+                    }
+                    path.clear();
+                    self.finish_walls(&mut pieces);
+                    walls_at = self.pts.len();
+                    here = self.pts.last().copied();
+                    continue;
+                }
                 // A region no front reaches: entered from an open side if one is beside
                 // it, else by a new helix, or given up.
                 if let Some((k, u)) = self.air_start(&mut band, here) {
@@ -1120,15 +1182,19 @@ impl<'a> Planner<'a> {
                 self.begin_piece(&mut pieces, &mut path, p);
             }
             if !self.run_pass(p, d0, &mut path, &mut budget) {
-                // Nothing cut from here: give up this node.
-                self.given_up[m] = true;
+                // Nothing cut from here: give up this node, and the nodes that would
+                // start the same pass.
+                self.give_up_alike(m, p, u);
             }
             here = path.last().copied().or(Some(p));
         }
         if path.len() > 1 {
             pieces.push(Piece::Path(path));
         }
-        self.finish_walls(&mut pieces);
+        if self.pts.len() != walls_at {
+            // Cut since the walls' pass: the walls again.
+            self.finish_walls(&mut pieces);
+        }
         // What was given up and is still there, thicker than the tolerance.
         let left: Vec<usize> = (0..self.cut.len())
             .filter(|&k| {
