@@ -266,6 +266,32 @@ impl DropCutter {
         self.edge(c, p[2], p[0], tri, best);
     }
 
+    /// True when the cutter with its tip at `z` and axis at `c` cuts into the triangle
+    /// with corners `p`: its contact ([`DropCutter::triangle`]) is above `z`. A ball whose
+    /// centre is at least as high as the triangle cuts it exactly where the triangle
+    /// comes nearer the centre than the radius (below its centre the cutter is the ball
+    /// alone, and `p.z − h(r) > z` is `|p − centre| < R` there), which is answered from
+    /// the triangle's nearest point without any root or contact; other cases take the
+    /// contact.
+    #[inline]
+    pub fn cuts(&self, c: DVec2, p: &[DVec3; 3], z: f64) -> bool {
+        if let Profile::Torus { rf, rc } = self.profile {
+            let top = p[0].z.max(p[1].z).max(p[2].z);
+            if rf == 0.0 && top <= z + rc {
+                if top <= z {
+                    return false;
+                }
+                let centre = DVec3::new(c.x, c.y, z + rc);
+                if let Some(d2) = distance2_to_triangle(centre, p) {
+                    return d2 < rc * rc;
+                }
+            }
+        }
+        let mut best = Contact { z, ..Contact::NONE };
+        self.triangle(c, p, 0, &mut best);
+        best.is_some()
+    }
+
     #[inline]
     fn vertex(&self, c: DVec2, v: DVec3, tri: u32, best: &mut Contact) {
         if v.z <= best.z {
@@ -480,6 +506,51 @@ impl EdgeFrame<'_> {
     }
 }
 
+/// The squared distance from `q` to the triangle with corners `p`, from the corner, edge
+/// or face region of the triangle's plane that `q`'s foot falls in (barycentric
+/// coordinates from dot products, as in Ericson, *Real-Time Collision Detection*,
+/// § 5.1.5); `None` for a sliver (the sine of its angle at the first corner below 1e-4),
+/// whose regions those products, differences of near-equal terms, cannot tell apart.
+/// Worked relative to `q`.
+#[inline]
+fn distance2_to_triangle(q: DVec3, p: &[DVec3; 3]) -> Option<f64> {
+    let (a, b, c) = (p[0] - q, p[1] - q, p[2] - q);
+    let (ab, ac) = (b - a, c - a);
+    let area2 = ab.cross(ac).length_squared();
+    if !(area2 > 1e-8 * ab.length_squared() * ac.length_squared()) {
+        return None;
+    }
+    // With q at the origin, q − a = −a and so on.
+    let (d1, d2) = (-ab.dot(a), -ac.dot(a));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return Some(a.length_squared());
+    }
+    let (d3, d4) = (-ab.dot(b), -ac.dot(b));
+    if d3 >= 0.0 && d4 <= d3 {
+        return Some(b.length_squared());
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return Some((a + ab * (d1 / (d1 - d3))).length_squared());
+    }
+    let (d5, d6) = (-ab.dot(c), -ac.dot(c));
+    if d6 >= 0.0 && d5 <= d6 {
+        return Some(c.length_squared());
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return Some((a + ac * (d2 / (d2 - d6))).length_squared());
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return Some((b + (c - b) * w).length_squared());
+    }
+    let sum = va + vb + vc;
+    let (v, w) = (vb / sum, vc / sum);
+    Some((a + ab * v + ac * w).length_squared())
+}
+
 /// True when `q` lies in the closed XY projection of the triangle.
 #[inline]
 fn inside_xy(q: DVec2, p: &[DVec3; 3]) -> bool {
@@ -538,7 +609,7 @@ struct AboveVisitor<'a> {
     s: &'a DropSurface<'a>,
     c: DVec2,
     z: f64,
-    found: bool,
+    found: Option<u32>,
 }
 
 impl Visitor for AboveVisitor<'_> {
@@ -557,14 +628,11 @@ impl Visitor for AboveVisitor<'_> {
     }
     #[inline]
     fn triangle(&mut self, t: u32) -> bool {
-        let p = self.s.mesh.corners(t as usize);
-        let mut best = Contact {
-            z: self.z,
-            ..Contact::NONE
-        };
-        self.s.cutter.triangle(self.c, &p, t, &mut best);
-        self.found = best.is_some();
-        self.found
+        let cuts = self.s.triangle_cuts(self.c, t, self.z);
+        if cuts {
+            self.found = Some(t);
+        }
+        cuts
     }
 }
 
@@ -606,14 +674,27 @@ impl<'a> DropSurface<'a> {
     /// True when the cutter with its tip at `z` and axis at `c` would cut into the mesh
     /// (its drop height is above `z`). Stops at the first triangle that proves it.
     pub fn cuts_at(&self, c: DVec2, z: f64) -> bool {
+        self.cutting_triangle(c, z).is_some()
+    }
+
+    /// [`DropSurface::cuts_at`], saying which triangle the cutter cuts into (the first
+    /// the index walk finds), or `None`.
+    pub fn cutting_triangle(&self, c: DVec2, z: f64) -> Option<u32> {
         let mut v = AboveVisitor {
             s: self,
             c,
             z,
-            found: false,
+            found: None,
         };
         self.bvh.traverse(&mut v);
         v.found
+    }
+
+    /// True when the cutter with its tip at `z` and axis at `c` cuts into triangle `t`
+    /// alone (the test [`DropSurface::cuts_at`] makes of each triangle it reaches).
+    #[inline]
+    pub fn triangle_cuts(&self, c: DVec2, t: u32, z: f64) -> bool {
+        self.cutter.cuts(c, &self.mesh.corners(t as usize), z)
     }
 
     /// True when some triangle of the mesh lies under the point `q` (it is inside the
@@ -840,6 +921,59 @@ mod tests {
             }
         }
         assert!(checked > 10_000, "{checked}");
+    }
+
+    /// The ball's cut test from the triangle's nearest point gives the answer of its
+    /// contact (above the level or not) on random triangles, some slivers or without area, with the
+    /// level near the contact (a millionth to a third of a millimetre either side) or
+    /// anywhere; only exact ties, within 1e-9 of the contact, are left out, where the two
+    /// may round differently. Both the nearest-point answer and the contact's are counted.
+    #[test]
+    fn a_balls_cut_test_answers_as_its_contact() {
+        let mut rnd = uniform(17);
+        let (mut nearest, mut by_contact, mut cut) = (0, 0, 0);
+        for dia in [1.0, 6.0, 12.5] {
+            let d = DropCutter::new(&Cutter::ball(dia)).unwrap();
+            for k in 0..20_000 {
+                let mut corner = || DVec3::new(rnd(-4.0, 4.0), rnd(-4.0, 4.0), rnd(-3.0, 3.0));
+                let mut p = [corner(), corner(), corner()];
+                // Some without area, some slivers.
+                if k % 20 < 3 {
+                    let off = [0.0, 1e-6, 1e-3][k % 20];
+                    p[2] = p[0].lerp(p[1], 0.3) + off * DVec3::new(rnd(-1.0, 1.0), 1.0, 0.5);
+                }
+                let axis = DVec2::new(rnd(-3.0, 3.0), rnd(-3.0, 3.0));
+                let mut free = Contact::NONE;
+                d.triangle(axis, &p, 0, &mut free);
+                let off = [-0.3, -1e-3, -1e-6, 1e-6, 1e-3, 0.3][k % 6];
+                let z = if free.is_some() && k % 7 != 0 {
+                    free.z + off
+                } else {
+                    rnd(-8.0, 4.0)
+                };
+                if free.is_some() && (free.z - z).abs() < 1e-9 {
+                    continue;
+                }
+                let want = free.is_some() && free.z > z;
+                assert_eq!(
+                    d.cuts(axis, &p, z),
+                    want,
+                    "ball {dia} {p:?} at {axis} z {z}"
+                );
+                let top = p[0].z.max(p[1].z).max(p[2].z);
+                if top > z && top <= z + 0.5 * dia {
+                    nearest += 1;
+                } else {
+                    by_contact += 1;
+                }
+                cut += usize::from(want);
+            }
+        }
+        assert!(
+            nearest > 10_000 && by_contact > 5_000,
+            "{nearest} {by_contact}"
+        );
+        assert!(cut > 10_000 && cut < 50_000, "{cut}");
     }
 
     /// Best first over the index gives bit for bit the height of testing every triangle,

@@ -139,31 +139,19 @@ fn trace_loops(
     if segs.is_empty() {
         return Vec::new();
     }
-    // Crossing points, each found once per edge; the drop heights at the edges' ends
-    // once per grid point.
+    // Crossing points, each found once per edge.
     let mut edges: Vec<usize> = segs.iter().map(|s| s.0).collect();
     edges.sort_unstable();
     let ends = |e: usize| {
         let k = e / 2;
         (k, if e.is_multiple_of(2) { k + 1 } else { k + nx })
     };
-    let mut nodes: Vec<usize> = edges
-        .iter()
-        .flat_map(|&e| <[usize; 2]>::from(ends(e)))
-        .collect();
-    nodes.sort_unstable();
-    nodes.dedup();
-    let heights: Vec<f64> = nodes
-        .par_iter()
-        .map(|&n| surface.drop(at(n % nx, n / nx)).z - z)
-        .collect();
-    let height = |n: usize| heights[nodes.binary_search(&n).expect("edge end has a height")];
     let points: Vec<DVec2> = edges
         .par_iter()
         .map(|&e| {
             let (p, q) = ends(e);
             let (p, q) = if inside[p] { (p, q) } else { (q, p) };
-            let node = |n: usize| (at(n % nx, n / nx), height(n));
+            let node = |n: usize| at(n % nx, n / nx);
             crossing(surface, z, node(p), node(q), 0.5 * tolerance.max(1e-9))
         })
         .collect();
@@ -193,55 +181,47 @@ fn trace_loops(
 }
 
 /// The point where the cutter at `z` stops cutting between `inside` (a point where it cuts)
-/// and `outside` (one where it does not), each with its drop height less `z`: the middle
-/// of a bracket of the change no wider than `width`. While the drop height looks smooth
-/// each step takes its false position (no nearer an end than a quarter of `width`) and
-/// looks just across it for the change, which on a smooth part settles the bracket in a
-/// step or two; once a step lands far from zero (a jump in the height, such as at a
-/// vertical wall) the rest is bisection, as the grid's answers are.
-fn crossing(
-    surface: &DropSurface,
-    z: f64,
-    inside: (DVec2, f64),
-    outside: (DVec2, f64),
-    width: f64,
-) -> DVec2 {
-    let ((mut lo, mut flo), (mut hi, mut fhi)) = (inside, outside);
-    let mut bisect = false;
-    for _ in 0..200 {
-        let w = lo.distance(hi);
-        if w <= width {
-            break;
-        }
-        let dir = (hi - lo) / w;
-        if bisect || !(flo.is_finite() && fhi.is_finite() && flo > 0.0 && fhi < 0.0) {
-            let m = 0.5 * (lo + hi);
-            if surface.cuts_at(m, z) {
-                lo = m;
+/// and `outside` (one where it does not): the middle of a bracket of the change no wider
+/// than `width`, its inner end cut into by some triangle and its outer end by none.
+///
+/// Each triangle's cut along the edge is one interval (the cutter and the triangle are
+/// convex, so the axis positions where they meet at `z` are too). So the walk takes a
+/// triangle the cutter cuts into at the inner end, finds where its interval ends by
+/// bisection on that triangle alone, and asks the whole part just beyond: where nothing
+/// cuts there, that is the bracket; else the triangle found there carries the walk on
+/// (one it has passed never comes back). On a smooth part one or two index queries
+/// settle a crossing; bisection on [`DropSurface::cuts_at`] stays as the fallback.
+fn crossing(surface: &DropSurface, z: f64, inside: DVec2, outside: DVec2, width: f64) -> DVec2 {
+    let len = inside.distance(outside);
+    let at = |s: f64| inside.lerp(outside, s);
+    // Parameters along the edge: the cut at `lo` (by `by`), none at `hi`.
+    let (mut lo, hi) = (0.0, 1.0);
+    let mut by = surface.cutting_triangle(inside, z);
+    for _ in 0..64 {
+        let Some(t) = by else { break };
+        let (mut a, mut b) = (lo, hi);
+        while (b - a) * len > width {
+            let m = 0.5 * (a + b);
+            if surface.triangle_cuts(at(m), t, z) {
+                a = m;
             } else {
-                hi = m;
+                b = m;
             }
-            continue;
         }
-        let edge = 0.25 * width;
-        let t = (w * flo / (flo - fhi)).clamp(edge, w - edge);
-        let m = lo + t * dir;
-        let fm = surface.drop(m).z - z;
-        bisect = fm.abs() > 0.25 * flo.min(-fhi);
-        // Then just across m from where it landed, toward the other end.
-        let across = if fm > 0.0 {
-            (lo, flo) = (m, fm);
-            m + (0.5 * width).min(0.5 * (w - t)) * dir
+        match surface.cutting_triangle(at(b), z) {
+            None => return at(0.5 * (a + b)),
+            // Only a point short of `hi` moves the walk on (`hi` itself cuts nothing).
+            Some(next) if b < hi => (lo, by) = (b, Some(next)),
+            Some(_) => break,
+        }
+    }
+    let (mut lo, mut hi) = (at(lo), outside);
+    while lo.distance(hi) > width {
+        let m = 0.5 * (lo + hi);
+        if surface.cuts_at(m, z) {
+            lo = m;
         } else {
-            (hi, fhi) = (m, fm);
-            m - (0.5 * width).min(0.5 * t) * dir
-        };
-        if !bisect {
-            if surface.cuts_at(across, z) {
-                lo = across;
-            } else {
-                hi = across;
-            }
+            hi = m;
         }
     }
     0.5 * (lo + hi)
@@ -672,7 +652,7 @@ fn segment_distance(q: DVec2, a: DVec2, b: DVec2) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cam::dropcutter::DropCutter;
+    use crate::cam::dropcutter::{DropCutter, Profile};
     use crate::geom::bvh::Bvh;
     use crate::geom::generate::hemisphere_on_base;
     use crate::geom::mesh::box_mesh;
@@ -779,6 +759,82 @@ mod tests {
                     a.contains(&true) && a.contains(&false),
                     "{c:?} z {z}: {q} is not within {r} of the boundary"
                 );
+            }
+        }
+    }
+
+    /// A closed prism on the regular `n`-gon of circumradius `r` about the origin, from
+    /// z 0 to `top`, and the polygon's corners.
+    fn prism(n: usize, r: f64, top: f64) -> (Mesh, Vec<DVec2>) {
+        let ring: Vec<DVec2> = (0..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                r * DVec2::new(a.cos(), a.sin())
+            })
+            .collect();
+        let mut v: Vec<DVec3> = ring.iter().map(|q| q.extend(0.0)).collect();
+        v.extend(ring.iter().map(|q| q.extend(top)));
+        v.push(DVec3::ZERO);
+        v.push(DVec3::new(0.0, 0.0, top));
+        let (n32, bc, tc) = (n as u32, 2 * n as u32, 2 * n as u32 + 1);
+        let mut t = Vec::new();
+        for k in 0..n32 {
+            let k1 = (k + 1) % n32;
+            t.push([k, k1, n32 + k1]);
+            t.push([k, n32 + k1, n32 + k]);
+            t.push([bc, k1, k]);
+            t.push([tc, n32 + k, n32 + k1]);
+        }
+        (Mesh::new(v, t), ring)
+    }
+
+    /// Distance from `q` to the closed polygon `ring`'s sides.
+    fn polygon_distance(q: DVec2, ring: &[DVec2]) -> f64 {
+        (0..ring.len())
+            .map(|k| segment_distance(q, ring[k], ring[(k + 1) % ring.len()]))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Known answers: round a prism standing higher than the cutter's widest point every
+    /// cutter's axis keeps exactly its radius from the walls; round one whose top is 1 mm
+    /// under a ball's centre the ball rests on the top's rim, so the axis keeps
+    /// √(R² − 1) from it, for flat and bull-nose still R (their full width reaches below
+    /// the top). A crossing is the middle of a bracket of half the tolerance along its
+    /// grid edge, and the distance to the polygon changes no faster than the point moves:
+    /// each is within a quarter of the tolerance of the answer. Asked on one thread and
+    /// on two, the loops are the same to the bit.
+    #[test]
+    fn crossings_round_a_prism_lie_at_the_known_distance() {
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let (z, tol) = (5.0, 0.001);
+        for (top, ball) in [(20.0, 3.0), (7.0, 8f64.sqrt())] {
+            let (m, ring) = prism(64, 10.0, top);
+            let bvh = Bvh::build(&m);
+            for c in cutters() {
+                let want = if c.profile == (Profile::Torus { rf: 0.0, rc: 3.0 }) {
+                    ball
+                } else {
+                    3.0
+                };
+                let s = DropSurface::new(&m, &bvh, c).unwrap();
+                let loops = one.install(|| level_loops(&s, z, 0.1, tol));
+                assert_eq!(loops, two.install(|| level_loops(&s, z, 0.1, tol)));
+                assert_eq!(loops.len(), 1, "{c:?} top {top}");
+                assert!(loops[0].len() > 1000, "{c:?}: {} points", loops[0].len());
+                for &q in &loops[0] {
+                    let d = polygon_distance(q, &ring);
+                    assert!(
+                        (d - want).abs() <= 0.25 * tol + 1e-9,
+                        "{c:?} top {top}: {q} is {d} from the walls, not {want}"
+                    );
+                }
             }
         }
     }
