@@ -139,26 +139,10 @@ fn trace_loops(
     if segs.is_empty() {
         return Vec::new();
     }
-    // Crossing points, each found once per edge.
-    let mut edges: Vec<usize> = segs.iter().map(|s| s.0).collect();
-    edges.sort_unstable();
-    let ends = |e: usize| {
-        let k = e / 2;
-        (k, if e.is_multiple_of(2) { k + 1 } else { k + nx })
-    };
-    let points: Vec<DVec2> = edges
-        .par_iter()
-        .map(|&e| {
-            let (p, q) = ends(e);
-            let (p, q) = if inside[p] { (p, q) } else { (q, p) };
-            let node = |n: usize| at(n % nx, n / nx);
-            crossing(surface, z, node(p), node(q), 0.5 * tolerance.max(1e-9))
-        })
-        .collect();
-    let point_of = |e: usize| points[edges.binary_search(&e).expect("edge has a point")];
+    // The loops as their edges, then each edge's crossing placed.
     let next: HashMap<usize, usize> = segs.iter().copied().collect();
     let mut used: HashMap<usize, bool> = HashMap::with_capacity(segs.len());
-    let mut loops = Vec::new();
+    let mut loops: Vec<Vec<usize>> = Vec::new();
     for &(start, _) in &segs {
         if used.contains_key(&start) {
             continue;
@@ -167,7 +151,7 @@ fn trace_loops(
         let mut e = start;
         loop {
             used.insert(e, true);
-            lp.push(point_of(e));
+            lp.push(e);
             match next.get(&e) {
                 Some(&n) if n != start && !used.contains_key(&n) => e = n,
                 _ => break,
@@ -177,7 +161,72 @@ fn trace_loops(
             loops.push(lp);
         }
     }
+    let ends = |e: usize| {
+        let k = e / 2;
+        (k, if e.is_multiple_of(2) { k + 1 } else { k + nx })
+    };
+    // Runs of edges along a loop, each placed in order on one thread so that a crossing
+    // can start from the triangles that placed the ones before it (the runs are the
+    // same for any number of threads, so the points are too).
+    let runs: Vec<&[usize]> = loops.iter().flat_map(|lp| lp.chunks(RUN)).collect();
+    let placed: Vec<Vec<DVec2>> = runs
+        .par_iter()
+        .map(|run| {
+            let mut recent = Recent::default();
+            run.iter()
+                .map(|&e| {
+                    let (p, q) = ends(e);
+                    let (p, q) = if inside[p] { (p, q) } else { (q, p) };
+                    let node = |n: usize| at(n % nx, n / nx);
+                    let width = 0.5 * tolerance.max(1e-9);
+                    crossing(surface, z, node(p), node(q), width, &mut recent)
+                })
+                .collect()
+        })
+        .collect();
+    let mut placed = placed.into_iter();
     loops
+        .iter()
+        .map(|lp| {
+            lp.chunks(RUN)
+                .flat_map(|_| placed.next().expect("a run per chunk"))
+                .collect()
+        })
+        .collect()
+}
+
+/// Edges placed in order on one thread, sharing the triangles they found.
+const RUN: usize = 32;
+
+/// The last few triangles that a crossing's walk went by (newest first): along a loop the
+/// next crossing is a sample away, and its walk most often goes by some of them again.
+#[derive(Default)]
+struct Recent {
+    tris: Vec<u32>,
+}
+
+impl Recent {
+    /// How many are kept.
+    const KEEP: usize = 8;
+
+    /// A triangle the cutter cuts into at `c`: a recent one if any cuts (newest first),
+    /// else the index's answer.
+    fn cutting(&self, surface: &DropSurface, c: DVec2, z: f64) -> Option<u32> {
+        self.tris
+            .iter()
+            .copied()
+            .find(|&t| surface.triangle_cuts(c, t, z))
+            .or_else(|| surface.cutting_triangle(c, z))
+    }
+
+    /// Keeps `t` as the newest.
+    fn note(&mut self, t: u32) {
+        if let Some(k) = self.tris.iter().position(|&u| u == t) {
+            self.tris.remove(k);
+        }
+        self.tris.insert(0, t);
+        self.tris.truncate(Self::KEEP);
+    }
 }
 
 /// The point where the cutter at `z` stops cutting between `inside` (a point where it cuts)
@@ -189,16 +238,26 @@ fn trace_loops(
 /// triangle the cutter cuts into at the inner end, finds where its interval ends by
 /// bisection on that triangle alone, and asks the whole part just beyond: where nothing
 /// cuts there, that is the bracket; else the triangle found there carries the walk on
-/// (one it has passed never comes back). On a smooth part one or two index queries
-/// settle a crossing; bisection on [`DropSurface::cuts_at`] stays as the fallback.
-fn crossing(surface: &DropSurface, z: f64, inside: DVec2, outside: DVec2, width: f64) -> DVec2 {
+/// (one it has passed never comes back). A cutting triangle is looked for first among
+/// those of the crossings just placed (`recent`), so on a smooth part a crossing most
+/// often takes one index query, the one that finds nothing; bisection on
+/// [`DropSurface::cuts_at`] stays as the fallback.
+fn crossing(
+    surface: &DropSurface,
+    z: f64,
+    inside: DVec2,
+    outside: DVec2,
+    width: f64,
+    recent: &mut Recent,
+) -> DVec2 {
     let len = inside.distance(outside);
     let at = |s: f64| inside.lerp(outside, s);
     // Parameters along the edge: the cut at `lo` (by `by`), none at `hi`.
     let (mut lo, hi) = (0.0, 1.0);
-    let mut by = surface.cutting_triangle(inside, z);
+    let mut by = recent.cutting(surface, inside, z);
     for _ in 0..64 {
         let Some(t) = by else { break };
+        recent.note(t);
         let (mut a, mut b) = (lo, hi);
         while (b - a) * len > width {
             let m = 0.5 * (a + b);
@@ -208,7 +267,7 @@ fn crossing(surface: &DropSurface, z: f64, inside: DVec2, outside: DVec2, width:
                 b = m;
             }
         }
-        match surface.cutting_triangle(at(b), z) {
+        match recent.cutting(surface, at(b), z) {
             None => return at(0.5 * (a + b)),
             // Only a point short of `hi` moves the walk on (`hi` itself cuts nothing).
             Some(next) if b < hi => (lo, by) = (b, Some(next)),
