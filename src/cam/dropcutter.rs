@@ -23,6 +23,10 @@
 //! taken. These skips hold bit for bit; the triangle's own first prune (its highest
 //! corner lowered by the profile at its box) holds up to a unit in the last place, as it
 //! always has; the tests find the heights of testing every triangle bit for bit.
+//! A cut query ([`DropSurface::cuts_at`]: is the drop above a level?) walks the same
+//! bounds depth first and stops at the first triangle cut into; a ball whose centre is at
+//! least as high as a triangle cuts it where the triangle's nearest point is nearer than
+//! the radius, which is answered without a contact.
 //! Batches run in parallel with rayon; each point is independent, so results do not
 //! depend on the number of threads.
 
@@ -517,7 +521,7 @@ fn distance2_to_triangle(q: DVec3, p: &[DVec3; 3]) -> Option<f64> {
     let (a, b, c) = (p[0] - q, p[1] - q, p[2] - q);
     let (ab, ac) = (b - a, c - a);
     let area2 = ab.cross(ac).length_squared();
-    if !(area2 > 1e-8 * ab.length_squared() * ac.length_squared()) {
+    if area2.is_nan() || area2 <= 1e-8 * ab.length_squared() * ac.length_squared() {
         return None;
     }
     // With q at the origin, q − a = −a and so on.
