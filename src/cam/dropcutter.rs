@@ -285,6 +285,14 @@ impl DropCutter {
                 if top <= z {
                     return false;
                 }
+                // The triangle's box no nearer the centre than the radius: nor is it.
+                let (mn, mx) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+                let dx = (mn.x - c.x).max(c.x - mx.x).max(0.0);
+                let dy = (mn.y - c.y).max(c.y - mx.y).max(0.0);
+                let dz = z + rc - top;
+                if dx * dx + dy * dy + dz * dz >= rc * rc {
+                    return false;
+                }
                 let centre = DVec3::new(c.x, c.y, z + rc);
                 if let Some(d2) = distance2_to_triangle(centre, p) {
                     return d2 < rc * rc;
