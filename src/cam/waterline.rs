@@ -8,9 +8,9 @@
 //! settles the rest block by block, coarse to fine, with proof); the boundary is traced
 //! by marching squares (saddles resolved at the cell's centre) and each crossing is placed
 //! on its grid edge to the tolerance by walking the triangles' cut intervals along it
-//! (see `crossing`), a loop's crossings in runs that share the triangles they found. Loops
-//! keep the material on the cutter's right (climb
-//! milling with a clockwise spindle) unless `direction = "conventional"`.
+//! (see `crossing`), a loop's crossings in runs that share the triangles they found.
+//! Loops keep the material on the cutter's right (climb milling with a clockwise spindle)
+//! unless `direction = "conventional"`.
 //!
 //! Levels run top-down from `top_z` to `bottom_z`, `stepdown` apart, or, with
 //! `scallop`, as far apart as keeps the step along the wall within the scallop height of
