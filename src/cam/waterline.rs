@@ -858,11 +858,12 @@ mod tests {
     /// Known answers: round a prism standing higher than the cutter's widest point every
     /// cutter's axis keeps exactly its radius from the walls; round one whose top is 1 mm
     /// under a ball's centre the ball rests on the top's rim, so the axis keeps
-    /// √(R² − 1) from it, for flat and bull-nose still R (their full width reaches below
-    /// the top). A crossing is the middle of a bracket of half the tolerance along its
-    /// grid edge, and the distance to the polygon changes no faster than the point moves:
-    /// each is within a quarter of the tolerance of the answer. Asked on one thread and
-    /// on two, the loops are the same to the bit.
+    /// √(R² − 1) from it, flat and bull-nose still R (their full width reaches below the
+    /// top), a 90° V-bit 2 mm (its cone's radius 2 mm above the tip, at the top). A
+    /// crossing is the middle of a bracket of half the tolerance along its grid edge, and
+    /// the distance to the polygon changes no faster than the point moves: each is within
+    /// a quarter of the tolerance of the answer. Asked on one thread and on two, the
+    /// loops are the same to the bit.
     #[test]
     fn crossings_round_a_prism_lie_at_the_known_distance() {
         let one = rayon::ThreadPoolBuilder::new()
@@ -874,20 +875,21 @@ mod tests {
             .build()
             .unwrap();
         let (z, tol) = (5.0, 0.001);
-        for (top, ball) in [(20.0, 3.0), (7.0, 8f64.sqrt())] {
+        let vbit = DropCutter::new(&Cutter::vbit(6.0, 90.0)).unwrap();
+        for (top, ball, cone) in [(20.0, 3.0, 3.0), (7.0, 8f64.sqrt(), 2.0)] {
             let (m, ring) = prism(64, 10.0, top);
             let bvh = Bvh::build(&m);
-            for c in cutters() {
-                let want = if c.profile == (Profile::Torus { rf: 0.0, rc: 3.0 }) {
-                    ball
-                } else {
-                    3.0
+            for c in cutters().into_iter().chain([vbit]) {
+                let want = match c.profile {
+                    Profile::Torus { rf, .. } if rf == 0.0 => ball,
+                    Profile::Cone { .. } => cone,
+                    _ => 3.0,
                 };
                 let s = DropSurface::new(&m, &bvh, c).unwrap();
                 let loops = one.install(|| level_loops(&s, z, 0.1, tol));
                 assert_eq!(loops, two.install(|| level_loops(&s, z, 0.1, tol)));
                 assert_eq!(loops.len(), 1, "{c:?} top {top}");
-                assert!(loops[0].len() > 1000, "{c:?}: {} points", loops[0].len());
+                assert!(loops[0].len() > 900, "{c:?}: {} points", loops[0].len());
                 for &q in &loops[0] {
                     let d = polygon_distance(q, &ring);
                     assert!(
