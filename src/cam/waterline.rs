@@ -881,7 +881,7 @@ mod tests {
             let bvh = Bvh::build(&m);
             for c in cutters().into_iter().chain([vbit]) {
                 let want = match c.profile {
-                    Profile::Torus { rf, .. } if rf == 0.0 => ball,
+                    Profile::Torus { rf: 0.0, .. } => ball,
                     Profile::Cone { .. } => cone,
                     _ => 3.0,
                 };
