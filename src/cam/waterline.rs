@@ -7,9 +7,10 @@
 //! model that reaches above `z`, and there only next to its boundary ([`cut_grid`]
 //! settles the rest block by block, coarse to fine, with proof); the boundary is traced
 //! by marching squares (saddles resolved at the cell's centre) and each crossing is placed
-//! on its grid edge to the tolerance (false position on the drop height, bisection where
-//! it jumps). Loops keep the material on the cutter's right (climb
-//! milling with a clockwise spindle) unless `direction = "conventional"`.
+//! on its grid edge to the tolerance by walking the triangles' cut intervals along it
+//! (see `crossing`), a loop's crossings in runs that share the triangles they found.
+//! Loops keep the material on the cutter's right (climb milling with a clockwise spindle)
+//! unless `direction = "conventional"`.
 //!
 //! Levels run top-down from `top_z` to `bottom_z`, `stepdown` apart, or, with
 //! `scallop`, as far apart as keeps the step along the wall within the scallop height of
@@ -139,38 +140,10 @@ fn trace_loops(
     if segs.is_empty() {
         return Vec::new();
     }
-    // Crossing points, each found once per edge; the drop heights at the edges' ends
-    // once per grid point.
-    let mut edges: Vec<usize> = segs.iter().map(|s| s.0).collect();
-    edges.sort_unstable();
-    let ends = |e: usize| {
-        let k = e / 2;
-        (k, if e.is_multiple_of(2) { k + 1 } else { k + nx })
-    };
-    let mut nodes: Vec<usize> = edges
-        .iter()
-        .flat_map(|&e| <[usize; 2]>::from(ends(e)))
-        .collect();
-    nodes.sort_unstable();
-    nodes.dedup();
-    let heights: Vec<f64> = nodes
-        .par_iter()
-        .map(|&n| surface.drop(at(n % nx, n / nx)).z - z)
-        .collect();
-    let height = |n: usize| heights[nodes.binary_search(&n).expect("edge end has a height")];
-    let points: Vec<DVec2> = edges
-        .par_iter()
-        .map(|&e| {
-            let (p, q) = ends(e);
-            let (p, q) = if inside[p] { (p, q) } else { (q, p) };
-            let node = |n: usize| (at(n % nx, n / nx), height(n));
-            crossing(surface, z, node(p), node(q), 0.5 * tolerance.max(1e-9))
-        })
-        .collect();
-    let point_of = |e: usize| points[edges.binary_search(&e).expect("edge has a point")];
+    // The loops as their edges, then each edge's crossing placed.
     let next: HashMap<usize, usize> = segs.iter().copied().collect();
     let mut used: HashMap<usize, bool> = HashMap::with_capacity(segs.len());
-    let mut loops = Vec::new();
+    let mut loops: Vec<Vec<usize>> = Vec::new();
     for &(start, _) in &segs {
         if used.contains_key(&start) {
             continue;
@@ -179,7 +152,7 @@ fn trace_loops(
         let mut e = start;
         loop {
             used.insert(e, true);
-            lp.push(point_of(e));
+            lp.push(e);
             match next.get(&e) {
                 Some(&n) if n != start && !used.contains_key(&n) => e = n,
                 _ => break,
@@ -189,59 +162,126 @@ fn trace_loops(
             loops.push(lp);
         }
     }
+    let ends = |e: usize| {
+        let k = e / 2;
+        (k, if e.is_multiple_of(2) { k + 1 } else { k + nx })
+    };
+    // Runs of edges along a loop, each placed in order on one thread so that a crossing
+    // can start from the triangles that placed the ones before it (the runs are the
+    // same for any number of threads, so the points are too).
+    let runs: Vec<&[usize]> = loops.iter().flat_map(|lp| lp.chunks(RUN)).collect();
+    let placed: Vec<Vec<DVec2>> = runs
+        .par_iter()
+        .map(|run| {
+            let mut recent = Recent::default();
+            run.iter()
+                .map(|&e| {
+                    let (p, q) = ends(e);
+                    let (p, q) = if inside[p] { (p, q) } else { (q, p) };
+                    let node = |n: usize| at(n % nx, n / nx);
+                    let width = 0.5 * tolerance.max(1e-9);
+                    crossing(surface, z, node(p), node(q), width, &mut recent)
+                })
+                .collect()
+        })
+        .collect();
+    let mut placed = placed.into_iter();
     loops
+        .iter()
+        .map(|lp| {
+            lp.chunks(RUN)
+                .flat_map(|_| placed.next().expect("a run per chunk"))
+                .collect()
+        })
+        .collect()
+}
+
+/// Edges placed in order on one thread, sharing the triangles they found.
+const RUN: usize = 32;
+
+/// The last few triangles that a crossing's walk went by (newest first): along a loop the
+/// next crossing is a sample away, and its walk most often goes by some of them again.
+#[derive(Default)]
+struct Recent {
+    tris: Vec<u32>,
+}
+
+impl Recent {
+    /// How many are kept.
+    const KEEP: usize = 8;
+
+    /// A triangle the cutter cuts into at `c`: a recent one if any cuts (newest first),
+    /// else the index's answer.
+    fn cutting(&self, surface: &DropSurface, c: DVec2, z: f64) -> Option<u32> {
+        self.tris
+            .iter()
+            .copied()
+            .find(|&t| surface.triangle_cuts(c, t, z))
+            .or_else(|| surface.cutting_triangle(c, z))
+    }
+
+    /// Keeps `t` as the newest.
+    fn note(&mut self, t: u32) {
+        if let Some(k) = self.tris.iter().position(|&u| u == t) {
+            self.tris.remove(k);
+        }
+        self.tris.insert(0, t);
+        self.tris.truncate(Self::KEEP);
+    }
 }
 
 /// The point where the cutter at `z` stops cutting between `inside` (a point where it cuts)
-/// and `outside` (one where it does not), each with its drop height less `z`: the middle
-/// of a bracket of the change no wider than `width`. While the drop height looks smooth
-/// each step takes its false position (no nearer an end than a quarter of `width`) and
-/// looks just across it for the change, which on a smooth part settles the bracket in a
-/// step or two; once a step lands far from zero (a jump in the height, such as at a
-/// vertical wall) the rest is bisection, as the grid's answers are.
+/// and `outside` (one where it does not): the middle of a bracket of the change no wider
+/// than `width`, its inner end cut into by some triangle and its outer end by none.
+///
+/// Each triangle's cut along the edge is one interval (the cutter and the triangle are
+/// convex, so the axis positions where they meet at `z` are too). So the walk takes a
+/// triangle the cutter cuts into at the inner end, finds where its interval ends by
+/// bisection on that triangle alone, and asks the whole part just beyond: where nothing
+/// cuts there, that is the bracket; else the triangle found there carries the walk on
+/// (one it has passed never comes back). A cutting triangle is looked for first among
+/// those of the crossings just placed (`recent`), so on a smooth part a crossing most
+/// often takes one index query, the one that finds nothing; bisection on
+/// [`DropSurface::cuts_at`] stays as the fallback.
 fn crossing(
     surface: &DropSurface,
     z: f64,
-    inside: (DVec2, f64),
-    outside: (DVec2, f64),
+    inside: DVec2,
+    outside: DVec2,
     width: f64,
+    recent: &mut Recent,
 ) -> DVec2 {
-    let ((mut lo, mut flo), (mut hi, mut fhi)) = (inside, outside);
-    let mut bisect = false;
-    for _ in 0..200 {
-        let w = lo.distance(hi);
-        if w <= width {
-            break;
-        }
-        let dir = (hi - lo) / w;
-        if bisect || !(flo.is_finite() && fhi.is_finite() && flo > 0.0 && fhi < 0.0) {
-            let m = 0.5 * (lo + hi);
-            if surface.cuts_at(m, z) {
-                lo = m;
+    let len = inside.distance(outside);
+    let at = |s: f64| inside.lerp(outside, s);
+    // Parameters along the edge: the cut at `lo` (by `by`), none at `hi`.
+    let (mut lo, hi) = (0.0, 1.0);
+    let mut by = recent.cutting(surface, inside, z);
+    for _ in 0..64 {
+        let Some(t) = by else { break };
+        recent.note(t);
+        let (mut a, mut b) = (lo, hi);
+        while (b - a) * len > width {
+            let m = 0.5 * (a + b);
+            if surface.triangle_cuts(at(m), t, z) {
+                a = m;
             } else {
-                hi = m;
+                b = m;
             }
-            continue;
         }
-        let edge = 0.25 * width;
-        let t = (w * flo / (flo - fhi)).clamp(edge, w - edge);
-        let m = lo + t * dir;
-        let fm = surface.drop(m).z - z;
-        bisect = fm.abs() > 0.25 * flo.min(-fhi);
-        // Then just across m from where it landed, toward the other end.
-        let across = if fm > 0.0 {
-            (lo, flo) = (m, fm);
-            m + (0.5 * width).min(0.5 * (w - t)) * dir
+        match recent.cutting(surface, at(b), z) {
+            None => return at(0.5 * (a + b)),
+            // Only a point short of `hi` moves the walk on (`hi` itself cuts nothing).
+            Some(next) if b < hi => (lo, by) = (b, Some(next)),
+            Some(_) => break,
+        }
+    }
+    let (mut lo, mut hi) = (at(lo), outside);
+    while lo.distance(hi) > width {
+        let m = 0.5 * (lo + hi);
+        if surface.cuts_at(m, z) {
+            lo = m;
         } else {
-            (hi, fhi) = (m, fm);
-            m - (0.5 * width).min(0.5 * t) * dir
-        };
-        if !bisect {
-            if surface.cuts_at(across, z) {
-                lo = across;
-            } else {
-                hi = across;
-            }
+            hi = m;
         }
     }
     0.5 * (lo + hi)
@@ -672,7 +712,7 @@ fn segment_distance(q: DVec2, a: DVec2, b: DVec2) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cam::dropcutter::DropCutter;
+    use crate::cam::dropcutter::{DropCutter, Profile};
     use crate::geom::bvh::Bvh;
     use crate::geom::generate::hemisphere_on_base;
     use crate::geom::mesh::box_mesh;
@@ -779,6 +819,84 @@ mod tests {
                     a.contains(&true) && a.contains(&false),
                     "{c:?} z {z}: {q} is not within {r} of the boundary"
                 );
+            }
+        }
+    }
+
+    /// A closed prism on the regular `n`-gon of circumradius `r` about the origin, from
+    /// z 0 to `top`, and the polygon's corners.
+    fn prism(n: usize, r: f64, top: f64) -> (Mesh, Vec<DVec2>) {
+        let ring: Vec<DVec2> = (0..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                r * DVec2::new(a.cos(), a.sin())
+            })
+            .collect();
+        let mut v: Vec<DVec3> = ring.iter().map(|q| q.extend(0.0)).collect();
+        v.extend(ring.iter().map(|q| q.extend(top)));
+        v.push(DVec3::ZERO);
+        v.push(DVec3::new(0.0, 0.0, top));
+        let (n32, bc, tc) = (n as u32, 2 * n as u32, 2 * n as u32 + 1);
+        let mut t = Vec::new();
+        for k in 0..n32 {
+            let k1 = (k + 1) % n32;
+            t.push([k, k1, n32 + k1]);
+            t.push([k, n32 + k1, n32 + k]);
+            t.push([bc, k1, k]);
+            t.push([tc, n32 + k, n32 + k1]);
+        }
+        (Mesh::new(v, t), ring)
+    }
+
+    /// Distance from `q` to the closed polygon `ring`'s sides.
+    fn polygon_distance(q: DVec2, ring: &[DVec2]) -> f64 {
+        (0..ring.len())
+            .map(|k| segment_distance(q, ring[k], ring[(k + 1) % ring.len()]))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Known answers: round a prism standing higher than the cutter's widest point every
+    /// cutter's axis keeps exactly its radius from the walls; round one whose top is 1 mm
+    /// under a ball's centre the ball rests on the top's rim, so the axis keeps
+    /// √(R² − 1) from it, flat and bull-nose still R (their full width reaches below the
+    /// top), a 90° V-bit 2 mm (its cone's radius 2 mm above the tip, at the top). A
+    /// crossing is the middle of a bracket of half the tolerance along its grid edge, and
+    /// the distance to the polygon changes no faster than the point moves: each is within
+    /// a quarter of the tolerance of the answer. Asked on one thread and on two, the
+    /// loops are the same to the bit.
+    #[test]
+    fn crossings_round_a_prism_lie_at_the_known_distance() {
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let (z, tol) = (5.0, 0.001);
+        let vbit = DropCutter::new(&Cutter::vbit(6.0, 90.0)).unwrap();
+        for (top, ball, cone) in [(20.0, 3.0, 3.0), (7.0, 8f64.sqrt(), 2.0)] {
+            let (m, ring) = prism(64, 10.0, top);
+            let bvh = Bvh::build(&m);
+            for c in cutters().into_iter().chain([vbit]) {
+                let want = match c.profile {
+                    Profile::Torus { rf: 0.0, .. } => ball,
+                    Profile::Cone { .. } => cone,
+                    _ => 3.0,
+                };
+                let s = DropSurface::new(&m, &bvh, c).unwrap();
+                let loops = one.install(|| level_loops(&s, z, 0.1, tol));
+                assert_eq!(loops, two.install(|| level_loops(&s, z, 0.1, tol)));
+                assert_eq!(loops.len(), 1, "{c:?} top {top}");
+                assert!(loops[0].len() > 900, "{c:?}: {} points", loops[0].len());
+                for &q in &loops[0] {
+                    let d = polygon_distance(q, &ring);
+                    assert!(
+                        (d - want).abs() <= 0.25 * tol + 1e-9,
+                        "{c:?} top {top}: {q} is {d} from the walls, not {want}"
+                    );
+                }
             }
         }
     }
