@@ -694,12 +694,12 @@ impl<'a> Planner<'a> {
     }
 
     /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
-    /// heading: a turn allowed with one not allowed at most `span` / 512 beyond it (or
+    /// heading: a turn allowed with one not allowed at most `span` / 256 beyond it (or
     /// `span` itself). `guess` (the turn of the step before: the boundary moves little
     /// from step to step) is tried first and the bracket grown from it by doubling from
-    /// 8/512 of the span; with none, the bracket is found at fixed fractions of the span.
+    /// 8/256 of the span; with none, the bracket is found at fixed fractions of the span.
     fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
-        let tol = span / 512.0;
+        let tol = span / 256.0;
         let try_at = |a: f64| self.try_turn(c, d, a).map(|t| (a, t));
         let (mut lo, mut a_hi) = match guess {
             Some(g) => {
