@@ -142,6 +142,7 @@ impl Ring {
 
 /// Where one sample of a sweep is: tool tip, XY direction of travel (zero for a plunge),
 /// and for flat arcs inside the cutter the part of the arc already run.
+#[cfg(test)]
 struct Pose {
     tip: DVec3,
     dir: DVec2,
@@ -171,20 +172,41 @@ fn tip_spacing(geo: &Geo, n: usize) -> f64 {
     len * (1.0 + 1e-9) / (n - 1) as f64
 }
 
-fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
-    // A move without horizontal travel has one sample, at its end (the deepest point of
-    // a plunge).
-    let t = if n > 1 {
+/// The parameter of sample `i` of `n` along its sweep. A move without horizontal travel
+/// has one sample, at its end (the deepest point of a plunge).
+fn sample_t(i: usize, n: usize) -> f64 {
+    if n > 1 {
         i as f64 / (n - 1) as f64
     } else {
         1.0
-    };
+    }
+}
+
+/// True when the samples of a sweep on `geo` leave out their own arc's earlier part (a
+/// flat arc circling inside a cutter of `radius`).
+fn has_own_arc(geo: &Geo, radius: f64) -> bool {
     match *geo {
-        Geo::Line { a, b } => Pose {
-            tip: a.lerp(b, t),
-            dir: (b - a).truncate().normalize_or_zero(),
-            own: None,
-        },
+        Geo::Line { .. } => false,
+        Geo::Arc { r, za, zb, .. } => (za - zb).abs() <= ENGAGED_EPS && r < radius,
+    }
+}
+
+/// The part of its own arc sample `i` of `n` has run, where [`has_own_arc`] says it has
+/// one.
+fn own_arc(geo: &Geo, i: usize, n: usize, radius: f64) -> Option<OwnArc> {
+    match *geo {
+        Geo::Arc {
+            c, r, a0, sweep, ..
+        } if has_own_arc(geo, radius) => Some(OwnArc::new(c, r, a0, sweep * sample_t(i, n))),
+        _ => None,
+    }
+}
+
+/// Tip and direction of travel of sample `i` of `n` (no own arc: see [`own_arc`]).
+fn place(geo: &Geo, i: usize, n: usize) -> (DVec3, DVec2) {
+    let t = sample_t(i, n);
+    match *geo {
+        Geo::Line { a, b } => (a.lerp(b, t), (b - a).truncate().normalize_or_zero()),
         Geo::Arc {
             c,
             r,
@@ -196,18 +218,23 @@ fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
             let ang = a0 + sweep * t;
             let u = DVec2::from_angle(ang);
             let dir = if sweep >= 0.0 { u.perp() } else { -u.perp() };
-            let flat = (za - zb).abs() <= ENGAGED_EPS;
-            let own = (flat && r < radius).then(|| OwnArc::new(c, r, a0, sweep * t));
-            Pose {
-                tip: (c + r * u).extend(za + (zb - za) * t),
-                dir: if r * sweep.abs() > 1e-9 {
-                    dir
-                } else {
-                    DVec2::ZERO
-                },
-                own,
-            }
+            let dir = if r * sweep.abs() > 1e-9 {
+                dir
+            } else {
+                DVec2::ZERO
+            };
+            ((c + r * u).extend(za + (zb - za) * t), dir)
         }
+    }
+}
+
+#[cfg(test)]
+fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
+    let (tip, dir) = place(geo, i, n);
+    Pose {
+        tip,
+        dir,
+        own: own_arc(geo, i, n, radius),
     }
 }
 
@@ -329,6 +356,8 @@ impl Meter {
             floor: z_low + ring.edge - 1e-9,
             spacing: tip_spacing(&sweep.geo, n) / res + 1e-9,
             line: None,
+            ends: None,
+            own: has_own_arc(&sweep.geo, ring.radius),
             ready: false,
             scratch,
         })
@@ -378,7 +407,7 @@ impl Meter {
 /// One sample of a sweep, ready for the cell test.
 #[derive(Debug, Clone, Copy)]
 struct Sample {
-    /// Tip centre in cells from the grid's origin.
+    /// Tip centre in cells from the grid's origin (also in [`Scratch::centres`]).
     g: DVec2,
     /// Tip centre (mm), for the own-arc test.
     c: DVec2,
@@ -393,15 +422,50 @@ struct Sample {
     tip_z: f64,
     /// The cutting edge is above all the stock: it meets nothing.
     clear: bool,
-    own: Option<OwnArc>,
 }
 
 /// Buffers one tile reuses from sweep to sweep.
 #[derive(Debug, Default)]
 pub struct Scratch {
     samples: Vec<Sample>,
+    /// The samples' centres alone, for the walk along an arc.
+    centres: Vec<DVec2>,
+    /// Each sample's own arc, made when a point first needs it.
+    own: Vec<Option<OwnArc>>,
     points: Vec<u32>,
     tops: Vec<f64>,
+}
+
+/// What bounds the cells an arc's rings can reach: its centre (cells), the first and last
+/// sample centres from it, and its turn (sign and whether it is at most half a turn);
+/// arcs of a full turn or more have none.
+#[derive(Debug, Clone, Copy)]
+struct ArcEnds {
+    c: DVec2,
+    d0: DVec2,
+    d1: DVec2,
+    g0: DVec2,
+    g1: DVec2,
+    sign: f64,
+    half: bool,
+}
+
+impl ArcEnds {
+    /// True when `q` (cells) lies beyond both ends of the arc's turn as seen from its
+    /// centre, where the nearest point of the arc, and so of any sample centre, is an end.
+    #[inline]
+    fn beyond(&self, q: DVec2) -> bool {
+        let d = q - self.c;
+        let (a, b) = (
+            self.sign * self.d0.perp_dot(d),
+            self.sign * d.perp_dot(self.d1),
+        );
+        if self.half {
+            a < 0.0 || b < 0.0
+        } else {
+            a < 0.0 && b < 0.0
+        }
+    }
 }
 
 /// The measure of one sweep in one tile, made from the cells the removal visits: each
@@ -427,6 +491,10 @@ pub struct Probe<'a> {
     /// A straight sweep of two samples or more: its first centre, unit direction, step
     /// between samples (cells) and [`half_width`] of the direction.
     line: Option<(DVec2, DVec2, f64, f64)>,
+    /// An arc of less than a full turn: its ends.
+    ends: Option<ArcEnds>,
+    /// The samples leave out their own arc (see [`has_own_arc`]).
+    own: bool,
     /// The samples are placed (on the first cell that might meet one).
     ready: bool,
     scratch: &'a mut Scratch,
@@ -440,25 +508,46 @@ impl Probe<'_> {
     }
 
     fn prepare(&mut self) {
-        let (n, rad) = (self.n, self.ring.radius);
+        let n = self.n;
         let sc = &mut *self.scratch;
         sc.samples.clear();
+        sc.centres.clear();
         for k in 0..n {
-            let p = pose(&self.geo, k, n, rad);
-            let bottom = p.tip.z + self.ring.edge;
-            let c = p.tip.truncate();
-            let plunge = p.dir == DVec2::ZERO;
+            let (tip, dir) = place(&self.geo, k, n);
+            let bottom = tip.z + self.ring.edge;
+            let c = tip.truncate();
+            let plunge = dir == DVec2::ZERO;
+            let g = (c - self.origin) / self.res;
             sc.samples.push(Sample {
-                g: (c - self.origin) / self.res,
+                g,
                 c,
-                dir: if plunge { DVec2::X } else { p.dir },
+                dir: if plunge { DVec2::X } else { dir },
                 plunge,
-                hw: half_width(if plunge { DVec2::X } else { p.dir }),
+                hw: half_width(if plunge { DVec2::X } else { dir }),
                 bottom,
-                tip_z: p.tip.z,
+                tip_z: tip.z,
                 clear: bottom + ENGAGED_EPS >= self.z_max,
-                own: p.own,
             });
+            sc.centres.push(g);
+        }
+        sc.own.clear();
+        if self.own {
+            sc.own.resize(n, None);
+        }
+        if let Geo::Arc { c, sweep, .. } = self.geo {
+            if sweep.abs() < TAU {
+                let c = (c - self.origin) / self.res;
+                let (g0, g1) = (sc.centres[0], sc.centres[n - 1]);
+                self.ends = Some(ArcEnds {
+                    c,
+                    d0: g0 - c,
+                    d1: g1 - c,
+                    g0,
+                    g1,
+                    sign: if sweep >= 0.0 { 1.0 } else { -1.0 },
+                    half: sweep.abs() <= 0.5 * TAU,
+                });
+            }
         }
         sc.points.clear();
         sc.points.resize(n, 0);
@@ -505,6 +594,21 @@ impl Probe<'_> {
     ) {
         let rel = q - g0;
         let (along, lat) = (rel.dot(u), u.perp_dot(rel));
+        // A front point in the cell lies within hw of it across the travel, so at
+        // |y| in [|lat| − hw, |lat| + hw] on the ring, where its offset along the travel is
+        // between √(rc² − y²) at the two bounds; and it is one of the samples', from the
+        // first (0) to the last (len) along. Cells outside that cannot hold one.
+        let (rc, alat) = (self.rc, lat.abs());
+        if alat - hw > rc + 1e-6 {
+            return;
+        }
+        let (ylo, yhi) = ((alat - hw).max(0.0), (alat + hw).min(rc));
+        let x_min = (rc * rc - yhi * yhi).max(0.0).sqrt();
+        let x_max = (rc * rc - ylo * ylo).max(0.0).sqrt();
+        let len = step * (self.n - 1) as f64;
+        if along + hw < x_min - 1e-6 || along - hw > len + x_max + 1e-6 {
+            return;
+        }
         let ring = self.ring;
         let (j0, j1) = ring.front_within(lat - hw, lat + hw);
         let (last, per) = (self.n as i64 - 1, 1.0 / step);
@@ -523,10 +627,16 @@ impl Probe<'_> {
     /// cell's lateral place in its frame of travel (round its angle, for a plunge).
     fn any_cell(&mut self, q: DVec2, cell: (usize, usize), top: f64) {
         let rc = self.rc;
+        if let Some(e) = self.ends {
+            // Beyond the ends every sample centre is at least as far as the nearer end.
+            let far = (rc + HALF_DIAG + 1e-6).powi(2);
+            if e.beyond(q) && q.distance_squared(e.g0) > far && q.distance_squared(e.g1) > far {
+                return;
+            }
+        }
         let mut k = 0;
         while k < self.n {
-            let s = self.scratch.samples[k];
-            let d = q - s.g;
+            let d = q - self.scratch.centres[k];
             let dist = d.length();
             let gap = (dist - rc).abs() - HALF_DIAG;
             if gap > 0.0 {
@@ -534,6 +644,7 @@ impl Probe<'_> {
                 k += 1 + (gap / self.spacing).min(self.n as f64) as usize;
                 continue;
             }
+            let s = self.scratch.samples[k];
             if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
                 if s.plunge {
                     self.plunge_points(k, &s, d, dist, cell, top);
@@ -601,9 +712,14 @@ impl Probe<'_> {
         if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
             return;
         }
-        if let Some(arc) = s.own {
-            let u = ring.units[j];
-            if arc.covers(s.c + ring.radius * s.dir.rotate(u), ring.radius) {
+        if self.own {
+            let at = s.c + ring.radius * s.dir.rotate(ring.units[j]);
+            let arc = match self.scratch.own[k] {
+                Some(arc) => Some(arc),
+                None => own_arc(&self.geo, k, self.n, ring.radius),
+            };
+            self.scratch.own[k] = arc;
+            if arc.is_some_and(|arc| arc.covers(at, ring.radius)) {
                 return;
             }
         }
@@ -719,7 +835,7 @@ mod tests {
     use super::*;
     use crate::geom::{Aabb3, Stock};
     use crate::sim::dexel::Tile;
-    use crate::sim::{build_sweeps, sweep, DexelStock, SimConfig, SimTools};
+    use crate::sim::{build_sweeps, sweep, DexelStock, SimConfig, SimTools, Simulation};
     use crate::tool::Cutter;
     use crate::toolpath::{ArcDir, Move, Plane, Section, Toolpath};
 
@@ -796,7 +912,7 @@ mod tests {
 
     /// A random program over a 20 × 16 block: lines (level, ramps, plunges, short
     /// hops), arcs both ways inside and outside the cutter's radius, helices of up to
-    /// two extra turns.
+    /// two extra turns; a move that starts off the block heads back towards it.
     fn random_program(seed: u64, moves: usize) -> Toolpath {
         let mut rng = Lcg(seed);
         let mut at = DVec3::new(
@@ -809,6 +925,16 @@ mod tests {
         for _ in 0..moves {
             let z = (at.z + rng.range(-1.5, 1.0)).clamp(-4.0, 0.5);
             let kind = rng.unit();
+            // Headed back towards the block once off it.
+            let off = at.x < 0.0 || at.x > 20.0 || at.y < 0.0 || at.y > 16.0;
+            let home = (DVec2::new(10.0, 8.0) - at.truncate()).to_angle();
+            let mut heading = |rng: &mut Lcg| {
+                if off {
+                    home + rng.range(-1.0, 1.0)
+                } else {
+                    rng.range(0.0, TAU)
+                }
+            };
             let mv = if kind < 0.1 {
                 Move::Linear {
                     to: DVec3::new(at.x, at.y, z),
@@ -820,7 +946,7 @@ mod tests {
                 } else {
                     rng.range(0.3, 14.0)
                 };
-                let a = rng.range(0.0, TAU);
+                let a = heading(&mut rng);
                 let to = DVec3::new(at.x + len * a.cos(), at.y + len * a.sin(), z);
                 Move::Linear { to, feed: 600.0 }
             } else {
@@ -829,7 +955,7 @@ mod tests {
                 } else {
                     rng.range(3.0, 9.0)
                 };
-                let a = rng.range(0.0, TAU);
+                let a = heading(&mut rng);
                 let center = DVec3::new(at.x + r * a.cos(), at.y + r * a.sin(), 0.0);
                 let b = a + std::f64::consts::PI + rng.range(-2.5, 2.5);
                 let to = DVec3::new(center.x + r * b.cos(), center.y + r * b.sin(), z);
@@ -913,6 +1039,65 @@ mod tests {
             }
         }
         assert!(hits_seen > 1000, "{hits_seen}");
+    }
+
+    /// The whole simulation's certificate, move by move, is the ring walk's: random
+    /// programs of lines, plunges, arcs both ways in and outside the cutter's radius and
+    /// helices, on tiles of 8 cells, simulated on one thread and on two, against every
+    /// sample's ring walked over the stock as each sweep in turn finds it (the
+    /// definition in the module doc, with no cell skipped).
+    #[test]
+    fn the_simulations_certificate_is_the_ring_walk_on_one_thread_and_on_two() {
+        let stock = Stock::Box(Aabb3::new(
+            DVec3::new(0.0, 0.0, -5.0),
+            DVec3::new(20.0, 16.0, 0.0),
+        ));
+        let cases = [
+            (11, Cutter::flat(6.0), 0.25),
+            (12, Cutter::ball(4.0), 0.2),
+            (13, Cutter::flat(2.0), 0.1),
+        ];
+        for (seed, cutter, res) in cases {
+            let cfg = SimConfig {
+                resolution: res,
+                tile: 8,
+                measure_engagement: true,
+                ..Default::default()
+            };
+            let tp = random_program(seed, 150);
+            let tools = SimTools::one(cutter);
+            let fresh = Simulation::new(&tp, &tools, &stock, &cfg).unwrap();
+            let (sweeps, models, grid) = (&fresh.sweeps, &fresh.tools, fresh.stock.grid);
+            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+            let mut meter = Meter::new(sweeps, models, &grid, ds.z_max);
+            for (si, s) in sweeps.iter().enumerate() {
+                let mut hits = Vec::new();
+                for tile in ds.tiles.iter_mut() {
+                    hits.extend(walked(&meter, tile, &grid, si, s));
+                    let model = &models[s.tool as usize];
+                    sweep::apply(tile, &grid, s, model, 1.0, 0.0, |_, _, _| {});
+                }
+                meter.merge(&hits);
+            }
+            let want = meter.per_move(sweeps, fresh.moves.len());
+            let engaged = want.iter().filter(|m| m.engagement_deg > 0.0).count();
+            assert!(engaged > 40, "seed {seed}: {engaged} moves engaged");
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got = pool.install(|| {
+                    let mut sim = Simulation::new(&tp, &tools, &stock, &cfg).unwrap();
+                    sim.run(&crate::progress::Progress::none()).unwrap();
+                    sim.engagement().unwrap()
+                });
+                for (m, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g, w, "seed {seed}, {threads} threads, move {m}");
+                }
+                assert_eq!(got.len(), want.len());
+            }
+        }
     }
 
     #[test]

@@ -390,12 +390,39 @@ impl LineCtx {
         }
     }
 
-    /// The X interval of row `y` within `rho` of the segment.
-    fn row(&self, y: f64, rho: f64) -> Option<(f64, f64)> {
+    /// The rows of the region within `rho` of the segment (see [`Rows::at`]).
+    fn rows(&self, rho: f64) -> Rows {
         let b2 = self.a2 + self.u * self.len;
+        let n = self.u.perp() * rho;
+        let quad = [self.a2 + n, b2 + n, b2 - n, self.a2 - n];
+        let edges = std::array::from_fn(|e| {
+            let (p, q) = (quad[e], quad[(e + 1) % 4]);
+            (p, q.x - p.x, q.y - p.y, q.y)
+        });
+        Rows {
+            ends: [self.a2, b2],
+            rho,
+            edges: (self.len > 0.0).then_some(edges),
+        }
+    }
+}
+
+/// The region within `rho` of a segment, row by row: its two end discs and the rectangle
+/// along it (each edge as its start, its extent in X and Y and its end's Y).
+struct Rows {
+    ends: [DVec2; 2],
+    rho: f64,
+    edges: Option<[(DVec2, f64, f64, f64); 4]>,
+}
+
+impl Rows {
+    /// The X interval of row `y` within the distance of the segment.
+    #[inline]
+    fn at(&self, y: f64) -> Option<(f64, f64)> {
+        let rho = self.rho;
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
-        for c in [self.a2, b2] {
+        for c in self.ends {
             let dy = y - c.y;
             if dy.abs() <= rho {
                 let w = (rho * rho - dy * dy).sqrt();
@@ -403,13 +430,10 @@ impl LineCtx {
                 hi = hi.max(c.x + w);
             }
         }
-        if self.len > 0.0 {
-            let n = self.u.perp() * rho;
-            let quad = [self.a2 + n, b2 + n, b2 - n, self.a2 - n];
-            for e in 0..4 {
-                let (p, q) = (quad[e], quad[(e + 1) % 4]);
-                if (p.y - y) * (q.y - y) <= 0.0 && p.y != q.y {
-                    let x = p.x + (q.x - p.x) * (y - p.y) / (q.y - p.y);
+        if let Some(edges) = &self.edges {
+            for &(p, dx, dy, qy) in edges {
+                if (p.y - y) * (qy - y) <= 0.0 && dy != 0.0 {
+                    let x = p.x + dx * (y - p.y) / dy;
                     lo = lo.min(x);
                     hi = hi.max(x);
                 }
@@ -603,16 +627,18 @@ pub fn apply(
             let zmin = a.z.min(bb.z);
             // Behind the start, a continuing level or rising move cuts nothing new.
             let skip_behind = sweep.continues && ctx.len > 0.0 && bb.z >= a.z;
+            let (seen_rows, cut_rows) = (ctx.rows(seen), ctx.rows(tool.reach));
             for j in j0..j1 {
                 let y = grid.origin.y + (j as f64 + 0.5) * grid.resolution;
-                let Some((xl, xh)) = ctx.row(y, seen) else {
+                let Some((xl, xh)) = seen_rows.at(y) else {
                     continue;
                 };
                 let (i0, i1) = grid.x_range(xl, xh);
                 let (ci0, ci1) = if seen == tool.reach {
                     (i0, i1)
                 } else if j >= cj0 && j < cj1 {
-                    ctx.row(y, tool.reach)
+                    cut_rows
+                        .at(y)
                         .map_or((0, 0), |(xl, xh)| grid.x_range(xl, xh))
                 } else {
                     (0, 0)
