@@ -97,12 +97,39 @@ impl Grid {
     }
 }
 
+/// ⌊x⌋ without a call into the maths library (x well within ±2⁵³; on x86-64 without
+/// SSE 4.1 `f64::floor` is one).
+#[inline]
+pub(super) fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
+}
+
+/// ⌈x⌉ likewise.
+#[inline]
+pub(super) fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t + i64::from((t as f64) < x)
+}
+
+/// The cells from ⌈a⌉ to ⌊b⌋ + 1 (a, b in cells from the first centre) clamped to
+/// [0, n); bounds are clamped to a little beyond the grid first, which leaves that range
+/// as it is, and a NaN bound is no bound (as `f64::max` and `min` take it).
 #[inline]
 fn axis_range(origin: f64, res: f64, n: usize, lo: f64, hi: f64) -> (usize, usize) {
-    let a = ((lo - origin) / res - 0.5).ceil().max(0.0);
-    let b = ((hi - origin) / res - 0.5).floor() + 1.0;
-    let b = b.min(n as f64);
-    if a.is_nan() || b.is_nan() || a >= b {
+    let (a, b) = ((lo - origin) / res - 0.5, (hi - origin) / res - 0.5);
+    let top = n as f64 + 1.0;
+    let a = if a.is_nan() {
+        0
+    } else {
+        ceil_i(a.clamp(-1.0, top)).max(0)
+    };
+    let b = if b.is_nan() {
+        n as i64
+    } else {
+        (floor_i(b.clamp(-2.0, top)) + 1).min(n as i64)
+    };
+    if a >= b {
         return (0, 0);
     }
     (a as usize, b as usize)
@@ -660,6 +687,57 @@ impl<'a> ColumnCaster<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_and_ceil_without_the_library() {
+        for x in [-2.5, -2.0, -0.3, 0.0, 0.3, 1.0, 7.9999, 1e12 + 0.5] {
+            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
+        }
+    }
+
+    /// The ranges as the library's floor and ceiling give them, for bounds inside,
+    /// astride, beyond and far beyond a grid of 10 cells, infinite and NaN.
+    #[test]
+    fn axis_ranges_are_those_of_floor_and_ceil() {
+        let by_library = |lo: f64, hi: f64| {
+            let a = ((lo - 1.0) / 0.5 - 0.5).ceil().max(0.0);
+            let b = (((hi - 1.0) / 0.5 - 0.5).floor() + 1.0).min(10.0);
+            if a.is_nan() || b.is_nan() || a >= b {
+                (0, 0)
+            } else {
+                (a as usize, b as usize)
+            }
+        };
+        let xs = [
+            f64::NEG_INFINITY,
+            -1e300,
+            -3.0,
+            0.0,
+            0.99,
+            1.0,
+            1.25,
+            1.3,
+            2.75,
+            3.0,
+            5.9,
+            6.0,
+            6.25,
+            9.0,
+            1e300,
+            f64::INFINITY,
+            f64::NAN,
+        ];
+        for lo in xs {
+            for hi in xs {
+                assert_eq!(
+                    axis_range(1.0, 0.5, 10, lo, hi),
+                    by_library(lo, hi),
+                    "{lo} {hi}"
+                );
+            }
+        }
+    }
     use crate::geom::mesh::{box_mesh, sphere_mesh};
 
     #[test]

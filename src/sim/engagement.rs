@@ -31,7 +31,7 @@
 //! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
 //! out the points its own earlier part of the arc has already cut.
 
-use super::dexel::Grid;
+use super::dexel::{ceil_i, floor_i, Grid};
 use super::sweep::{Geo, Sweep, ToolModel};
 use super::{MoveRef, Simulation};
 use crate::geom::{DVec2, DVec3};
@@ -55,20 +55,6 @@ pub struct Hit {
 /// Half a cell's diagonal (in cells) and room for rounding: a ring point lies within this
 /// of the centre of the cell that holds it.
 const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
-
-/// ⌊x⌋ without a call into the maths library (x well within ±2⁵³).
-#[inline]
-fn floor_i(x: f64) -> i64 {
-    let t = x as i64;
-    t - i64::from((t as f64) > x)
-}
-
-/// ⌈x⌉ likewise.
-#[inline]
-fn ceil_i(x: f64) -> i64 {
-    let t = x as i64;
-    t + i64::from((t as f64) < x)
-}
 
 /// Half the extent of a cell along (and across) the unit direction `u`, with room for
 /// rounding: a point in a cell is within this of its centre in both.
@@ -248,17 +234,52 @@ struct OwnArc {
     sweep: f64,
     start: DVec2,
     end: DVec2,
+    /// Unit directions from `c` to the start and the end.
+    u0: DVec2,
+    u1: DVec2,
 }
 
 impl OwnArc {
     fn new(c: DVec2, r: f64, a0: f64, sweep: f64) -> OwnArc {
+        let (u0, u1) = (DVec2::from_angle(a0), DVec2::from_angle(a0 + sweep));
         OwnArc {
             c,
             r,
             a0,
             sweep,
-            start: c + r * DVec2::from_angle(a0),
-            end: c + r * DVec2::from_angle(a0 + sweep),
+            start: c + r * u0,
+            end: c + r * u1,
+            u0,
+            u1,
+        }
+    }
+
+    /// Whether the direction `d` (of length `len`) from the centre lies within the run's
+    /// angles, where the sides of the start and end directions tell it by a margin (10⁻⁹
+    /// of a radian) far beyond the rounding of the angles the exact test works out;
+    /// `None` near those directions. A run of a full turn or more holds every angle.
+    #[inline]
+    fn within_clearly(&self, d: DVec2, len: f64) -> Option<bool> {
+        if self.sweep.abs() >= TAU {
+            return Some(true);
+        }
+        let sign = if self.sweep >= 0.0 { 1.0 } else { -1.0 };
+        let m = 1e-9 * len;
+        let (a, b) = (sign * self.u0.perp_dot(d), sign * d.perp_dot(self.u1));
+        if self.sweep.abs() <= 0.5 * TAU {
+            if a > m && b > m {
+                Some(true)
+            } else if a < -m || b < -m {
+                Some(false)
+            } else {
+                None
+            }
+        } else if a > m || b > m {
+            Some(true)
+        } else if a < -m && b < -m {
+            Some(false)
+        } else {
+            None
         }
     }
 
@@ -270,9 +291,17 @@ impl OwnArc {
             return true;
         }
         let d = q - self.c;
-        if (d.length() - self.r).abs() >= inside {
+        let len = d.length();
+        if (len - self.r).abs() >= inside {
             return false;
         }
+        self.within_clearly(d, len)
+            .unwrap_or_else(|| self.within(d))
+    }
+
+    /// Whether the direction `d` from the centre lies within the run's angles, by the
+    /// angles themselves.
+    fn within(&self, d: DVec2) -> bool {
         let rel = (d.to_angle() - self.a0).rem_euclid(TAU);
         if self.sweep >= 0.0 {
             rel <= self.sweep
@@ -354,7 +383,7 @@ impl Meter {
             lo,
             n,
             floor: z_low + ring.edge - 1e-9,
-            spacing: tip_spacing(&sweep.geo, n) / res + 1e-9,
+            per_spacing: 1.0 / (tip_spacing(&sweep.geo, n) / res + 1e-9),
             line: None,
             ends: None,
             own: has_own_arc(&sweep.geo, ring.radius),
@@ -405,9 +434,9 @@ impl Meter {
 }
 
 /// One sample of a sweep, ready for the cell test.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Sample {
-    /// Tip centre in cells from the grid's origin (also in [`Scratch::centres`]).
+    /// Tip centre in cells from the grid's origin.
     g: DVec2,
     /// Tip centre (mm), for the own-arc test.
     c: DVec2,
@@ -427,9 +456,9 @@ struct Sample {
 /// Buffers one tile reuses from sweep to sweep.
 #[derive(Debug, Default)]
 pub struct Scratch {
+    /// The samples, each placed when a cell first needs it (`placed`).
     samples: Vec<Sample>,
-    /// The samples' centres alone, for the walk along an arc.
-    centres: Vec<DVec2>,
+    placed: Vec<bool>,
     /// Each sample's own arc, made when a point first needs it.
     own: Vec<Option<OwnArc>>,
     points: Vec<u32>,
@@ -486,8 +515,9 @@ pub struct Probe<'a> {
     n: usize,
     /// Below every sample's cutting edge: material at or under it meets nothing.
     floor: f64,
-    /// An upper bound on the distance between consecutive samples' centres (cells).
-    spacing: f64,
+    /// The inverse of an upper bound on the distance between consecutive samples'
+    /// centres (cells).
+    per_spacing: f64,
     /// A straight sweep of two samples or more: its first centre, unit direction, step
     /// between samples (cells) and [`half_width`] of the direction.
     line: Option<(DVec2, DVec2, f64, f64)>,
@@ -511,33 +541,20 @@ impl Probe<'_> {
         let n = self.n;
         let sc = &mut *self.scratch;
         sc.samples.clear();
-        sc.centres.clear();
-        for k in 0..n {
-            let (tip, dir) = place(&self.geo, k, n);
-            let bottom = tip.z + self.ring.edge;
-            let c = tip.truncate();
-            let plunge = dir == DVec2::ZERO;
-            let g = (c - self.origin) / self.res;
-            sc.samples.push(Sample {
-                g,
-                c,
-                dir: if plunge { DVec2::X } else { dir },
-                plunge,
-                hw: half_width(if plunge { DVec2::X } else { dir }),
-                bottom,
-                tip_z: tip.z,
-                clear: bottom + ENGAGED_EPS >= self.z_max,
-            });
-            sc.centres.push(g);
-        }
+        sc.samples.resize(n, Sample::default());
+        sc.placed.clear();
+        sc.placed.resize(n, false);
         sc.own.clear();
         if self.own {
             sc.own.resize(n, None);
         }
+        self.place(0);
+        self.place(n - 1);
+        let sc = &mut *self.scratch;
         if let Geo::Arc { c, sweep, .. } = self.geo {
             if sweep.abs() < TAU {
                 let c = (c - self.origin) / self.res;
-                let (g0, g1) = (sc.centres[0], sc.centres[n - 1]);
+                let (g0, g1) = (sc.samples[0].g, sc.samples[n - 1].g);
                 self.ends = Some(ArcEnds {
                     c,
                     d0: g0 - c,
@@ -562,6 +579,32 @@ impl Probe<'_> {
             }
         }
         self.ready = true;
+    }
+
+    /// Places sample `k` if it is not yet.
+    #[inline]
+    fn place(&mut self, k: usize) {
+        if !self.scratch.placed[k] {
+            self.place_now(k);
+        }
+    }
+
+    fn place_now(&mut self, k: usize) {
+        let (tip, dir) = place(&self.geo, k, self.n);
+        let bottom = tip.z + self.ring.edge;
+        let c = tip.truncate();
+        let plunge = dir == DVec2::ZERO;
+        self.scratch.samples[k] = Sample {
+            g: (c - self.origin) / self.res,
+            c,
+            dir: if plunge { DVec2::X } else { dir },
+            plunge,
+            hw: half_width(if plunge { DVec2::X } else { dir }),
+            bottom,
+            tip_z: tip.z,
+            clear: bottom + ENGAGED_EPS >= self.z_max,
+        };
+        self.scratch.placed[k] = true;
     }
 
     /// Cell (i, j) of the tile, whose material reaches up to `top` before the sweep.
@@ -634,24 +677,28 @@ impl Probe<'_> {
                 return;
             }
         }
+        let (n, per_spacing) = (self.n, self.per_spacing);
         let mut k = 0;
-        while k < self.n {
-            let d = q - self.scratch.centres[k];
+        while k < n {
+            self.place(k);
+            let s = &self.scratch.samples[k];
+            let d = q - s.g;
             let dist = d.length();
             let gap = (dist - rc).abs() - HALF_DIAG;
             if gap > 0.0 {
-                // Centres move at most `spacing` per sample: the next ones are no nearer.
-                k += 1 + (gap / self.spacing).min(self.n as f64) as usize;
+                // Centres move at most 1 / `per_spacing` per sample: the next ones are no
+                // nearer.
+                k += 1 + (gap * per_spacing).min(n as f64) as usize;
                 continue;
             }
-            let s = self.scratch.samples[k];
             if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
+                let (dir, hw) = (s.dir, s.hw);
                 if s.plunge {
-                    self.plunge_points(k, &s, d, dist, cell, top);
+                    self.plunge_points(k, dir, d, dist, cell, top);
                 } else {
                     // Front points have a positive offset along the travel; a point in
                     // the cell is within HALF_DIAG of its centre along and across it.
-                    let (along, lat, hw) = (s.dir.dot(d), s.dir.perp_dot(d), s.hw);
+                    let (along, lat) = (dir.dot(d), dir.perp_dot(d));
                     if along > -hw {
                         let (j0, j1) = self.ring.front_within(lat - hw, lat + hw);
                         for j in j0..j1 {
@@ -673,7 +720,7 @@ impl Probe<'_> {
     fn plunge_points(
         &mut self,
         k: usize,
-        s: &Sample,
+        dir: DVec2,
         d: DVec2,
         dist: f64,
         cell: (usize, usize),
@@ -682,7 +729,7 @@ impl Probe<'_> {
         let count = self.ring.cells.len();
         let step = TAU / count as f64;
         let (ja, jb) = if dist > HALF_DIAG {
-            let theta = s.dir.perp_dot(d).atan2(s.dir.dot(d));
+            let theta = dir.perp_dot(d).atan2(dir.dot(d));
             let jc = (theta + 0.25 * TAU) / step - 0.5;
             let spread = (HALF_DIAG / dist).min(1.0).asin() / step + 1e-6;
             ((jc - spread).floor() as i64, (jc + spread).ceil() as i64)
@@ -703,6 +750,7 @@ impl Probe<'_> {
     /// to `top`), meets material there and is not on the sample's own arc.
     #[inline]
     fn count(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
+        self.place(k);
         let s = &self.scratch.samples[k];
         if s.clear || top <= s.bottom + ENGAGED_EPS {
             return;
@@ -714,12 +762,10 @@ impl Probe<'_> {
         }
         if self.own {
             let at = s.c + ring.radius * s.dir.rotate(ring.units[j]);
-            let arc = match self.scratch.own[k] {
-                Some(arc) => Some(arc),
-                None => own_arc(&self.geo, k, self.n, ring.radius),
-            };
-            self.scratch.own[k] = arc;
-            if arc.is_some_and(|arc| arc.covers(at, ring.radius)) {
+            if self.scratch.own[k].is_none() {
+                self.scratch.own[k] = own_arc(&self.geo, k, self.n, ring.radius);
+            }
+            if self.scratch.own[k].is_some_and(|arc| arc.covers(at, ring.radius)) {
                 return;
             }
         }
@@ -928,7 +974,7 @@ mod tests {
             // Headed back towards the block once off it.
             let off = at.x < 0.0 || at.x > 20.0 || at.y < 0.0 || at.y > 16.0;
             let home = (DVec2::new(10.0, 8.0) - at.truncate()).to_angle();
-            let mut heading = |rng: &mut Lcg| {
+            let heading = |rng: &mut Lcg| {
                 if off {
                     home + rng.range(-1.0, 1.0)
                 } else {
@@ -1100,6 +1146,40 @@ mod tests {
         }
     }
 
+    /// The sides of the start and end directions tell the same as the angles wherever
+    /// they tell at all: runs of either sign, short, long, half a turn, none and a full
+    /// turn, and directions all round (some exactly along the ends).
+    #[test]
+    fn own_arc_sides_agree_with_its_angles() {
+        let mut rng = Lcg(5);
+        let pi = 0.5 * TAU;
+        let mut told = 0;
+        for n in 0..4000 {
+            let sweep = match n % 8 {
+                0 => 0.0,
+                1 => pi,
+                2 => -pi,
+                3 => TAU,
+                4 => -TAU * 1.5,
+                _ => rng.range(-1.2 * TAU, 1.2 * TAU),
+            };
+            let arc = OwnArc::new(DVec2::new(1.0, -2.0), 0.7, rng.range(-7.0, 7.0), sweep);
+            for m in 0..50 {
+                let d = match m {
+                    0 => arc.u0 * 0.8,
+                    1 => arc.u1 * 1.3,
+                    2 => -arc.u1,
+                    _ => DVec2::from_angle(rng.range(0.0, TAU)) * rng.range(0.01, 3.0),
+                };
+                if let Some(w) = arc.within_clearly(d, d.length()) {
+                    assert_eq!(w, arc.within(d), "sweep {sweep} a0 {} d {d}", arc.a0);
+                    told += 1;
+                }
+            }
+        }
+        assert!(told > 190_000, "{told}");
+    }
+
     #[test]
     fn own_arc_covers_its_run_and_nothing_beyond() {
         let arc = OwnArc::new(DVec2::ZERO, 1.0, 0.0, 1.0);
@@ -1110,14 +1190,6 @@ mod tests {
         let cw = OwnArc::new(DVec2::ZERO, 1.0, 0.0, -1.0);
         assert!(cw.covers(DVec2::from_angle(-0.5) * 1.5, 1.0));
         assert!(!cw.covers(DVec2::from_angle(2.0) * 2.5, 1.0));
-    }
-
-    #[test]
-    fn floor_and_ceil_without_the_library() {
-        for x in [-2.5, -2.0, -0.3, 0.0, 0.3, 1.0, 7.9999, 1e12 + 0.5] {
-            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
-            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
-        }
     }
 
     #[test]
