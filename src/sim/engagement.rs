@@ -467,7 +467,8 @@ pub struct Scratch {
 
 /// What bounds the cells an arc's rings can reach: its centre (cells), the first and last
 /// sample centres from it, and its turn (sign and whether it is at most half a turn);
-/// arcs of a full turn or more have none.
+/// arcs of a full turn or more have none. For an arc with travel of at most half a turn,
+/// also the first and last samples' directions of travel.
 #[derive(Debug, Clone, Copy)]
 struct ArcEnds {
     c: DVec2,
@@ -477,6 +478,7 @@ struct ArcEnds {
     g1: DVec2,
     sign: f64,
     half: bool,
+    dirs: Option<(DVec2, DVec2)>,
 }
 
 impl ArcEnds {
@@ -494,6 +496,19 @@ impl ArcEnds {
         } else {
             a < 0.0 && b < 0.0
         }
+    }
+
+    /// True when `q` (cells) lies behind the first and the last sample by more than
+    /// [`HALF_DIAG`], so behind every sample: sample k's offset along its travel is
+    /// |q − c| sin(angle from it to q), a sinusoid in the sample's angle, and where one is
+    /// below a negative level at both ends of a stretch of at most half a turn it is below
+    /// it all along (the stretch where it is below is shorter than half a turn and the rest
+    /// longer). No front point of any sample lies in the cell then.
+    #[inline]
+    fn behind(&self, q: DVec2) -> bool {
+        const BEHIND: f64 = -(HALF_DIAG + 1e-6);
+        self.dirs
+            .is_some_and(|(t0, t1)| t0.dot(q - self.g0) < BEHIND && t1.dot(q - self.g1) < BEHIND)
     }
 }
 
@@ -554,7 +569,9 @@ impl Probe<'_> {
         if let Geo::Arc { c, sweep, .. } = self.geo {
             if sweep.abs() < TAU {
                 let c = (c - self.origin) / self.res;
-                let (g0, g1) = (sc.samples[0].g, sc.samples[n - 1].g);
+                let (s0, s1) = (sc.samples[0], sc.samples[n - 1]);
+                let (g0, g1) = (s0.g, s1.g);
+                let half = sweep.abs() <= 0.5 * TAU;
                 self.ends = Some(ArcEnds {
                     c,
                     d0: g0 - c,
@@ -562,7 +579,8 @@ impl Probe<'_> {
                     g0,
                     g1,
                     sign: if sweep >= 0.0 { 1.0 } else { -1.0 },
-                    half: sweep.abs() <= 0.5 * TAU,
+                    half,
+                    dirs: (half && !s0.plunge).then_some((s0.dir, s1.dir)),
                 });
             }
         }
@@ -674,6 +692,9 @@ impl Probe<'_> {
             // Beyond the ends every sample centre is at least as far as the nearer end.
             let far = (rc + HALF_DIAG + 1e-6).powi(2);
             if e.beyond(q) && q.distance_squared(e.g0) > far && q.distance_squared(e.g1) > far {
+                return;
+            }
+            if e.behind(q) {
                 return;
             }
         }
