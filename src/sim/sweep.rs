@@ -634,15 +634,9 @@ pub fn apply(
                     continue;
                 };
                 let (i0, i1) = grid.x_range(xl, xh);
-                let (ci0, ci1) = if seen == tool.reach {
-                    (i0, i1)
-                } else if j >= cj0 && j < cj1 {
-                    cut_rows
-                        .at(y)
-                        .map_or((0, 0), |(xl, xh)| grid.x_range(xl, xh))
-                } else {
-                    (0, 0)
-                };
+                // The cells the tool reaches in this row, worked out at the row's first
+                // cell with material (most rows behind an adaptive path have none).
+                let mut cut_range = None;
                 for i in i0.max(tile_i.0)..i1.min(tile_i.1) {
                     let k = tile.local(i, j);
                     let top = match tile.top(k) {
@@ -650,6 +644,17 @@ pub fn apply(
                         _ => continue,
                     };
                     visit(i, j, top);
+                    let (ci0, ci1) = *cut_range.get_or_insert_with(|| {
+                        if seen == tool.reach {
+                            (i0, i1)
+                        } else if j >= cj0 && j < cj1 {
+                            cut_rows
+                                .at(y)
+                                .map_or((0, 0), |(xl, xh)| grid.x_range(xl, xh))
+                        } else {
+                            (0, 0)
+                        }
+                    });
                     if i < ci0 || i >= ci1 {
                         continue;
                     }
