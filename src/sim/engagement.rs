@@ -724,7 +724,7 @@ impl Probe<'_> {
                         let (j0, j1) = self.ring.front_within(lat - hw, lat + hw);
                         for j in j0..j1 {
                             if (self.ring.cells[j].x - along).abs() <= hw {
-                                self.count(k, j, cell, top);
+                                self.count_placed(k, j, cell, top);
                             }
                         }
                     }
@@ -763,7 +763,7 @@ impl Probe<'_> {
             (ja, jb)
         };
         for jj in ja..=jb {
-            self.count(k, jj.rem_euclid(count as i64) as usize, cell, top);
+            self.count_placed(k, jj.rem_euclid(count as i64) as usize, cell, top);
         }
     }
 
@@ -776,6 +776,13 @@ impl Probe<'_> {
         if s.clear || top <= s.bottom + ENGAGED_EPS {
             return;
         }
+        self.count_placed(k, j, cell, top);
+    }
+
+    /// [`Probe::count`] for a sample already placed whose edge the material is above.
+    #[inline]
+    fn count_placed(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
+        let s = &self.scratch.samples[k];
         let ring = self.ring;
         let f = s.g + s.dir.rotate(ring.cells[j]);
         if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
