@@ -26,7 +26,12 @@
 //! arc or a plunge — and counts each such point exactly as a walk round every ring
 //! would (the same offsets, the same arithmetic). Cells with no material above the
 //! sweep's cutting edge, nearly all of them behind an adaptive path, cost nothing more.
-//! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
+//! Most cells with material hold no ring point, and cheap bounds turn them away before
+//! any per-sample work: for a line, the cell's place across the travel bounds where
+//! along it the front points can be; for an arc, a cell beyond both ends of its turn
+//! farther than R from both end samples, or behind the first and last samples of a turn
+//! of at most half a circle, holds none. Samples are placed (and an own arc made) only
+//! when a cell needs them. Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
 //! of integer point counts: the result does not depend on the thread count or tile
 //! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
 //! out the points its own earlier part of the arc has already cut.
