@@ -183,7 +183,9 @@ fn has_own_arc(geo: &Geo, radius: f64) -> bool {
 }
 
 /// The part of its own arc sample `i` of `n` has run, where [`has_own_arc`] says it has
-/// one.
+/// one, worked out from the angles alone (the reference form; the probe builds the same
+/// arc from its samples' directions).
+#[cfg(test)]
 fn own_arc(geo: &Geo, i: usize, n: usize, radius: f64) -> Option<OwnArc> {
     match *geo {
         Geo::Arc {
@@ -193,11 +195,16 @@ fn own_arc(geo: &Geo, i: usize, n: usize, radius: f64) -> Option<OwnArc> {
     }
 }
 
-/// Tip and direction of travel of sample `i` of `n` (no own arc: see [`own_arc`]).
-fn place(geo: &Geo, i: usize, n: usize) -> (DVec3, DVec2) {
+/// Tip, direction of travel and (on an arc) unit direction from the arc's centre of
+/// sample `i` of `n` (its own arc is made apart, [`OwnArc::from_units`]).
+fn place(geo: &Geo, i: usize, n: usize) -> (DVec3, DVec2, DVec2) {
     let t = sample_t(i, n);
     match *geo {
-        Geo::Line { a, b } => (a.lerp(b, t), (b - a).truncate().normalize_or_zero()),
+        Geo::Line { a, b } => (
+            a.lerp(b, t),
+            (b - a).truncate().normalize_or_zero(),
+            DVec2::ZERO,
+        ),
         Geo::Arc {
             c,
             r,
@@ -214,14 +221,14 @@ fn place(geo: &Geo, i: usize, n: usize) -> (DVec3, DVec2) {
             } else {
                 DVec2::ZERO
             };
-            ((c + r * u).extend(za + (zb - za) * t), dir)
+            ((c + r * u).extend(za + (zb - za) * t), dir, u)
         }
     }
 }
 
 #[cfg(test)]
 fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
-    let (tip, dir) = place(geo, i, n);
+    let (tip, dir, _) = place(geo, i, n);
     Pose {
         tip,
         dir,
@@ -245,8 +252,21 @@ struct OwnArc {
 }
 
 impl OwnArc {
+    #[cfg(test)]
     fn new(c: DVec2, r: f64, a0: f64, sweep: f64) -> OwnArc {
-        let (u0, u1) = (DVec2::from_angle(a0), DVec2::from_angle(a0 + sweep));
+        OwnArc::from_units(
+            c,
+            r,
+            a0,
+            sweep,
+            DVec2::from_angle(a0),
+            DVec2::from_angle(a0 + sweep),
+        )
+    }
+
+    /// [`OwnArc::new`] given the unit directions of the start and the end (a sample's
+    /// own, from [`place`]: the same angle, so the same values).
+    fn from_units(c: DVec2, r: f64, a0: f64, sweep: f64, u0: DVec2, u1: DVec2) -> OwnArc {
         OwnArc {
             c,
             r,
@@ -392,6 +412,12 @@ impl Meter {
             line: None,
             ends: None,
             own: has_own_arc(&sweep.geo, ring.radius),
+            own_u0: match sweep.geo {
+                Geo::Arc { a0, .. } if has_own_arc(&sweep.geo, ring.radius) => {
+                    DVec2::from_angle(a0)
+                }
+                _ => DVec2::ZERO,
+            },
             ready: false,
             scratch,
         })
@@ -443,6 +469,8 @@ impl Meter {
 struct Sample {
     /// Tip centre in cells from the grid's origin.
     g: DVec2,
+    /// On an arc, the unit direction from its centre to the tip.
+    u: DVec2,
     /// Tip centre (mm), for the own-arc test.
     c: DVec2,
     /// Direction the ring is turned to (X for a plunge).
@@ -543,8 +571,10 @@ pub struct Probe<'a> {
     line: Option<(DVec2, DVec2, f64, f64)>,
     /// An arc of less than a full turn: its ends.
     ends: Option<ArcEnds>,
-    /// The samples leave out their own arc (see [`has_own_arc`]).
+    /// The samples leave out their own arc (see [`has_own_arc`]), which starts in this
+    /// direction from the arc's centre.
     own: bool,
+    own_u0: DVec2,
     /// The samples are placed (on the first cell that might meet one).
     ready: bool,
     scratch: &'a mut Scratch,
@@ -613,12 +643,13 @@ impl Probe<'_> {
     }
 
     fn place_now(&mut self, k: usize) {
-        let (tip, dir) = place(&self.geo, k, self.n);
+        let (tip, dir, u) = place(&self.geo, k, self.n);
         let bottom = tip.z + self.ring.edge;
         let c = tip.truncate();
         let plunge = dir == DVec2::ZERO;
         self.scratch.samples[k] = Sample {
             g: (c - self.origin) / self.res,
+            u,
             c,
             dir: if plunge { DVec2::X } else { dir },
             plunge,
@@ -693,7 +724,7 @@ impl Probe<'_> {
     /// cell's lateral place in its frame of travel (round its angle, for a plunge).
     fn any_cell(&mut self, q: DVec2, cell: (usize, usize), top: f64) {
         let rc = self.rc;
-        if let Some(e) = self.ends {
+        if let Some(e) = &self.ends {
             // Beyond the ends every sample centre is at least as far as the nearer end.
             let far = (rc + HALF_DIAG + 1e-6).powi(2);
             if e.beyond(q) && q.distance_squared(e.g0) > far && q.distance_squared(e.g1) > far {
@@ -796,7 +827,14 @@ impl Probe<'_> {
         if self.own {
             let at = s.c + ring.radius * s.dir.rotate(ring.units[j]);
             if self.scratch.own[k].is_none() {
-                self.scratch.own[k] = own_arc(&self.geo, k, self.n, ring.radius);
+                if let Geo::Arc {
+                    c, r, a0, sweep, ..
+                } = self.geo
+                {
+                    let run = sweep * sample_t(k, self.n);
+                    let arc = OwnArc::from_units(c, r, a0, run, self.own_u0, s.u);
+                    self.scratch.own[k] = Some(arc);
+                }
             }
             if self.scratch.own[k].is_some_and(|arc| arc.covers(at, ring.radius)) {
                 return;
