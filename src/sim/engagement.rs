@@ -26,12 +26,17 @@
 //! arc or a plunge — and counts each such point exactly as a walk round every ring
 //! would (the same offsets, the same arithmetic). Cells with no material above the
 //! sweep's cutting edge, nearly all of them behind an adaptive path, cost nothing more.
-//! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
+//! Most cells with material hold no ring point, and cheap bounds turn them away before
+//! any per-sample work: for a line, the cell's place across the travel bounds where
+//! along it the front points can be; for an arc, a cell beyond both ends of its turn
+//! farther than R from both end samples, or behind the first and last samples of a turn
+//! of at most half a circle, holds none. Samples are placed (and an own arc made) only
+//! when a cell needs them. Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
 //! of integer point counts: the result does not depend on the thread count or tile
 //! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
 //! out the points its own earlier part of the arc has already cut.
 
-use super::dexel::Grid;
+use super::dexel::{ceil_i, floor_i, Grid};
 use super::sweep::{Geo, Sweep, ToolModel};
 use super::{MoveRef, Simulation};
 use crate::geom::{DVec2, DVec3};
@@ -55,20 +60,6 @@ pub struct Hit {
 /// Half a cell's diagonal (in cells) and room for rounding: a ring point lies within this
 /// of the centre of the cell that holds it.
 const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
-
-/// ⌊x⌋ without a call into the maths library (x well within ±2⁵³).
-#[inline]
-fn floor_i(x: f64) -> i64 {
-    let t = x as i64;
-    t - i64::from((t as f64) > x)
-}
-
-/// ⌈x⌉ likewise.
-#[inline]
-fn ceil_i(x: f64) -> i64 {
-    let t = x as i64;
-    t + i64::from((t as f64) < x)
-}
 
 /// Half the extent of a cell along (and across) the unit direction `u`, with room for
 /// rounding: a point in a cell is within this of its centre in both.
@@ -142,6 +133,7 @@ impl Ring {
 
 /// Where one sample of a sweep is: tool tip, XY direction of travel (zero for a plunge),
 /// and for flat arcs inside the cutter the part of the arc already run.
+#[cfg(test)]
 struct Pose {
     tip: DVec3,
     dir: DVec2,
@@ -171,20 +163,48 @@ fn tip_spacing(geo: &Geo, n: usize) -> f64 {
     len * (1.0 + 1e-9) / (n - 1) as f64
 }
 
-fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
-    // A move without horizontal travel has one sample, at its end (the deepest point of
-    // a plunge).
-    let t = if n > 1 {
+/// The parameter of sample `i` of `n` along its sweep. A move without horizontal travel
+/// has one sample, at its end (the deepest point of a plunge).
+fn sample_t(i: usize, n: usize) -> f64 {
+    if n > 1 {
         i as f64 / (n - 1) as f64
     } else {
         1.0
-    };
+    }
+}
+
+/// True when the samples of a sweep on `geo` leave out their own arc's earlier part (a
+/// flat arc circling inside a cutter of `radius`).
+fn has_own_arc(geo: &Geo, radius: f64) -> bool {
     match *geo {
-        Geo::Line { a, b } => Pose {
-            tip: a.lerp(b, t),
-            dir: (b - a).truncate().normalize_or_zero(),
-            own: None,
-        },
+        Geo::Line { .. } => false,
+        Geo::Arc { r, za, zb, .. } => (za - zb).abs() <= ENGAGED_EPS && r < radius,
+    }
+}
+
+/// The part of its own arc sample `i` of `n` has run, where [`has_own_arc`] says it has
+/// one, worked out from the angles alone (the reference form; the probe builds the same
+/// arc from its samples' directions).
+#[cfg(test)]
+fn own_arc(geo: &Geo, i: usize, n: usize, radius: f64) -> Option<OwnArc> {
+    match *geo {
+        Geo::Arc {
+            c, r, a0, sweep, ..
+        } if has_own_arc(geo, radius) => Some(OwnArc::new(c, r, a0, sweep * sample_t(i, n))),
+        _ => None,
+    }
+}
+
+/// Tip, direction of travel and (on an arc) unit direction from the arc's centre of
+/// sample `i` of `n` (its own arc is made apart, [`OwnArc::from_units`]).
+fn place(geo: &Geo, i: usize, n: usize) -> (DVec3, DVec2, DVec2) {
+    let t = sample_t(i, n);
+    match *geo {
+        Geo::Line { a, b } => (
+            a.lerp(b, t),
+            (b - a).truncate().normalize_or_zero(),
+            DVec2::ZERO,
+        ),
         Geo::Arc {
             c,
             r,
@@ -196,18 +216,23 @@ fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
             let ang = a0 + sweep * t;
             let u = DVec2::from_angle(ang);
             let dir = if sweep >= 0.0 { u.perp() } else { -u.perp() };
-            let flat = (za - zb).abs() <= ENGAGED_EPS;
-            let own = (flat && r < radius).then(|| OwnArc::new(c, r, a0, sweep * t));
-            Pose {
-                tip: (c + r * u).extend(za + (zb - za) * t),
-                dir: if r * sweep.abs() > 1e-9 {
-                    dir
-                } else {
-                    DVec2::ZERO
-                },
-                own,
-            }
+            let dir = if r * sweep.abs() > 1e-9 {
+                dir
+            } else {
+                DVec2::ZERO
+            };
+            ((c + r * u).extend(za + (zb - za) * t), dir, u)
         }
+    }
+}
+
+#[cfg(test)]
+fn pose(geo: &Geo, i: usize, n: usize, radius: f64) -> Pose {
+    let (tip, dir, _) = place(geo, i, n);
+    Pose {
+        tip,
+        dir,
+        own: own_arc(geo, i, n, radius),
     }
 }
 
@@ -221,17 +246,65 @@ struct OwnArc {
     sweep: f64,
     start: DVec2,
     end: DVec2,
+    /// Unit directions from `c` to the start and the end.
+    u0: DVec2,
+    u1: DVec2,
 }
 
 impl OwnArc {
+    #[cfg(test)]
     fn new(c: DVec2, r: f64, a0: f64, sweep: f64) -> OwnArc {
+        OwnArc::from_units(
+            c,
+            r,
+            a0,
+            sweep,
+            DVec2::from_angle(a0),
+            DVec2::from_angle(a0 + sweep),
+        )
+    }
+
+    /// [`OwnArc::new`] given the unit directions of the start and the end (a sample's
+    /// own, from [`place`]: the same angle, so the same values).
+    fn from_units(c: DVec2, r: f64, a0: f64, sweep: f64, u0: DVec2, u1: DVec2) -> OwnArc {
         OwnArc {
             c,
             r,
             a0,
             sweep,
-            start: c + r * DVec2::from_angle(a0),
-            end: c + r * DVec2::from_angle(a0 + sweep),
+            start: c + r * u0,
+            end: c + r * u1,
+            u0,
+            u1,
+        }
+    }
+
+    /// Whether the direction `d` (of length `len`) from the centre lies within the run's
+    /// angles, where the sides of the start and end directions tell it by a margin (10⁻⁹
+    /// of a radian) far beyond the rounding of the angles the exact test works out;
+    /// `None` near those directions. A run of a full turn or more holds every angle.
+    #[inline]
+    fn within_clearly(&self, d: DVec2, len: f64) -> Option<bool> {
+        if self.sweep.abs() >= TAU {
+            return Some(true);
+        }
+        let sign = if self.sweep >= 0.0 { 1.0 } else { -1.0 };
+        let m = 1e-9 * len;
+        let (a, b) = (sign * self.u0.perp_dot(d), sign * d.perp_dot(self.u1));
+        if self.sweep.abs() <= 0.5 * TAU {
+            if a > m && b > m {
+                Some(true)
+            } else if a < -m || b < -m {
+                Some(false)
+            } else {
+                None
+            }
+        } else if a > m || b > m {
+            Some(true)
+        } else if a < -m && b < -m {
+            Some(false)
+        } else {
+            None
         }
     }
 
@@ -243,9 +316,17 @@ impl OwnArc {
             return true;
         }
         let d = q - self.c;
-        if (d.length() - self.r).abs() >= inside {
+        let len = d.length();
+        if (len - self.r).abs() >= inside {
             return false;
         }
+        self.within_clearly(d, len)
+            .unwrap_or_else(|| self.within(d))
+    }
+
+    /// Whether the direction `d` from the centre lies within the run's angles, by the
+    /// angles themselves.
+    fn within(&self, d: DVec2) -> bool {
         let rel = (d.to_angle() - self.a0).rem_euclid(TAU);
         if self.sweep >= 0.0 {
             rel <= self.sweep
@@ -327,8 +408,16 @@ impl Meter {
             lo,
             n,
             floor: z_low + ring.edge - 1e-9,
-            spacing: tip_spacing(&sweep.geo, n) / res + 1e-9,
+            per_spacing: 1.0 / (tip_spacing(&sweep.geo, n) / res + 1e-9),
             line: None,
+            ends: None,
+            own: has_own_arc(&sweep.geo, ring.radius),
+            own_u0: match sweep.geo {
+                Geo::Arc { a0, .. } if has_own_arc(&sweep.geo, ring.radius) => {
+                    DVec2::from_angle(a0)
+                }
+                _ => DVec2::ZERO,
+            },
             ready: false,
             scratch,
         })
@@ -376,10 +465,12 @@ impl Meter {
 }
 
 /// One sample of a sweep, ready for the cell test.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Sample {
     /// Tip centre in cells from the grid's origin.
     g: DVec2,
+    /// On an arc, the unit direction from its centre to the tip.
+    u: DVec2,
     /// Tip centre (mm), for the own-arc test.
     c: DVec2,
     /// Direction the ring is turned to (X for a plunge).
@@ -393,15 +484,65 @@ struct Sample {
     tip_z: f64,
     /// The cutting edge is above all the stock: it meets nothing.
     clear: bool,
-    own: Option<OwnArc>,
 }
 
 /// Buffers one tile reuses from sweep to sweep.
 #[derive(Debug, Default)]
 pub struct Scratch {
+    /// The samples, each placed when a cell first needs it (`placed`).
     samples: Vec<Sample>,
+    placed: Vec<bool>,
+    /// Each sample's own arc, made when a point first needs it.
+    own: Vec<Option<OwnArc>>,
     points: Vec<u32>,
     tops: Vec<f64>,
+}
+
+/// What bounds the cells an arc's rings can reach: its centre (cells), the first and last
+/// sample centres from it, and its turn (sign and whether it is at most half a turn);
+/// arcs of a full turn or more have none. For an arc with travel of at most half a turn,
+/// also the first and last samples' directions of travel.
+#[derive(Debug, Clone, Copy)]
+struct ArcEnds {
+    c: DVec2,
+    d0: DVec2,
+    d1: DVec2,
+    g0: DVec2,
+    g1: DVec2,
+    sign: f64,
+    half: bool,
+    dirs: Option<(DVec2, DVec2)>,
+}
+
+impl ArcEnds {
+    /// True when `q` (cells) lies beyond both ends of the arc's turn as seen from its
+    /// centre, where the nearest point of the arc, and so of any sample centre, is an end.
+    #[inline]
+    fn beyond(&self, q: DVec2) -> bool {
+        let d = q - self.c;
+        let (a, b) = (
+            self.sign * self.d0.perp_dot(d),
+            self.sign * d.perp_dot(self.d1),
+        );
+        if self.half {
+            a < 0.0 || b < 0.0
+        } else {
+            a < 0.0 && b < 0.0
+        }
+    }
+
+    /// True when `q` (cells) lies behind the first and the last sample by more than
+    /// [`HALF_DIAG`], so behind every sample: sample k's offset along its travel is
+    /// |q − c| sin(angle from it to q), a sinusoid in the sample's angle, and where one is
+    /// below a negative level at both ends of a stretch of at most half a turn it is below
+    /// it all along (the stretch where it is below is shorter than half a turn and the rest
+    /// longer). No front point of any sample lies in the cell then.
+    #[inline]
+    fn behind(&self, q: DVec2) -> bool {
+        const BEHIND: f64 = -(HALF_DIAG + 1e-6);
+        self.dirs
+            .is_some_and(|(t0, t1)| t0.dot(q - self.g0) < BEHIND && t1.dot(q - self.g1) < BEHIND)
+    }
 }
 
 /// The measure of one sweep in one tile, made from the cells the removal visits: each
@@ -422,11 +563,18 @@ pub struct Probe<'a> {
     n: usize,
     /// Below every sample's cutting edge: material at or under it meets nothing.
     floor: f64,
-    /// An upper bound on the distance between consecutive samples' centres (cells).
-    spacing: f64,
+    /// The inverse of an upper bound on the distance between consecutive samples'
+    /// centres (cells).
+    per_spacing: f64,
     /// A straight sweep of two samples or more: its first centre, unit direction, step
     /// between samples (cells) and [`half_width`] of the direction.
     line: Option<(DVec2, DVec2, f64, f64)>,
+    /// An arc of less than a full turn: its ends.
+    ends: Option<ArcEnds>,
+    /// The samples leave out their own arc (see [`has_own_arc`]), which starts in this
+    /// direction from the arc's centre.
+    own: bool,
+    own_u0: DVec2,
     /// The samples are placed (on the first cell that might meet one).
     ready: bool,
     scratch: &'a mut Scratch,
@@ -440,25 +588,36 @@ impl Probe<'_> {
     }
 
     fn prepare(&mut self) {
-        let (n, rad) = (self.n, self.ring.radius);
+        let n = self.n;
         let sc = &mut *self.scratch;
         sc.samples.clear();
-        for k in 0..n {
-            let p = pose(&self.geo, k, n, rad);
-            let bottom = p.tip.z + self.ring.edge;
-            let c = p.tip.truncate();
-            let plunge = p.dir == DVec2::ZERO;
-            sc.samples.push(Sample {
-                g: (c - self.origin) / self.res,
-                c,
-                dir: if plunge { DVec2::X } else { p.dir },
-                plunge,
-                hw: half_width(if plunge { DVec2::X } else { p.dir }),
-                bottom,
-                tip_z: p.tip.z,
-                clear: bottom + ENGAGED_EPS >= self.z_max,
-                own: p.own,
-            });
+        sc.samples.resize(n, Sample::default());
+        sc.placed.clear();
+        sc.placed.resize(n, false);
+        sc.own.clear();
+        if self.own {
+            sc.own.resize(n, None);
+        }
+        self.place(0);
+        self.place(n - 1);
+        let sc = &mut *self.scratch;
+        if let Geo::Arc { c, sweep, .. } = self.geo {
+            if sweep.abs() < TAU {
+                let c = (c - self.origin) / self.res;
+                let (s0, s1) = (sc.samples[0], sc.samples[n - 1]);
+                let (g0, g1) = (s0.g, s1.g);
+                let half = sweep.abs() <= 0.5 * TAU;
+                self.ends = Some(ArcEnds {
+                    c,
+                    d0: g0 - c,
+                    d1: g1 - c,
+                    g0,
+                    g1,
+                    sign: if sweep >= 0.0 { 1.0 } else { -1.0 },
+                    half,
+                    dirs: (half && !s0.plunge).then_some((s0.dir, s1.dir)),
+                });
+            }
         }
         sc.points.clear();
         sc.points.resize(n, 0);
@@ -473,6 +632,33 @@ impl Probe<'_> {
             }
         }
         self.ready = true;
+    }
+
+    /// Places sample `k` if it is not yet.
+    #[inline]
+    fn place(&mut self, k: usize) {
+        if !self.scratch.placed[k] {
+            self.place_now(k);
+        }
+    }
+
+    fn place_now(&mut self, k: usize) {
+        let (tip, dir, u) = place(&self.geo, k, self.n);
+        let bottom = tip.z + self.ring.edge;
+        let c = tip.truncate();
+        let plunge = dir == DVec2::ZERO;
+        self.scratch.samples[k] = Sample {
+            g: (c - self.origin) / self.res,
+            u,
+            c,
+            dir: if plunge { DVec2::X } else { dir },
+            plunge,
+            hw: half_width(if plunge { DVec2::X } else { dir }),
+            bottom,
+            tip_z: tip.z,
+            clear: bottom + ENGAGED_EPS >= self.z_max,
+        };
+        self.scratch.placed[k] = true;
     }
 
     /// Cell (i, j) of the tile, whose material reaches up to `top` before the sweep.
@@ -505,6 +691,21 @@ impl Probe<'_> {
     ) {
         let rel = q - g0;
         let (along, lat) = (rel.dot(u), u.perp_dot(rel));
+        // A front point in the cell lies within hw of it across the travel, so at
+        // |y| in [|lat| − hw, |lat| + hw] on the ring, where its offset along the travel is
+        // between √(rc² − y²) at the two bounds; and it is one of the samples', from the
+        // first (0) to the last (len) along. Cells outside that cannot hold one.
+        let (rc, alat) = (self.rc, lat.abs());
+        if alat - hw > rc + 1e-6 {
+            return;
+        }
+        let (ylo, yhi) = ((alat - hw).max(0.0), (alat + hw).min(rc));
+        let x_min = (rc * rc - yhi * yhi).max(0.0).sqrt();
+        let x_max = (rc * rc - ylo * ylo).max(0.0).sqrt();
+        let len = step * (self.n - 1) as f64;
+        if along + hw < x_min - 1e-6 || along - hw > len + x_max + 1e-6 {
+            return;
+        }
         let ring = self.ring;
         let (j0, j1) = ring.front_within(lat - hw, lat + hw);
         let (last, per) = (self.n as i64 - 1, 1.0 / step);
@@ -523,29 +724,43 @@ impl Probe<'_> {
     /// cell's lateral place in its frame of travel (round its angle, for a plunge).
     fn any_cell(&mut self, q: DVec2, cell: (usize, usize), top: f64) {
         let rc = self.rc;
+        if let Some(e) = &self.ends {
+            // Beyond the ends every sample centre is at least as far as the nearer end.
+            let far = (rc + HALF_DIAG + 1e-6).powi(2);
+            if e.beyond(q) && q.distance_squared(e.g0) > far && q.distance_squared(e.g1) > far {
+                return;
+            }
+            if e.behind(q) {
+                return;
+            }
+        }
+        let (n, per_spacing) = (self.n, self.per_spacing);
         let mut k = 0;
-        while k < self.n {
-            let s = self.scratch.samples[k];
+        while k < n {
+            self.place(k);
+            let s = &self.scratch.samples[k];
             let d = q - s.g;
             let dist = d.length();
             let gap = (dist - rc).abs() - HALF_DIAG;
             if gap > 0.0 {
-                // Centres move at most `spacing` per sample: the next ones are no nearer.
-                k += 1 + (gap / self.spacing).min(self.n as f64) as usize;
+                // Centres move at most 1 / `per_spacing` per sample: the next ones are no
+                // nearer.
+                k += 1 + (gap * per_spacing).min(n as f64) as usize;
                 continue;
             }
             if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
+                let (dir, hw) = (s.dir, s.hw);
                 if s.plunge {
-                    self.plunge_points(k, &s, d, dist, cell, top);
+                    self.plunge_points(k, dir, d, dist, cell, top);
                 } else {
                     // Front points have a positive offset along the travel; a point in
                     // the cell is within HALF_DIAG of its centre along and across it.
-                    let (along, lat, hw) = (s.dir.dot(d), s.dir.perp_dot(d), s.hw);
+                    let (along, lat) = (dir.dot(d), dir.perp_dot(d));
                     if along > -hw {
                         let (j0, j1) = self.ring.front_within(lat - hw, lat + hw);
                         for j in j0..j1 {
                             if (self.ring.cells[j].x - along).abs() <= hw {
-                                self.count(k, j, cell, top);
+                                self.count_placed(k, j, cell, top);
                             }
                         }
                     }
@@ -562,7 +777,7 @@ impl Probe<'_> {
     fn plunge_points(
         &mut self,
         k: usize,
-        s: &Sample,
+        dir: DVec2,
         d: DVec2,
         dist: f64,
         cell: (usize, usize),
@@ -571,7 +786,7 @@ impl Probe<'_> {
         let count = self.ring.cells.len();
         let step = TAU / count as f64;
         let (ja, jb) = if dist > HALF_DIAG {
-            let theta = s.dir.perp_dot(d).atan2(s.dir.dot(d));
+            let theta = dir.perp_dot(d).atan2(dir.dot(d));
             let jc = (theta + 0.25 * TAU) / step - 0.5;
             let spread = (HALF_DIAG / dist).min(1.0).asin() / step + 1e-6;
             ((jc - spread).floor() as i64, (jc + spread).ceil() as i64)
@@ -584,7 +799,7 @@ impl Probe<'_> {
             (ja, jb)
         };
         for jj in ja..=jb {
-            self.count(k, jj.rem_euclid(count as i64) as usize, cell, top);
+            self.count_placed(k, jj.rem_euclid(count as i64) as usize, cell, top);
         }
     }
 
@@ -592,18 +807,36 @@ impl Probe<'_> {
     /// to `top`), meets material there and is not on the sample's own arc.
     #[inline]
     fn count(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
+        self.place(k);
         let s = &self.scratch.samples[k];
         if s.clear || top <= s.bottom + ENGAGED_EPS {
             return;
         }
+        self.count_placed(k, j, cell, top);
+    }
+
+    /// [`Probe::count`] for a sample already placed whose edge the material is above.
+    #[inline]
+    fn count_placed(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
+        let s = &self.scratch.samples[k];
         let ring = self.ring;
         let f = s.g + s.dir.rotate(ring.cells[j]);
         if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
             return;
         }
-        if let Some(arc) = s.own {
-            let u = ring.units[j];
-            if arc.covers(s.c + ring.radius * s.dir.rotate(u), ring.radius) {
+        if self.own {
+            let at = s.c + ring.radius * s.dir.rotate(ring.units[j]);
+            if self.scratch.own[k].is_none() {
+                if let Geo::Arc {
+                    c, r, a0, sweep, ..
+                } = self.geo
+                {
+                    let run = sweep * sample_t(k, self.n);
+                    let arc = OwnArc::from_units(c, r, a0, run, self.own_u0, s.u);
+                    self.scratch.own[k] = Some(arc);
+                }
+            }
+            if self.scratch.own[k].is_some_and(|arc| arc.covers(at, ring.radius)) {
                 return;
             }
         }
@@ -719,7 +952,7 @@ mod tests {
     use super::*;
     use crate::geom::{Aabb3, Stock};
     use crate::sim::dexel::Tile;
-    use crate::sim::{build_sweeps, sweep, DexelStock, SimConfig, SimTools};
+    use crate::sim::{build_sweeps, sweep, DexelStock, SimConfig, SimTools, Simulation};
     use crate::tool::Cutter;
     use crate::toolpath::{ArcDir, Move, Plane, Section, Toolpath};
 
@@ -796,7 +1029,7 @@ mod tests {
 
     /// A random program over a 20 × 16 block: lines (level, ramps, plunges, short
     /// hops), arcs both ways inside and outside the cutter's radius, helices of up to
-    /// two extra turns.
+    /// two extra turns; a move that starts off the block heads back towards it.
     fn random_program(seed: u64, moves: usize) -> Toolpath {
         let mut rng = Lcg(seed);
         let mut at = DVec3::new(
@@ -809,6 +1042,16 @@ mod tests {
         for _ in 0..moves {
             let z = (at.z + rng.range(-1.5, 1.0)).clamp(-4.0, 0.5);
             let kind = rng.unit();
+            // Headed back towards the block once off it.
+            let off = at.x < 0.0 || at.x > 20.0 || at.y < 0.0 || at.y > 16.0;
+            let home = (DVec2::new(10.0, 8.0) - at.truncate()).to_angle();
+            let heading = |rng: &mut Lcg| {
+                if off {
+                    home + rng.range(-1.0, 1.0)
+                } else {
+                    rng.range(0.0, TAU)
+                }
+            };
             let mv = if kind < 0.1 {
                 Move::Linear {
                     to: DVec3::new(at.x, at.y, z),
@@ -820,7 +1063,7 @@ mod tests {
                 } else {
                     rng.range(0.3, 14.0)
                 };
-                let a = rng.range(0.0, TAU);
+                let a = heading(&mut rng);
                 let to = DVec3::new(at.x + len * a.cos(), at.y + len * a.sin(), z);
                 Move::Linear { to, feed: 600.0 }
             } else {
@@ -829,7 +1072,7 @@ mod tests {
                 } else {
                     rng.range(3.0, 9.0)
                 };
-                let a = rng.range(0.0, TAU);
+                let a = heading(&mut rng);
                 let center = DVec3::new(at.x + r * a.cos(), at.y + r * a.sin(), 0.0);
                 let b = a + std::f64::consts::PI + rng.range(-2.5, 2.5);
                 let to = DVec3::new(center.x + r * b.cos(), center.y + r * b.sin(), z);
@@ -915,6 +1158,99 @@ mod tests {
         assert!(hits_seen > 1000, "{hits_seen}");
     }
 
+    /// The whole simulation's certificate, move by move, is the ring walk's: random
+    /// programs of lines, plunges, arcs both ways in and outside the cutter's radius and
+    /// helices, on tiles of 8 cells, simulated on one thread and on two, against every
+    /// sample's ring walked over the stock as each sweep in turn finds it (the
+    /// definition in the module doc, with no cell skipped).
+    #[test]
+    fn the_simulations_certificate_is_the_ring_walk_on_one_thread_and_on_two() {
+        let stock = Stock::Box(Aabb3::new(
+            DVec3::new(0.0, 0.0, -5.0),
+            DVec3::new(20.0, 16.0, 0.0),
+        ));
+        let cases = [
+            (11, Cutter::flat(6.0), 0.25),
+            (12, Cutter::ball(4.0), 0.2),
+            (13, Cutter::flat(2.0), 0.1),
+        ];
+        for (seed, cutter, res) in cases {
+            let cfg = SimConfig {
+                resolution: res,
+                tile: 8,
+                measure_engagement: true,
+                ..Default::default()
+            };
+            let tp = random_program(seed, 150);
+            let tools = SimTools::one(cutter);
+            let fresh = Simulation::new(&tp, &tools, &stock, &cfg).unwrap();
+            let (sweeps, models, grid) = (&fresh.sweeps, &fresh.tools, fresh.stock.grid);
+            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+            let mut meter = Meter::new(sweeps, models, &grid, ds.z_max);
+            for (si, s) in sweeps.iter().enumerate() {
+                let mut hits = Vec::new();
+                for tile in ds.tiles.iter_mut() {
+                    hits.extend(walked(&meter, tile, &grid, si, s));
+                    let model = &models[s.tool as usize];
+                    sweep::apply(tile, &grid, s, model, 1.0, 0.0, |_, _, _| {});
+                }
+                meter.merge(&hits);
+            }
+            let want = meter.per_move(sweeps, fresh.moves.len());
+            let engaged = want.iter().filter(|m| m.engagement_deg > 0.0).count();
+            assert!(engaged > 40, "seed {seed}: {engaged} moves engaged");
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got = pool.install(|| {
+                    let mut sim = Simulation::new(&tp, &tools, &stock, &cfg).unwrap();
+                    sim.run(&crate::progress::Progress::none()).unwrap();
+                    sim.engagement().unwrap()
+                });
+                for (m, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g, w, "seed {seed}, {threads} threads, move {m}");
+                }
+                assert_eq!(got.len(), want.len());
+            }
+        }
+    }
+
+    /// The sides of the start and end directions tell the same as the angles wherever
+    /// they tell at all: runs of either sign, short, long, half a turn, none and a full
+    /// turn, and directions all round (some exactly along the ends).
+    #[test]
+    fn own_arc_sides_agree_with_its_angles() {
+        let mut rng = Lcg(5);
+        let pi = 0.5 * TAU;
+        let mut told = 0;
+        for n in 0..4000 {
+            let sweep = match n % 8 {
+                0 => 0.0,
+                1 => pi,
+                2 => -pi,
+                3 => TAU,
+                4 => -TAU * 1.5,
+                _ => rng.range(-1.2 * TAU, 1.2 * TAU),
+            };
+            let arc = OwnArc::new(DVec2::new(1.0, -2.0), 0.7, rng.range(-7.0, 7.0), sweep);
+            for m in 0..50 {
+                let d = match m {
+                    0 => arc.u0 * 0.8,
+                    1 => arc.u1 * 1.3,
+                    2 => -arc.u1,
+                    _ => DVec2::from_angle(rng.range(0.0, TAU)) * rng.range(0.01, 3.0),
+                };
+                if let Some(w) = arc.within_clearly(d, d.length()) {
+                    assert_eq!(w, arc.within(d), "sweep {sweep} a0 {} d {d}", arc.a0);
+                    told += 1;
+                }
+            }
+        }
+        assert!(told > 190_000, "{told}");
+    }
+
     #[test]
     fn own_arc_covers_its_run_and_nothing_beyond() {
         let arc = OwnArc::new(DVec2::ZERO, 1.0, 0.0, 1.0);
@@ -925,14 +1261,6 @@ mod tests {
         let cw = OwnArc::new(DVec2::ZERO, 1.0, 0.0, -1.0);
         assert!(cw.covers(DVec2::from_angle(-0.5) * 1.5, 1.0));
         assert!(!cw.covers(DVec2::from_angle(2.0) * 2.5, 1.0));
-    }
-
-    #[test]
-    fn floor_and_ceil_without_the_library() {
-        for x in [-2.5, -2.0, -0.3, 0.0, 0.3, 1.0, 7.9999, 1e12 + 0.5] {
-            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
-            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
-        }
     }
 
     #[test]
