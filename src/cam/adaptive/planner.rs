@@ -121,22 +121,27 @@ impl Grid {
         self.origin + DVec2::new((k % self.nx) as f64, (k / self.nx) as f64) * self.h
     }
 
-    /// Bilinear value of `f` at `p`; `outside` off the grid, and where a corner node is
-    /// infinite.
+    /// The cell holding `p`: its lower left node and `p`'s place in it (0..1 each way),
+    /// if the cell lies on the grid.
     #[inline]
-    fn sample(&self, f: &[f32], p: DVec2, outside: f64) -> f64 {
+    fn cell(&self, p: DVec2) -> Option<(usize, f64, f64)> {
         let q = (p - self.origin) / self.h;
         if !(q.x >= 0.0 && q.y >= 0.0) {
-            return outside;
+            return None;
         }
         // Truncation is the floor here (non-negative), without a libm call; through i32,
         // whose conversion is one instruction (beyond it saturates, off the grid).
         let (i, j) = (q.x as i32 as usize, q.y as i32 as usize);
         if i + 1 >= self.nx || j + 1 >= self.ny {
-            return outside;
+            return None;
         }
-        let (tx, ty) = (q.x - i as f64, q.y - j as f64);
-        let k = j * self.nx + i;
+        Some((j * self.nx + i, q.x - i as f64, q.y - j as f64))
+    }
+
+    /// Bilinear value of `f` in the cell `(k, tx, ty)` ([`Grid::cell`]); `outside` where
+    /// a corner node is infinite.
+    #[inline]
+    fn bilinear(&self, f: &[f32], (k, tx, ty): (usize, f64, f64), outside: f64) -> f64 {
         let v = [f[k], f[k + 1], f[k + self.nx], f[k + self.nx + 1]];
         if !(v[0] + v[1] + v[2] + v[3]).is_finite() {
             return outside;
@@ -146,19 +151,18 @@ impl Grid {
         a * (1.0 - ty) + b * ty
     }
 
-    /// The four nodes of the cell holding `p` (row-major: lower left, lower right, upper
-    /// left, upper right), if it lies on the grid.
-    fn corners(&self, p: DVec2) -> Option<[usize; 4]> {
-        let q = (p - self.origin) / self.h;
-        if !(q.x >= 0.0 && q.y >= 0.0) {
-            return None;
-        }
-        let (i, j) = (q.x as i32 as usize, q.y as i32 as usize);
-        if i + 1 >= self.nx || j + 1 >= self.ny {
-            return None;
-        }
-        let k = j * self.nx + i;
-        Some([k, k + 1, k + self.nx, k + self.nx + 1])
+    /// Bilinear value of `f` at `p`; `outside` off the grid, and where a corner node is
+    /// infinite.
+    #[inline]
+    fn sample(&self, f: &[f32], p: DVec2, outside: f64) -> f64 {
+        self.cell(p)
+            .map_or(outside, |c| self.bilinear(f, c, outside))
+    }
+
+    /// The four nodes of the cell whose lower left node is `k` (row-major: lower left,
+    /// lower right, upper left, upper right).
+    fn corners(&self, k: usize) -> [usize; 4] {
+        [k, k + 1, k + self.nx, k + self.nx + 1]
     }
 
     /// Node index range of the box `lo..hi`, clamped to the grid.
@@ -173,6 +177,13 @@ impl Grid {
 
 /// Distance from `p` to the segment `a`–`b` and the parameter of the nearest point.
 fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
+    let (d2, t) = segment_distance_squared(p, a, b);
+    (d2.sqrt(), t)
+}
+
+/// [`segment_distance`] squared (its root is the distance, to the bit).
+#[inline]
+fn segment_distance_squared(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
     let ab = b - a;
     let l2 = ab.length_squared();
     let t = if l2 > 0.0 {
@@ -180,7 +191,7 @@ fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
     } else {
         0.0
     };
-    (p.distance(a + ab * t), t)
+    (p.distance_squared(a + ab * t), t)
 }
 
 /// Distance from `p` to the box `b` (0 inside).
@@ -399,19 +410,22 @@ impl<'a> Planner<'a> {
         }
         let r = self.s.r;
         let band = std::f64::consts::SQRT_2 * self.grid.h;
-        let d = self.grid.sample(&self.cut, q, f64::INFINITY);
+        let Some(cell) = self.grid.cell(q) else {
+            return (true, 0.0);
+        };
+        let d = self.grid.bilinear(&self.cut, cell, f64::INFINITY);
         if (d - r).abs() > band {
             // The f32 node values' rounding, far below the bound's own slack.
             let reach = (r - band - d) * std::f64::consts::FRAC_1_SQRT_2 - 1e-6 * r;
             return (d > r, reach.max(0.0));
         }
-        (self.exact_cut_distance(q).unwrap_or(d) > r, 0.0)
+        (self.exact_cut_distance(q, cell.0).unwrap_or(d) > r, 0.0)
     }
 
     /// Distance from `q` to the cut path's segments at the nearest points of the nodes
     /// round it.
-    fn exact_cut_distance(&self, q: DVec2) -> Option<f64> {
-        let nodes = self.grid.corners(q)?;
+    fn exact_cut_distance(&self, q: DVec2, cell: usize) -> Option<f64> {
+        let nodes = self.grid.corners(cell);
         let near = nodes.map(|k| self.near[k]);
         if near.contains(&u32::MAX) {
             return None;
@@ -594,6 +608,7 @@ impl<'a> Planner<'a> {
         let g = self.grid;
         let r = self.s.r;
         let reach = r + 2.0 * g.h;
+        let reach2 = reach * reach * (1.0 + 1e-12);
         let mut cleared = 0;
         let (_, _, j0, j1) = g.span(
             a.min(b) - DVec2::splat(reach),
@@ -632,7 +647,16 @@ impl<'a> Planner<'a> {
             let (i0, i1, _, _) = g.span(DVec2::new(lo, y), DVec2::new(hi, y));
             for i in i0..i1 {
                 let k = j * g.nx + i;
-                let (d, t) = segment_distance(g.node(k), a, b);
+                // The node as `Grid::node` places it, without its division.
+                let node = g.origin + DVec2::new(i as f64, j as f64) * g.h;
+                let (d2, t) = segment_distance_squared(node, a, b);
+                // Most nodes are farther than their recorded distance: settled on the
+                // square, with room for the rounding of the root and of f32.
+                let old = self.cut[k] as f64 * (1.0 + 1e-6);
+                if d2 > reach2 || d2 > old * old {
+                    continue;
+                }
+                let d = d2.sqrt();
                 if d <= reach && (d as f32) < self.cut[k] {
                     if !self.cut[k].is_finite() {
                         self.frontier.push(k as u32);
