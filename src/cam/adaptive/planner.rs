@@ -436,18 +436,23 @@ impl<'a> Planner<'a> {
         if hi - lo <= CREASE_SPAN {
             return None;
         }
+        // On squares, each nearest point once (nodes often share one), one root at the
+        // end: the root of the least square is the least root.
         let mut best = f64::INFINITY;
-        for i in near {
+        for (n, &i) in near.iter().enumerate() {
+            if near[..n].contains(&i) {
+                continue;
+            }
             let i = i as usize;
-            best = best.min(q.distance(self.pts[i]));
+            best = best.min(q.distance_squared(self.pts[i]));
             if self.joined[i] {
-                best = best.min(segment_distance(q, self.pts[i - 1], self.pts[i]).0);
+                best = best.min(segment_distance_squared(q, self.pts[i - 1], self.pts[i]).0);
             }
             if self.joined.get(i + 1) == Some(&true) {
-                best = best.min(segment_distance(q, self.pts[i], self.pts[i + 1]).0);
+                best = best.min(segment_distance_squared(q, self.pts[i], self.pts[i + 1]).0);
             }
         }
-        Some(best)
+        Some(best.sqrt())
     }
 
     /// The engagement (degrees) of the pose at `c` heading `d` (unit); the planner
