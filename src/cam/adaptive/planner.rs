@@ -279,7 +279,7 @@ pub struct Planner<'a> {
     /// (NaN: not computed yet).
     deep: Vec<f64>,
     /// Unit offsets of the front half circle in the frame (forward, left).
-    ring: Vec<DVec2>,
+    ring: [DVec2; RING],
     /// Per kind of pose and ring sample, the last clear disc that covered the sample:
     /// the poses a step tries lie close together, and so do the steps, so a sample
     /// inside it needs no reading (speed only: every disc is clear for good).
@@ -312,11 +312,9 @@ impl<'a> Planner<'a> {
         let n = grid.nx * grid.ny;
         let band = r + 3.0 * h;
         let step = r / 8.0;
-        let ring = (0..RING)
-            .map(|j| {
-                DVec2::from_angle(-FRAC_PI_2 + (j as f64 + 0.5) * (2.0 * FRAC_PI_2 / RING as f64))
-            })
-            .collect();
+        let ring = std::array::from_fn(|j| {
+            DVec2::from_angle(-FRAC_PI_2 + (j as f64 + 0.5) * (2.0 * FRAC_PI_2 / RING as f64))
+        });
         let mut p = Planner {
             s,
             domain,
