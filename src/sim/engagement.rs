@@ -1105,16 +1105,21 @@ mod tests {
         }
     }
 
+    /// The 20 × 16 × 5 block the probe tests cut.
+    fn probe_stock() -> Stock {
+        Stock::Box(Aabb3::new(
+            DVec3::new(0.0, 0.0, -5.0),
+            DVec3::new(20.0, 16.0, 0.0),
+        ))
+    }
+
     /// The probe, fed the cells the removal visits, counts exactly the points the walk
     /// round every sample's ring counts, tile by tile, sweep after sweep as the stock is
     /// cut: flat, ball and a cutter smaller than two cells, on tiles of 8 cells so that
     /// most circles straddle tiles.
     #[test]
     fn the_probe_counts_what_walking_every_ring_counts() {
-        let stock = Stock::Box(Aabb3::new(
-            DVec3::new(0.0, 0.0, -5.0),
-            DVec3::new(20.0, 16.0, 0.0),
-        ));
+        let stock = probe_stock();
         let cases = [
             (Cutter::flat(6.0), 0.25),
             (Cutter::ball(4.0), 0.2),
@@ -1165,10 +1170,7 @@ mod tests {
     /// definition in the module doc, with no cell skipped).
     #[test]
     fn the_simulations_certificate_is_the_ring_walk_on_one_thread_and_on_two() {
-        let stock = Stock::Box(Aabb3::new(
-            DVec3::new(0.0, 0.0, -5.0),
-            DVec3::new(20.0, 16.0, 0.0),
-        ));
+        let stock = probe_stock();
         let cases = [
             (11, Cutter::flat(6.0), 0.25),
             (12, Cutter::ball(4.0), 0.2),
