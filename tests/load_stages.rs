@@ -16,7 +16,7 @@ use swarf::geom::{stl, validate, DVec3, Mesh};
 /// ([`terrain_solid`]: top vertices first, row by row, then the floor ring, then the
 /// bottom centre), corners rounded to `f32` as an STL holds them.
 fn grid_solid(n: usize) -> Mesh {
-    let m = terrain_solid(n, n, 0.1, |x, y| {
+    let m = terrain_solid(n, n, 0.1, 0.0, |x, y| {
         10.0 + 5.0 * (x * 0.07).sin() * (y * 0.05).cos() + 0.3 * (x * 1.3 + y * 0.7).sin()
     });
     let round = |p: &DVec3| p.as_vec3().as_dvec3();

@@ -7,7 +7,7 @@
 
 use super::region::{Contour, Region};
 use super::triangulate::{triangulate_loops, triangulate_where};
-use super::{DVec2, DVec3, Mesh, MeshBuilder};
+use super::{DVec2, Mesh, MeshBuilder};
 use std::f64::consts::{FRAC_PI_2, TAU};
 
 /// Weld tolerance (mm) used when assembling meshes here.
@@ -454,58 +454,11 @@ pub fn filleted_boss_plate(fillet: f64, segments: usize, steps: usize) -> crate:
 
 /// A closed block over [0, size]² whose top is the height field `height(x, y)` sampled on
 /// an `n × n` grid (2n² top triangles, walls down to z = `base`, a fan of 4n triangles as
-/// the bottom): large meshes with known heights for benchmarks and 3D tests. Built
-/// directly (no welding), so it is fast: 2 million triangles in well under a second.
-pub fn heightfield_block(
-    n: usize,
-    size: f64,
-    base: f64,
-    height: impl Fn(f64, f64) -> f64 + Sync,
-) -> Mesh {
+/// the bottom): large meshes with known heights for benchmarks and 3D tests. The square
+/// case of [`super::generate::terrain_solid`].
+pub fn heightfield_block(n: usize, size: f64, base: f64, height: impl Fn(f64, f64) -> f64) -> Mesh {
     let n = n.max(1);
-    let m = n + 1;
-    let h = size / n as f64;
-    let mut vertices = Vec::with_capacity(m * m + 4 * n + 1);
-    for j in 0..m {
-        for i in 0..m {
-            let (x, y) = (i as f64 * h, j as f64 * h);
-            vertices.push(DVec3::new(x, y, height(x, y)));
-        }
-    }
-    let top = |i: usize, j: usize| (j * m + i) as u32;
-    let mut triangles = Vec::with_capacity(2 * n * n + 12 * n);
-    for j in 0..n {
-        for i in 0..n {
-            let (a, b, c, d) = (top(i, j), top(i + 1, j), top(i + 1, j + 1), top(i, j + 1));
-            triangles.push([a, b, c]);
-            triangles.push([a, c, d]);
-        }
-    }
-    // boundary of the top grid, counter-clockwise seen from above
-    let mut ring: Vec<u32> = Vec::with_capacity(4 * n);
-    ring.extend((0..n).map(|i| top(i, 0)));
-    ring.extend((0..n).map(|j| top(n, j)));
-    ring.extend((0..n).map(|i| top(n - i, n)));
-    ring.extend((0..n).map(|j| top(0, n - j)));
-    let bottom0 = vertices.len() as u32;
-    for &t in &ring {
-        let p = vertices[t as usize];
-        vertices.push(DVec3::new(p.x, p.y, base));
-    }
-    let k = ring.len();
-    for s in 0..k {
-        let (a, b) = (ring[s], ring[(s + 1) % k]);
-        let (a0, b0) = (bottom0 + s as u32, bottom0 + ((s + 1) % k) as u32);
-        triangles.push([a0, b0, b]);
-        triangles.push([a0, b, a]);
-    }
-    let centre = vertices.len() as u32;
-    vertices.push(DVec3::new(size / 2.0, size / 2.0, base));
-    for s in 0..k {
-        let (a0, b0) = (bottom0 + s as u32, bottom0 + ((s + 1) % k) as u32);
-        triangles.push([centre, b0, a0]);
-    }
-    Mesh::new(vertices, triangles)
+    super::generate::terrain_solid(n, n, size / n as f64, base, height)
 }
 
 #[cfg(test)]

@@ -120,11 +120,18 @@ pub fn terrain(n: usize, size: f64, f: impl Fn(f64, f64) -> f64 + Sync) -> Mesh 
     Mesh::new(vertices, triangles)
 }
 
-/// A closed solid under the height field `z = f(x, y)` (positive) over
+/// A closed solid under the height field `z = f(x, y)` (above `base`) over
 /// [0, `nx`·`cell`] × [0, `ny`·`cell`]: `nx` × `ny` quads of two triangles on top, four
-/// walls down to z = 0 and a bottom fan from its centre. Top vertices lie exactly on the
-/// surface; outward normals, watertight, genus 0.
-pub fn terrain_solid(nx: usize, ny: usize, cell: f64, f: impl Fn(f64, f64) -> f64) -> Mesh {
+/// walls down to z = `base` and a bottom fan from its centre. Top vertices lie exactly on
+/// the surface; outward normals, watertight, genus 0. Built directly (no welding), so it
+/// is fast: 2 million triangles in well under a second.
+pub fn terrain_solid(
+    nx: usize,
+    ny: usize,
+    cell: f64,
+    base: f64,
+    f: impl Fn(f64, f64) -> f64,
+) -> Mesh {
     let (nx, ny) = (nx.max(1), ny.max(1));
     let top = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
     let mut v: Vec<DVec3> = Vec::with_capacity((nx + 1) * (ny + 1) + 2 * (nx + ny) + 1);
@@ -152,13 +159,13 @@ pub fn terrain_solid(nx: usize, ny: usize, cell: f64, f: impl Fn(f64, f64) -> f6
     let below0 = v.len() as u32;
     for &k in &ring {
         let p = v[k as usize];
-        v.push(DVec3::new(p.x, p.y, 0.0));
+        v.push(DVec3::new(p.x, p.y, base));
     }
     let centre = v.len() as u32;
     v.push(DVec3::new(
         0.5 * nx as f64 * cell,
         0.5 * ny as f64 * cell,
-        0.0,
+        base,
     ));
     let n = ring.len();
     for k in 0..n {
@@ -183,7 +190,7 @@ pub fn example_terrain_height(x: f64, y: f64) -> f64 {
 /// The example freeform part: [`example_terrain_height`] over 100 × 80 mm on a 1 mm grid
 /// (16,000 top triangles).
 pub fn example_terrain() -> Mesh {
-    terrain_solid(100, 80, 1.0, example_terrain_height)
+    terrain_solid(100, 80, 1.0, 0.0, example_terrain_height)
 }
 
 #[cfg(test)]
@@ -217,7 +224,7 @@ mod tests {
     #[test]
     fn terrain_solid_is_closed_with_the_volume_under_its_surface() {
         // A plane z = 2 + x/10 over 10 × 5: the volume is the mean height times the area.
-        let m = terrain_solid(10, 5, 1.0, |x, _| 2.0 + 0.1 * x);
+        let m = terrain_solid(10, 5, 1.0, 0.0, |x, _| 2.0 + 0.1 * x);
         let r = validate::report(&m);
         assert!(r.watertight, "{r:?}");
         assert_eq!((r.genus, r.inconsistent_edges), (0, 0));
