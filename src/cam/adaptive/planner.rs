@@ -118,7 +118,13 @@ struct Grid {
 
 impl Grid {
     fn node(&self, k: usize) -> DVec2 {
-        self.origin + DVec2::new((k % self.nx) as f64, (k / self.nx) as f64) * self.h
+        self.at(k % self.nx, k / self.nx)
+    }
+
+    /// The node in column `i`, row `j`.
+    #[inline]
+    fn at(&self, i: usize, j: usize) -> DVec2 {
+        self.origin + DVec2::new(i as f64, j as f64) * self.h
     }
 
     /// The cell holding `p`: its lower left node and `p`'s place in it (0..1 each way),
@@ -192,6 +198,15 @@ fn segment_distance_squared(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
         0.0
     };
     (p.distance_squared(a + ab * t), t)
+}
+
+/// Ends the piece being built: `path` is kept as a piece when it has a move, and left
+/// empty.
+fn end_piece(pieces: &mut Vec<Piece>, path: &mut Vec<DVec2>) {
+    if path.len() > 1 {
+        pieces.push(Piece::Path(std::mem::take(path)));
+    }
+    path.clear();
 }
 
 /// Distance from `p` to the box `b` (0 inside).
@@ -650,9 +665,7 @@ impl<'a> Planner<'a> {
             let (i0, i1, _, _) = g.span(DVec2::new(lo, y), DVec2::new(hi, y));
             for i in i0..i1 {
                 let k = j * g.nx + i;
-                // The node as `Grid::node` places it, without its division.
-                let node = g.origin + DVec2::new(i as f64, j as f64) * g.h;
-                let (d2, t) = segment_distance_squared(node, a, b);
+                let (d2, t) = segment_distance_squared(g.at(i, j), a, b);
                 // Most nodes are farther than their recorded distance: settled on the
                 // square, with room for the rounding of the root and of f32.
                 let old = self.cut[k] as f64 * (1.0 + 1e-6);
@@ -690,10 +703,7 @@ impl<'a> Planner<'a> {
     /// Ends the piece being built (`path`, kept when it has a move) and starts the next
     /// at `p` ([`Planner::start_at`]).
     fn begin_piece(&mut self, pieces: &mut Vec<Piece>, path: &mut Vec<DVec2>, p: DVec2) {
-        if path.len() > 1 {
-            pieces.push(Piece::Path(std::mem::take(path)));
-        }
-        path.clear();
+        end_piece(pieces, path);
         self.start_at(p);
         path.push(p);
     }
@@ -1015,7 +1025,7 @@ impl<'a> Planner<'a> {
                 }
                 let q = self.pts[near as usize];
                 if q.distance(p) <= self.step
-                    && (g.node(k) - q).normalize_or_zero().dot(u) >= cos_max
+                    && (g.at(i, j) - q).normalize_or_zero().dot(u) >= cos_max
                 {
                     self.given_up[k] = true;
                 }
@@ -1083,19 +1093,14 @@ impl<'a> Planner<'a> {
                         run.push(p);
                     }
                     (false, _) => {
-                        if run.len() > 1 {
-                            pieces.push(Piece::Path(std::mem::take(&mut run)));
-                        }
-                        run.clear();
+                        end_piece(pieces, &mut run);
                         if entered(self, p) {
                             run.push(p);
                         }
                     }
                 }
             }
-            if run.len() > 1 {
-                pieces.push(Piece::Path(run));
-            }
+            end_piece(pieces, &mut run);
         }
     }
 
@@ -1134,10 +1139,7 @@ impl<'a> Planner<'a> {
                     // takes them, and what it cannot take within the target is
                     // started from as any other material.
                     defer_walls = false;
-                    if path.len() > 1 {
-                        pieces.push(Piece::Path(std::mem::take(&mut path)));
-                    }
-                    path.clear();
+                    end_piece(&mut pieces, &mut path);
                     self.finish_walls(&mut pieces);
                     walls_at = self.pts.len();
                     here = self.pts.last().copied();
@@ -1215,9 +1217,7 @@ impl<'a> Planner<'a> {
             }
             here = path.last().copied().or(Some(p));
         }
-        if path.len() > 1 {
-            pieces.push(Piece::Path(path));
-        }
+        end_piece(&mut pieces, &mut path);
         if self.pts.len() != walls_at {
             // Cut since the walls' pass: the walls again.
             self.finish_walls(&mut pieces);
