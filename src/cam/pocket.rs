@@ -38,12 +38,11 @@ use super::linking::{levels, CutMap, Entry, InsideDomain, LinkParams, Linker, Pa
 use super::rest::{RestFinder, RestKeys, RestSource};
 use super::{params, CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
-use crate::geom::region::{Region, Segment};
+use crate::geom::region::{Region, SegmentGrid};
 use crate::geom::slice::SliceIndex;
 use crate::geom::DVec2;
 use crate::toolpath::Section;
 use serde::Deserialize;
-use std::collections::HashMap;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -589,14 +588,15 @@ fn kept_off_the_walls(
     report: &mut OperationReport,
 ) -> Vec<Pass> {
     let keep = r + c.stock_to_leave - 0.01;
-    let walls = Walls::new(face, keep, 0.1 * c.tolerance.max(1e-4));
+    let boundary = face.to_polylines(0.1 * c.tolerance.max(1e-4));
+    let walls = SegmentGrid::new(boundary.iter().map(Vec::as_slice), keep);
     passes
         .into_iter()
         .filter(|pass| {
             let pts = pass.sample(0.25 * r);
             let stray = pts
                 .iter()
-                .find(|p| walls.nearer_than(p.truncate(), keep))
+                .find(|p| walls.near_distance(p.truncate()) < keep)
                 .or_else(|| pts.first().filter(|p| !face.contains(p.truncate())));
             if let Some(p) = stray {
                 report.uncut.push(format!(
@@ -607,48 +607,6 @@ fn kept_off_the_walls(
             stray.is_none()
         })
         .collect()
-}
-
-/// A face's boundary segments bucketed on a grid of `cell` mm, to ask whether a point
-/// lies within `cell` of the boundary.
-struct Walls {
-    cell: f64,
-    buckets: HashMap<(i64, i64), Vec<(DVec2, DVec2)>>,
-}
-
-impl Walls {
-    fn new(face: &Region, cell: f64, tolerance: f64) -> Walls {
-        let cell = cell.max(1e-3);
-        let mut buckets: HashMap<(i64, i64), Vec<(DVec2, DVec2)>> = HashMap::new();
-        for pl in face.to_polylines(tolerance) {
-            for k in 0..pl.len() {
-                let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
-                let (lo, hi) = (a.min(b), a.max(b));
-                for i in (lo.x / cell).floor() as i64..=(hi.x / cell).floor() as i64 {
-                    for j in (lo.y / cell).floor() as i64..=(hi.y / cell).floor() as i64 {
-                        buckets.entry((i, j)).or_default().push((a, b));
-                    }
-                }
-            }
-        }
-        Walls { cell, buckets }
-    }
-
-    /// True when a boundary segment lies nearer `p` than `d` (at most the cell).
-    fn nearer_than(&self, p: DVec2, d: f64) -> bool {
-        let (i, j) = (
-            (p.x / self.cell).floor() as i64,
-            (p.y / self.cell).floor() as i64,
-        );
-        (-1..=1).any(|di| {
-            (-1..=1).any(|dj| {
-                self.buckets.get(&(i + di, j + dj)).is_some_and(|v| {
-                    v.iter()
-                        .any(|&(a, b)| Segment::Line { a, b }.distance_to(p) < d)
-                })
-            })
-        })
-    }
 }
 
 fn mid(b: crate::geom::Aabb2) -> DVec2 {

@@ -26,6 +26,7 @@ use super::raster::{link, prepare, LineSampler};
 use super::{CamContext, OperationOutput, OperationReport};
 use crate::error::{Error, Result};
 use crate::geom::bvh::{NodeBounds, Visitor};
+use crate::geom::region::SegmentGrid;
 use crate::geom::{Aabb2, DVec2, DVec3};
 use crate::toolpath::Move;
 use rayon::prelude::*;
@@ -662,51 +663,15 @@ fn wall_step(
     cap: f64,
     keep: &dyn Fn(DVec2) -> bool,
 ) -> f64 {
-    let cell = cap.max(1e-3);
-    let key = |q: DVec2| ((q.x / cell).floor() as i64, (q.y / cell).floor() as i64);
-    // Each old segment is filed under every cell its box touches.
-    let mut grid: HashMap<(i64, i64), Vec<(DVec2, DVec2)>> = HashMap::new();
-    for lp in old {
-        for k in 0..lp.len() {
-            let (a, b) = (lp[k], lp[(k + 1) % lp.len()]);
-            let (lo, hi) = (key(a.min(b)), key(a.max(b)));
-            for x in lo.0..=hi.0 {
-                for y in lo.1..=hi.1 {
-                    grid.entry((x, y)).or_default().push((a, b));
-                }
-            }
-        }
-    }
+    let grid = SegmentGrid::new(old.iter().map(Vec::as_slice), cap);
     let mut worst: f64 = dz;
     for q in new.iter().flatten().filter(|q| keep(**q)) {
-        let (kx, ky) = key(*q);
-        let mut best = f64::INFINITY;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                if let Some(v) = grid.get(&(kx + dx, ky + dy)) {
-                    for &(a, b) in v {
-                        best = best.min(segment_distance(*q, a, b));
-                    }
-                }
-            }
-        }
+        let best = grid.near_distance(*q);
         if best <= cap {
             worst = worst.max(best.hypot(dz));
         }
     }
     worst
-}
-
-/// Distance from `q` to the segment `a`–`b`.
-fn segment_distance(q: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let d = b - a;
-    let l2 = d.length_squared();
-    let t = if l2 > 0.0 {
-        ((q - a).dot(d) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    q.distance(a + t * d)
 }
 
 #[cfg(test)]
@@ -716,6 +681,7 @@ mod tests {
     use crate::geom::bvh::Bvh;
     use crate::geom::generate::hemisphere_on_base;
     use crate::geom::mesh::box_mesh;
+    use crate::geom::region::segment_distance;
     use crate::geom::{DVec3, Mesh};
     use crate::tool::Cutter;
 

@@ -30,6 +30,7 @@
 
 use super::{Aabb2, DVec2, EPS};
 use cavalier_contours::polyline::{PlineCreation, PlineSource, PlineSourceMut, Polyline};
+use std::collections::HashMap;
 use std::f64::consts::PI;
 
 pub mod boolean;
@@ -181,16 +182,7 @@ impl Segment {
     /// Distance from `p` to the segment.
     pub fn distance_to(&self, p: DVec2) -> f64 {
         match *self {
-            Segment::Line { a, b } => {
-                let d = b - a;
-                let l2 = d.length_squared();
-                let t = if l2 > 0.0 {
-                    ((p - a).dot(d) / l2).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                (a + d * t - p).length()
-            }
+            Segment::Line { a, b } => segment_distance(p, a, b),
             Segment::Arc { a, b, center, .. } => {
                 let r = self.radius();
                 let v = p - center;
@@ -726,6 +718,72 @@ fn nesting(loops: &[Contour]) -> (Vec<usize>, Vec<Option<usize>>) {
         }
     }
     (depth, parent)
+}
+
+/// Distance from `p` to the line segment `a`–`b`.
+pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let d = b - a;
+    let l2 = d.length_squared();
+    let t = if l2 > 0.0 {
+        ((p - a).dot(d) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + d * t - p).length()
+}
+
+/// The sides of closed polylines filed on a grid of square cells, each under every cell
+/// its box touches: the sides near a point are those of its cell and the eight round it.
+pub struct SegmentGrid {
+    cell: f64,
+    buckets: HashMap<(i64, i64), Vec<(DVec2, DVec2)>>,
+}
+
+impl SegmentGrid {
+    /// The sides of `loops` (each closed: its last point joins its first), on cells of
+    /// `cell` mm (at least 1 µm).
+    pub fn new<'a>(loops: impl IntoIterator<Item = &'a [DVec2]>, cell: f64) -> SegmentGrid {
+        let mut grid = SegmentGrid {
+            cell: cell.max(1e-3),
+            buckets: HashMap::new(),
+        };
+        for lp in loops {
+            for k in 0..lp.len() {
+                let (a, b) = (lp[k], lp[(k + 1) % lp.len()]);
+                let (lo, hi) = (grid.key(a.min(b)), grid.key(a.max(b)));
+                for i in lo.0..=hi.0 {
+                    for j in lo.1..=hi.1 {
+                        grid.buckets.entry((i, j)).or_default().push((a, b));
+                    }
+                }
+            }
+        }
+        grid
+    }
+
+    fn key(&self, p: DVec2) -> (i64, i64) {
+        (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        )
+    }
+
+    /// The least distance from `p` to the sides filed near it (infinite for none): exact
+    /// whenever some side lies within a cell of `p`.
+    pub fn near_distance(&self, p: DVec2) -> f64 {
+        let (i, j) = self.key(p);
+        let mut best = f64::INFINITY;
+        for di in -1..=1 {
+            for dj in -1..=1 {
+                if let Some(v) = self.buckets.get(&(i + di, j + dj)) {
+                    for &(a, b) in v {
+                        best = best.min(segment_distance(p, a, b));
+                    }
+                }
+            }
+        }
+        best
+    }
 }
 
 #[cfg(test)]
