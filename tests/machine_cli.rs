@@ -164,6 +164,19 @@ fn a_whole_setup_from_the_command_line() {
     assert!(so.contains("done:"), "{so}");
 }
 
+/// A soft reset (Ctrl-X) is answered by the banner again, the same words as at power-up
+/// (Grbl 1.1's `report_init_message` after every reset): `machine reset` waits for that
+/// new banner, prints the state and exits 0, each time it is asked.
+#[test]
+fn a_reset_is_seen_by_its_banner_every_time() {
+    let e = Emulator::start(&[]);
+    for _ in 0..2 {
+        let (c, out, err) = machine(&e, "reset", &[]);
+        assert_eq!(c, 0, "{out}{err}");
+        assert!(out.contains("WPos"), "{out}");
+    }
+}
+
 #[test]
 fn settings_backup_diff_and_restore() {
     let e = Emulator::start(&[]);

@@ -362,10 +362,12 @@ pub fn run(a: MachineArgs) -> Result<i32> {
         }
         MachineCommand::Reset { port } => {
             let (mut s, _) = connect(&port)?;
+            // The reset's banner is the same text as any before it: wait for one more
+            // (counted before the reset, whose own turn may already read the banner).
+            let seen = s.live().banners;
             s.realtime(crate::control::protocol::realtime::RESET)?;
-            let seen = s.live().banner.clone();
             let deadline = std::time::Instant::now() + Duration::from_secs(5);
-            while s.live().banner == seen || seen.is_none() && s.live().banner.is_none() {
+            while s.live().banners == seen {
                 s.pump(Duration::from_millis(20))?;
                 if std::time::Instant::now() > deadline {
                     return Err(Error::device("no banner within 5 s after the reset"));

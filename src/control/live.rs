@@ -95,6 +95,8 @@ pub struct LiveState {
     pub startup_lines: BTreeMap<u8, String>,
     /// The banner (`Grbl 1.1h ['$' for help]`).
     pub banner: Option<String>,
+    /// Banners seen: a reset shows as one more (its text is the same every time).
+    pub banners: u64,
     /// The last alarm and whether it is still in force (cleared by `$X`, homing or a
     /// reset that leaves the alarm state).
     pub alarm: Option<u8>,
@@ -132,6 +134,7 @@ impl LiveState {
             }
             Response::Banner(_) => {
                 self.banner = Some(format!("{r:?}"));
+                self.banners += 1;
                 // A reset forgets G92 and the tool length offset; the parser state is new.
                 self.parser = None;
                 self.offsets.g92 = DVec3::ZERO;
