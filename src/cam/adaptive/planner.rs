@@ -61,9 +61,11 @@ pub const REPORT_EPS: f64 = 0.05;
 
 /// Chord tolerance of the domain's boundary, in tool radii. Chords cut into an island's
 /// rounding (an arc bulging into the domain) by up to this, so a centre on the boundary
-/// cuts that deep into the island: 0.006 mm at R = 3, within a verification's 0.02 mm
-/// gouge tolerance (0.02 R took 0.05 mm off an island's corner).
-const CHORD: f64 = 0.002;
+/// cuts that deep into the island: 0.003 mm at R = 3. The arcs fitted to the path may
+/// stray up to 1.6 times the fitting tolerance from its chords (0.016 mm at 0.01), so
+/// together they keep within a verification's 0.02 mm gouge tolerance (0.02 R took
+/// 0.05 mm off an island's corner, and 0.002 R with a stray arc 0.021 mm).
+const CHORD: f64 = 0.001;
 
 /// A wall run starts only where the path came within this fraction of R: the tool
 /// goes straight down there, into cleared material.
@@ -393,8 +395,13 @@ impl<'a> Planner<'a> {
         self.grid.sample(&self.sdf, p, -self.band) >= 0.0
     }
 
-    /// True when `q` meets material. The grid's bilinear distance is within √2 h of the
-    /// true one (distance is 1-Lipschitz); nearer R than that, where the nodes' nearest
+    /// True when `q` meets material: when its distance from the cut path is above R.
+    ///
+    /// The grid's bilinear distance f at `q` is a weighted mean of its cell's node
+    /// values, each a true distance, and the true distance D is 1-Lipschitz, so
+    /// |f − D| ≤ Σ wₖ |q − nₖ| ≤ h √(tx (1 − tx) + ty (1 − ty)) (by Jensen: the weighted
+    /// squares sum to that), at most h / √2 at a cell's centre and nothing at a node.
+    /// Where f is farther from R than that, it answers; nearer, where the nodes' nearest
     /// path points disagree (the crease between two passes, where interpolation reads the
     /// uncut cusp as cut), the distance is taken exactly to the segments at the cell's
     /// nodes' nearest points.
@@ -422,7 +429,8 @@ impl<'a> Planner<'a> {
             return (false, 0.0);
         }
         let r = self.s.r;
-        let band = std::f64::consts::SQRT_2 * self.grid.h;
+        let h = self.grid.h;
+        let band = std::f64::consts::SQRT_2 * h;
         let Some(cell) = self.grid.cell(q) else {
             return (true, 0.0);
         };
@@ -432,12 +440,23 @@ impl<'a> Planner<'a> {
             let reach = (r - band - d) * std::f64::consts::FRAC_1_SQRT_2 - 1e-6 * r;
             return (d > r, reach.max(0.0));
         }
-        (self.exact_cut_distance(q, cell.0).unwrap_or(d) > r, 0.0)
+        // The interpolation's own bound at q, less the f32 node values' rounding.
+        let (_, tx, ty) = cell;
+        let off = (d - r).abs() - 1e-6 * r;
+        if off > 0.0 && off * off > h * h * (tx * (1.0 - tx) + ty * (1.0 - ty)) {
+            return (d > r, 0.0);
+        }
+        (self.exactly_beyond_r(q, cell.0).unwrap_or(d > r), 0.0)
     }
 
-    /// Distance from `q` to the cut path's segments at the nearest points of the nodes
-    /// round it.
-    fn exact_cut_distance(&self, q: DVec2, cell: usize) -> Option<f64> {
+    /// Whether `q` is farther than R from the cut path's segments at the nearest points of
+    /// the nodes round it (`None` where the nodes see one stretch of one pass, or one
+    /// has none).
+    ///
+    /// The answer is that of comparing the least distance with R; the walk stops at a
+    /// squared distance below R² less a margin far beyond its rounding, where the root
+    /// of the least square could not be above R.
+    fn exactly_beyond_r(&self, q: DVec2, cell: usize) -> Option<bool> {
         let nodes = self.grid.corners(cell);
         let near = nodes.map(|k| self.near[k]);
         if near.contains(&u32::MAX) {
@@ -449,6 +468,8 @@ impl<'a> Planner<'a> {
         if hi - lo <= CREASE_SPAN {
             return None;
         }
+        let r = self.s.r;
+        let surely_within = r * r * (1.0 - 1e-9);
         // On squares, each nearest point once (nodes often share one), one root at the
         // end: the root of the least square is the least root.
         let mut best = f64::INFINITY;
@@ -464,8 +485,11 @@ impl<'a> Planner<'a> {
             if self.joined.get(i + 1) == Some(&true) {
                 best = best.min(segment_distance_squared(q, self.pts[i], self.pts[i + 1]).0);
             }
+            if best < surely_within {
+                return Some(false);
+            }
         }
-        Some(best.sqrt())
+        Some(best.sqrt() > r)
     }
 
     /// The engagement (degrees) of the pose at `c` heading `d` (unit); the planner
@@ -718,8 +742,17 @@ impl<'a> Planner<'a> {
     }
 
     /// The new heading for a turn of `alpha` radians towards the material side, when
-    /// that step is allowed.
-    fn try_turn(&self, c: DVec2, d: DVec2, alpha: f64) -> Option<DVec2> {
+    /// that step is allowed: its end pose holds the target, and so does its start (at `c`
+    /// heading the new way) unless `after_step`.
+    ///
+    /// After a step of the same pass (`after_step`: the pass reached `c` heading `d`, and
+    /// that step's end pose held the target), the start holds it too: what the turn adds
+    /// to the front half circle lies behind `d`, where the step just cut (a point of the
+    /// circle at angle θ from `d` with cos θ < 0 lies within R |sin θ| < R of that step's
+    /// segment, or nearer R than that of its start, the step being R / 8), and what is
+    /// left of the front half is no more engaged than it was at the step's end, since the
+    /// step itself only took material away.
+    fn try_turn(&self, c: DVec2, d: DVec2, alpha: f64, after_step: bool) -> Option<DVec2> {
         let side = if self.s.climb { -1.0 } else { 1.0 };
         let dn = d.rotate(DVec2::from_angle(side * alpha));
         let p = c + self.step * dn;
@@ -727,17 +760,20 @@ impl<'a> Planner<'a> {
             return None;
         }
         // The sweep starts at c already heading the new way.
-        self.within_target(c, dn, Pose::Start).then_some(dn)
+        (after_step || self.within_target(c, dn, Pose::Start)).then_some(dn)
     }
 
     /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
     /// heading: a turn allowed with one not allowed at most `span` / 256 beyond it (or
     /// `span` itself). `guess` (the turn of the step before: the boundary moves little
     /// from step to step) is tried first and the bracket grown from it by doubling from
-    /// 8/256 of the span; with none, the bracket is found at fixed fractions of the span.
+    /// 8/256 of the span; with none (the pass's first step), the bracket is found at fixed
+    /// fractions of the span. A step after a step of the same pass, one given a `guess`,
+    /// does not test its start again ([`Planner::try_turn`]).
     fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
         let tol = span / 256.0;
-        let try_at = |a: f64| self.try_turn(c, d, a).map(|t| (a, t));
+        let after_step = guess.is_some();
+        let try_at = |a: f64| self.try_turn(c, d, a, after_step).map(|t| (a, t));
         let (mut lo, mut a_hi) = match guess {
             Some(g) => {
                 let g = g.clamp(-span, span);
