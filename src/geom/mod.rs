@@ -49,6 +49,21 @@ pub use transform::Transform;
 /// Lengths closer than this (mm) are treated as equal by exact-geometry predicates.
 pub const EPS: f64 = 1e-9;
 
+/// ⌊x⌋ as an integer without a call into the maths library (the baseline x86-64 target
+/// has no instruction for `f64::floor`), saturating at the `i64` range, 0 for NaN.
+#[inline]
+pub fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_sub(i64::from((t as f64) > x))
+}
+
+/// ⌈x⌉ likewise.
+#[inline]
+pub fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_add(i64::from((t as f64) < x))
+}
+
 /// Default distance (mm) within which loaders weld vertices into one.
 pub const DEFAULT_WELD_TOLERANCE: f64 = 1e-5;
 

@@ -48,7 +48,7 @@
 //! anything was cut after them.
 
 use crate::geom::region::Region;
-use crate::geom::{Aabb2, DVec2};
+use crate::geom::{ceil_i, floor_i, Aabb2, DVec2};
 use std::cell::RefCell;
 use std::f64::consts::FRAC_PI_2;
 
@@ -175,12 +175,34 @@ impl Grid {
 
     /// Node index range of the box `lo..hi`, clamped to the grid.
     fn span(&self, lo: DVec2, hi: DVec2) -> (usize, usize, usize, usize) {
-        let a = ((lo - self.origin) / self.h).ceil().max(DVec2::ZERO);
-        let b = ((hi - self.origin) / self.h).floor();
-        let i1 = (b.x.max(-1.0) + 1.0).min(self.nx as f64) as usize;
-        let j1 = (b.y.max(-1.0) + 1.0).min(self.ny as f64) as usize;
-        (a.x as usize, i1, a.y as usize, j1)
+        let (i0, i1) = self.columns(lo.x, hi.x);
+        let (j0, j1) = axis_range(
+            (lo.y - self.origin.y) / self.h,
+            (hi.y - self.origin.y) / self.h,
+            self.ny,
+        );
+        (i0, i1, j0, j1)
     }
+
+    /// Column range of the nodes with x in `lo..hi`, clamped to the grid.
+    #[inline]
+    fn columns(&self, lo: f64, hi: f64) -> (usize, usize) {
+        axis_range(
+            (lo - self.origin.x) / self.h,
+            (hi - self.origin.x) / self.h,
+            self.nx,
+        )
+    }
+}
+
+/// The nodes ⌈lo⌉ to ⌊hi⌋ (in node steps from the first) of an axis of `n`, clamped to it.
+#[inline]
+fn axis_range(lo: f64, hi: f64, n: usize) -> (usize, usize) {
+    let n = n as i64;
+    (
+        ceil_i(lo).clamp(0, n) as usize,
+        floor_i(hi).saturating_add(1).clamp(0, n) as usize,
+    )
 }
 
 /// Distance from `p` to the segment `a`–`b` and the parameter of the nearest point.
@@ -412,13 +434,14 @@ impl<'a> Planner<'a> {
     /// [`Planner::material`] at `q`, and a radius round `q` within which no point meets
     /// material (0 when the reading does not bound it).
     ///
-    /// Where the bilinear distance f reads below R − √2 h (so that `material` answers
-    /// from it alone), no point within (R − √2 h − f) / √2 meets material: within the
+    /// Where the bilinear distance f reads below R − h / √2 (so that `material` answers
+    /// from it alone), no point within (R − h / √2 − f) / √2 meets material: within the
     /// cells whose nodes are all finite, f is √2-Lipschitz (its node values are true
     /// distances, so each cell's edge differences are at most h, and |∂x f| + |∂y f| ≤ 2
     /// bounds the slope by √2); and a straight line from q cannot reach a cell with an
     /// infinite node first, since where it would (within √2 h of a node farther than
-    /// R + 2 h) the interpolation reads at least R + 2 h − 2√2 h > R − √2 h.
+    /// R + 2 h, so at a true distance of at least R + 2 h − √2 h) the interpolation reads
+    /// at least R + 2 h − √2 h − h / √2 > R − h / √2.
     #[inline]
     fn reading(&self, q: DVec2) -> (bool, f64) {
         if !(q.x >= self.stock.min.x
@@ -430,19 +453,24 @@ impl<'a> Planner<'a> {
         }
         let r = self.s.r;
         let h = self.grid.h;
-        let band = std::f64::consts::SQRT_2 * h;
         let Some(cell) = self.grid.cell(q) else {
             return (true, 0.0);
         };
         let d = self.grid.bilinear(&self.cut, cell, f64::INFINITY);
-        if (d - r).abs() > band {
-            // The f32 node values' rounding, far below the bound's own slack.
-            let reach = (r - band - d) * std::f64::consts::FRAC_1_SQRT_2 - 1e-6 * r;
-            return (d > r, reach.max(0.0));
-        }
-        // The interpolation's own bound at q, less the f32 node values' rounding.
-        let (_, tx, ty) = cell;
+        // How far f lies from R, less the f32 node values' rounding (far below the
+        // bounds' own slack).
         let off = (d - r).abs() - 1e-6 * r;
+        let loose = std::f64::consts::FRAC_1_SQRT_2 * h;
+        if off > loose {
+            let reach = if d < r {
+                (off - loose) * std::f64::consts::FRAC_1_SQRT_2
+            } else {
+                0.0
+            };
+            return (d > r, reach);
+        }
+        // The interpolation's own bound at q.
+        let (_, tx, ty) = cell;
         if off > 0.0 && off * off > h * h * (tx * (1.0 - tx) + ty * (1.0 - ty)) {
             return (d > r, 0.0);
         }
@@ -657,6 +685,8 @@ impl<'a> Planner<'a> {
             a.max(b) + DVec2::splat(reach),
         );
         let ab = b - a;
+        let l2 = ab.length_squared();
+        let inv_l2 = if l2 > 0.0 { 1.0 / l2 } else { 0.0 };
         let ahead = self.last_stamped == Some(ia) && ab.length() > 1e-9 * r;
         self.last_stamped = Some(ib);
         let (ylo, yhi) = (a.y.min(b.y), a.y.max(b.y));
@@ -686,10 +716,16 @@ impl<'a> Planner<'a> {
             if lo > hi {
                 continue;
             }
-            let (i0, i1, _, _) = g.span(DVec2::new(lo, y), DVec2::new(hi, y));
+            let (i0, i1) = g.columns(lo, hi);
+            // The segment's parameter is linear along the row: one product a node.
+            let py = y - a.y;
+            let row_dot = py * ab.y;
             for i in i0..i1 {
                 let k = j * g.nx + i;
-                let (d2, t) = segment_distance_squared(g.at(i, j), a, b);
+                let px = g.origin.x + i as f64 * g.h - a.x;
+                let t = ((px * ab.x + row_dot) * inv_l2).clamp(0.0, 1.0);
+                let (ex, ey) = (px - ab.x * t, py - ab.y * t);
+                let d2 = ex * ex + ey * ey;
                 // Most nodes are farther than their recorded distance: settled on the
                 // square, with room for the rounding of the root and of f32.
                 let old = self.cut[k] as f64 * (1.0 + 1e-6);
