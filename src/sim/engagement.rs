@@ -36,7 +36,7 @@
 //! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
 //! out the points its own earlier part of the arc has already cut.
 
-use super::dexel::{ceil_i, floor_i, Grid};
+use super::dexel::{ceil_i, floor_i, Grid, Tile};
 use super::sweep::{Geo, Sweep, ToolModel};
 use super::{MoveRef, Simulation};
 use crate::geom::{DVec2, DVec3};
@@ -57,19 +57,6 @@ pub struct Hit {
     depth: f32,
 }
 
-/// Half a cell's diagonal (in cells) and room for rounding: a ring point lies within this
-/// of the centre of the cell that holds it.
-const HALF_DIAG: f64 = 0.5 * std::f64::consts::SQRT_2 + 1e-6;
-
-/// Half the extent of a cell along (and across) the unit direction `u`, with room for
-/// rounding: a point in a cell is within this of its centre in both.
-fn half_width(u: DVec2) -> f64 {
-    0.5 * (u.x.abs() + u.y.abs()) + 1e-6
-}
-
-/// Spacing of the lateral offsets [`Ring::front_within`] looks up (cells).
-const LAT_BIN: f64 = 1.0 / 16.0;
-
 /// The sampled circle of one tool: unit offsets at bin centres, starting 90° to the
 /// right of the direction of travel, counter-clockwise.
 #[derive(Debug, Clone)]
@@ -81,10 +68,6 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
-    /// At lateral offsets `lat0 + b · LAT_BIN` (cells, left of travel): the first front
-    /// point at or beyond it (lateral offsets rise with j over the front half).
-    first_at: Vec<u32>,
-    lat0: f64,
 }
 
 impl Ring {
@@ -98,33 +81,13 @@ impl Ring {
             .collect();
         let in_cells = radius / resolution;
         let cells: Vec<DVec2> = units.iter().map(|&u| in_cells * u).collect();
-        let front = &cells[..n / 2];
-        let lat0 = -(in_cells + 1.0);
-        let edges = (2.0 * (in_cells + 1.0) / LAT_BIN).ceil() as usize + 2;
-        let first_at = (0..edges)
-            .map(|b| front.partition_point(|w| w.y < lat0 + b as f64 * LAT_BIN) as u32)
-            .collect();
         Ring {
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
             cells,
             units,
-            first_at,
-            lat0,
         }
-    }
-    /// The front points whose lateral offset may lie in [lo, hi] (cells), as a range of
-    /// indices (a few more at the ends).
-    #[inline]
-    fn front_within(&self, lo: f64, hi: f64) -> (usize, usize) {
-        let last = self.first_at.len() as i64 - 1;
-        let b0 = floor_i((lo - self.lat0) / LAT_BIN).clamp(0, last);
-        let b1 = floor_i((hi - self.lat0) / LAT_BIN).clamp(-1, last - 1) + 1;
-        (
-            self.first_at[b0 as usize] as usize,
-            self.first_at[b1 as usize] as usize,
-        )
     }
     fn degrees_per_point(&self) -> f64 {
         360.0 / self.units.len() as f64
@@ -147,20 +110,6 @@ fn sample_count(geo: &Geo, step: f64) -> usize {
         Geo::Arc { r, sweep, .. } => r * sweep.abs(),
     };
     (len / step).ceil() as usize + 1
-}
-
-/// An upper bound on the XY distance the tip moves between consecutive samples of `n`
-/// (infinite for a single sample, which has no next one).
-fn tip_spacing(geo: &Geo, n: usize) -> f64 {
-    if n < 2 {
-        return f64::INFINITY;
-    }
-    let len = match *geo {
-        Geo::Line { a, b } => a.truncate().distance(b.truncate()),
-        // The arc length bounds the chord.
-        Geo::Arc { r, sweep, .. } => r * sweep.abs(),
-    };
-    len * (1.0 + 1e-9) / (n - 1) as f64
 }
 
 /// The parameter of sample `i` of `n` along its sweep. A move without horizontal travel
@@ -378,49 +327,90 @@ impl Meter {
         self.first.capacity() * 4 + self.points.capacity() * 4 + self.depth.capacity() * 4
     }
 
-    /// The measure of sweep `si` (`None` for a rapid), to be shown the cells of one tile
-    /// as [`super::sweep::apply`] visits them, before it cuts them.
-    pub fn probe<'a>(
-        &'a self,
-        grid: &Grid,
-        si: usize,
-        sweep: &Sweep,
-        scratch: &'a mut Scratch,
-    ) -> Option<Probe<'a>> {
+    /// Measures sweep `si` (nothing for a rapid) in `tile` as the stock is before the
+    /// sweep cuts it: walks the front ring points of each sample whose ring can reach the
+    /// tile, reads the top of the cell under each point that lies in the tile, and appends
+    /// the samples that meet material there to `hits`.
+    pub fn walk(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
-            return None;
+            return;
         }
         let ring = &self.rings[sweep.tool as usize];
         let n = (hi - lo) as usize;
-        let res = grid.resolution;
-        let z_low = match sweep.geo {
+        let geo = sweep.geo;
+        let z_low = match geo {
             Geo::Line { a, b } => a.z.min(b.z),
             Geo::Arc { za, zb, .. } => za.min(zb),
         };
-        Some(Probe {
-            ring,
-            geo: sweep.geo,
-            origin: grid.origin,
-            res,
-            rc: ring.radius / res,
-            z_max: self.z_max,
-            lo,
-            n,
-            floor: z_low + ring.edge - 1e-9,
-            per_spacing: 1.0 / (tip_spacing(&sweep.geo, n) / res + 1e-9),
-            line: None,
-            ends: None,
-            own: has_own_arc(&sweep.geo, ring.radius),
-            own_u0: match sweep.geo {
-                Geo::Arc { a0, .. } if has_own_arc(&sweep.geo, ring.radius) => {
-                    DVec2::from_angle(a0)
+        // Every sample's tip is at or above the sweep's lowest end (to rounding far below
+        // the margin): all of them clear the stock.
+        if z_low + ring.edge + ENGAGED_EPS >= self.z_max + 1e-9 {
+            return;
+        }
+        let res = grid.resolution;
+        // A ring point lies within `m` cells of its sample's centre (the offsets' length,
+        // with room for rounding), so in the tile only if the centre is within `m` of it.
+        let m = ring.radius / res * (1.0 + 1e-9) + 1e-6;
+        let tb = TileBox::of(tile);
+        let (k0, k1) = match geo {
+            Geo::Line { a, b } if n >= 2 => {
+                let ga = (a.truncate() - grid.origin) / res;
+                let gb = (b.truncate() - grid.origin) / res;
+                tb.line_samples(ga, gb, m + 1.0, n)
+            }
+            _ => (0, n),
+        };
+        let own = has_own_arc(&geo, ring.radius);
+        let u0 = match geo {
+            Geo::Arc { a0, .. } if own => DVec2::from_angle(a0),
+            _ => DVec2::ZERO,
+        };
+        for k in k0..k1 {
+            let (tip, dir, u) = place(&geo, k, n);
+            let bottom = tip.z + ring.edge;
+            if bottom + ENGAGED_EPS >= self.z_max {
+                continue;
+            }
+            let c = tip.truncate();
+            let g = (c - grid.origin) / res;
+            if !tb.meets(g, m) {
+                continue;
+            }
+            let (dir, all) = if dir == DVec2::ZERO {
+                (DVec2::X, ring.cells.len())
+            } else {
+                (dir, ring.cells.len() / 2)
+            };
+            let spot = Spot {
+                g,
+                dir,
+                all,
+                above: bottom + ENGAGED_EPS,
+            };
+            let (count, top_max) = match geo {
+                Geo::Arc {
+                    c: centre,
+                    r,
+                    a0,
+                    sweep: turn,
+                    ..
+                } if own => {
+                    let run = turn * sample_t(k, n);
+                    let arc = OwnArc::from_units(centre, r, a0, run, u0, u);
+                    spot.count_beside(ring, tile, &tb, c, &arc)
                 }
-                _ => DVec2::ZERO,
-            },
-            ready: false,
-            scratch,
-        })
+                _ if tb.holds(g, m) => spot.count(ring, tile, &tb, true),
+                _ => spot.count(ring, tile, &tb, false),
+            };
+            if count > 0 {
+                hits.push(Hit {
+                    sample: lo + k as u32,
+                    points: count,
+                    depth: (top_max - tip.z).min(ring.flute).max(0.0) as f32,
+                });
+            }
+        }
     }
 
     /// Adds the hits of one tile.
@@ -464,401 +454,134 @@ impl Meter {
     }
 }
 
-/// One sample of a sweep, ready for the cell test.
-#[derive(Debug, Clone, Copy, Default)]
-struct Sample {
-    /// Tip centre in cells from the grid's origin.
-    g: DVec2,
-    /// On an arc, the unit direction from its centre to the tip.
-    u: DVec2,
-    /// Tip centre (mm), for the own-arc test.
-    c: DVec2,
-    /// Direction the ring is turned to (X for a plunge).
-    dir: DVec2,
-    /// A plunge: the whole ring counts, not only its front half.
-    plunge: bool,
-    /// Half the cell's extent along and across `dir`: a point in a cell is within this
-    /// of its centre in both.
-    hw: f64,
-    bottom: f64,
-    tip_z: f64,
-    /// The cutting edge is above all the stock: it meets nothing.
-    clear: bool,
-}
-
-/// Buffers one tile reuses from sweep to sweep.
-#[derive(Debug, Default)]
-pub struct Scratch {
-    /// The samples, each placed when a cell first needs it (`placed`).
-    samples: Vec<Sample>,
-    placed: Vec<bool>,
-    /// Each sample's own arc, made when a point first needs it.
-    own: Vec<Option<OwnArc>>,
-    points: Vec<u32>,
-    tops: Vec<f64>,
-}
-
-/// What bounds the cells an arc's rings can reach: its centre (cells), the first and last
-/// sample centres from it, and its turn (sign and whether it is at most half a turn);
-/// arcs of a full turn or more have none. For an arc with travel of at most half a turn,
-/// also the first and last samples' directions of travel.
+/// A tile's cells as a box in cell units from the grid's origin: a point f lies in cell
+/// (⌊f.x⌋, ⌊f.y⌋), which is in the tile exactly when f is in [x0, x1) × [y0, y1).
 #[derive(Debug, Clone, Copy)]
-struct ArcEnds {
-    c: DVec2,
-    d0: DVec2,
-    d1: DVec2,
-    g0: DVec2,
-    g1: DVec2,
-    sign: f64,
-    half: bool,
-    dirs: Option<(DVec2, DVec2)>,
+struct TileBox {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
 }
 
-impl ArcEnds {
-    /// True when `q` (cells) lies beyond both ends of the arc's turn as seen from its
-    /// centre, where the nearest point of the arc, and so of any sample centre, is an end.
-    #[inline]
-    fn beyond(&self, q: DVec2) -> bool {
-        let d = q - self.c;
-        let (a, b) = (
-            self.sign * self.d0.perp_dot(d),
-            self.sign * d.perp_dot(self.d1),
-        );
-        if self.half {
-            a < 0.0 || b < 0.0
-        } else {
-            a < 0.0 && b < 0.0
+impl TileBox {
+    fn of(tile: &Tile) -> TileBox {
+        TileBox {
+            x0: tile.i0 as f64,
+            x1: (tile.i0 + tile.w) as f64,
+            y0: tile.j0 as f64,
+            y1: (tile.j0 + tile.h) as f64,
         }
     }
 
-    /// True when `q` (cells) lies behind the first and the last sample by more than
-    /// [`HALF_DIAG`], so behind every sample: sample k's offset along its travel is
-    /// |q − c| sin(angle from it to q), a sinusoid in the sample's angle, and where one is
-    /// below a negative level at both ends of a stretch of at most half a turn it is below
-    /// it all along (the stretch where it is below is shorter than half a turn and the rest
-    /// longer). No front point of any sample lies in the cell then.
+    /// Some point within `m` of `g` (per axis) may lie in the tile.
     #[inline]
-    fn behind(&self, q: DVec2) -> bool {
-        const BEHIND: f64 = -(HALF_DIAG + 1e-6);
-        self.dirs
-            .is_some_and(|(t0, t1)| t0.dot(q - self.g0) < BEHIND && t1.dot(q - self.g1) < BEHIND)
-    }
-}
-
-/// The measure of one sweep in one tile, made from the cells the removal visits: each
-/// cell with material above the sweep's lowest cutting edge is asked which samples'
-/// ring points it holds. Cells the sweep does not reach above its edge (most of them, in
-/// cleared stock) cost nothing beyond the removal's own look at them. The points counted
-/// are those a sample-by-sample walk round the ring counts: the same ring offsets, placed
-/// by the same arithmetic, tested against the same top.
-pub struct Probe<'a> {
-    ring: &'a Ring,
-    geo: Geo,
-    origin: DVec2,
-    res: f64,
-    /// The ring's radius in cells.
-    rc: f64,
-    z_max: f64,
-    lo: u32,
-    n: usize,
-    /// Below every sample's cutting edge: material at or under it meets nothing.
-    floor: f64,
-    /// The inverse of an upper bound on the distance between consecutive samples'
-    /// centres (cells).
-    per_spacing: f64,
-    /// A straight sweep of two samples or more: its first centre, unit direction, step
-    /// between samples (cells) and [`half_width`] of the direction.
-    line: Option<(DVec2, DVec2, f64, f64)>,
-    /// An arc of less than a full turn: its ends.
-    ends: Option<ArcEnds>,
-    /// The samples leave out their own arc (see [`has_own_arc`]), which starts in this
-    /// direction from the arc's centre.
-    own: bool,
-    own_u0: DVec2,
-    /// The samples are placed (on the first cell that might meet one).
-    ready: bool,
-    scratch: &'a mut Scratch,
-}
-
-impl Probe<'_> {
-    /// How far from the path (mm) the cells to be shown reach: a ring point's cell
-    /// centre is within half a diagonal of it.
-    pub fn reach(&self) -> f64 {
-        self.ring.radius + HALF_DIAG * self.res
+    fn meets(&self, g: DVec2, m: f64) -> bool {
+        g.x + m >= self.x0 && g.x - m < self.x1 && g.y + m >= self.y0 && g.y - m < self.y1
     }
 
-    fn prepare(&mut self) {
-        let n = self.n;
-        let sc = &mut *self.scratch;
-        sc.samples.clear();
-        sc.samples.resize(n, Sample::default());
-        sc.placed.clear();
-        sc.placed.resize(n, false);
-        sc.own.clear();
-        if self.own {
-            sc.own.resize(n, None);
-        }
-        self.place(0);
-        self.place(n - 1);
-        let sc = &mut *self.scratch;
-        if let Geo::Arc { c, sweep, .. } = self.geo {
-            if sweep.abs() < TAU {
-                let c = (c - self.origin) / self.res;
-                let (s0, s1) = (sc.samples[0], sc.samples[n - 1]);
-                let (g0, g1) = (s0.g, s1.g);
-                let half = sweep.abs() <= 0.5 * TAU;
-                self.ends = Some(ArcEnds {
-                    c,
-                    d0: g0 - c,
-                    d1: g1 - c,
-                    g0,
-                    g1,
-                    sign: if sweep >= 0.0 { 1.0 } else { -1.0 },
-                    half,
-                    dirs: (half && !s0.plunge).then_some((s0.dir, s1.dir)),
-                });
+    /// Every point within `m` of `g` (per axis) lies in the tile.
+    #[inline]
+    fn holds(&self, g: DVec2, m: f64) -> bool {
+        g.x - m >= self.x0 && g.x + m < self.x1 && g.y - m >= self.y0 && g.y + m < self.y1
+    }
+
+    #[inline]
+    fn contains(&self, f: DVec2) -> bool {
+        f.x >= self.x0 && f.x < self.x1 && f.y >= self.y0 && f.y < self.y1
+    }
+
+    /// The samples k in [k0, k1) of `n` spread evenly from `ga` to `gb` (cells) whose
+    /// centres may lie within `m` of the tile: the parameter interval where the segment
+    /// is within `m` on both axes, widened by a sample at each end (so rounding in where
+    /// the samples are placed cannot leave one out).
+    fn line_samples(&self, ga: DVec2, gb: DVec2, m: f64, n: usize) -> (usize, usize) {
+        let axis = |p: f64, d: f64, lo: f64, hi: f64| -> (f64, f64) {
+            if d.abs() < 1e-9 {
+                if p >= lo - 1e-6 && p <= hi + 1e-6 {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                } else {
+                    (f64::INFINITY, f64::NEG_INFINITY)
+                }
+            } else {
+                let (a, b) = ((lo - p) / d, (hi - p) / d);
+                (a.min(b), a.max(b))
             }
-        }
-        sc.points.clear();
-        sc.points.resize(n, 0);
-        sc.tops.clear();
-        sc.tops.resize(n, f64::NEG_INFINITY);
-        if let (Geo::Line { .. }, true) = (self.geo, n >= 2) {
-            let (g0, g1) = (sc.samples[0].g, sc.samples[n - 1].g);
-            let len = g0.distance(g1);
-            if len > 1e-6 {
-                let u = (g1 - g0) / len;
-                self.line = Some((g0, u, len / (n - 1) as f64, half_width(u)));
-            }
-        }
-        self.ready = true;
-    }
-
-    /// Places sample `k` if it is not yet.
-    #[inline]
-    fn place(&mut self, k: usize) {
-        if !self.scratch.placed[k] {
-            self.place_now(k);
-        }
-    }
-
-    fn place_now(&mut self, k: usize) {
-        let (tip, dir, u) = place(&self.geo, k, self.n);
-        let bottom = tip.z + self.ring.edge;
-        let c = tip.truncate();
-        let plunge = dir == DVec2::ZERO;
-        self.scratch.samples[k] = Sample {
-            g: (c - self.origin) / self.res,
-            u,
-            c,
-            dir: if plunge { DVec2::X } else { dir },
-            plunge,
-            hw: half_width(if plunge { DVec2::X } else { dir }),
-            bottom,
-            tip_z: tip.z,
-            clear: bottom + ENGAGED_EPS >= self.z_max,
         };
-        self.scratch.placed[k] = true;
+        let d = gb - ga;
+        let (ax, bx) = axis(ga.x, d.x, self.x0 - m, self.x1 + m);
+        let (ay, by) = axis(ga.y, d.y, self.y0 - m, self.y1 + m);
+        let (t0, t1) = (ax.max(ay).max(0.0), bx.min(by).min(1.0));
+        if t0 > t1 {
+            return (0, 0);
+        }
+        let last = (n - 1) as f64;
+        let k0 = floor_i(t0 * last) - 1;
+        let k1 = ceil_i(t1 * last) + 2;
+        (k0.max(0) as usize, k1.min(n as i64) as usize)
     }
+}
 
-    /// Cell (i, j) of the tile, whose material reaches up to `top` before the sweep.
+/// One sample ready to walk: its centre in cells, the direction its ring is turned to,
+/// how many ring points count (the front half, or all for a plunge), and the height the
+/// material must be above to meet the cutting edge.
+struct Spot {
+    g: DVec2,
+    dir: DVec2,
+    all: usize,
+    above: f64,
+}
+
+impl Spot {
+    /// Top of the material under point `j` of the ring, if the point lies in the tile
+    /// (known when `whole`: the whole ring is in it).
     #[inline]
-    pub fn cell(&mut self, i: usize, j: usize, top: f64) {
-        if top <= self.floor + ENGAGED_EPS {
-            return;
+    fn top(&self, ring: &Ring, tile: &Tile, tb: &TileBox, whole: bool, j: usize) -> f64 {
+        let f = self.g + self.dir.rotate(ring.cells[j]);
+        if !whole && !tb.contains(f) {
+            return f64::NEG_INFINITY;
         }
-        if !self.ready {
-            self.prepare();
-        }
-        let q = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
-        match self.line {
-            Some(frame) => self.line_cell(frame, q, (i, j), top),
-            None => self.any_cell(q, (i, j), top),
-        }
+        let cell = (f.y as usize - tile.j0) * tile.w + (f.x as usize - tile.i0);
+        tile.top(cell).map_or(f64::NEG_INFINITY, f64::from)
     }
 
-    /// A straight sweep: ring point j of sample k lies at (s_k + x_j, y_j) in the frame
-    /// of travel (x along, y to the left, s_k = k · step), with (x_j, y_j) the ring's
-    /// offsets in cells. A point in the cell is within [`half_width`] of its centre in both, so
-    /// the cell's lateral place picks the ring points and its place along them the
-    /// samples, with no angle worked out.
-    fn line_cell(
-        &mut self,
-        (g0, u, step, hw): (DVec2, DVec2, f64, f64),
-        q: DVec2,
-        cell: (usize, usize),
-        top: f64,
-    ) {
-        let rel = q - g0;
-        let (along, lat) = (rel.dot(u), u.perp_dot(rel));
-        // A front point in the cell lies within hw of it across the travel, so at
-        // |y| in [|lat| − hw, |lat| + hw] on the ring, where its offset along the travel is
-        // between √(rc² − y²) at the two bounds; and it is one of the samples', from the
-        // first (0) to the last (len) along. Cells outside that cannot hold one.
-        let (rc, alat) = (self.rc, lat.abs());
-        if alat - hw > rc + 1e-6 {
-            return;
+    /// The engaged points and the highest top among them.
+    #[inline]
+    fn count(&self, ring: &Ring, tile: &Tile, tb: &TileBox, whole: bool) -> (u32, f64) {
+        let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
+        for j in 0..self.all {
+            let top = self.top(ring, tile, tb, whole, j);
+            // Without branches on the material: an engaged arc starts and ends anywhere.
+            let met = top > self.above;
+            count += u32::from(met);
+            top_max = top_max.max(if met { top } else { f64::NEG_INFINITY });
         }
-        let (ylo, yhi) = ((alat - hw).max(0.0), (alat + hw).min(rc));
-        let x_min = (rc * rc - yhi * yhi).max(0.0).sqrt();
-        let x_max = (rc * rc - ylo * ylo).max(0.0).sqrt();
-        let len = step * (self.n - 1) as f64;
-        if along + hw < x_min - 1e-6 || along - hw > len + x_max + 1e-6 {
-            return;
-        }
-        let ring = self.ring;
-        let (j0, j1) = ring.front_within(lat - hw, lat + hw);
-        let (last, per) = (self.n as i64 - 1, 1.0 / step);
-        for j in j0..j1 {
-            let x = along - ring.cells[j].x;
-            let k0 = ceil_i((x - hw) * per - 1e-6).max(0);
-            let k1 = floor_i((x + hw) * per + 1e-6).min(last);
-            for k in k0..=k1 {
-                self.count(k as usize, j, cell, top);
-            }
-        }
+        (count, top_max)
     }
 
-    /// Any other sweep (arcs, plunges): the samples whose ring passes within HALF_DIAG
-    /// of the cell's centre, walked with skips, and of each the ring points beside the
-    /// cell's lateral place in its frame of travel (round its angle, for a plunge).
-    fn any_cell(&mut self, q: DVec2, cell: (usize, usize), top: f64) {
-        let rc = self.rc;
-        if let Some(e) = &self.ends {
-            // Beyond the ends every sample centre is at least as far as the nearer end.
-            let far = (rc + HALF_DIAG + 1e-6).powi(2);
-            if e.beyond(q) && q.distance_squared(e.g0) > far && q.distance_squared(e.g1) > far {
-                return;
-            }
-            if e.behind(q) {
-                return;
-            }
-        }
-        let (n, per_spacing) = (self.n, self.per_spacing);
-        let mut k = 0;
-        while k < n {
-            self.place(k);
-            let s = &self.scratch.samples[k];
-            let d = q - s.g;
-            let dist = d.length();
-            let gap = (dist - rc).abs() - HALF_DIAG;
-            if gap > 0.0 {
-                // Centres move at most 1 / `per_spacing` per sample: the next ones are no
-                // nearer.
-                k += 1 + (gap * per_spacing).min(n as f64) as usize;
+    /// [`Spot::count`] leaving out the points the sample's own earlier arc (centre at
+    /// `c`, mm) has already cut.
+    fn count_beside(
+        &self,
+        ring: &Ring,
+        tile: &Tile,
+        tb: &TileBox,
+        c: DVec2,
+        arc: &OwnArc,
+    ) -> (u32, f64) {
+        let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
+        for j in 0..self.all {
+            let top = self.top(ring, tile, tb, false, j);
+            if top <= self.above {
                 continue;
             }
-            if !(s.clear || top <= s.bottom + ENGAGED_EPS) {
-                let (dir, hw) = (s.dir, s.hw);
-                if s.plunge {
-                    self.plunge_points(k, dir, d, dist, cell, top);
-                } else {
-                    // Front points have a positive offset along the travel; a point in
-                    // the cell is within HALF_DIAG of its centre along and across it.
-                    let (along, lat) = (dir.dot(d), dir.perp_dot(d));
-                    if along > -hw {
-                        let (j0, j1) = self.ring.front_within(lat - hw, lat + hw);
-                        for j in j0..j1 {
-                            if (self.ring.cells[j].x - along).abs() <= hw {
-                                self.count_placed(k, j, cell, top);
-                            }
-                        }
-                    }
-                }
+            if arc.covers(c + ring.radius * self.dir.rotate(ring.units[j]), ring.radius) {
+                continue;
             }
-            k += 1;
+            count += 1;
+            top_max = top_max.max(top);
         }
-    }
-
-    /// Counts the ring points of plunging sample `k` (`d` from its centre to the cell's
-    /// centre, `dist` long) that fall in `cell`: point j sits at −90° + (j + ½) step from
-    /// X, and the cell is seen from the centre within asin(HALF_DIAG / dist) of its own
-    /// centre's angle.
-    fn plunge_points(
-        &mut self,
-        k: usize,
-        dir: DVec2,
-        d: DVec2,
-        dist: f64,
-        cell: (usize, usize),
-        top: f64,
-    ) {
-        let count = self.ring.cells.len();
-        let step = TAU / count as f64;
-        let (ja, jb) = if dist > HALF_DIAG {
-            let theta = dir.perp_dot(d).atan2(dir.dot(d));
-            let jc = (theta + 0.25 * TAU) / step - 0.5;
-            let spread = (HALF_DIAG / dist).min(1.0).asin() / step + 1e-6;
-            ((jc - spread).floor() as i64, (jc + spread).ceil() as i64)
-        } else {
-            (0, count as i64 - 1)
-        };
-        let (ja, jb) = if jb - ja + 1 >= count as i64 {
-            (0, count as i64 - 1)
-        } else {
-            (ja, jb)
-        };
-        for jj in ja..=jb {
-            self.count_placed(k, jj.rem_euclid(count as i64) as usize, cell, top);
-        }
-    }
-
-    /// Counts ring point j of sample k if it falls in `cell` (whose material reaches up
-    /// to `top`), meets material there and is not on the sample's own arc.
-    #[inline]
-    fn count(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
-        self.place(k);
-        let s = &self.scratch.samples[k];
-        if s.clear || top <= s.bottom + ENGAGED_EPS {
-            return;
-        }
-        self.count_placed(k, j, cell, top);
-    }
-
-    /// [`Probe::count`] for a sample already placed whose edge the material is above.
-    #[inline]
-    fn count_placed(&mut self, k: usize, j: usize, cell: (usize, usize), top: f64) {
-        let s = &self.scratch.samples[k];
-        let ring = self.ring;
-        let f = s.g + s.dir.rotate(ring.cells[j]);
-        if f.x < 0.0 || f.y < 0.0 || (f.x as usize, f.y as usize) != cell {
-            return;
-        }
-        if self.own {
-            let at = s.c + ring.radius * s.dir.rotate(ring.units[j]);
-            if self.scratch.own[k].is_none() {
-                if let Geo::Arc {
-                    c, r, a0, sweep, ..
-                } = self.geo
-                {
-                    let run = sweep * sample_t(k, self.n);
-                    let arc = OwnArc::from_units(c, r, a0, run, self.own_u0, s.u);
-                    self.scratch.own[k] = Some(arc);
-                }
-            }
-            if self.scratch.own[k].is_some_and(|arc| arc.covers(at, ring.radius)) {
-                return;
-            }
-        }
-        self.scratch.points[k] += 1;
-        self.scratch.tops[k] = self.scratch.tops[k].max(top);
-    }
-
-    /// Appends the sweep's hits in this tile, by sample.
-    pub fn finish(self, hits: &mut Vec<Hit>) {
-        if !self.ready {
-            return;
-        }
-        let sc = &*self.scratch;
-        for (k, s) in sc.samples.iter().enumerate() {
-            if sc.points[k] > 0 {
-                hits.push(Hit {
-                    sample: self.lo + k as u32,
-                    points: sc.points[k],
-                    depth: (sc.tops[k] - s.tip_z).min(self.ring.flute).max(0.0) as f32,
-                });
-            }
-        }
+        (count, top_max)
     }
 }
 
@@ -1105,7 +828,7 @@ mod tests {
         }
     }
 
-    /// The 20 × 16 × 5 block the probe tests cut.
+    /// The 20 × 16 × 5 block the walk tests cut.
     fn probe_stock() -> Stock {
         Stock::Box(Aabb3::new(
             DVec3::new(0.0, 0.0, -5.0),
@@ -1113,12 +836,14 @@ mod tests {
         ))
     }
 
-    /// The probe, fed the cells the removal visits, counts exactly the points the walk
-    /// round every sample's ring counts, tile by tile, sweep after sweep as the stock is
-    /// cut: flat, ball and a cutter smaller than two cells, on tiles of 8 cells so that
-    /// most circles straddle tiles.
+    /// The meter's walk, with its skips (samples whose ring misses the tile, samples
+    /// above the stock) and its clipping to the tile, counts exactly the points the walk
+    /// round every sample's whole ring counts, tile by tile (every tile, also those the
+    /// sweep does not reach), sweep after sweep as the stock is cut: flat, ball and a
+    /// cutter smaller than two cells, on tiles of 8 cells so that most circles straddle
+    /// tiles.
     #[test]
-    fn the_probe_counts_what_walking_every_ring_counts() {
+    fn the_meters_walk_counts_what_walking_every_ring_counts() {
         let stock = probe_stock();
         let cases = [
             (Cutter::flat(6.0), 0.25),
@@ -1137,26 +862,16 @@ mod tests {
             let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
             let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
             let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
-            let mut scratch = Scratch::default();
             for (si, s) in sweeps.iter().enumerate() {
                 let model = &models[s.tool as usize];
                 for tile in ds.tiles.iter_mut() {
                     let want = walked(&meter, tile, &grid, si, s);
                     let mut got = Vec::new();
-                    match meter.probe(&grid, si, s, &mut scratch) {
-                        Some(mut p) => {
-                            sweep::apply(tile, &grid, s, model, 1.0, p.reach(), |i, j, top| {
-                                p.cell(i, j, top)
-                            });
-                            p.finish(&mut got);
-                        }
-                        None => {
-                            sweep::apply(tile, &grid, s, model, 1.0, 0.0, |_, _, _| {});
-                        }
-                    }
+                    meter.walk(tile, &grid, si, s, &mut got);
                     let at = (tile.i0, tile.j0);
                     assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
                     hits_seen += want.len();
+                    sweep::apply(tile, &grid, s, model, 1.0);
                 }
             }
         }
@@ -1194,7 +909,7 @@ mod tests {
                 for tile in ds.tiles.iter_mut() {
                     hits.extend(walked(&meter, tile, &grid, si, s));
                     let model = &models[s.tool as usize];
-                    sweep::apply(tile, &grid, s, model, 1.0, 0.0, |_, _, _| {});
+                    sweep::apply(tile, &grid, s, model, 1.0);
                 }
                 meter.merge(&hits);
             }

@@ -1195,31 +1195,17 @@ impl Simulation {
                 let lo = bin.partition_point(|&s| (s as usize) < from);
                 let hi = bin.partition_point(|&s| (s as usize) < to);
                 let (mut out, mut hits) = (Vec::new(), Vec::new());
-                let mut scratch = engagement::Scratch::default();
                 for (n, &si) in bin[lo..hi].iter().enumerate() {
                     if n % 1024 == 1023 && progress.is_cancelled() {
                         return None;
                     }
                     let s = &sweeps[si as usize];
                     let (tool, centre) = (&tools[s.tool as usize], centre[s.tool as usize]);
-                    // The meter sees each cell as the removal reaches it, before the cut.
-                    let probe = meter.and_then(|m| m.probe(&grid, si as usize, s, &mut scratch));
-                    let e = match probe {
-                        Some(mut p) => {
-                            let e = sweep::apply(
-                                tile,
-                                &grid,
-                                s,
-                                tool,
-                                centre,
-                                p.reach(),
-                                |i, j, top| p.cell(i, j, top),
-                            );
-                            p.finish(&mut hits);
-                            e
-                        }
-                        None => sweep::apply(tile, &grid, s, tool, centre, 0.0, |_, _, _| {}),
-                    };
+                    // The meter reads the tile as the sweep finds it, before the cut.
+                    if let Some(m) = meter {
+                        m.walk(tile, &grid, si as usize, s, &mut hits);
+                    }
+                    let e = sweep::apply(tile, &grid, s, tool, centre);
                     if e != Effect::default() {
                         out.push((si, e));
                     }

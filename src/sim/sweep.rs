@@ -557,43 +557,24 @@ impl ArcCtx {
 }
 
 /// Removes `sweep` of `tool` from `tile`; returns what it did there.
-///
-/// Every cell of the tile within `seen` (mm, at least the tool's reach) of the path whose
-/// material reaches above the path's lowest tip is first shown to `visit` as (i, j, top)
-/// with its top as it was before the sweep: the engagement meter reads the stock there
-/// without a pass of its own. Cells beyond the reach are only shown, never cut.
 pub fn apply(
     tile: &mut Tile,
     grid: &Grid,
     sweep: &Sweep,
     tool: &ToolModel,
     centre_radius: f64,
-    seen: f64,
-    mut visit: impl FnMut(usize, usize, f64),
 ) -> Effect {
     let mut eff = Effect::default();
     let tx0 = grid.origin.x + tile.i0 as f64 * grid.resolution;
     let ty0 = grid.origin.y + tile.j0 as f64 * grid.resolution;
     let tx1 = tx0 + tile.w as f64 * grid.resolution;
     let ty1 = ty0 + tile.h as f64 * grid.resolution;
-    let seen = seen.max(tool.reach);
     let b = sweep.bounds;
-    let vb = if seen > tool.reach {
-        b.expanded(seen - tool.reach)
-    } else {
-        b
-    };
-    if vb.max.x < tx0 || vb.min.x > tx1 || vb.max.y < ty0 || vb.min.y > ty1 {
+    if b.max.x < tx0 || b.min.x > tx1 || b.max.y < ty0 || b.min.y > ty1 {
         return eff;
     }
-    let clip = |(a, z): (usize, usize), lo: usize, n: usize| (a.max(lo), z.min(lo + n));
-    let (j0, j1) = clip(
-        grid.y_range(vb.min.y.max(ty0), vb.max.y.min(ty1)),
-        tile.j0,
-        tile.h,
-    );
-    // The rows and columns the tool itself reaches (cut there).
-    let (cj0, cj1) = grid.y_range(b.min.y.max(ty0), b.max.y.min(ty1));
+    let (j0, j1) = grid.y_range(b.min.y.max(ty0), b.max.y.min(ty1));
+    let (j0, j1) = (j0.max(tile.j0), j1.min(tile.j0 + tile.h));
     let tile_i = (tile.i0, tile.i0 + tile.w);
     let cell = |tile: &mut Tile, k: usize, cut: ColumnCut, eff: &mut Effect| {
         if let Some((lo, hi)) = cut.flute {
@@ -627,37 +608,19 @@ pub fn apply(
             let zmin = a.z.min(bb.z);
             // Behind the start, a continuing level or rising move cuts nothing new.
             let skip_behind = sweep.continues && ctx.len > 0.0 && bb.z >= a.z;
-            let (seen_rows, cut_rows) = (ctx.rows(seen), ctx.rows(tool.reach));
+            let rows = ctx.rows(tool.reach);
             for j in j0..j1 {
                 let y = grid.origin.y + (j as f64 + 0.5) * grid.resolution;
-                let Some((xl, xh)) = seen_rows.at(y) else {
+                let Some((xl, xh)) = rows.at(y) else {
                     continue;
                 };
                 let (i0, i1) = grid.x_range(xl, xh);
-                // The cells the tool reaches in this row, worked out at the row's first
-                // cell with material (most rows behind an adaptive path have none).
-                let mut cut_range = None;
                 for i in i0.max(tile_i.0)..i1.min(tile_i.1) {
                     let k = tile.local(i, j);
                     let top = match tile.top(k) {
                         Some(top) if top as f64 > zmin + DEPTH_EPS => top as f64,
                         _ => continue,
                     };
-                    visit(i, j, top);
-                    let (ci0, ci1) = *cut_range.get_or_insert_with(|| {
-                        if seen == tool.reach {
-                            (i0, i1)
-                        } else if j >= cj0 && j < cj1 {
-                            cut_rows
-                                .at(y)
-                                .map_or((0, 0), |(xl, xh)| grid.x_range(xl, xh))
-                        } else {
-                            (0, 0)
-                        }
-                    });
-                    if i < ci0 || i >= ci1 {
-                        continue;
-                    }
                     let p = DVec2::new(grid.origin.x + (i as f64 + 0.5) * grid.resolution, y);
                     let (along, q) = ctx.local(p);
                     if skip_behind && along < 0.0 {
@@ -693,17 +656,11 @@ pub fn apply(
                 dz: zb - za,
             };
             let zmin = za.min(zb);
-            let (i0, i1) = clip(
-                grid.x_range(vb.min.x.max(tx0), vb.max.x.min(tx1)),
-                tile.i0,
-                tile.w,
-            );
-            let (ci0, ci1) = grid.x_range(b.min.x.max(tx0), b.max.x.min(tx1));
+            let (i0, i1) = grid.x_range(b.min.x.max(tx0), b.max.x.min(tx1));
+            let (i0, i1) = (i0.max(tile_i.0), i1.min(tile_i.1));
             let (inner, outer) = ((r - tool.reach).max(0.0), r + tool.reach);
-            let (seen_in, seen_out) = ((r - seen).max(0.0), r + seen);
             for j in j0..j1 {
                 let y = grid.origin.y + (j as f64 + 0.5) * grid.resolution;
-                let row_cut = j >= cj0 && j < cj1;
                 for i in i0..i1 {
                     let k = tile.local(i, j);
                     let top = match tile.top(k) {
@@ -712,11 +669,7 @@ pub fn apply(
                     };
                     let p = DVec2::new(grid.origin.x + (i as f64 + 0.5) * grid.resolution, y);
                     let dc = p.distance(c);
-                    if dc < seen_in || dc > seen_out {
-                        continue;
-                    }
-                    visit(i, j, top);
-                    if dc < inner || dc > outer || !row_cut || i < ci0 || i >= ci1 {
+                    if dc < inner || dc > outer {
                         continue;
                     }
                     let cut = ctx.eval(tool, p, top);
