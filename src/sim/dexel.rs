@@ -99,7 +99,7 @@ impl Grid {
 
 /// ⌊x⌋ without a call into the maths library (x well within ±2⁵³; on x86-64 without
 /// SSE 4.1 `f64::floor` is one).
-#[inline]
+#[inline(always)]
 pub(super) fn floor_i(x: f64) -> i64 {
     let t = x as i64;
     t - i64::from((t as f64) > x)
@@ -182,7 +182,7 @@ impl Tile {
     }
 
     /// Top of the material in local cell `k`.
-    #[inline]
+    #[inline(always)]
     pub fn top(&self, k: usize) -> Option<f32> {
         let s = self.cells[k];
         if s.lo <= s.hi {

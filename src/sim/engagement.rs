@@ -68,6 +68,9 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
+    /// How far (cells) the points of a run of [`CHUNK`] may lie beyond the box of its
+    /// first and last: the sagitta of its arc, with room for rounding.
+    bulge: f64,
 }
 
 impl Ring {
@@ -81,7 +84,9 @@ impl Ring {
             .collect();
         let in_cells = radius / resolution;
         let cells: Vec<DVec2> = units.iter().map(|&u| in_cells * u).collect();
+        let bulge = in_cells * (1.0 - (0.5 * (CHUNK - 1) as f64 * step).cos()) + 1e-6;
         Ring {
+            bulge,
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
@@ -331,7 +336,15 @@ impl Meter {
     /// sweep cuts it: walks the front ring points of each sample whose ring can reach the
     /// tile, reads the top of the cell under each point that lies in the tile, and appends
     /// the samples that meet material there to `hits`.
-    pub fn walk(&self, tile: &Tile, grid: &Grid, si: usize, sweep: &Sweep, hits: &mut Vec<Hit>) {
+    pub fn walk(
+        &self,
+        tile: &Tile,
+        grid: &Grid,
+        si: usize,
+        sweep: &Sweep,
+        tops: &mut Tops,
+        hits: &mut Vec<Hit>,
+    ) {
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
             return;
@@ -345,10 +358,20 @@ impl Meter {
         };
         // Every sample's tip is at or above the sweep's lowest end (to rounding far below
         // the margin): all of them clear the stock.
-        if z_low + ring.edge + ENGAGED_EPS >= self.z_max + 1e-9 {
+        let lowest = z_low + ring.edge + ENGAGED_EPS - 1e-9;
+        if lowest >= self.z_max {
             return;
         }
         let res = grid.resolution;
+        // Every ring point lies within the sweep's bounds (expanded by the reach, at least
+        // the radius), to rounding; nothing there above the lowest edge: nothing to meet.
+        let (blo, bhi) = (
+            (sweep.bounds.min - grid.origin) / res - DVec2::splat(1e-3),
+            (sweep.bounds.max - grid.origin) / res + DVec2::splat(1e-3),
+        );
+        if !tops.any_above(tile, blo, bhi, lowest) {
+            return;
+        }
         // A ring point lies within `m` cells of its sample's centre (the offsets' length,
         // with room for rounding), so in the tile only if the centre is within `m` of it.
         let m = ring.radius / res * (1.0 + 1e-9) + 1e-6;
@@ -398,10 +421,9 @@ impl Meter {
                 } if own => {
                     let run = turn * sample_t(k, n);
                     let arc = OwnArc::from_units(centre, r, a0, run, u0, u);
-                    spot.count_beside(ring, tile, &tb, c, &arc)
+                    spot.count_beside(ring, tile, &tb, tops, c, &arc)
                 }
-                _ if tb.holds(g, m) => spot.count(ring, tile, &tb, true),
-                _ => spot.count(ring, tile, &tb, false),
+                _ => spot.count(ring, tile, &tb, tops),
             };
             if count > 0 {
                 hits.push(Hit {
@@ -454,6 +476,139 @@ impl Meter {
     }
 }
 
+/// Side of the blocks whose highest top [`Tops`] keeps (cells).
+const BLOCK: usize = 8;
+
+/// Ring points the walk reads at a time, after testing the blocks under their box.
+const CHUNK: usize = 8;
+
+/// For one tile, per block of [`BLOCK`] × [`BLOCK`] cells, an upper bound on the stock's
+/// top there: the walk skips a sample (or a whole sweep) whose ring's blocks all lie at or
+/// below its cutting edge, which is most of them behind an adaptive path. Removal only
+/// lowers tops, so a bound once worked out stays one whatever is marked stale: marking
+/// decides only how tight the bounds are, never what the walk counts. A sweep that removed
+/// material in the tile marks the blocks where its rings met material (where it cut) to be
+/// worked out again when next asked. Made afresh for each run of sweeps (the stock may
+/// have gone back).
+#[derive(Debug, Clone)]
+pub struct Tops {
+    /// Blocks across and down.
+    bw: usize,
+    bh: usize,
+    max: Vec<f32>,
+    stale: Vec<bool>,
+    /// The blocks where the sweep being walked met material, to be made stale once it
+    /// has cut them (listed, and flagged to list each once).
+    met: Vec<u32>,
+    pending: Vec<bool>,
+}
+
+impl Tops {
+    /// Bounds for `tile`, all to be worked out.
+    pub fn new(tile: &Tile) -> Tops {
+        let (bw, bh) = (tile.w.div_ceil(BLOCK), tile.h.div_ceil(BLOCK));
+        Tops {
+            bw,
+            bh,
+            max: vec![f32::INFINITY; bw * bh],
+            stale: vec![true; bw * bh],
+            met: Vec::new(),
+            pending: vec![false; bw * bh],
+        }
+    }
+
+    /// After the sweep just walked was applied to the tile: if it `removed` material
+    /// there, the blocks where its rings met material (where it cut) are worked out again
+    /// when next asked.
+    pub fn swept(&mut self, removed: bool) {
+        for &b in &self.met {
+            self.pending[b as usize] = false;
+            if removed {
+                self.stale[b as usize] = true;
+            }
+        }
+        self.met.clear();
+    }
+
+    /// Notes the blocks of the box [lo, hi] (cells) as met by the sweep being walked.
+    fn meet(&mut self, tile: &Tile, lo: DVec2, hi: DVec2) {
+        let (bx, by) = self.blocks(tile, lo, hi);
+        for y in by.0..by.1 {
+            for x in bx.0..bx.1 {
+                let b = y * self.bw + x;
+                if !self.pending[b] {
+                    self.pending[b] = true;
+                    self.met.push(b as u32);
+                }
+            }
+        }
+    }
+
+    /// The blocks (x and y ranges) that hold the tile's cells in the box [lo, hi] (cells
+    /// from the grid's origin).
+    #[inline(always)]
+    fn blocks(&self, tile: &Tile, lo: DVec2, hi: DVec2) -> ((usize, usize), (usize, usize)) {
+        (
+            block_range(lo.x, hi.x, tile.i0, tile.w, self.bw),
+            block_range(lo.y, hi.y, tile.j0, tile.h, self.bh),
+        )
+    }
+
+    /// Whether some cell of the tile in the box [lo, hi] (cells from the grid's origin) may
+    /// hold material above `above`.
+    #[inline(always)]
+    fn any_above(&mut self, tile: &Tile, lo: DVec2, hi: DVec2, above: f64) -> bool {
+        let (bx, by) = self.blocks(tile, lo, hi);
+        for y in by.0..by.1 {
+            for x in bx.0..bx.1 {
+                if self.block(tile, x, y) as f64 > above {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// The bound of block (x, y), worked out if it is stale.
+    #[inline(always)]
+    fn block(&mut self, tile: &Tile, x: usize, y: usize) -> f32 {
+        let b = y * self.bw + x;
+        if self.stale[b] {
+            self.max[b] = Tops::highest(tile, x, y);
+            self.stale[b] = false;
+        }
+        self.max[b]
+    }
+
+    /// The highest top in block (x, y) of `tile` (−∞ when it holds no material).
+    fn highest(tile: &Tile, x: usize, y: usize) -> f32 {
+        let (i0, j0) = (x * BLOCK, y * BLOCK);
+        let (i1, j1) = ((i0 + BLOCK).min(tile.w), (j0 + BLOCK).min(tile.h));
+        let mut top = f32::NEG_INFINITY;
+        for j in j0..j1 {
+            for i in i0..i1 {
+                if let Some(t) = tile.top(j * tile.w + i) {
+                    top = top.max(t);
+                }
+            }
+        }
+        top
+    }
+}
+
+/// The blocks [a, b) along one axis that hold the cells from ⌊lo⌋ to ⌊hi⌋ (cells from the
+/// grid's origin) of a tile whose first cell is `first`, `cells` long, in `blocks` blocks.
+#[inline(always)]
+fn block_range(lo: f64, hi: f64, first: usize, cells: usize, blocks: usize) -> (usize, usize) {
+    let a = (floor_i(lo) - first as i64).clamp(0, cells as i64);
+    let b = (floor_i(hi) - first as i64 + 1).clamp(0, cells as i64);
+    if a >= b {
+        (0, 0)
+    } else {
+        (a as usize / BLOCK, ((b as usize - 1) / BLOCK + 1).min(blocks))
+    }
+}
+
 /// A tile's cells as a box in cell units from the grid's origin: a point f lies in cell
 /// (⌊f.x⌋, ⌊f.y⌋), which is in the tile exactly when f is in [x0, x1) × [y0, y1).
 #[derive(Debug, Clone, Copy)]
@@ -480,13 +635,7 @@ impl TileBox {
         g.x + m >= self.x0 && g.x - m < self.x1 && g.y + m >= self.y0 && g.y - m < self.y1
     }
 
-    /// Every point within `m` of `g` (per axis) lies in the tile.
-    #[inline]
-    fn holds(&self, g: DVec2, m: f64) -> bool {
-        g.x - m >= self.x0 && g.x + m < self.x1 && g.y - m >= self.y0 && g.y + m < self.y1
-    }
-
-    #[inline]
+    #[inline(always)]
     fn contains(&self, f: DVec2) -> bool {
         f.x >= self.x0 && f.x < self.x1 && f.y >= self.y0 && f.y < self.y1
     }
@@ -533,45 +682,73 @@ struct Spot {
 }
 
 impl Spot {
-    /// Top of the material under point `j` of the ring, if the point lies in the tile
-    /// (known when `whole`: the whole ring is in it).
-    #[inline]
-    fn top(&self, ring: &Ring, tile: &Tile, tb: &TileBox, whole: bool, j: usize) -> f64 {
-        let f = self.g + self.dir.rotate(ring.cells[j]);
-        if !whole && !tb.contains(f) {
+    /// Ring point `j` (cells from the grid's origin).
+    #[inline(always)]
+    fn at(&self, ring: &Ring, j: usize) -> DVec2 {
+        self.g + self.dir.rotate(ring.cells[j])
+    }
+
+    /// Top of the material under ring point `f`, if the point lies in the tile (known
+    /// when `inside`).
+    #[inline(always)]
+    fn top(tile: &Tile, tb: &TileBox, inside: bool, f: DVec2) -> f64 {
+        if !inside && !tb.contains(f) {
             return f64::NEG_INFINITY;
         }
-        let cell = (f.y as usize - tile.j0) * tile.w + (f.x as usize - tile.i0);
+        // f ≥ 0 here, where truncating to i64 is the cell's index (and cheaper than to
+        // usize).
+        let (ci, cj) = (f.x as i64 as usize, f.y as i64 as usize);
+        let cell = (cj - tile.j0) * tile.w + (ci - tile.i0);
         tile.top(cell).map_or(f64::NEG_INFINITY, f64::from)
     }
 
-    /// The engaged points and the highest top among them.
-    #[inline]
-    fn count(&self, ring: &Ring, tile: &Tile, tb: &TileBox, whole: bool) -> (u32, f64) {
+    /// The engaged points and the highest top among them, read [`CHUNK`] points at a
+    /// time: a chunk whose box lies outside the tile, or over blocks with nothing above
+    /// the edge, is passed over. The blocks of chunks with engaged points are noted as
+    /// met.
+    fn count(&self, ring: &Ring, tile: &Tile, tb: &TileBox, tops: &mut Tops) -> (u32, f64) {
         let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
-        for j in 0..self.all {
-            let top = self.top(ring, tile, tb, whole, j);
-            // Without branches on the material: an engaged arc starts and ends anywhere.
-            let met = top > self.above;
-            count += u32::from(met);
-            top_max = top_max.max(if met { top } else { f64::NEG_INFINITY });
+        let bulge = DVec2::splat(ring.bulge);
+        let mut c = 0;
+        while c < self.all {
+            let (start, e) = (c, (c + CHUNK).min(self.all));
+            c = e;
+            let (fa, fb) = (self.at(ring, start), self.at(ring, e - 1));
+            let (lo, hi) = (fa.min(fb) - bulge, fa.max(fb) + bulge);
+            if !tops.any_above(tile, lo, hi, self.above) {
+                continue;
+            }
+            let inside = tb.contains(lo) && tb.contains(hi);
+            let before = count;
+            for j in start..e {
+                let top = Spot::top(tile, tb, inside, self.at(ring, j));
+                // Without branches on the material: an engaged arc starts and ends anywhere.
+                let hit = top > self.above;
+                count += u32::from(hit);
+                top_max = top_max.max(if hit { top } else { f64::NEG_INFINITY });
+            }
+            if count > before {
+                tops.meet(tile, lo, hi);
+            }
         }
         (count, top_max)
     }
 
-    /// [`Spot::count`] leaving out the points the sample's own earlier arc (centre at
-    /// `c`, mm) has already cut.
+    /// [`Spot::count`] point by point, leaving out the points the sample's own earlier
+    /// arc (centre at `c`, mm) has already cut.
     fn count_beside(
         &self,
         ring: &Ring,
         tile: &Tile,
         tb: &TileBox,
+        tops: &mut Tops,
         c: DVec2,
         arc: &OwnArc,
     ) -> (u32, f64) {
         let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
         for j in 0..self.all {
-            let top = self.top(ring, tile, tb, false, j);
+            let f = self.at(ring, j);
+            let top = Spot::top(tile, tb, false, f);
             if top <= self.above {
                 continue;
             }
@@ -580,6 +757,7 @@ impl Spot {
             }
             count += 1;
             top_max = top_max.max(top);
+            tops.meet(tile, f, f);
         }
         (count, top_max)
     }
@@ -862,16 +1040,18 @@ mod tests {
             let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
             let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
             let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+            let mut tops: Vec<Tops> = ds.tiles.iter().map(Tops::new).collect();
             for (si, s) in sweeps.iter().enumerate() {
                 let model = &models[s.tool as usize];
-                for tile in ds.tiles.iter_mut() {
+                for (tile, tops) in ds.tiles.iter_mut().zip(&mut tops) {
                     let want = walked(&meter, tile, &grid, si, s);
                     let mut got = Vec::new();
-                    meter.walk(tile, &grid, si, s, &mut got);
+                    meter.walk(tile, &grid, si, s, tops, &mut got);
                     let at = (tile.i0, tile.j0);
                     assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
                     hits_seen += want.len();
-                    sweep::apply(tile, &grid, s, model, 1.0);
+                    let e = sweep::apply(tile, &grid, s, model, 1.0);
+                    tops.swept(e != sweep::Effect::default());
                 }
             }
         }
