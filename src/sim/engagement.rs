@@ -342,9 +342,14 @@ impl Meter {
         grid: &Grid,
         si: usize,
         sweep: &Sweep,
-        tops: &mut Tops,
+        scratch: &mut Scratch,
         hits: &mut Vec<Hit>,
     ) {
+        let Scratch {
+            tops,
+            turned,
+            boxes,
+        } = scratch;
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
             return;
@@ -389,6 +394,23 @@ impl Meter {
             Geo::Arc { a0, .. } if own => DVec2::from_angle(a0),
             _ => DVec2::ZERO,
         };
+        // A line's samples all turn the ring the same way: its offsets turned once.
+        turned.clear();
+        boxes.clear();
+        if let (Geo::Line { .. }, true) = (geo, k0 < k1) {
+            let (_, dir, _) = place(&geo, k0, n);
+            let (dir, all) = if dir == DVec2::ZERO {
+                (DVec2::X, ring.cells.len())
+            } else {
+                (dir, ring.cells.len() / 2)
+            };
+            turned.extend(ring.cells[..all].iter().map(|&w| dir.rotate(w)));
+            let bulge = DVec2::splat(ring.bulge);
+            boxes.extend(turned.chunks(CHUNK).map(|c| {
+                let (a, b) = (c[0], c[c.len() - 1]);
+                (a.min(b) - bulge, a.max(b) + bulge)
+            }));
+        }
         for k in k0..k1 {
             let (tip, dir, u) = place(&geo, k, n);
             let bottom = tip.z + ring.edge;
@@ -423,7 +445,26 @@ impl Meter {
                     let arc = OwnArc::from_units(centre, r, a0, run, u0, u);
                     spot.count_beside(ring, tile, &tb, tops, c, &arc)
                 }
-                _ => spot.count(ring, tile, &tb, tops),
+                Geo::Line { .. } => spot.count(
+                    tile,
+                    &tb,
+                    tops,
+                    |j| g + turned[j],
+                    |c, _| (g + boxes[c / CHUNK].0, g + boxes[c / CHUNK].1),
+                ),
+                Geo::Arc { .. } => {
+                    let bulge = DVec2::splat(ring.bulge);
+                    spot.count(
+                        tile,
+                        &tb,
+                        tops,
+                        |j| spot.at(ring, j),
+                        |c, e| {
+                            let (fa, fb) = (spot.at(ring, c), spot.at(ring, e - 1));
+                            (fa.min(fb) - bulge, fa.max(fb) + bulge)
+                        },
+                    )
+                }
             };
             if count > 0 {
                 hits.push(Hit {
@@ -476,6 +517,32 @@ impl Meter {
     }
 }
 
+/// What the walk keeps for one tile from sweep to sweep: the blocks' bounds on the top,
+/// and a line's ring offsets turned to its direction (the same for all its samples).
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    tops: Tops,
+    turned: Vec<DVec2>,
+    /// Per run of [`CHUNK`] turned offsets, a box holding them (offsets from the centre).
+    boxes: Vec<(DVec2, DVec2)>,
+}
+
+impl Scratch {
+    /// The walk's state for `tile` at the start of a run of sweeps.
+    pub fn new(tile: &Tile) -> Scratch {
+        Scratch {
+            tops: Tops::new(tile),
+            turned: Vec::new(),
+            boxes: Vec::new(),
+        }
+    }
+
+    /// After the sweep just walked was applied to the tile (see [`Tops::swept`]).
+    pub fn swept(&mut self, removed: bool) {
+        self.tops.swept(removed);
+    }
+}
+
 /// Side of the blocks whose highest top [`Tops`] keeps (cells).
 const BLOCK: usize = 8;
 
@@ -491,7 +558,7 @@ const CHUNK: usize = 8;
 /// worked out again when next asked. Made afresh for each run of sweeps (the stock may
 /// have gone back).
 #[derive(Debug, Clone)]
-pub struct Tops {
+struct Tops {
     /// Blocks across and down.
     bw: usize,
     bh: usize,
@@ -505,7 +572,7 @@ pub struct Tops {
 
 impl Tops {
     /// Bounds for `tile`, all to be worked out.
-    pub fn new(tile: &Tile) -> Tops {
+    fn new(tile: &Tile) -> Tops {
         let (bw, bh) = (tile.w.div_ceil(BLOCK), tile.h.div_ceil(BLOCK));
         Tops {
             bw,
@@ -520,7 +587,7 @@ impl Tops {
     /// After the sweep just walked was applied to the tile: if it `removed` material
     /// there, the blocks where its rings met material (where it cut) are worked out again
     /// when next asked.
-    pub fn swept(&mut self, removed: bool) {
+    fn swept(&mut self, removed: bool) {
         for &b in &self.met {
             self.pending[b as usize] = false;
             if removed {
@@ -703,25 +770,32 @@ impl Spot {
     }
 
     /// The engaged points and the highest top among them, read [`CHUNK`] points at a
-    /// time: a chunk whose box lies outside the tile, or over blocks with nothing above
+    /// time (point `j` at `at(j)`, a box holding points [c, e) from `chunk(c, e)`): a
+    /// chunk whose box lies outside the tile, or over blocks with nothing above
     /// the edge, is passed over. The blocks of chunks with engaged points are noted as
     /// met.
-    fn count(&self, ring: &Ring, tile: &Tile, tb: &TileBox, tops: &mut Tops) -> (u32, f64) {
+    #[inline(always)]
+    fn count(
+        &self,
+        tile: &Tile,
+        tb: &TileBox,
+        tops: &mut Tops,
+        at: impl Fn(usize) -> DVec2,
+        chunk: impl Fn(usize, usize) -> (DVec2, DVec2),
+    ) -> (u32, f64) {
         let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
-        let bulge = DVec2::splat(ring.bulge);
         let mut c = 0;
         while c < self.all {
             let (start, e) = (c, (c + CHUNK).min(self.all));
             c = e;
-            let (fa, fb) = (self.at(ring, start), self.at(ring, e - 1));
-            let (lo, hi) = (fa.min(fb) - bulge, fa.max(fb) + bulge);
+            let (lo, hi) = chunk(start, e);
             if !tops.any_above(tile, lo, hi, self.above) {
                 continue;
             }
             let inside = tb.contains(lo) && tb.contains(hi);
             let before = count;
             for j in start..e {
-                let top = Spot::top(tile, tb, inside, self.at(ring, j));
+                let top = Spot::top(tile, tb, inside, at(j));
                 // Without branches on the material: an engaged arc starts and ends anywhere.
                 let hit = top > self.above;
                 count += u32::from(hit);
@@ -1040,18 +1114,18 @@ mod tests {
             let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
             let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
             let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
-            let mut tops: Vec<Tops> = ds.tiles.iter().map(Tops::new).collect();
+            let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
             for (si, s) in sweeps.iter().enumerate() {
                 let model = &models[s.tool as usize];
-                for (tile, tops) in ds.tiles.iter_mut().zip(&mut tops) {
+                for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
                     let want = walked(&meter, tile, &grid, si, s);
                     let mut got = Vec::new();
-                    meter.walk(tile, &grid, si, s, tops, &mut got);
+                    meter.walk(tile, &grid, si, s, w, &mut got);
                     let at = (tile.i0, tile.j0);
                     assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
                     hits_seen += want.len();
                     let e = sweep::apply(tile, &grid, s, model, 1.0);
-                    tops.swept(e != sweep::Effect::default());
+                    w.swept(e != sweep::Effect::default());
                 }
             }
         }

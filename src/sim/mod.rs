@@ -1195,7 +1195,7 @@ impl Simulation {
                 let lo = bin.partition_point(|&s| (s as usize) < from);
                 let hi = bin.partition_point(|&s| (s as usize) < to);
                 let (mut out, mut hits) = (Vec::new(), Vec::new());
-                let mut tops = meter.map(|_| engagement::Tops::new(tile));
+                let mut walk = meter.map(|_| engagement::Scratch::new(tile));
                 for (n, &si) in bin[lo..hi].iter().enumerate() {
                     if n % 1024 == 1023 && progress.is_cancelled() {
                         return None;
@@ -1203,12 +1203,12 @@ impl Simulation {
                     let s = &sweeps[si as usize];
                     let (tool, centre) = (&tools[s.tool as usize], centre[s.tool as usize]);
                     // The meter reads the tile as the sweep finds it, before the cut.
-                    if let (Some(m), Some(tops)) = (meter, tops.as_mut()) {
-                        m.walk(tile, &grid, si as usize, s, tops, &mut hits);
+                    if let (Some(m), Some(w)) = (meter, walk.as_mut()) {
+                        m.walk(tile, &grid, si as usize, s, w, &mut hits);
                     }
                     let e = sweep::apply(tile, &grid, s, tool, centre);
-                    if let Some(tops) = tops.as_mut() {
-                        tops.swept(e != Effect::default());
+                    if let Some(w) = walk.as_mut() {
+                        w.swept(e != Effect::default());
                     }
                     if e != Effect::default() {
                         out.push((si, e));
