@@ -18,23 +18,22 @@
 //! full-width slot reads 180°; air reads 0.
 //!
 //! **How it runs.** The stock is cut tile by tile in parallel, each tile applying its
-//! sweeps in program order. The meter has no pass of its own: [`super::sweep::apply`]
-//! shows each cell it visits (out to half a cell's diagonal beyond the cutter's radius)
-//! to the sweep's [`Probe`] with the cell's top as it is before the cut, and the probe
-//! asks which samples' ring points that cell holds — by the cell's place across and
-//! along the travel for a line, by walking the samples whose ring passes the cell for an
-//! arc or a plunge — and counts each such point exactly as a walk round every ring
-//! would (the same offsets, the same arithmetic). Cells with no material above the
-//! sweep's cutting edge, nearly all of them behind an adaptive path, cost nothing more.
-//! Most cells with material hold no ring point, and cheap bounds turn them away before
-//! any per-sample work: for a line, the cell's place across the travel bounds where
-//! along it the front points can be; for an arc, a cell beyond both ends of its turn
-//! farther than R from both end samples, or behind the first and last samples of a turn
-//! of at most half a circle, holds none. Samples are placed (and an own arc made) only
-//! when a cell needs them. Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
-//! of integer point counts: the result does not depend on the thread count or tile
-//! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
-//! out the points its own earlier part of the arc has already cut.
+//! sweeps in program order. Before a tile applies a sweep, [`Meter::walk`] walks the
+//! front ring points of each sample whose ring can reach the tile (for a line, an interval
+//! of samples worked out from the tile's box; for an arc, a box test per sample) and reads
+//! the top of the cell under each point in the tile; [`super::sweep::apply`] then cuts,
+//! unaware of the meter. Most points behind an adaptive path land on stock already cut,
+//! and cheap bounds pass over them unread: a per-tile [`Scratch`] keeps, per block of 8 ×
+//! 8 cells, an upper bound on the top (removal only lowers tops, so a bound stays true
+//! however stale; the blocks where a sweep met material are worked out again after it
+//! cuts), and a whole sweep, or a run of 8 ring points, whose box lies outside the tile
+//! or over blocks at or below its cutting edge is skipped. A line's samples share one
+//! direction, so its ring offsets are turned once. The points read are those of the
+//! definition (the same offsets, placed by the same arithmetic). Every sampled point lies
+//! in one tile, so a sample's engaged angle is a sum over tiles of integer point counts:
+//! the result does not depend on the thread count or tile order. A sample on a flat arc
+//! that circles inside the cutter (radius below R) leaves out the points its own earlier
+//! part of the arc has already cut.
 
 use super::dexel::{ceil_i, floor_i, Grid, Tile};
 use super::sweep::{Geo, Sweep, ToolModel};
@@ -1130,6 +1129,47 @@ mod tests {
             }
         }
         assert!(hits_seen > 1000, "{hits_seen}");
+    }
+
+    /// The blocks' bounds stay at or above every top in their block while sweeps cut the
+    /// stock (stale ones included), and many are brought down below the stock's top by
+    /// the blocks a sweep met: a flat cutter on tiles of 64 cells (8 × 8 blocks of 8),
+    /// sweep after sweep.
+    #[test]
+    fn block_bounds_stay_at_or_above_every_top_and_follow_the_cut() {
+        let stock = probe_stock();
+        let cfg = SimConfig {
+            resolution: 0.25,
+            tile: 64,
+            ..Default::default()
+        };
+        let tp = random_program(21, 80);
+        let (sweeps, _, models) =
+            build_sweeps(&tp, &SimTools::one(Cutter::flat(6.0)), &cfg).unwrap();
+        let grid = Grid::covering(&stock.bounds(), 0.25, cfg.tile);
+        let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+        let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+        let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
+        let (mut fresh, mut lowered) = (0, 0);
+        for (si, s) in sweeps.iter().enumerate() {
+            for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
+                meter.walk(tile, &grid, si, s, w, &mut Vec::new());
+                let e = sweep::apply(tile, &grid, s, &models[s.tool as usize], 1.0);
+                w.swept(e != sweep::Effect::default());
+                let t = &w.tops;
+                for y in 0..t.bh {
+                    for x in 0..t.bw {
+                        let (b, truth) = (y * t.bw + x, Tops::highest(tile, x, y));
+                        assert!(t.max[b] >= truth, "sweep {si} block {x},{y}");
+                        if !t.stale[b] {
+                            fresh += 1;
+                            lowered += usize::from(t.max[b] < 0.0);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(fresh > 1000 && lowered > 100, "{fresh} fresh, {lowered} lowered");
     }
 
     /// The whole simulation's certificate, move by move, is the ring walk's: random
