@@ -13,7 +13,9 @@ use swarf::tool::ToolSpec;
 use swarf::toolpath::{Section, Toolpath};
 
 fn main() {
-    let mode = std::env::args().nth(1).unwrap_or_else(|| "certified".into());
+    let mode = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "certified".into());
     let cache = std::env::args()
         .nth(2)
         .unwrap_or_else(|| "/tmp/swarf_half_pocket.json".into());

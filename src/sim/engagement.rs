@@ -671,7 +671,10 @@ fn block_range(lo: f64, hi: f64, first: usize, cells: usize, blocks: usize) -> (
     if a >= b {
         (0, 0)
     } else {
-        (a as usize / BLOCK, ((b as usize - 1) / BLOCK + 1).min(blocks))
+        (
+            a as usize / BLOCK,
+            ((b as usize - 1) / BLOCK + 1).min(blocks),
+        )
     }
 }
 
@@ -825,7 +828,10 @@ impl Spot {
             if top <= self.above {
                 continue;
             }
-            if arc.covers(c + ring.radius * self.dir.rotate(ring.units[j]), ring.radius) {
+            if arc.covers(
+                c + ring.radius * self.dir.rotate(ring.units[j]),
+                ring.radius,
+            ) {
                 continue;
             }
             count += 1;
@@ -1169,7 +1175,10 @@ mod tests {
                 }
             }
         }
-        assert!(fresh > 1000 && lowered > 100, "{fresh} fresh, {lowered} lowered");
+        assert!(
+            fresh > 1000 && lowered > 100,
+            "{fresh} fresh, {lowered} lowered"
+        );
     }
 
     /// The whole simulation's certificate, move by move, is the ring walk's: random
