@@ -2,8 +2,8 @@
 //! three islands, 6 mm flat, step-over 0.6, one 2 mm level) simulated at 0.25 mm, with or
 //! without the engagement certificate, for profiling (`valgrind --tool=callgrind`,
 //! `RAYON_NUM_THREADS=1`). Arguments: `plain`, `certified` or `load` (reads the path and
-//! stops: the fixed cost to subtract), and a file that caches the planned path (JSON; planned and written when
-//! missing).
+//! stops: the fixed cost to subtract), and a file that caches the planned path (JSON,
+//! planned and written when missing; `/tmp/swarf_half_pocket.json` by default).
 use std::time::Instant;
 use swarf::cam::{strategy, CamContext, Heights, Tolerances};
 use swarf::geom::{Aabb3, DVec3, Stock};
