@@ -73,3 +73,62 @@ fn stages() {
     let b = bvh.bounds().unwrap();
     assert!(b.min.x <= 0.0 && b.max.x >= n as f64 * 0.1 - 1e-4, "{b:?}");
 }
+
+/// The thread counts to load with: `STAGE_THREADS` alone if set, else 1 and 2.
+fn thread_counts() -> Vec<usize> {
+    match std::env::var("STAGE_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        Some(t) => vec![t],
+        None => vec![1, 2],
+    }
+}
+
+#[test]
+fn a_grid_stl_with_rows_as_wide_as_the_2m_benchmarks_loads_as_the_sequential_weld() {
+    // 1000 cells a row as in `benches/mesh.rs` (a row's 1001 vertices come back about
+    // 2000 triangles later, more points than fit a small cache of recent ones), 100 rows:
+    // 206,600 triangles. The harness for counting cache misses of the load:
+    // `STAGE_THREADS=1 valgrind --tool=callgrind --cache-sim=yes <test binary> rows_as_wide`,
+    // then `callgrind_annotate --inclusive=yes` on `read_binary` and `finish`.
+    // `STAGE_ROWS=1000` makes it the benchmark's 2M-triangle solid.
+    let ny = std::env::var("STAGE_ROWS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100);
+    let nx = 1000;
+    let m = terrain_solid(nx, ny, 0.1, 0.0, |x, y| {
+        10.0 + 5.0 * (x * 0.07).sin() * (y * 0.05).cos() + 0.3 * (x * 1.3 + y * 0.7).sin()
+    });
+    let round = |p: &DVec3| p.as_vec3().as_dvec3();
+    let solid = Mesh::new(m.vertices.iter().map(round).collect(), m.triangles);
+    let mut bytes = Vec::new();
+    stl::write_binary(&solid, &mut bytes).unwrap();
+    let path = std::env::temp_dir().join(format!("swarf-wide-rows-{}.stl", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap();
+    let mut expected = swarf::geom::MeshBuilder::new(swarf::geom::DEFAULT_WELD_TOLERANCE);
+    for t in solid.triangle_corners() {
+        expected.add_triangle(t[0], t[1], t[2]);
+    }
+    let expected = expected.finish();
+    // Every distinct corner is one vertex: the top grid, the floor ring, the centre.
+    assert_eq!(
+        expected.vertices.len(),
+        (nx + 1) * (ny + 1) + 2 * (nx + ny) + 1
+    );
+    for threads in thread_counts() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let t = std::time::Instant::now();
+        let loaded = pool.install(|| swarf::geom::load_mesh(&path, 1.0)).unwrap();
+        eprintln!(
+            "{threads} threads: loaded in {:.3} s",
+            t.elapsed().as_secs_f64()
+        );
+        assert_eq!(loaded, expected, "{threads} threads");
+    }
+    std::fs::remove_file(&path).unwrap();
+}

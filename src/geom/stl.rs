@@ -6,7 +6,7 @@ use super::mesh::Mesh;
 use super::weld::{ParallelWelder, MAX_TRIANGLES};
 use crate::error::{Error, Result};
 use glam::DVec3;
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 const HEADER: usize = 80;
 const RECORD: usize = 50;
@@ -103,10 +103,25 @@ pub fn read_binary(
     while count > 0 {
         let bytes = &current[..count * RECORD];
         let chunk_start = (HEADER + 4 + done * RECORD) as u64;
-        if let Some(bad) = bytes
-            .par_chunks_exact(RECORD)
-            .position_first(|r| (0..9).any(|k| !coordinate_is_finite(r, k)))
-        {
+        let following = (n - done - count).min(BATCH);
+        let following_start = chunk_start + (count * RECORD) as u64;
+        // Checked as the weld reads each record, in the same pass over the bytes; a
+        // non-finite corner only makes a point of its own until the error is returned.
+        let first_bad = AtomicUsize::new(usize::MAX);
+        let (read, ()) = rayon::join(
+            || reader.read_exact(&mut next[..following * RECORD]),
+            || {
+                welder.add_with(count, |i| {
+                    let c = record_corners(&bytes[i * RECORD..]);
+                    if !c.iter().all(|p| p.is_finite()) {
+                        first_bad.fetch_min(i, Ordering::Relaxed);
+                    }
+                    c
+                })
+            },
+        );
+        let bad = first_bad.into_inner();
+        if bad != usize::MAX {
             let record = &bytes[bad * RECORD..];
             let k = (0..9).find(|&k| !coordinate_is_finite(record, k)).unwrap();
             return Err(Error::parse(format!(
@@ -115,12 +130,6 @@ pub fn read_binary(
             ))
             .at_byte(chunk_start + (bad * RECORD + 12 + k / 3 * 12) as u64)); // the corner's first coordinate
         }
-        let following = (n - done - count).min(BATCH);
-        let following_start = chunk_start + (count * RECORD) as u64;
-        let (read, ()) = rayon::join(
-            || reader.read_exact(&mut next[..following * RECORD]),
-            || welder.add_with(count, |i| record_corners(&bytes[i * RECORD..])),
-        );
         read.map_err(|e| io_err(e, following_start))?;
         std::mem::swap(&mut current, &mut next);
         done += count;

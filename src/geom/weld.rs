@@ -20,6 +20,7 @@
 use super::{DVec3, Mesh};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// Width of a cell in tolerances. A point within tolerance of another lies in the same
 /// cell or in an adjacent one across a face, edge or corner that it is within tolerance
@@ -253,6 +254,26 @@ impl Grid {
         }
     }
 
+    /// Starts fetching what [`Grid::find`] of a cell of hash `h` reads first, its home
+    /// slot, and returns that slot's value as it is now (a hint, which may be stale by the
+    /// time the cell is looked up). Probes of a block of corners issued this way wait for
+    /// memory together instead of one after another.
+    #[inline]
+    fn touch_slot(&self, h: u64) -> u64 {
+        self.slots[h as usize & (self.slots.len() - 1)].load(Ordering::Relaxed)
+    }
+
+    /// Starts fetching the point [`Grid::find`] compares next for a home slot whose value
+    /// was `s` (nothing when the slot is empty or holds another cell's fingerprint);
+    /// returns a word of it, to be kept from being optimised away.
+    #[inline]
+    fn touch_head(&self, h: u64, s: u64) -> u64 {
+        if s == EMPTY_SLOT || (s >> 32) as u32 != (h >> 32) as u32 {
+            return 0;
+        }
+        self.nodes[s as u32 as usize].p[0].load(Ordering::Relaxed)
+    }
+
     /// Iterates over the nodes of the chain starting at slot value `s`.
     fn chain(&self, s: u64) -> impl Iterator<Item = u32> + '_ {
         let head = if s == EMPTY_SLOT { NONE } else { s as u32 };
@@ -282,7 +303,18 @@ impl Grid {
     /// and whether `fresh` was used.
     fn insert_exact(&self, p: DVec3, corner: u32, fresh: u32) -> (u32, bool) {
         let key = self.cells.key(p);
-        let h = cell_hash(key);
+        self.insert_exact_hashed(p, key, cell_hash(key), corner, fresh)
+    }
+
+    /// [`Grid::insert_exact`] for a point whose cell `key` and its hash `h` are known.
+    fn insert_exact_hashed(
+        &self,
+        p: DVec3,
+        key: [i64; 3],
+        h: u64,
+        corner: u32,
+        fresh: u32,
+    ) -> (u32, bool) {
         let fingerprint = (h >> 32) as u32;
         let node = &self.nodes[fresh as usize];
         loop {
@@ -307,13 +339,6 @@ impl Grid {
             }
             // Another thread filled the slot or grew the chain first: look again.
         }
-    }
-
-    /// Every node in the table: those handed out and not retired.
-    fn live_nodes(&self) -> impl ParallelIterator<Item = u32> + '_ {
-        (0..self.issued.load(Ordering::Relaxed) as u32)
-            .into_par_iter()
-            .filter(|&n| self.nodes[n as usize].first.load(Ordering::Relaxed) != NONE)
     }
 }
 
@@ -349,41 +374,138 @@ impl NodeBlock {
     }
 }
 
-/// Entries of a task's cache of recent points (a power of two).
-const RECENT: usize = 4096;
+/// Most entries of a thread's cache of recent points (a power of two): 512 KiB of 32-byte
+/// entries, half of a core's L2, so the cache stays near while the table does not. A row
+/// of 1000 grid cells brings its 1001 vertices back about 2000 triangles later, with some
+/// 1200 other points cached in between; 16384 direct-mapped entries keep ~93 % of them.
+const RECENT: usize = 1 << 14;
 
-/// A task's direct-mapped cache of the points it has met and their nodes. Meshes list
-/// each vertex in several nearby triangles, so most corners are found here without
-/// touching the shared table. Points compare by `==` as in the table (so -0 = +0).
+/// Fewest entries of a cache of recent points.
+const RECENT_MIN: usize = 256;
+
+/// One cached point: its coordinates, its node, and a corner at or above the node's first
+/// corner.
+#[derive(Clone, Copy)]
+struct Recent {
+    p: DVec3,
+    node: u32,
+    corner: u32,
+}
+
+/// A thread's direct-mapped cache of the exact points it has welded, with their nodes.
+/// Meshes list each vertex in several nearby triangles, so most corners are answered here
+/// without touching the shared table, whose size puts every probe out of cache. Points
+/// compare by `==` as in the table (so -0 = +0, and a point merely within tolerance of a
+/// cached one, or a NaN, is never answered here).
+///
+/// Why a hit answers exactly as the table would: an entry (p, n, c) is written only after
+/// the table gave node n for p at corner c, by inserting n with first corner c or lowering
+/// n's first corner to at most c, and a first corner only ever goes down. The table holds
+/// one node per exact point, so it would give n again; and for a corner c' ≥ c of p (in a
+/// task corners rise, so every later corner of p in the same task) its `fetch_min(c')`
+/// would change nothing: n's first corner, hence the point's rank and the lowest vertex
+/// within tolerance that `finish` resolves from the ranks, are what the table would leave.
+/// The cache outlives a task (a thread's next task often begins where its last one ended),
+/// so a corner c' < c can come, from an earlier task welded later: that hit lowers n's
+/// first corner itself, the table's `fetch_min` without the probe, and the entry's corner
+/// with it. Every corner thus leaves the table as if it had been inserted, in any order:
+/// the nodes' points and first corners do not depend on which corners hit.
 struct RecentPoints {
-    entries: Vec<(DVec3, u32)>,
+    entries: Vec<Recent>,
 }
 
 impl RecentPoints {
-    fn new() -> Self {
+    /// An empty cache of `len` entries (a power of two).
+    fn new(len: usize) -> Self {
+        let empty = Recent {
+            p: DVec3::ZERO,
+            node: NONE,
+            corner: NONE,
+        };
         RecentPoints {
-            entries: vec![(DVec3::ZERO, NONE); RECENT],
+            entries: vec![empty; len],
         }
     }
 
     #[inline]
-    fn slot(p: DVec3) -> usize {
+    fn slot(&self, p: DVec3) -> usize {
         // + 0.0 turns -0 into +0, so equal points share a slot.
         let b = |x: f64| (x + 0.0).to_bits();
         let h = b(p.x) ^ b(p.y).rotate_left(21) ^ b(p.z).rotate_left(42);
-        (mix(h) as usize) & (RECENT - 1)
+        (mix(h) as usize) & (self.entries.len() - 1)
     }
 
+    /// The node of `p` met at `corner`, if cached; lowers its first corner to `corner`
+    /// when that is below the cached one (see the type's documentation).
     #[inline]
-    fn get(&self, p: DVec3) -> Option<u32> {
-        let (q, n) = self.entries[Self::slot(p)];
-        (n != NONE && q == p).then_some(n)
+    fn hit(&mut self, grid: &Grid, p: DVec3, corner: u32) -> Option<u32> {
+        let i = self.slot(p);
+        let e = &mut self.entries[i];
+        if e.node == NONE || e.p != p {
+            return None;
+        }
+        if corner < e.corner {
+            grid.nodes[e.node as usize]
+                .first
+                .fetch_min(corner, Ordering::Relaxed);
+            e.corner = corner;
+        }
+        Some(e.node)
     }
 
+    /// Records that the table gave `node` for `p` at `corner`.
     #[inline]
-    fn put(&mut self, p: DVec3, n: u32) {
-        self.entries[Self::slot(p)] = (p, n);
+    fn put(&mut self, p: DVec3, node: u32, corner: u32) {
+        let i = self.slot(p);
+        self.entries[i] = Recent { p, node, corner };
     }
+}
+
+/// Each pool thread's cache of recent points for one welder (by the thread's index in its
+/// pool), kept from task to task and pass to pass.
+#[derive(Default)]
+struct RecentCaches(Vec<Mutex<Option<RecentPoints>>>);
+
+impl RecentCaches {
+    /// Makes room for a cache per thread of the current pool.
+    fn prepare(&mut self) {
+        let threads = rayon::current_num_threads();
+        if self.0.len() < threads {
+            self.0.resize_with(threads, || Mutex::new(None));
+        }
+    }
+
+    /// Runs `f` with this thread's cache of at least `len` entries (a new one, dropped
+    /// after, when the thread has none to lend).
+    fn with<R>(&self, len: usize, f: impl FnOnce(&mut RecentPoints) -> R) -> R {
+        let lent = rayon::current_thread_index()
+            .and_then(|i| self.0.get(i))
+            .and_then(|m| m.try_lock().ok());
+        match lent {
+            Some(mut cache) => {
+                let c = match cache.take() {
+                    Some(c) if c.entries.len() >= len => c,
+                    _ => RecentPoints::new(len),
+                };
+                f(cache.insert(c))
+            }
+            None => f(&mut RecentPoints::new(len)),
+        }
+    }
+}
+
+/// Triangles whose corners' table probes are started together, before any is resolved.
+const PROBE_BLOCK: usize = 8;
+
+/// A corner the cache did not answer, waiting for its probe of the table.
+#[derive(Clone, Copy, Default)]
+struct Probe {
+    p: DVec3,
+    key: [i64; 3],
+    h: u64,
+    corner: u32,
+    /// Its place in the block: triangle × 3 + corner.
+    at: u8,
 }
 
 /// Welds triangles added in batches, in parallel; [`ParallelWelder::finish`] gives the
@@ -394,6 +516,8 @@ pub struct ParallelWelder {
     pending: Vec<[DVec3; 3]>,
     /// Per corner, its node until [`ParallelWelder::finish`] turns it into a vertex.
     triangles: Vec<[u32; 3]>,
+    /// The pool threads' caches of the points they welded.
+    recent: RecentCaches,
 }
 
 /// Triangles [`ParallelWelder::push`] gathers before welding them.
@@ -413,6 +537,7 @@ impl ParallelWelder {
             grid,
             pending: Vec::new(),
             triangles: Vec::with_capacity(triangles.min(MAX_TRIANGLES)),
+            recent: RecentCaches::default(),
         }
     }
 
@@ -462,39 +587,34 @@ impl ParallelWelder {
         }
     }
 
-    /// Welds `count` more triangles in parallel tasks of [`TASK_TRIANGLES`].
+    /// Welds `count` more triangles in parallel tasks of [`TASK_TRIANGLES`]. A task takes
+    /// its triangles [`PROBE_BLOCK`] at a time: the corners its thread's cache of recent
+    /// points does not answer have their cells hashed and their home slots, then the
+    /// points those slots lead to, fetched together; then they are inserted in order.
     fn weld_pass(&mut self, count: usize, corners: impl Fn(usize) -> [DVec3; 3] + Sync) {
         let base = self.triangles.len();
         let tasks = count.div_ceil(TASK_TRIANGLES);
         self.grid.reserve(count * 3 + tasks * NODE_BLOCK);
-        self.triangles.resize(base + count, [NONE; 3]);
-        let grid = &self.grid;
+        // Filled in parallel: the first touch of the pages is the costly part.
+        self.triangles
+            .par_extend(rayon::iter::repeat_n([NONE; 3], count));
+        self.recent.prepare();
+        let recent_len = (count * 3).next_power_of_two().clamp(RECENT_MIN, RECENT);
+        let (grid, recent) = (&self.grid, &self.recent);
         self.triangles[base..]
             .par_chunks_mut(TASK_TRIANGLES)
             .enumerate()
             .for_each(|(task, out)| {
-                let mut block = NodeBlock::default();
-                let mut seen = RecentPoints::new();
-                let first = task * TASK_TRIANGLES;
-                for (t, o) in out.iter_mut().enumerate() {
-                    let c = corners(first + t);
-                    for a in 0..3 {
-                        // A point this task has met before is in the table with a first
-                        // corner below this one: nothing to look up or lower.
-                        if let Some(n) = seen.get(c[a]) {
-                            o[a] = n;
-                            continue;
-                        }
-                        let corner = ((base + first + t) * 3 + a) as u32;
-                        let (n, used) = grid.insert_exact(c[a], corner, block.peek(grid));
-                        if used {
-                            block.take();
-                        }
-                        seen.put(c[a], n);
-                        o[a] = n;
+                recent.with(recent_len, |seen| {
+                    let mut block = NodeBlock::default();
+                    let first = base + task * TASK_TRIANGLES;
+                    for (b, out) in out.chunks_mut(PROBE_BLOCK).enumerate() {
+                        weld_block(grid, seen, &mut block, first + b * PROBE_BLOCK, out, |t| {
+                            corners(t - base)
+                        });
                     }
-                }
-                block.retire(grid);
+                    block.retire(grid);
+                });
             });
     }
 
@@ -506,15 +626,19 @@ impl ParallelWelder {
             mut triangles,
             ..
         } = self;
-        // Distinct points in the order they first appear.
-        let mut order: Vec<u64> = grid
-            .live_nodes()
+        // Distinct points in the order they first appear. Every node handed out is sorted
+        // (written straight into place) and the retired ones, whose first corner is
+        // `NONE`, above every corner, end up last and are cut off.
+        let issued = grid.issued.load(Ordering::Relaxed) as u32;
+        let mut order: Vec<u64> = (0..issued)
+            .into_par_iter()
             .map(|n| {
                 let first = grid.nodes[n as usize].first.load(Ordering::Relaxed);
                 ((first as u64) << 32) | n as u64
             })
             .collect();
         order.par_sort_unstable();
+        order.truncate(order.partition_point(|&o| (o >> 32) as u32 != NONE));
         let node_of = |r: usize| order[r] as u32;
         // Node → rank, and later node → vertex.
         let map: Vec<AtomicU32> = (0..grid.nodes.len())
@@ -539,18 +663,26 @@ impl ParallelWelder {
                 joins[r] = best;
             }
         }
-        let mut vertices = Vec::new();
-        vertices.par_extend(
-            (0..order.len())
-                .into_par_iter()
-                .filter(|&r| joins[r] == r as u32)
-                .map(|r| grid.nodes[node_of(r) as usize].point()),
-        );
-        number_vertices(&mut joins, &crowded);
-        order
-            .par_iter()
-            .zip(&joins)
-            .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
+        let point_of = |r: usize| grid.nodes[node_of(r) as usize].point();
+        let vertices: Vec<DVec3> = if crowded.iter().all(|&r| joins[r] == r as u32) {
+            // Nothing joined (the common case: a mesh without near-duplicate points): the
+            // ranks are the vertex numbers, and `map` already takes nodes to them.
+            (0..order.len()).into_par_iter().map(point_of).collect()
+        } else {
+            let mut vertices = Vec::new();
+            vertices.par_extend(
+                (0..order.len())
+                    .into_par_iter()
+                    .filter(|&r| joins[r] == r as u32)
+                    .map(point_of),
+            );
+            number_vertices(&mut joins, &crowded);
+            order
+                .par_iter()
+                .zip(&joins)
+                .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
+            vertices
+        };
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
             for v in t {
@@ -558,6 +690,70 @@ impl ParallelWelder {
             }
         });
         Mesh::new(vertices, triangles)
+    }
+}
+
+/// Welds the triangles from `first` (in the whole welder's numbering) into `out`, their
+/// corners given by `corners`: first the cache of recent points, then the table for the
+/// rest, whose probes are started together (see [`Grid::touch_slot`]) so that their
+/// misses overlap. The table is updated in corner order within the block, as by one
+/// corner at a time, and a point met twice in the block is found in the cache the second
+/// time.
+fn weld_block(
+    grid: &Grid,
+    seen: &mut RecentPoints,
+    block: &mut NodeBlock,
+    first: usize,
+    out: &mut [[u32; 3]],
+    corners: impl Fn(usize) -> [DVec3; 3],
+) {
+    let mut probes = [Probe::default(); 3 * PROBE_BLOCK];
+    let mut slots = [EMPTY_SLOT; 3 * PROBE_BLOCK];
+    let mut waiting = 0;
+    for (k, o) in out.iter_mut().enumerate() {
+        let c = corners(first + k);
+        for a in 0..3 {
+            let corner = ((first + k) * 3 + a) as u32;
+            if let Some(n) = seen.hit(grid, c[a], corner) {
+                o[a] = n;
+                continue;
+            }
+            let key = grid.cells.key(c[a]);
+            probes[waiting] = Probe {
+                p: c[a],
+                key,
+                h: cell_hash(key),
+                corner,
+                at: (k * 3 + a) as u8,
+            };
+            waiting += 1;
+        }
+    }
+    // Tight loops of independent loads, so that many are in flight at once: the home
+    // slots, then the points they lead to.
+    let probes = &probes[..waiting];
+    for (q, s) in probes.iter().zip(&mut slots) {
+        *s = grid.touch_slot(q.h);
+    }
+    let mut heads = 0;
+    for (q, &s) in probes.iter().zip(&slots) {
+        heads ^= grid.touch_head(q.h, s);
+    }
+    std::hint::black_box(heads);
+    for q in probes {
+        let n = match seen.hit(grid, q.p, q.corner) {
+            Some(n) => n,
+            None => {
+                let (n, used) =
+                    grid.insert_exact_hashed(q.p, q.key, q.h, q.corner, block.peek(grid));
+                if used {
+                    block.take();
+                }
+                seen.put(q.p, n, q.corner);
+                n
+            }
+        };
+        out[q.at as usize / 3][q.at as usize % 3] = n;
     }
 }
 
@@ -828,6 +1024,117 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// An `nx` × `ny` height field on a 0.1 mm grid, rows of `nx` cells written one after
+    /// another as exporters do, corners rounded to `f32`; with `jitter` > 0, a third of
+    /// the corners moved by up to `jitter` in each coordinate (near their vertex, not on it).
+    fn wide_rows(nx: usize, ny: usize, jitter: f64, seed: u64) -> Vec<[DVec3; 3]> {
+        let mut rnd = rng(seed);
+        let p = |i: usize, j: usize| {
+            let (x, y) = (i as f64 * 0.1, j as f64 * 0.1);
+            DVec3::new(x, y, (x * 0.3).sin() + (y * 0.2).cos())
+                .as_vec3()
+                .as_dvec3()
+        };
+        let mut corner = |q: DVec3| {
+            if jitter > 0.0 && rnd() < 1.0 / 3.0 {
+                q + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2.0 * jitter
+            } else {
+                q
+            }
+        };
+        let mut soup = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let (a, b, c, d) = (p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1));
+                soup.push([corner(a), corner(b), corner(c)]);
+                soup.push([corner(a), corner(c), corner(d)]);
+            }
+        }
+        soup
+    }
+
+    #[test]
+    fn the_cache_of_recent_points_changes_no_answer_on_wide_rows_near_points_and_shuffles() {
+        // Rows of 600 cells (their vertices come back 1200 triangles later, across task
+        // borders), exact repeats mixed with repeats within the tolerance but not equal
+        // (which the cache must leave to the table), and the same shuffled (no locality).
+        let tol = 1e-3;
+        let exact = wide_rows(600, 12, 0.0, 1);
+        let near = wide_rows(600, 12, 0.4 * tol / 3f64.sqrt(), 2);
+        let mut shuffled = near.clone();
+        let mut rnd = rng(4);
+        for i in (1..shuffled.len()).rev() {
+            shuffled.swap(i, (rnd() * (i + 1) as f64) as usize);
+        }
+        let cases = [(&exact, tol), (&exact, 0.0), (&near, tol), (&shuffled, tol)];
+        for (k, &(soup, tol)) in cases.iter().enumerate() {
+            let expected = sequential(soup, tol);
+            if k < 2 {
+                assert_eq!(expected.vertices.len(), 601 * 13, "case {k}");
+            }
+            for threads in [1, 2, 4] {
+                for batch in [soup.len(), 5000] {
+                    let got = parallel_in(threads, soup, tol, batch);
+                    assert_eq!(got, expected, "case {k}, {threads} threads, batch {batch}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_cache_hit_at_an_earlier_corner_lowers_the_first_corner_as_the_table_would() {
+        // One thread welding the second half of a soup before the first (work stealing may
+        // order a thread's tasks so): the points the first half shares with the second are
+        // answered by the cache, and their first corners must still come down to the
+        // first half's corners, as inserting each corner into the table would leave them.
+        let soup = wide_rows(40, 20, 0.0, 0);
+        let grid = {
+            let mut g = Grid::new(1e-5);
+            g.reserve(soup.len() * 3 + 2 * NODE_BLOCK);
+            g
+        };
+        let mut seen = RecentPoints::new(RECENT);
+        let mut block = NodeBlock::default();
+        let mut out = vec![[NONE; 3]; soup.len()];
+        let half = soup.len() / 2 + 3;
+        for range in [half..soup.len(), 0..half] {
+            let mut start = range.start;
+            while start < range.end {
+                let end = (start + PROBE_BLOCK).min(range.end);
+                weld_block(
+                    &grid,
+                    &mut seen,
+                    &mut block,
+                    start,
+                    &mut out[start..end],
+                    |t| soup[t],
+                );
+                start = end;
+            }
+        }
+        block.retire(&grid);
+        let bits = |p: DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+        let mut lowest = std::collections::HashMap::new();
+        for (t, c) in soup.iter().enumerate() {
+            for (a, &p) in c.iter().enumerate() {
+                let corner = (t * 3 + a) as u32;
+                lowest.entry(bits(p)).or_insert(corner);
+            }
+        }
+        let mut nodes = std::collections::HashSet::new();
+        for (t, c) in soup.iter().enumerate() {
+            for (a, &p) in c.iter().enumerate() {
+                let node = &grid.nodes[out[t][a] as usize];
+                assert_eq!(node.point(), p, "corner {t}.{a}");
+                let first = node.first.load(Ordering::Relaxed);
+                assert_eq!(first, lowest[&bits(p)], "corner {t}.{a}");
+                nodes.insert(out[t][a]);
+            }
+        }
+        assert_eq!(nodes.len(), lowest.len());
+        assert_eq!(lowest.len(), 41 * 21);
     }
 
     #[test]
