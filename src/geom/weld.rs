@@ -16,6 +16,12 @@
 //! do not cluster in it). A slot holds a 32-bit fingerprint of the cell's hash and the
 //! newest point of the cell; the cell's other points hang off it. Probing looks at a
 //! slot's point only when the fingerprint matches.
+//!
+//! The table is far bigger than the caches, so a probe is a wait for memory. The parallel
+//! weld keeps them few and overlapped: each pool thread answers the exact repeats it met
+//! recently from a small cache of its own (a vertex comes back within a row or two of
+//! triangles; see `RecentPoints` for why an answer from it is the table's), and starts the
+//! probes of the rest of a block of triangles together before resolving any.
 
 use super::{DVec3, Mesh};
 use rayon::prelude::*;
@@ -498,7 +504,7 @@ impl RecentCaches {
 const PROBE_BLOCK: usize = 8;
 
 /// A corner the cache did not answer, waiting for its probe of the table.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct Probe {
     p: DVec3,
     key: [i64; 3],
@@ -506,6 +512,8 @@ struct Probe {
     corner: u32,
     /// Its place in the block: triangle × 3 + corner.
     at: u8,
+    /// Its home slot's value when fetched (a hint).
+    slot: u64,
 }
 
 /// Welds triangles added in batches, in parallel; [`ParallelWelder::finish`] gives the
@@ -607,9 +615,11 @@ impl ParallelWelder {
             .for_each(|(task, out)| {
                 recent.with(recent_len, |seen| {
                     let mut block = NodeBlock::default();
+                    let mut probes = Vec::with_capacity(3 * PROBE_BLOCK);
                     let first = base + task * TASK_TRIANGLES;
                     for (b, out) in out.chunks_mut(PROBE_BLOCK).enumerate() {
-                        weld_block(grid, seen, &mut block, first + b * PROBE_BLOCK, out, |t| {
+                        let at = first + b * PROBE_BLOCK;
+                        weld_block(grid, seen, &mut block, &mut probes, at, out, |t| {
                             corners(t - base)
                         });
                     }
@@ -703,13 +713,12 @@ fn weld_block(
     grid: &Grid,
     seen: &mut RecentPoints,
     block: &mut NodeBlock,
+    probes: &mut Vec<Probe>,
     first: usize,
     out: &mut [[u32; 3]],
     corners: impl Fn(usize) -> [DVec3; 3],
 ) {
-    let mut probes = [Probe::default(); 3 * PROBE_BLOCK];
-    let mut slots = [EMPTY_SLOT; 3 * PROBE_BLOCK];
-    let mut waiting = 0;
+    probes.clear();
     for (k, o) in out.iter_mut().enumerate() {
         let c = corners(first + k);
         for a in 0..3 {
@@ -719,28 +728,27 @@ fn weld_block(
                 continue;
             }
             let key = grid.cells.key(c[a]);
-            probes[waiting] = Probe {
+            probes.push(Probe {
                 p: c[a],
                 key,
                 h: cell_hash(key),
                 corner,
                 at: (k * 3 + a) as u8,
-            };
-            waiting += 1;
+                slot: EMPTY_SLOT,
+            });
         }
     }
     // Tight loops of independent loads, so that many are in flight at once: the home
     // slots, then the points they lead to.
-    let probes = &probes[..waiting];
-    for (q, s) in probes.iter().zip(&mut slots) {
-        *s = grid.touch_slot(q.h);
+    for q in probes.iter_mut() {
+        q.slot = grid.touch_slot(q.h);
     }
     let mut heads = 0;
-    for (q, &s) in probes.iter().zip(&slots) {
-        heads ^= grid.touch_head(q.h, s);
+    for q in probes.iter() {
+        heads ^= grid.touch_head(q.h, q.slot);
     }
     std::hint::black_box(heads);
-    for q in probes {
+    for q in probes.iter() {
         let n = match seen.hit(grid, q.p, q.corner) {
             Some(n) => n,
             None => {
@@ -1097,6 +1105,7 @@ mod tests {
         };
         let mut seen = RecentPoints::new(RECENT);
         let mut block = NodeBlock::default();
+        let mut probes = Vec::new();
         let mut out = vec![[NONE; 3]; soup.len()];
         let half = soup.len() / 2 + 3;
         for range in [half..soup.len(), 0..half] {
@@ -1107,6 +1116,7 @@ mod tests {
                     &grid,
                     &mut seen,
                     &mut block,
+                    &mut probes,
                     start,
                     &mut out[start..end],
                     |t| soup[t],
