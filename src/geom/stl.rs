@@ -286,3 +286,52 @@ pub fn write_ascii(mesh: &Mesh, name: &str, out: &mut impl std::io::Write) -> st
     }
     writeln!(out, "endsolid {name}")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A binary STL of `n` triangles (all alike but shifted), with `bad` put at
+    /// coordinate `k` (0..9) of triangle `t`.
+    fn stl_with(n: usize, t: usize, k: usize, bad: f32) -> Vec<u8> {
+        let mut bytes = vec![b' '; HEADER];
+        bytes.extend_from_slice(&(n as u32).to_le_bytes());
+        for i in 0..n {
+            bytes.extend_from_slice(&[0; 12]);
+            let x = i as f32;
+            for (j, v) in [x, 0.0, 0.0, x + 1.0, 0.0, 0.0, x, 1.0, 0.0]
+                .iter()
+                .enumerate()
+            {
+                let v = if i == t && j == k { bad } else { *v };
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+            bytes.extend_from_slice(&[0; 2]);
+        }
+        bytes
+    }
+
+    #[test]
+    fn a_non_finite_corner_is_named_by_triangle_and_byte_in_any_batch() {
+        // The check runs inside the weld's pass: the first bad triangle of the batch is the
+        // one named, at the first coordinate of its bad corner (12 bytes past the normal,
+        // 12 a corner).
+        let n = BATCH + 100;
+        for (t, k, bad) in [(5, 0, f32::NAN), (BATCH + 7, 8, f32::NEG_INFINITY)] {
+            let mut bytes = stl_with(n, t, k, bad);
+            // A second bad triangle later in the same batch is not the one named.
+            let later = HEADER + 4 + (t + 3) * RECORD + 12;
+            bytes[later..later + 4].copy_from_slice(&f32::INFINITY.to_le_bytes());
+            let e = parse_binary(&bytes, 1e-5).unwrap_err();
+            assert!(
+                e.message.contains(&format!("triangle {t} ")),
+                "{}",
+                e.message
+            );
+            let byte = HEADER + 4 + t * RECORD + 12 + k / 3 * 12;
+            assert_eq!(e.location.byte, Some(byte as u64), "{e}");
+        }
+        let fine = parse_binary(&stl_with(n, 0, 0, 0.0), 1e-5).unwrap();
+        assert_eq!(fine.triangles.len(), n);
+    }
+}
