@@ -640,10 +640,14 @@ impl ParallelWelder {
         // (written straight into place) and the retired ones, whose first corner is
         // `NONE`, above every corner, end up last and are cut off.
         let issued = grid.issued.load(Ordering::Relaxed) as u32;
+        let occupancy = Occupancy::new(&grid, issued as usize);
         let mut order: Vec<u64> = (0..issued)
             .into_par_iter()
             .map(|n| {
                 let first = grid.nodes[n as usize].first.load(Ordering::Relaxed);
+                if let (true, Some(o)) = (first != NONE, &occupancy) {
+                    o.note(&grid, n);
+                }
                 ((first as u64) << 32) | n as u64
             })
             .collect();
@@ -659,7 +663,8 @@ impl ParallelWelder {
             .par_iter()
             .enumerate()
             .for_each(|(r, &o)| map[o as u32 as usize].store(r as u32, Ordering::Relaxed));
-        let crowded = crowded_ranks(&grid, &order);
+        let crowded = crowded_ranks(&grid, &order, occupancy.as_ref());
+        drop(occupancy);
         let mut joins: Vec<u32> = (0..order.len() as u32).into_par_iter().collect();
         for &r in &crowded {
             let mut best = NONE;
@@ -812,52 +817,85 @@ fn number_vertices(joins: &mut [u32], crowded: &[usize]) {
     }
 }
 
-/// The ranks, ascending, of the points that have another point within tolerance.
-/// `order` holds (first corner, node) by rank. A point shares its cell with another when it
-/// or the point before it in the cell's chain has a successor; a neighbouring cell is
-/// looked up only when a filter of occupied cells (a bit per cell hash, 16 bits a point)
-/// says it may hold a point.
-fn crowded_ranks(grid: &Grid, order: &[u64]) -> Vec<usize> {
-    if grid.cells.tolerance <= 0.0 {
-        // Equal points are one node already.
-        return Vec::new();
-    }
-    let nodes = &grid.nodes;
-    let point = |n: u32| nodes[n as usize].point();
-    let shares_cell: Vec<AtomicBool> = (0..nodes.len())
-        .into_par_iter()
-        .map(|_| AtomicBool::new(false))
-        .collect();
-    let bits = (order.len() * 16).next_power_of_two().max(64);
-    let filter: Vec<AtomicU64> = (0..bits / 64)
-        .into_par_iter()
-        .map(|_| AtomicU64::new(0))
-        .collect();
-    let bit = |h: u64| (h >> 32) as usize & (bits - 1);
-    order.par_iter().for_each(|&o| {
-        let n = o as u32;
-        let next = nodes[n as usize].next.load(Ordering::Relaxed);
-        if next != NONE {
-            shares_cell[n as usize].store(true, Ordering::Relaxed);
-            shares_cell[next as usize].store(true, Ordering::Relaxed);
+/// What [`crowded_ranks`] needs to know of the cells, noted node by node in the pass that
+/// ranks the distinct points (so the nodes are read once for both): the nodes that share
+/// their cell with another (a node or the one before it in its cell's chain has a
+/// successor), and a filter of occupied cells, a bit per cell hash, 16 bits a point.
+struct Occupancy {
+    shares_cell: Vec<AtomicBool>,
+    filter: Vec<AtomicU64>,
+    bits: usize,
+}
+
+impl Occupancy {
+    /// Room for the first `issued` nodes; none when the tolerance is 0 (equal points are
+    /// one node already, so no point has another near it).
+    fn new(grid: &Grid, issued: usize) -> Option<Self> {
+        if grid.cells.tolerance <= 0.0 {
+            return None;
         }
-        let b = bit(cell_hash(grid.cells.key(point(n))));
-        filter[b / 64].fetch_or(1 << (b % 64), Ordering::Relaxed);
-    });
+        let bits = (issued * 16).next_power_of_two().max(64);
+        Some(Occupancy {
+            shares_cell: (0..issued)
+                .into_par_iter()
+                .map(|_| AtomicBool::new(false))
+                .collect(),
+            filter: (0..bits / 64)
+                .into_par_iter()
+                .map(|_| AtomicU64::new(0))
+                .collect(),
+            bits,
+        })
+    }
+
+    /// Notes node `n`, one in the table.
+    #[inline]
+    fn note(&self, grid: &Grid, n: u32) {
+        let node = &grid.nodes[n as usize];
+        let next = node.next.load(Ordering::Relaxed);
+        if next != NONE {
+            self.shares_cell[n as usize].store(true, Ordering::Relaxed);
+            self.shares_cell[next as usize].store(true, Ordering::Relaxed);
+        }
+        let b = self.bit(cell_hash(grid.cells.key(node.point())));
+        self.filter[b / 64].fetch_or(1 << (b % 64), Ordering::Relaxed);
+    }
+
+    #[inline]
+    fn bit(&self, h: u64) -> usize {
+        (h >> 32) as usize & (self.bits - 1)
+    }
+
+    /// False when no noted node lies in the cell of hash `h`.
+    #[inline]
+    fn may_hold(&self, h: u64) -> bool {
+        let b = self.bit(h);
+        self.filter[b / 64].load(Ordering::Relaxed) & (1 << (b % 64)) != 0
+    }
+}
+
+/// The ranks, ascending, of the points that have another point within tolerance.
+/// `order` holds (first corner, node) by rank, every node of which `occupancy` noted. A
+/// point shares its cell with another when `occupancy` says so; a neighbouring cell is
+/// looked up only when the filter says it may hold a point.
+fn crowded_ranks(grid: &Grid, order: &[u64], occupancy: Option<&Occupancy>) -> Vec<usize> {
+    let Some(occupancy) = occupancy else {
+        return Vec::new();
+    };
+    let point = |n: u32| grid.nodes[n as usize].point();
     (0..order.len())
         .into_par_iter()
         .filter(|&r| {
             let n = order[r] as u32;
             let p = point(n);
             let mut other = false;
-            if shares_cell[n as usize].load(Ordering::Relaxed) {
+            if occupancy.shares_cell[n as usize].load(Ordering::Relaxed) {
                 grid.for_each_near(p, |m| other |= m != n);
                 return other;
             }
             grid.cells.for_each_neighbour(p, grid.cells.key(p), |k| {
                 let h = cell_hash(k);
-                let b = bit(h);
-                if !other && filter[b / 64].load(Ordering::Relaxed) & (1 << (b % 64)) != 0 {
+                if !other && occupancy.may_hold(h) {
                     let (_, s) = grid.find(k, h);
                     other = grid.chain(s).any(|m| grid.cells.near(point(m), p));
                 }
