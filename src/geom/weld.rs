@@ -665,38 +665,44 @@ impl ParallelWelder {
             .for_each(|(r, &o)| map[o as u32 as usize].store(r as u32, Ordering::Relaxed));
         let crowded = crowded_ranks(&grid, &order, occupancy.as_ref());
         drop(occupancy);
-        let mut joins: Vec<u32> = (0..order.len() as u32).into_par_iter().collect();
-        for &r in &crowded {
-            let mut best = NONE;
-            grid.for_each_near(grid.nodes[node_of(r) as usize].point(), |m| {
-                let rm = map[m as usize].load(Ordering::Relaxed);
-                if (rm as usize) < r && joins[rm as usize] == rm {
-                    best = best.min(rm);
+        // By rank: the rank itself for a point that stays a vertex, else the rank of the
+        // vertex it joins. Only crowded points can join, so with none it is not built.
+        let joins = (!crowded.is_empty()).then(|| {
+            let mut joins: Vec<u32> = (0..order.len() as u32).into_par_iter().collect();
+            for &r in &crowded {
+                let mut best = NONE;
+                grid.for_each_near(grid.nodes[node_of(r) as usize].point(), |m| {
+                    let rm = map[m as usize].load(Ordering::Relaxed);
+                    if (rm as usize) < r && joins[rm as usize] == rm {
+                        best = best.min(rm);
+                    }
+                });
+                if best != NONE {
+                    joins[r] = best;
                 }
-            });
-            if best != NONE {
-                joins[r] = best;
             }
-        }
+            joins
+        });
         let point_of = |r: usize| grid.nodes[node_of(r) as usize].point();
-        let vertices: Vec<DVec3> = if crowded.iter().all(|&r| joins[r] == r as u32) {
+        let vertices: Vec<DVec3> = match joins {
+            Some(mut joins) if crowded.iter().any(|&r| joins[r] != r as u32) => {
+                let mut vertices = Vec::new();
+                vertices.par_extend(
+                    (0..order.len())
+                        .into_par_iter()
+                        .filter(|&r| joins[r] == r as u32)
+                        .map(point_of),
+                );
+                number_vertices(&mut joins, &crowded);
+                order
+                    .par_iter()
+                    .zip(&joins)
+                    .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
+                vertices
+            }
             // Nothing joined (the common case: a mesh without near-duplicate points): the
             // ranks are the vertex numbers, and `map` already takes nodes to them.
-            (0..order.len()).into_par_iter().map(point_of).collect()
-        } else {
-            let mut vertices = Vec::new();
-            vertices.par_extend(
-                (0..order.len())
-                    .into_par_iter()
-                    .filter(|&r| joins[r] == r as u32)
-                    .map(point_of),
-            );
-            number_vertices(&mut joins, &crowded);
-            order
-                .par_iter()
-                .zip(&joins)
-                .for_each(|(&o, &v)| map[o as u32 as usize].store(v, Ordering::Relaxed));
-            vertices
+            _ => (0..order.len()).into_par_iter().map(point_of).collect(),
         };
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
