@@ -380,11 +380,16 @@ impl NodeBlock {
     }
 }
 
-/// Most entries of a thread's cache of recent points (a power of two): 512 KiB of 32-byte
-/// entries, half of a core's L2, so the cache stays near while the table does not. A row
-/// of 1000 grid cells brings its 1001 vertices back about 2000 triangles later, with some
-/// 1200 other points cached in between; 16384 direct-mapped entries keep ~93 % of them.
-const RECENT: usize = 1 << 14;
+/// Most entries of a thread's cache of recent points (a power of two): 128 KiB of 32-byte
+/// entries, an eighth of a core's L2, which the table's probes and the records stream
+/// through. A row of 1000 grid cells brings its 1001 vertices back about 2000 triangles
+/// later, with some 1200 other points cached in between, of which 4096 direct-mapped
+/// entries keep about three quarters. A bigger cache keeps more, but the probes it saves
+/// find the table's lines still near (they were probed a row ago) while its own lines
+/// then miss: on a 206,600-triangle grid of 1000-cell rows, one thread, a 1 MiB last
+/// level simulated, the weld passes make 143k probes and 366k read misses with 4096
+/// entries, 116k probes and 428k misses with 16384.
+const RECENT: usize = 1 << 12;
 
 /// Fewest entries of a cache of recent points.
 const RECENT_MIN: usize = 256;
