@@ -6,7 +6,7 @@ use super::mesh::Mesh;
 use super::weld::{ParallelWelder, MAX_TRIANGLES};
 use crate::error::{Error, Result};
 use glam::DVec3;
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 const HEADER: usize = 80;
 const RECORD: usize = 50;
@@ -103,10 +103,25 @@ pub fn read_binary(
     while count > 0 {
         let bytes = &current[..count * RECORD];
         let chunk_start = (HEADER + 4 + done * RECORD) as u64;
-        if let Some(bad) = bytes
-            .par_chunks_exact(RECORD)
-            .position_first(|r| (0..9).any(|k| !coordinate_is_finite(r, k)))
-        {
+        let following = (n - done - count).min(BATCH);
+        let following_start = chunk_start + (count * RECORD) as u64;
+        // Checked as the weld reads each record, in the same pass over the bytes; a
+        // non-finite corner only makes a point of its own until the error is returned.
+        let first_bad = AtomicUsize::new(usize::MAX);
+        let (read, ()) = rayon::join(
+            || reader.read_exact(&mut next[..following * RECORD]),
+            || {
+                welder.add_with(count, |i| {
+                    let c = record_corners(&bytes[i * RECORD..]);
+                    if !c.iter().all(|p| p.is_finite()) {
+                        first_bad.fetch_min(i, Ordering::Relaxed);
+                    }
+                    c
+                })
+            },
+        );
+        let bad = first_bad.into_inner();
+        if bad != usize::MAX {
             let record = &bytes[bad * RECORD..];
             let k = (0..9).find(|&k| !coordinate_is_finite(record, k)).unwrap();
             return Err(Error::parse(format!(
@@ -115,12 +130,6 @@ pub fn read_binary(
             ))
             .at_byte(chunk_start + (bad * RECORD + 12 + k / 3 * 12) as u64)); // the corner's first coordinate
         }
-        let following = (n - done - count).min(BATCH);
-        let following_start = chunk_start + (count * RECORD) as u64;
-        let (read, ()) = rayon::join(
-            || reader.read_exact(&mut next[..following * RECORD]),
-            || welder.add_with(count, |i| record_corners(&bytes[i * RECORD..])),
-        );
         read.map_err(|e| io_err(e, following_start))?;
         std::mem::swap(&mut current, &mut next);
         done += count;
@@ -276,4 +285,53 @@ pub fn write_ascii(mesh: &Mesh, name: &str, out: &mut impl std::io::Write) -> st
         writeln!(out, "  endfacet")?;
     }
     writeln!(out, "endsolid {name}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A binary STL of `n` triangles (all alike but shifted), with `bad` put at
+    /// coordinate `k` (0..9) of triangle `t`.
+    fn stl_with(n: usize, t: usize, k: usize, bad: f32) -> Vec<u8> {
+        let mut bytes = vec![b' '; HEADER];
+        bytes.extend_from_slice(&(n as u32).to_le_bytes());
+        for i in 0..n {
+            bytes.extend_from_slice(&[0; 12]);
+            let x = i as f32;
+            for (j, v) in [x, 0.0, 0.0, x + 1.0, 0.0, 0.0, x, 1.0, 0.0]
+                .iter()
+                .enumerate()
+            {
+                let v = if i == t && j == k { bad } else { *v };
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+            bytes.extend_from_slice(&[0; 2]);
+        }
+        bytes
+    }
+
+    #[test]
+    fn a_non_finite_corner_is_named_by_triangle_and_byte_in_any_batch() {
+        // The check runs inside the weld's pass: the first bad triangle of the batch is the
+        // one named, at the first coordinate of its bad corner (12 bytes past the normal,
+        // 12 a corner).
+        let n = BATCH + 100;
+        for (t, k, bad) in [(5, 0, f32::NAN), (BATCH + 7, 8, f32::NEG_INFINITY)] {
+            let mut bytes = stl_with(n, t, k, bad);
+            // A second bad triangle later in the same batch is not the one named.
+            let later = HEADER + 4 + (t + 3) * RECORD + 12;
+            bytes[later..later + 4].copy_from_slice(&f32::INFINITY.to_le_bytes());
+            let e = parse_binary(&bytes, 1e-5).unwrap_err();
+            assert!(
+                e.message.contains(&format!("triangle {t} ")),
+                "{}",
+                e.message
+            );
+            let byte = HEADER + 4 + t * RECORD + 12 + k / 3 * 12;
+            assert_eq!(e.location.byte, Some(byte as u64), "{e}");
+        }
+        let fine = parse_binary(&stl_with(n, 0, 0, 0.0), 1e-5).unwrap();
+        assert_eq!(fine.triangles.len(), n);
+    }
 }
