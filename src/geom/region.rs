@@ -113,18 +113,16 @@ impl Segment {
         match *self {
             Segment::Line { .. } => 0.0,
             Segment::Arc { a, b, center, ccw } => {
+                // The angle from a to b, in (−π, π], then the way the arc turns.
                 let (u, v) = (a - center, b - center);
-                let mut t = v.y.atan2(v.x) - u.y.atan2(u.x);
-                if ccw {
-                    while t <= 0.0 {
-                        t += 2.0 * PI;
-                    }
+                let t = u.perp_dot(v).atan2(u.dot(v));
+                if ccw && t <= 0.0 {
+                    t + 2.0 * PI
+                } else if !ccw && t >= 0.0 {
+                    t - 2.0 * PI
                 } else {
-                    while t >= 0.0 {
-                        t -= 2.0 * PI;
-                    }
+                    t
                 }
-                t
             }
         }
     }
@@ -140,9 +138,7 @@ impl Segment {
         match *self {
             Segment::Line { a, b } => a + (b - a) * t,
             Segment::Arc { a, center, .. } => {
-                let u = a - center;
-                let ang = u.y.atan2(u.x) + self.sweep() * t;
-                center + DVec2::new(ang.cos(), ang.sin()) * u.length()
+                center + (a - center).rotate(DVec2::from_angle(self.sweep() * t))
             }
         }
     }
@@ -194,20 +190,25 @@ impl Segment {
             }
         }
     }
-    /// Whether the direction `v` from the centre lies within the arc's sweep.
+    /// Whether the direction `v` from the centre lies within the arc's sweep, by the
+    /// sides of its end directions: counter-clockwise from the start s to the end e, `v`
+    /// is within an arc of at most half a turn when it lies left of s and right of e,
+    /// and within a longer one when it lies either way (an arc whose ends meet is a
+    /// whole turn).
     fn angle_within(&self, v: DVec2) -> bool {
-        let Segment::Arc { a, center, .. } = *self else {
+        let Segment::Arc { a, b, center, ccw } = *self else {
             return false;
         };
-        let u = a - center;
-        let sweep = self.sweep();
-        let mut t = v.y.atan2(v.x) - u.y.atan2(u.x);
-        if sweep > 0.0 {
-            t = t.rem_euclid(2.0 * PI);
-            t <= sweep
+        let (s, e) = if ccw {
+            (a - center, b - center)
         } else {
-            t = -((-t).rem_euclid(2.0 * PI));
-            t >= sweep
+            (b - center, a - center)
+        };
+        let (left_of_s, right_of_e) = (s.perp_dot(v) >= 0.0, v.perp_dot(e) >= 0.0);
+        if s.perp_dot(e) > 0.0 {
+            left_of_s && right_of_e
+        } else {
+            left_of_s || right_of_e
         }
     }
 }

@@ -8,8 +8,9 @@
 //! as segments are cut, within R + 2 cells of them) and the signed distance to the
 //! domain's boundary (positive inside). A point meets material when it lies in the
 //! stock's XY box and its distance to the cut path exceeds R (bilinear between the nodes,
-//! exact to the nodes' nearest segments within √2 h of R, where a crease between two
-//! passes would read an uncut cusp as cut):
+//! exact to the nodes' nearest segments where the interpolation's bound at the point, at
+//! most h / √2, does not settle it and a crease between two passes would read an uncut
+//! cusp as cut):
 //! the cut region is the union of the cutter's discs along the path, as in the dexel
 //! stock. A pose's engagement is the angle of the front half of the circle of radius R
 //! (within 90° of the direction of travel) whose points meet material; the circle is
@@ -19,7 +20,9 @@
 //! **A step** from centre c heading d: the turn α towards the material side (right of
 //! travel when climbing) is the largest for which the step end stays in the domain
 //! and both the pose at c heading the new way and the pose at the step end meet at most
-//! the target (bisection between a feasible and an infeasible turn). A pass ends when
+//! the target (bisection between a feasible and an infeasible turn); after a step of
+//! the same pass the pose at c is not measured again, since the step before held the
+//! target there and what the turn adds lies where that step cut. A pass ends when
 //! no turn is feasible, or after 2 R of travel (R before it has cut) or half a turn
 //! meeting (almost) nothing.
 //! Stamping a step visits only the nodes it can bring nearer (ahead of its start,
@@ -303,6 +306,9 @@ pub struct Planner<'a> {
     near: Vec<u32>,
     /// Signed distance to the domain boundary, clamped to ± `band`.
     sdf: Vec<f32>,
+    /// Per node: stock that a centre in the domain reaches (on the stock, nearer the
+    /// domain than R).
+    reachable: Vec<bool>,
     band: f64,
     /// Nodes given up.
     given_up: Vec<bool>,
@@ -363,6 +369,7 @@ impl<'a> Planner<'a> {
             cut: vec![f32::INFINITY; n],
             near: vec![u32::MAX; n],
             sdf: Vec::new(),
+            reachable: Vec::new(),
             band,
             given_up: vec![false; n],
             frontier: Vec::new(),
@@ -378,6 +385,16 @@ impl<'a> Planner<'a> {
             target: s.target_deg,
         };
         p.sdf = p.signed_distance();
+        p.reachable = (0..n)
+            .map(|k| {
+                let q = grid.node(k);
+                -(p.sdf[k] as f64) < r * (1.0 - LEFT_EPS)
+                    && q.x >= stock.min.x
+                    && q.y >= stock.min.y
+                    && q.x <= stock.max.x
+                    && q.y <= stock.max.y
+            })
+            .collect();
         Some(p)
     }
 
@@ -864,15 +881,9 @@ impl<'a> Planner<'a> {
 
     /// True when node `k` holds material still to cut that a centre in the domain
     /// reaches.
+    #[inline]
     fn left_at(&self, k: usize) -> bool {
-        let r = self.s.r;
-        let p = self.grid.node(k);
-        self.cut[k] as f64 > r * (1.0 + LEFT_EPS)
-            && -(self.sdf[k] as f64) < r * (1.0 - LEFT_EPS)
-            && p.x >= self.stock.min.x
-            && p.y >= self.stock.min.y
-            && p.x <= self.stock.max.x
-            && p.y <= self.stock.max.y
+        self.cut[k] as f64 > self.s.r * (1.0 + LEFT_EPS) && self.reachable[k]
     }
 
     /// The domain's nodes just outside the stock: the cutter there clears the stock's
@@ -935,19 +946,22 @@ impl<'a> Planner<'a> {
     /// The frontier node with material left whose nearest path point is nearest `here`.
     fn next_start(&mut self, here: DVec2, defer_walls: bool) -> Option<usize> {
         let mut frontier = std::mem::take(&mut self.frontier);
-        frontier.retain(|&k| !self.given_up[k as usize] && self.left_at(k as usize));
-        let wanted = |k: usize| !defer_walls || self.sdf[k] >= 0.0;
-        let best = frontier
-            .iter()
-            .map(|&k| k as usize)
-            .filter(|&k| wanted(k))
-            .min_by(|&a, &b| {
-                let da = self.pts[self.near[a] as usize].distance_squared(here);
-                let db = self.pts[self.near[b] as usize].distance_squared(here);
-                da.total_cmp(&db).then(a.cmp(&b))
-            });
+        // One pass: the nodes left are kept, and the nearest wanted one found (nearest
+        // by its cut point, then lowest).
+        let mut best: Option<(f64, usize)> = None;
+        frontier.retain(|&k| {
+            let k = k as usize;
+            let keep = !self.given_up[k] && self.left_at(k);
+            if keep && (!defer_walls || self.sdf[k] >= 0.0) {
+                let dk = self.pts[self.near[k] as usize].distance_squared(here);
+                if best.is_none_or(|(db, kb)| dk.total_cmp(&db).then(k.cmp(&kb)).is_lt()) {
+                    best = Some((dk, k));
+                }
+            }
+            keep
+        });
         self.frontier = frontier;
-        best
+        best.map(|(_, k)| k)
     }
 
     /// True when the straight link `a`–`b` stays in the domain and within the target.
