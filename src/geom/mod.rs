@@ -51,14 +51,14 @@ pub const EPS: f64 = 1e-9;
 
 /// ⌊x⌋ as an integer without a call into the maths library (the baseline x86-64 target
 /// has no instruction for `f64::floor`), saturating at the `i64` range, 0 for NaN.
-#[inline]
+#[inline(always)]
 pub fn floor_i(x: f64) -> i64 {
     let t = x as i64;
     t.saturating_sub(i64::from((t as f64) > x))
 }
 
 /// ⌈x⌉ likewise.
-#[inline]
+#[inline(always)]
 pub fn ceil_i(x: f64) -> i64 {
     let t = x as i64;
     t.saturating_add(i64::from((t as f64) < x))
@@ -121,7 +121,7 @@ pub fn load_mesh_bytes(bytes: &[u8], path: &std::path::Path) -> crate::Result<Me
 }
 
 #[cfg(test)]
-mod parse_tests {
+mod tests {
     use super::parse_numbers;
 
     #[test]
@@ -132,5 +132,45 @@ mod parse_tests {
         assert_eq!(parse_numbers::<2>("1,NaN"), None);
         assert_eq!(parse_numbers::<2>("1,inf"), None);
         assert_eq!(parse_numbers::<1>("x"), None);
+    }
+
+    /// A small deterministic generator in [0, 1).
+    fn unit(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn floor_i_and_ceil_i_are_libms_then_a_saturating_cast() {
+        use super::{ceil_i, floor_i};
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.0 - f64::EPSILON,
+            1.0 - f64::EPSILON / 2.0,
+            (1u64 << 53) as f64,
+            -((1u64 << 53) as f64) - 2.0,
+            9.2e18,
+            -9.2e18,
+            i64::MIN as f64,
+            i64::MAX as f64,
+            1e30,
+            -1e30,
+            f64::MAX,
+            f64::MIN,
+            f64::NAN,
+        ];
+        let mut state = 9;
+        xs.extend((0..10_000).map(|_| (unit(&mut state) - 0.5) * 1e7));
+        for x in xs {
+            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
+        }
     }
 }

@@ -23,7 +23,7 @@
 //! triangles; see `RecentPoints` for why an answer from it is the table's), and starts the
 //! probes of the rest of a block of triangles together before resolving any.
 
-use super::{DVec3, Mesh};
+use super::{floor_i, DVec3, Mesh};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -62,18 +62,6 @@ fn cell_hash(k: [i64; 3]) -> u64 {
         ^ (k[2] as u64).wrapping_mul(0x1656_67b1_9e37_79f9))
 }
 
-/// `x.floor() as i64` (saturating at the `i64` range, 0 for NaN) without a call to
-/// `floor`, which the baseline x86-64 target has no instruction for.
-#[inline]
-fn floor_i64(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) > x {
-        t.saturating_sub(1)
-    } else {
-        t
-    }
-}
-
 /// The cell geometry for one tolerance.
 #[derive(Debug, Clone, Copy)]
 struct Cells {
@@ -102,7 +90,7 @@ impl Cells {
     #[inline]
     fn key(&self, p: DVec3) -> [i64; 3] {
         let q = p * self.inv_cell;
-        [floor_i64(q.x), floor_i64(q.y), floor_i64(q.z)]
+        [floor_i(q.x), floor_i(q.y), floor_i(q.z)]
     }
 
     #[inline]
@@ -1194,35 +1182,6 @@ mod tests {
         }
         assert_eq!(nodes.len(), lowest.len());
         assert_eq!(lowest.len(), 41 * 21);
-    }
-
-    #[test]
-    fn floor_i64_is_floor_then_a_saturating_cast() {
-        let mut xs = vec![
-            0.0,
-            -0.0,
-            0.5,
-            -0.5,
-            1.0,
-            -1.0,
-            -1.0 - f64::EPSILON,
-            1.0 - f64::EPSILON / 2.0,
-            (1u64 << 53) as f64,
-            -((1u64 << 53) as f64) - 2.0,
-            9.2e18,
-            -9.2e18,
-            i64::MIN as f64,
-            1e30,
-            -1e30,
-            f64::MAX,
-            f64::MIN,
-            f64::NAN,
-        ];
-        let mut rnd = rng(9);
-        xs.extend((0..10_000).map(|_| (rnd() - 0.5) * 1e7));
-        for x in xs {
-            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
-        }
     }
 
     #[test]

@@ -97,20 +97,7 @@ impl Grid {
     }
 }
 
-/// ⌊x⌋ without a call into the maths library (x well within ±2⁵³; on x86-64 without
-/// SSE 4.1 `f64::floor` is one).
-#[inline(always)]
-pub(super) fn floor_i(x: f64) -> i64 {
-    let t = x as i64;
-    t - i64::from((t as f64) > x)
-}
-
-/// ⌈x⌉ likewise.
-#[inline]
-pub(super) fn ceil_i(x: f64) -> i64 {
-    let t = x as i64;
-    t + i64::from((t as f64) < x)
-}
+pub(super) use crate::geom::{ceil_i, floor_i};
 
 /// The cells from ⌈a⌉ to ⌊b⌋ + 1 (a, b in cells from the first centre) clamped to
 /// [0, n); bounds are clamped to a little beyond the grid first, which leaves that range
@@ -687,14 +674,6 @@ impl<'a> ColumnCaster<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn floor_and_ceil_without_the_library() {
-        for x in [-2.5, -2.0, -0.3, 0.0, 0.3, 1.0, 7.9999, 1e12 + 0.5] {
-            assert_eq!(floor_i(x), x.floor() as i64, "{x}");
-            assert_eq!(ceil_i(x), x.ceil() as i64, "{x}");
-        }
-    }
 
     /// The ranges as the library's floor and ceiling give them, for bounds inside,
     /// astride, beyond and far beyond a grid of 10 cells, infinite and NaN.
