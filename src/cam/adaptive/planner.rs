@@ -817,20 +817,20 @@ impl<'a> Planner<'a> {
     }
 
     /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
-    /// heading: a turn allowed with one not allowed at most `span` / 256 beyond it (or
+    /// heading: a turn allowed with one not allowed at most `span` / 128 beyond it (or
     /// `span` itself). `guess` (the turn of the step before: the boundary moves little
     /// from step to step) is tried first and the bracket grown from it by doubling from
-    /// 8/256 of the span; with none (the pass's first step), the bracket is found at fixed
+    /// 4/128 of the span; with none (the pass's first step), the bracket is found at fixed
     /// fractions of the span. A step after a step of the same pass, one given a `guess`,
     /// does not test its start again ([`Planner::try_turn`]).
     fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
-        let tol = span / 256.0;
+        let tol = span / 128.0;
         let after_step = guess.is_some();
         let try_at = |a: f64| self.try_turn(c, d, a, after_step).map(|t| (a, t));
         let (mut lo, mut a_hi) = match guess {
             Some(g) => {
                 let g = g.clamp(-span, span);
-                let mut delta = 8.0 * tol;
+                let mut delta = 4.0 * tol;
                 match try_at(g) {
                     Some(mut lo) => loop {
                         if lo.0 >= span {
