@@ -64,6 +64,23 @@ struct Node {
 }
 
 impl Node {
+    /// The inner node over children `l` and `r` (the right one at index `right`): the
+    /// `f32` union of their bounds. Rounding outwards is monotone (`f32_down(min(a, b))` =
+    /// `min(f32_down(a), f32_down(b))`, the same for `f32_up` and `max`), so this is the
+    /// rounding of the union of the children's exact boxes, bit for bit, without
+    /// carrying the `f64` boxes up the tree.
+    #[inline]
+    fn parent(l: &Node, r: &Node, right: u32) -> Node {
+        Node {
+            min: [l.min[0].min(r.min[0]), l.min[1].min(r.min[1])],
+            max: [l.max[0].max(r.max[0]), l.max[1].max(r.max[1])],
+            zmin: l.zmin.min(r.zmin),
+            zmax: l.zmax.max(r.zmax),
+            first: right,
+            count: 0,
+        }
+    }
+
     #[inline]
     fn bounds(&self) -> NodeBounds {
         NodeBounds {
@@ -284,7 +301,8 @@ fn tri_box(c: [DVec3; 3]) -> TriBox {
 
 /// Builds the subtree over `order[..]` (whose global offset is `offset`) into `nodes`
 /// (exactly `node_count(order.len())` long, the subtree root at `nodes[0]`, whose global
-/// index is `base`). Returns the subtree's box; a leaf's box comes from its corners.
+/// index is `base`). Returns the subtree's root; a leaf's box comes from its corners, an
+/// inner node's from its children's ([`Node::parent`]).
 fn build_range(
     mesh: &Mesh,
     sizes: &SubtreeSizes,
@@ -293,14 +311,14 @@ fn build_range(
     offset: usize,
     nodes: &mut [Node],
     base: usize,
-) -> TriBox {
+) -> Node {
     let n = order.len();
     if n <= LEAF_SIZE {
         let b = order.iter().fold(TriBox::EMPTY, |acc, &t| {
             acc.union(&tri_box(mesh.corners(t as usize)))
         });
         nodes[0] = b.node(offset as u32, n as u32);
-        return b;
+        return nodes[0];
     }
     let half = n / 2;
     let left_count = sizes.nodes(depth + 1, half);
@@ -321,14 +339,13 @@ fn build_range(
             right_index,
         )
     };
-    let (bl, br) = if n >= PARALLEL_CUTOFF {
+    let (l, r) = if n >= PARALLEL_CUTOFF {
         rayon::join(|| left(left_nodes), || right(right_nodes))
     } else {
         (left(left_nodes), right(right_nodes))
     };
-    let b = bl.union(&br);
-    root[0] = b.node(right_index as u32, 0);
-    b
+    root[0] = Node::parent(&l, &r, right_index as u32);
+    root[0]
 }
 
 /// Classes of triangle size: 0 for the triangles that fit the mesh's leaves, then one class
@@ -352,11 +369,33 @@ fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
     (1.0 + ratio.log2().floor()).min((SIZE_CLASSES - 1) as f64) as u8
 }
 
-/// Sorts `(key << 32) | index` values, given with indices ascending, by the size class of
-/// their index, then by key, ties by index: the class split first (a stable counting
-/// pass), then each class's range radix-sorted on the key, 11 bits a pass. Every pass runs
-/// in parallel and the result is the same for any number of threads.
-fn sort_by_class_then_key(values: Vec<AtomicU64>, classes: &[u8]) -> Vec<AtomicU64> {
+/// Triangles of each size class in `classes`, counted in parallel.
+fn class_totals(classes: &[u8]) -> [usize; SIZE_CLASSES as usize] {
+    let add = |mut a: [usize; SIZE_CLASSES as usize], b: [usize; SIZE_CLASSES as usize]| {
+        for (x, y) in a.iter_mut().zip(b) {
+            *x += y;
+        }
+        a
+    };
+    classes
+        .par_chunks(radix::CHUNK)
+        .map(|chunk| {
+            let mut totals = [0usize; SIZE_CLASSES as usize];
+            for &c in chunk {
+                totals[c as usize] += 1;
+            }
+            totals
+        })
+        .reduce(|| [0; SIZE_CLASSES as usize], add)
+}
+
+/// The triangle order of `(key << 32) | index` values, given with indices ascending: by
+/// the size class of their index, then by key, ties by index. The class split comes first
+/// (a stable counting pass), then each class's range is radix-sorted on the key, 11 bits
+/// a pass, and the indices are read from whichever buffer each range ended in (no copy
+/// back). Every pass runs in parallel and the result is the same for any number of
+/// threads.
+fn order_by_class_then_key(values: Vec<AtomicU64>, classes: Vec<u8>) -> Vec<u32> {
     let mut a = values;
     let mut b = radix::zeros(a.len());
     let class = |v: u64| classes[v as u32 as usize] as usize;
@@ -364,22 +403,26 @@ fn sort_by_class_then_key(values: Vec<AtomicU64>, classes: &[u8]) -> Vec<AtomicU
         std::mem::swap(&mut a, &mut b);
     }
     // The classes' ranges, now in order.
-    let mut totals = [0usize; SIZE_CLASSES as usize];
-    for &c in classes {
-        totals[c as usize] += 1;
-    }
+    let totals = class_totals(&classes);
+    drop(classes);
+    let mut order = Vec::with_capacity(a.len());
     let mut start = 0;
     for total in totals {
         let range = start..start + total;
         start += total;
-        if total < 2 {
-            continue;
-        }
-        if radix::sort_bits(&a[range.clone()], &b[range.clone()], 32, 64) {
-            radix::copy(&b[range.clone()], &a[range]);
-        }
+        let sorted = if total >= 2 && radix::sort_bits(&a[range.clone()], &b[range.clone()], 32, 64)
+        {
+            &b
+        } else {
+            &a
+        };
+        order.par_extend(
+            sorted[range]
+                .par_iter()
+                .map(|k| k.load(Ordering::Relaxed) as u32),
+        );
     }
-    a
+    order
 }
 
 impl Bvh {
@@ -420,13 +463,7 @@ impl Bvh {
                 (AtomicU64::new(code << 32 | i as u64), class)
             })
             .unzip();
-        let keyed = sort_by_class_then_key(keyed, &classes);
-        drop(classes);
-        let order: Vec<u32> = keyed
-            .par_iter()
-            .map(|k| k.load(Ordering::Relaxed) as u32)
-            .collect();
-        drop(keyed);
+        let order = order_by_class_then_key(keyed, classes);
         let mut nodes: Vec<Node> = (0..node_count(n))
             .into_par_iter()
             .map(|_| Node::default())
@@ -743,13 +780,11 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .unwrap();
-                let got: Vec<u64> = pool.install(|| {
+                let got: Vec<u32> = pool.install(|| {
                     let values = keys.iter().map(|&v| AtomicU64::new(v)).collect();
-                    sort_by_class_then_key(values, &classes)
-                        .into_iter()
-                        .map(AtomicU64::into_inner)
-                        .collect()
+                    order_by_class_then_key(values, classes.clone())
                 });
+                let want: Vec<u32> = want.iter().map(|&v| v as u32).collect();
                 assert_eq!(got, want, "{threads} threads");
             }
         }
@@ -998,6 +1033,124 @@ mod tests {
         }
     }
 
+    /// The build as first written, serial and by comparison sort, for the tree the fast
+    /// build must give bit for bit: the order by (size class, Morton code of the box
+    /// centre, index), halved at the middle, each inner node the outward rounding of the
+    /// `f64` union of its triangles' boxes, the left child after its parent.
+    fn reference_build(m: &Mesh) -> Bvh {
+        let n = m.triangles.len();
+        let boxes: Vec<TriBox> = m.triangle_corners().map(tri_box).collect();
+        let all = boxes.iter().fold(TriBox::EMPTY, |a, b| a.union(b));
+        let span = |a: usize| (all.max[a] - all.min[a]).max(1e-300);
+        let q =
+            |c: f64, a: usize| (((c - all.min[a]) / span(a)) * 65535.0).clamp(0.0, 65535.0) as u32;
+        let mut keyed: Vec<(u8, u32, u32)> = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let (cx, cy) = (0.5 * (b.min[0] + b.max[0]), 0.5 * (b.min[1] + b.max[1]));
+                let class = size_class(
+                    (b.max[0] - b.min[0]) / span(0),
+                    (b.max[1] - b.min[1]) / span(1),
+                    n,
+                );
+                (class, spread(q(cx, 0)) | (spread(q(cy, 1)) << 1), i as u32)
+            })
+            .collect();
+        keyed.sort_unstable();
+        let order: Vec<u32> = keyed.iter().map(|k| k.2).collect();
+        fn build(boxes: &[TriBox], order: &[u32], first: usize, nodes: &mut Vec<Node>) -> TriBox {
+            let at = nodes.len();
+            nodes.push(Node::default());
+            let range = &order[first..];
+            if range.len() <= LEAF_SIZE {
+                let b = range
+                    .iter()
+                    .fold(TriBox::EMPTY, |a, &t| a.union(&boxes[t as usize]));
+                nodes[at] = b.node(first as u32, range.len() as u32);
+                return b;
+            }
+            let half = range.len() / 2;
+            let l = build(boxes, &order[..first + half], first, nodes);
+            let right = nodes.len() as u32;
+            let r = build(boxes, order, first + half, nodes);
+            let b = l.union(&r);
+            nodes[at] = b.node(right, 0);
+            b
+        }
+        let mut nodes = Vec::new();
+        if n > 0 {
+            build(&boxes, &order, 0, &mut nodes);
+        }
+        Bvh { nodes, order }
+    }
+
+    /// The bits of a node, so that equal nodes compare equal and -0.0 is not 0.0.
+    fn node_bits(n: &Node) -> (u32, u32, [u32; 6]) {
+        let f = [n.min[0], n.min[1], n.max[0], n.max[1], n.zmin, n.zmax];
+        (n.first, n.count, f.map(f32::to_bits))
+    }
+
+    /// A soup of `n` random triangles in a 100 mm cube, some of them long slivers (so
+    /// several size classes), with shared and unused vertices.
+    fn random_soup(n: usize, seed: u64) -> Mesh {
+        let mut s = seed;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for i in 0..n {
+            let c = DVec3::new(100.0 * next(), 100.0 * next(), 100.0 * next() - 50.0);
+            let size = if i % 37 == 0 { 60.0 } else { 0.5 };
+            let base = vertices.len() as u32;
+            for _ in 0..3 {
+                let d = DVec3::new(next() - 0.5, next() - 0.5, next() - 0.5);
+                vertices.push(c + size * d);
+            }
+            triangles.push([base, base + 1, base + 2]);
+            if i % 5 == 0 && base > 0 {
+                // One that shares two corners with the previous triangle.
+                triangles.push([base - 1, base, base + 2]);
+            }
+        }
+        vertices.push(DVec3::new(-1e3, 1e3, 0.0)); // used by no triangle
+        Mesh::new(vertices, triangles)
+    }
+
+    /// The fast build gives the reference build's tree, bit for bit, on a grid, a sphere
+    /// and a random soup, for 1 and 2 threads.
+    #[test]
+    fn build_is_the_reference_build_bit_for_bit() {
+        let grid =
+            crate::geom::generate::terrain(120, 50.0, |x, y| (0.3 * x).sin() + (0.2 * y).cos());
+        let meshes = [
+            grid,
+            sphere_mesh(DVec3::new(-3.0, 7.0, 1.0), 12.0, 150),
+            random_soup(40_000, 17),
+            random_soup(3, 5),
+            random_soup(1, 9),
+        ];
+        for m in &meshes {
+            let want = reference_build(m);
+            for threads in [1, 2] {
+                let got = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| Bvh::build(m));
+                assert_eq!(got.order, want.order, "{threads} threads");
+                assert_eq!(got.nodes.len(), want.nodes.len());
+                for (i, (x, y)) in got.nodes.iter().zip(&want.nodes).enumerate() {
+                    assert_eq!(node_bits(x), node_bits(y), "node {i}, {threads} threads");
+                }
+            }
+        }
+    }
+
     #[test]
     fn build_is_the_same_for_1_and_2_threads() {
         // A sphere, and a terrain whose fan bottom puts triangles in several size classes
@@ -1016,11 +1169,7 @@ mod tests {
             assert_eq!(a.order, b.order);
             assert_eq!(a.nodes.len(), b.nodes.len());
             for (x, y) in a.nodes.iter().zip(&b.nodes) {
-                let bits = |n: &Node| {
-                    let f = [n.min[0], n.min[1], n.max[0], n.max[1], n.zmin, n.zmax];
-                    (n.first, n.count, f.map(f32::to_bits))
-                };
-                assert_eq!(bits(x), bits(y));
+                assert_eq!(node_bits(x), node_bits(y));
             }
         }
     }
