@@ -16,7 +16,7 @@
 
 use super::{radix, DVec2, DVec3, Mesh};
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Most triangles in a leaf.
 pub const LEAF_SIZE: usize = 4;
@@ -399,11 +399,11 @@ fn order_by_class_then_key(values: Vec<AtomicU64>, classes: Vec<u8>) -> Vec<u32>
     let mut a = values;
     let mut b = radix::zeros(a.len());
     let class = |v: u64| classes[v as u32 as usize] as usize;
-    if radix::counting_pass(&a, &b, SIZE_CLASSES as usize, class) {
+    // The classes' ranges, in order after the split (none when all are of one class).
+    let totals = class_totals(&classes);
+    if !totals.contains(&a.len()) && radix::counting_pass(&a, &b, SIZE_CLASSES as usize, class) {
         std::mem::swap(&mut a, &mut b);
     }
-    // The classes' ranges, now in order.
-    let totals = class_totals(&classes);
     drop(classes);
     let mut order = Vec::with_capacity(a.len());
     let mut start = 0;
@@ -425,6 +425,82 @@ fn order_by_class_then_key(values: Vec<AtomicU64>, classes: Vec<u8>) -> Vec<u32>
     order
 }
 
+/// An XY box: min x, min y, max x, max y.
+type XyBox = [f64; 4];
+
+/// The XY box of `mesh`'s vertices (those of no triangle too).
+fn vertex_xy_box(mesh: &Mesh) -> XyBox {
+    let empty = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    let join = |a: XyBox, b: XyBox| {
+        [
+            a[0].min(b[0]),
+            a[1].min(b[1]),
+            a[2].max(b[2]),
+            a[3].max(b[3]),
+        ]
+    };
+    mesh.vertices
+        .par_iter()
+        .fold(|| empty, |a, p| join(a, [p.x, p.y, p.x, p.y]))
+        .reduce(|| empty, join)
+}
+
+/// The XY box of the union of `mesh`'s triangle boxes.
+fn triangle_xy_box(mesh: &Mesh) -> XyBox {
+    let all = (0..mesh.triangles.len())
+        .into_par_iter()
+        .fold(
+            || TriBox::EMPTY,
+            |acc, i| acc.union(&tri_box(mesh.corners(i))),
+        )
+        .reduce(|| TriBox::EMPTY, |a, b| a.union(&b));
+    [all.min[0], all.min[1], all.max[0], all.max[1]]
+}
+
+/// Every triangle's sort key, `(Morton code of its box's XY centre in `all`) << 32 |
+/// index`, and its size class, `all` being the XY box of all triangle boxes. With
+/// `touched`, each of its flags is set when some triangle's box reaches that side of `all`
+/// (in [`XyBox`] order), which tells whether `all` was that box.
+fn sort_keys(
+    mesh: &Mesh,
+    all: XyBox,
+    touched: Option<&[AtomicBool; 4]>,
+) -> (Vec<AtomicU64>, Vec<u8>) {
+    let n = mesh.triangles.len();
+    let span = DVec2::new((all[2] - all[0]).max(1e-300), (all[3] - all[1]).max(1e-300));
+    let scale = 65535.0;
+    (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let b = tri_box(mesh.corners(i));
+            if let Some(flags) = touched {
+                let sides = [b.min[0], b.min[1], b.max[0], b.max[1]];
+                for ((side, edge), flag) in sides.into_iter().zip(all).zip(flags) {
+                    if side == edge && !flag.load(Ordering::Relaxed) {
+                        flag.store(true, Ordering::Relaxed);
+                    }
+                }
+            }
+            let cx = 0.5 * (b.min[0] + b.max[0]);
+            let cy = 0.5 * (b.min[1] + b.max[1]);
+            let qx = (((cx - all[0]) / span.x) * scale).clamp(0.0, scale) as u32;
+            let qy = (((cy - all[1]) / span.y) * scale).clamp(0.0, scale) as u32;
+            let class = size_class(
+                (b.max[0] - b.min[0]) / span.x,
+                (b.max[1] - b.min[1]) / span.y,
+                n,
+            );
+            let code = (spread(qx) | (spread(qy) << 1)) as u64;
+            (AtomicU64::new(code << 32 | i as u64), class)
+        })
+        .unzip()
+}
+
 impl Bvh {
     /// Builds the index of `mesh`'s triangles (in parallel).
     pub fn build(mesh: &Mesh) -> Bvh {
@@ -432,37 +508,17 @@ impl Bvh {
         if n == 0 {
             return Bvh::default();
         }
-        let all = (0..n)
-            .into_par_iter()
-            .fold(
-                || TriBox::EMPTY,
-                |acc, i| acc.union(&tri_box(mesh.corners(i))),
-            )
-            .reduce(|| TriBox::EMPTY, |a, b| a.union(&b));
-        let span = DVec2::new(
-            (all.max[0] - all.min[0]).max(1e-300),
-            (all.max[1] - all.min[1]).max(1e-300),
-        );
-        let scale = 65535.0;
-        // (Morton code of the triangle box's XY centre, triangle), sorted by size class,
-        // then by code.
-        let (keyed, classes): (Vec<AtomicU64>, Vec<u8>) = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let b = tri_box(mesh.corners(i));
-                let cx = 0.5 * (b.min[0] + b.max[0]);
-                let cy = 0.5 * (b.min[1] + b.max[1]);
-                let qx = (((cx - all.min[0]) / span.x) * scale).clamp(0.0, scale) as u32;
-                let qy = (((cy - all.min[1]) / span.y) * scale).clamp(0.0, scale) as u32;
-                let class = size_class(
-                    (b.max[0] - b.min[0]) / span.x,
-                    (b.max[1] - b.min[1]) / span.y,
-                    n,
-                );
-                let code = (spread(qx) | (spread(qy) << 1)) as u64;
-                (AtomicU64::new(code << 32 | i as u64), class)
-            })
-            .unzip();
+        // The triangles' corners are vertices, so their boxes lie in the vertices' box and
+        // fill it when some triangle reaches each of its four sides: then one pass over the
+        // triangles makes the keys, the box coming from the vertex array read in order.
+        // Otherwise (a vertex outside every triangle's box) the keys are made again with
+        // the triangles' own box, which the keys must depend on.
+        let touched: [AtomicBool; 4] = Default::default();
+        let (mut keyed, mut classes) = sort_keys(mesh, vertex_xy_box(mesh), Some(&touched));
+        if !touched.iter().all(|t| t.load(Ordering::Relaxed)) {
+            drop((keyed, classes));
+            (keyed, classes) = sort_keys(mesh, triangle_xy_box(mesh), None);
+        }
         let order = order_by_class_then_key(keyed, classes);
         let mut nodes: Vec<Node> = (0..node_count(n))
             .into_par_iter()
@@ -1092,7 +1148,8 @@ mod tests {
     }
 
     /// A soup of `n` random triangles in a 100 mm cube, some of them long slivers (so
-    /// several size classes), with shared and unused vertices.
+    /// several size classes), with shared vertices and one used by no triangle outside
+    /// them all (so the build cannot take the vertices' box for the triangles').
     fn random_soup(n: usize, seed: u64) -> Mesh {
         let mut s = seed;
         let mut next = move || {
