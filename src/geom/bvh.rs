@@ -360,8 +360,20 @@ const LARGE_WIDTH: f64 = 8.0;
 /// side of a square holding [`LEAF_SIZE`] triangles at the mesh's mean density
 /// (√(LEAF_SIZE / n) of the mesh's box), else 1 + ⌊log₂(width / that)⌋, at most
 /// `SIZE_CLASSES − 1`. It depends only on the triangle and `n`, not on thread count.
+#[cfg(test)]
 fn size_class(fx: f64, fy: f64, n: usize) -> u8 {
-    let limit = LARGE_WIDTH * (LEAF_SIZE as f64 / n.max(1) as f64).sqrt();
+    size_class_beyond(fx, fy, large_limit(n))
+}
+
+/// The width (a fraction of the mesh's box) beyond which a triangle of a mesh of `n` is
+/// large: [`LARGE_WIDTH`] times √(LEAF_SIZE / n).
+fn large_limit(n: usize) -> f64 {
+    LARGE_WIDTH * (LEAF_SIZE as f64 / n.max(1) as f64).sqrt()
+}
+
+/// [`size_class`] with its limit, [`large_limit`], worked out once for all triangles.
+#[inline]
+fn size_class_beyond(fx: f64, fy: f64, limit: f64) -> u8 {
     let ratio = fx.max(fy) / limit;
     if ratio.is_nan() || ratio <= 1.0 {
         return 0;
@@ -474,14 +486,19 @@ fn sort_keys(
     let n = mesh.triangles.len();
     let span = DVec2::new((all[2] - all[0]).max(1e-300), (all[3] - all[1]).max(1e-300));
     let scale = 65535.0;
+    let limit = large_limit(n);
     (0..n)
         .into_par_iter()
         .map(|i| {
             let b = tri_box(mesh.corners(i));
-            if let Some(flags) = touched {
-                let sides = [b.min[0], b.min[1], b.max[0], b.max[1]];
-                for ((side, edge), flag) in sides.into_iter().zip(all).zip(flags) {
-                    if side == edge && !flag.load(Ordering::Relaxed) {
+            let sides = [b.min[0], b.min[1], b.max[0], b.max[1]];
+            let on_side = |k: usize| sides[k] == all[k];
+            // Rare (only triangles on the edge of the box), so one test in the common case.
+            if let Some(flags) =
+                touched.filter(|_| on_side(0) | on_side(1) | on_side(2) | on_side(3))
+            {
+                for (k, flag) in flags.iter().enumerate() {
+                    if on_side(k) {
                         flag.store(true, Ordering::Relaxed);
                     }
                 }
@@ -490,10 +507,10 @@ fn sort_keys(
             let cy = 0.5 * (b.min[1] + b.max[1]);
             let qx = (((cx - all[0]) / span.x) * scale).clamp(0.0, scale) as u32;
             let qy = (((cy - all[1]) / span.y) * scale).clamp(0.0, scale) as u32;
-            let class = size_class(
+            let class = size_class_beyond(
                 (b.max[0] - b.min[0]) / span.x,
                 (b.max[1] - b.min[1]) / span.y,
-                n,
+                limit,
             );
             let code = (spread(qx) | (spread(qy) << 1)) as u64;
             (AtomicU64::new(code << 32 | i as u64), class)
