@@ -164,26 +164,43 @@ pub struct Bvh {
     order: Vec<u32>,
 }
 
-/// Largest `f32` not above `x`.
+/// The `f32` one step below `f` (towards −∞) for `f` finite or +∞: a positive value's
+/// bits one down, a negative one's one up, either zero's the least negative subnormal;
+/// anything for −∞ or NaN, which the callers never take. Branch-free: the build rounds
+/// six bounds a leaf, and which way each goes is a coin toss.
+#[inline]
+fn step_down(f: f32) -> f32 {
+    let bits = match f.to_bits() {
+        0 => 0x8000_0000,
+        b => b,
+    };
+    // +1 with the sign bit set, −1 without.
+    f32::from_bits(bits.wrapping_add(((bits >> 31) << 1).wrapping_sub(1)))
+}
+
+/// The `f32` one step above `f` (towards +∞) for `f` finite or −∞; anything for +∞ or
+/// NaN, which the callers never take.
+#[inline]
+fn step_up(f: f32) -> f32 {
+    let bits = match f.to_bits() {
+        0x8000_0000 => 0,
+        b => b,
+    };
+    f32::from_bits(bits.wrapping_sub(((bits >> 31) << 1).wrapping_sub(1)))
+}
+
+/// Largest `f32` not above `x` (NaN for NaN).
 #[inline]
 fn f32_down(x: f64) -> f32 {
     let f = x as f32;
-    if (f as f64) > x {
-        f.next_down()
-    } else {
-        f
-    }
+    std::hint::select_unpredictable((f as f64) > x, step_down(f), f)
 }
 
-/// Smallest `f32` not below `x`.
+/// Smallest `f32` not below `x` (NaN for NaN).
 #[inline]
 fn f32_up(x: f64) -> f32 {
     let f = x as f32;
-    if (f as f64) < x {
-        f.next_up()
-    } else {
-        f
-    }
+    std::hint::select_unpredictable((f as f64) < x, step_up(f), f)
 }
 
 /// Spreads the low 16 bits of `v` to the even bits.
@@ -720,6 +737,68 @@ impl Bvh {
 mod tests {
     use super::*;
     use crate::geom::mesh::sphere_mesh;
+
+    /// The roundings are `next_down` / `next_up` of the nearest `f32` when that one lies
+    /// on the wrong side, bit for bit: at zeros of both signs, subnormals, the ends of the
+    /// `f32` range, infinities, NaN, and values of every scale with both signs.
+    #[test]
+    fn f32_rounding_is_std_next_down_and_next_up() {
+        let down = |x: f64| {
+            let f = x as f32;
+            if (f as f64) > x {
+                f.next_down()
+            } else {
+                f
+            }
+        };
+        let up = |x: f64| {
+            let f = x as f32;
+            if (f as f64) < x {
+                f.next_up()
+            } else {
+                f
+            }
+        };
+        let tiny = f32::from_bits(1) as f64;
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            tiny,
+            -tiny,
+            tiny / 3.0,
+            -tiny / 3.0,
+            1e-300,
+            -1e-300,
+            f32::MIN_POSITIVE as f64,
+            f32::MAX as f64,
+            -(f32::MAX as f64),
+            f32::MAX as f64 * (1.0 + 1e-12),
+            -(f32::MAX as f64) * (1.0 + 1e-12),
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            1.0,
+            -1.0,
+            0.1,
+            -0.1,
+        ];
+        let mut s = 3u64;
+        for _ in 0..20_000 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // Any sign, mantissa and an exponent within ±140 binades of 1.
+            let e = ((s >> 1) % 281) as i32 - 140;
+            let m = 1.0 + (s >> 11) as f64 / (1u64 << 53) as f64;
+            xs.push(if s & 1 == 0 { m } else { -m } * 2f64.powi(e));
+        }
+        for x in xs {
+            assert_eq!(f32_down(x).to_bits(), down(x).to_bits(), "{x:e}");
+            assert_eq!(f32_up(x).to_bits(), up(x).to_bits(), "{x:e}");
+        }
+    }
 
     #[test]
     fn f32_rounding_is_outward() {
