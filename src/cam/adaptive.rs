@@ -43,6 +43,7 @@
 //! helix fits in, material that no step reaches within the limit, a floor below the
 //! stock bottom.
 
+mod frontier;
 mod planner;
 
 use super::area::{fit_arcs, AreaSpec};

@@ -50,6 +50,7 @@
 //! started from as any other material, and the walls are followed again at the end if
 //! anything was cut after them.
 
+use super::frontier::Frontier;
 use crate::geom::region::Region;
 use crate::geom::{ceil_i, floor_i, Aabb2, DVec2};
 use std::cell::RefCell;
@@ -208,6 +209,13 @@ fn axis_range(lo: f64, hi: f64, n: usize) -> (usize, usize) {
     )
 }
 
+/// Whether a node at distance `cut` from the cut path, `reachable` by a centre in the
+/// domain, holds material still to cut by a tool of radius `r`.
+#[inline]
+fn holds_material(cut: f32, reachable: bool, r: f64) -> bool {
+    cut as f64 > r * (1.0 + LEFT_EPS) && reachable
+}
+
 /// Distance from `p` to the segment `a`–`b` and the parameter of the nearest point.
 fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
     let (d2, t) = segment_distance_squared(p, a, b);
@@ -313,7 +321,9 @@ pub struct Planner<'a> {
     /// Nodes given up.
     given_up: Vec<bool>,
     /// Nodes stamped at least once (candidates for the next start).
-    frontier: Vec<u32>,
+    frontier: Frontier,
+    /// The longest segment of the cut path.
+    longest: f64,
     pts: Vec<DVec2>,
     /// Per point of `pts`: whether the segment from the point before it was cut (a pass
     /// or helix starts with a point of its own).
@@ -372,7 +382,8 @@ impl<'a> Planner<'a> {
             reachable: Vec::new(),
             band,
             given_up: vec![false; n],
-            frontier: Vec::new(),
+            frontier: Frontier::new(grid.nx, grid.ny),
+            longest: 0.0,
             pts: Vec::new(),
             joined: Vec::new(),
             last_stamped: None,
@@ -752,7 +763,7 @@ impl<'a> Planner<'a> {
                 let d = d2.sqrt();
                 if d <= reach && (d as f32) < self.cut[k] {
                     if !self.cut[k].is_finite() {
-                        self.frontier.push(k as u32);
+                        self.frontier.push(k as u32, i, j);
                     }
                     if d <= r && self.left_at(k) {
                         cleared += 1;
@@ -769,7 +780,10 @@ impl<'a> Planner<'a> {
     fn push_point(&mut self, p: DVec2) -> usize {
         let ib = self.pts.len() as u32;
         let n = match self.pts.last().copied() {
-            Some(a) => self.stamp(a, p, ib - 1, ib),
+            Some(a) => {
+                self.longest = self.longest.max(a.distance(p));
+                self.stamp(a, p, ib - 1, ib)
+            }
             None => self.stamp(p, p, ib, ib),
         };
         self.joined.push(!self.pts.is_empty());
@@ -883,7 +897,7 @@ impl<'a> Planner<'a> {
     /// reaches.
     #[inline]
     fn left_at(&self, k: usize) -> bool {
-        self.cut[k] as f64 > self.s.r * (1.0 + LEFT_EPS) && self.reachable[k]
+        holds_material(self.cut[k], self.reachable[k], self.s.r)
     }
 
     /// The domain's nodes just outside the stock: the cutter there clears the stock's
@@ -943,25 +957,39 @@ impl<'a> Planner<'a> {
         c
     }
 
-    /// The frontier node with material left whose nearest path point is nearest `here`.
+    /// The frontier node with material left whose nearest path point is nearest `here`
+    /// (then the lowest), among those beyond the domain only when `defer_walls` is off.
     fn next_start(&mut self, here: DVec2, defer_walls: bool) -> Option<usize> {
-        let mut frontier = std::mem::take(&mut self.frontier);
-        // One pass: the nodes left are kept, and the nearest wanted one found (nearest
-        // by its cut point, then lowest).
-        let mut best: Option<(f64, usize)> = None;
-        frontier.retain(|&k| {
-            let k = k as usize;
-            let keep = !self.given_up[k] && self.left_at(k);
-            if keep && (!defer_walls || self.sdf[k] >= 0.0) {
-                let dk = self.pts[self.near[k] as usize].distance_squared(here);
-                if best.is_none_or(|(db, kb)| dk.total_cmp(&db).then(k.cmp(&kb)).is_lt()) {
-                    best = Some((dk, k));
-                }
+        let g = self.grid;
+        let q = ((here - g.origin) / g.h).max(DVec2::ZERO);
+        // A node r buckets away lies at least r − 1 buckets from `here` (or from `here`
+        // brought onto the grid, which is no farther from any node), and its nearest
+        // path point within the stamp's reach of it and half the longest segment.
+        let span = Frontier::SPAN as f64 * g.h;
+        let slack = self.s.r + 2.0 * g.h + 0.5 * self.longest + 1e-6;
+        let lower = |r: usize| {
+            let d = (r as f64 - 1.0) * span - slack;
+            if d > 0.0 {
+                d * d
+            } else {
+                0.0
             }
-            keep
-        });
-        self.frontier = frontier;
-        best.map(|(_, k)| k)
+        };
+        let (given_up, sdf, pts, near) = (&self.given_up, &self.sdf, &self.pts, &self.near);
+        let (cut, reachable, r) = (&self.cut, &self.reachable, self.s.r);
+        let left = |k: usize| holds_material(cut[k], reachable[k], r);
+        self.frontier
+            .nearest(
+                (q.x as usize, q.y as usize),
+                |k| !given_up[k as usize] && left(k as usize),
+                |k| {
+                    let k = k as usize;
+                    (!defer_walls || sdf[k] >= 0.0)
+                        .then(|| pts[near[k] as usize].distance_squared(here))
+                },
+                lower,
+            )
+            .map(|(_, k)| k as usize)
     }
 
     /// True when the straight link `a`–`b` stays in the domain and within the target.
@@ -1085,7 +1113,8 @@ impl<'a> Planner<'a> {
         for k in 0..self.cut.len() {
             if self.given_up[k] && self.cut[k].is_finite() && self.left_at(k) {
                 self.given_up[k] = false;
-                self.frontier.push(k as u32);
+                self.frontier
+                    .push(k as u32, k % self.grid.nx, k / self.grid.nx);
                 any = true;
             }
         }
