@@ -115,7 +115,7 @@ mod tests {
             let k = k as usize;
             f.push(k as u32, k % nx, k / nx);
         }
-        let dead = |k: u32| k % 7 == 0;
+        let dead = |k: u32| k.is_multiple_of(7);
         let mut found = 0;
         for _ in 0..200 {
             let (qi, qj) = (next(nx + 20), next(ny + 20));
@@ -123,7 +123,7 @@ mod tests {
             let score = |k: u32| {
                 let (i, j) = ((k as usize % nx) as f64, (k as usize / nx) as f64);
                 let d2 = (i - qi as f64).powi(2) + (j - qj as f64).powi(2);
-                (k % 3 != 0).then_some((d2 / 16.0).floor())
+                (!k.is_multiple_of(3)).then_some((d2 / 16.0).floor())
             };
             let want = nodes
                 .iter()
