@@ -529,8 +529,11 @@ impl<'a> Planner<'a> {
         // On squares, each nearest point once (nodes often share one), one root at the
         // end: the root of the least square is the least root.
         let mut best = f64::INFINITY;
+        // The latest pass first: it is the likeliest to be within R.
+        let mut near = near;
+        near.sort_unstable_by(|a, b| b.cmp(a));
         for (n, &i) in near.iter().enumerate() {
-            if near[..n].contains(&i) {
+            if n > 0 && near[n - 1] == i {
                 continue;
             }
             let i = i as usize;
@@ -668,6 +671,7 @@ impl<'a> Planner<'a> {
                 m
             };
             flags[j] = m;
+            // The least the runs seen so far can measure grows only while one is open.
             match (m, open) {
                 (true, None) => open = Some(j),
                 (false, Some(s)) => {
@@ -677,9 +681,10 @@ impl<'a> Planner<'a> {
                 }
                 _ => {}
             }
-            let least = lo + open.map_or(0.0, |s| end(j).0 - start(s).1);
-            if least > self.target + slack {
-                return false;
+            if let Some(s) = open {
+                if lo + end(j).0 - start(s).1 > self.target + slack {
+                    return false;
+                }
             }
         }
         if let Some(s) = open {
