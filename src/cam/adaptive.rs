@@ -55,8 +55,7 @@ use crate::geom::arcfit::{fit_path, ArcFitOptions};
 use crate::geom::region::{Contour, Region, Segment};
 use crate::geom::{Aabb2, DVec2, DVec3};
 use crate::toolpath::{ArcDir, Section};
-use planner::{Piece, Planner, Settings};
-use rayon::prelude::*;
+use planner::{Piece, Planned, Planner, Settings};
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -451,18 +450,9 @@ fn plan_face(
         ));
         return None;
     };
-    let planned = planner.plan();
+    let (planned, steps) = plan_and_fit(planner, arc_fit);
     report.uncut.extend(planned.uncut);
     let swept = planned.swept;
-    // The pieces are fitted apart (in order, whatever the thread count).
-    let steps: Vec<Step> = planned
-        .pieces
-        .into_par_iter()
-        .filter_map(|piece| match piece {
-            Piece::Helix { center, .. } => Some(Step::Helix { center }),
-            Piece::Path(pl) => fitted(&pl, arc_fit).map(Step::Cut),
-        })
-        .collect();
     let domain = domain
         .loops()
         .iter()
@@ -474,6 +464,30 @@ fn plan_face(
         steps,
         swept,
     })
+}
+
+/// Plans with `planner`, fitting each finished piece to lines and arcs on the thread
+/// pool while planning goes on; the steps come in the pieces' order, whatever the
+/// thread count.
+fn plan_and_fit(planner: Planner, arc_fit: f64) -> (Planned, Vec<Step>) {
+    let done = std::sync::Mutex::new(Vec::new());
+    let planned = rayon::scope(|s| {
+        planner.plan_with(|k, piece| {
+            let done = &done;
+            s.spawn(move |_| {
+                let step = match piece {
+                    Piece::Helix { center, .. } => Some(Step::Helix { center }),
+                    Piece::Path(pl) => fitted(&pl, arc_fit).map(Step::Cut),
+                };
+                done.lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push((k, step));
+            });
+        })
+    });
+    let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
+    done.sort_unstable_by_key(|&(k, _)| k);
+    (planned, done.into_iter().filter_map(|(_, s)| s).collect())
 }
 
 /// Which nodes of the grid lie in `domain` (scan lines over its flattened loops).

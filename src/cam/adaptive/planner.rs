@@ -244,6 +244,15 @@ fn end_piece(pieces: &mut Vec<Piece>, path: &mut Vec<DVec2>) {
     path.clear();
 }
 
+/// Hands the finished `pieces` on to `finished`, each with its place (`handed` counts
+/// those handed on before).
+fn hand_on(pieces: &mut Vec<Piece>, handed: &mut usize, finished: &mut impl FnMut(usize, Piece)) {
+    for piece in pieces.drain(..) {
+        finished(*handed, piece);
+        *handed += 1;
+    }
+}
+
 /// Distance from `p` to the box `b` (0 inside).
 fn box_distance(p: DVec2, b: Aabb2) -> f64 {
     p.distance(p.clamp(b.min, b.max))
@@ -273,10 +282,10 @@ pub enum Piece {
     Path(Vec<DVec2>),
 }
 
-/// The outcome of planning one face.
+/// The outcome of planning one face (its pieces are handed on as they are finished:
+/// [`Planner::plan_with`]).
 #[derive(Debug)]
 pub struct Planned {
-    pub pieces: Vec<Piece>,
     /// What could not be cut, said for the report.
     pub uncut: Vec<String>,
     /// Where the planned path's cutter swept.
@@ -1224,9 +1233,19 @@ impl<'a> Planner<'a> {
         }
     }
 
-    /// Plans the whole face.
-    pub fn plan(mut self) -> Planned {
+    /// Plans the whole face: what [`Planner::plan_with`] hands on, in order.
+    #[cfg(test)]
+    fn plan(self) -> (Planned, Vec<Piece>) {
+        let mut pieces = Vec::new();
+        let planned = self.plan_with(|_, piece| pieces.push(piece));
+        (planned, pieces)
+    }
+
+    /// Plans the whole face, handing each piece to `finished` (with its place among the
+    /// plan's pieces) as soon as it is finished, while planning goes on.
+    pub fn plan_with(mut self, mut finished: impl FnMut(usize, Piece)) -> Planned {
         let mut pieces: Vec<Piece> = Vec::new();
+        let mut handed = 0;
         let mut uncut: Vec<String> = Vec::new();
         let r = self.s.r;
         let g = self.grid;
@@ -1248,6 +1267,7 @@ impl<'a> Planner<'a> {
         let mut defer_walls = true;
         let mut walls_at = usize::MAX;
         loop {
+            hand_on(&mut pieces, &mut handed, &mut finished);
             if budget == 0 {
                 uncut.push("adaptive clearing stopped at its step budget; material is left".into());
                 break;
@@ -1342,6 +1362,7 @@ impl<'a> Planner<'a> {
             // Cut since the walls' pass: the walls again.
             self.finish_walls(&mut pieces);
         }
+        hand_on(&mut pieces, &mut handed, &mut finished);
         // What was given up and is still there, thicker than the tolerance.
         let left: Vec<usize> = (0..self.cut.len())
             .filter(|&k| {
@@ -1361,7 +1382,6 @@ impl<'a> Planner<'a> {
             ));
         }
         Planned {
-            pieces,
             uncut,
             swept: Swept {
                 grid: g,
@@ -1541,13 +1561,13 @@ mod tests {
             .offset(1.5);
         let stock = Aabb2::new(DVec2::splat(-3.0), DVec2::splat(17.0));
         let p = Planner::new(settings(40.0), &domain, stock).unwrap();
-        let planned = p.plan();
+        let (planned, pieces) = p.plan();
         assert!(planned.uncut.is_empty(), "{:?}", planned.uncut);
-        assert!(matches!(planned.pieces[0], Piece::Helix { .. }));
+        assert!(matches!(pieces[0], Piece::Helix { .. }));
         // Replay: every step measured against the material the steps before it left.
         let mut q = Planner::new(settings(40.0), &domain, stock).unwrap();
         let mut worst: f64 = 0.0;
-        for piece in &planned.pieces {
+        for piece in &pieces {
             match piece {
                 Piece::Helix { center, radius } => {
                     // The planner's own sampling of the bore.
