@@ -36,8 +36,8 @@
 //! the cusps its fillets leave), and the walls are finished by the wall runs of each
 //! face ([`planner`]). A region running past the stock is entered from its open sides,
 //! in air (no helix). Not yet: beside islands 9 mm apart the simulator reads up to 74.3°
-//! where the planner held 59°, and 62.9° past the open sides for 60°; planning the
-//! 200 × 150 bench pocket takes 2.09 s, just over the 2 s.
+//! where the planner held 59°, and 62.9° past the open sides for 60°. Planning the
+//! 200 × 150 bench pocket takes 1.93 s, within the 2 s.
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, parts no
 //! helix fits in, material that no step reaches within the limit, a floor below the

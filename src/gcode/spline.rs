@@ -13,6 +13,7 @@
 //!   3) of a NURBS with a clamped uniform knot vector, starting at the current point
 //!   (whose weight a `G5.2 P` without X Y sets).
 
+use crate::geom::region::segment_distance;
 use crate::toolpath::{fit_moves, Move};
 use glam::{DVec2, DVec3};
 
@@ -193,7 +194,7 @@ fn refine(
             .iter()
             .map(|f| curve(t0 + (t1 - t0) * f))
             .chain(std::iter::once(pm))
-            .all(|q| distance_to_segment(q, p0, p1) <= tolerance);
+            .all(|q| segment_distance(q, p0, p1) <= tolerance);
     if flat {
         if out.len() >= MAX_SAMPLES {
             return Err(SampleError::TooManyPoints);
@@ -204,18 +205,6 @@ fn refine(
         refine(curve, (t0, p0), (mid, pm), tolerance, depth + 1, out)?;
         refine(curve, (mid, pm), (t1, p1), tolerance, depth + 1, out)
     }
-}
-
-/// Distance of `q` from the segment `a`–`b`.
-pub fn distance_to_segment(q: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let ab = b - a;
-    let len2 = ab.length_squared();
-    let t = if len2 > 0.0 {
-        ((q - a).dot(ab) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    q.distance(a + ab * t)
 }
 
 /// A curve in the XY plane ready to be cut into canon.

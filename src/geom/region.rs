@@ -723,14 +723,21 @@ fn nesting(loops: &[Contour]) -> (Vec<usize>, Vec<Option<usize>>) {
 
 /// Distance from `p` to the line segment `a`–`b`.
 pub fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let d = b - a;
-    let l2 = d.length_squared();
+    segment_nearest(p, a, b).0.sqrt()
+}
+
+/// The squared distance from `p` to the line segment `a`–`b` (its root is
+/// [`segment_distance`], to the bit) and the parameter of the nearest point.
+#[inline]
+pub fn segment_nearest(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
+    let ab = b - a;
+    let l2 = ab.length_squared();
     let t = if l2 > 0.0 {
-        ((p - a).dot(d) / l2).clamp(0.0, 1.0)
+        ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
     } else {
         0.0
     };
-    (a + d * t - p).length()
+    (p.distance_squared(a + ab * t), t)
 }
 
 /// The sides of closed polylines filed on a grid of square cells, each under every cell

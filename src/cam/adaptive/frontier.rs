@@ -97,8 +97,8 @@ mod tests {
     use super::*;
 
     /// The search finds what a scan of every node finds, ties to the lowest node
-    /// included, and drops exactly the nodes `keep` turns away from the buckets it
-    /// visits: random nodes on a 100 × 70 grid scored by their distance to a query.
+    /// included, and keeps every node `keep` keeps: random nodes on a 100 × 70 grid
+    /// scored by their distance to a query.
     #[test]
     fn the_nearest_is_the_scans_nearest() {
         let (nx, ny) = (100usize, 70usize);
@@ -146,7 +146,7 @@ mod tests {
             found += usize::from(got.is_some());
         }
         assert_eq!(found, 200);
-        // The dead nodes are gone from every bucket the searches visited, the others kept.
+        // No live node was dropped from a bucket.
         let left: Vec<u32> = f.buckets.iter().flatten().copied().collect();
         assert!(
             left.iter().filter(|&&k| !dead(k)).count()

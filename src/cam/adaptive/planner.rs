@@ -51,7 +51,7 @@
 //! anything was cut after them.
 
 use super::frontier::Frontier;
-use crate::geom::region::Region;
+use crate::geom::region::{segment_distance, segment_nearest, Region};
 use crate::geom::{ceil_i, floor_i, Aabb2, DVec2};
 use std::cell::RefCell;
 use std::f64::consts::FRAC_PI_2;
@@ -214,25 +214,6 @@ fn axis_range(lo: f64, hi: f64, n: usize) -> (usize, usize) {
 #[inline]
 fn holds_material(cut: f32, reachable: bool, r: f64) -> bool {
     cut as f64 > r * (1.0 + LEFT_EPS) && reachable
-}
-
-/// Distance from `p` to the segment `a`–`b` and the parameter of the nearest point.
-fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
-    let (d2, t) = segment_distance_squared(p, a, b);
-    (d2.sqrt(), t)
-}
-
-/// [`segment_distance`] squared (its root is the distance, to the bit).
-#[inline]
-fn segment_distance_squared(p: DVec2, a: DVec2, b: DVec2) -> (f64, f64) {
-    let ab = b - a;
-    let l2 = ab.length_squared();
-    let t = if l2 > 0.0 {
-        ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p.distance_squared(a + ab * t), t)
 }
 
 /// Ends the piece being built: `path` is kept as a piece when it has a move, and left
@@ -433,7 +414,7 @@ impl<'a> Planner<'a> {
                 for j in j0..j1 {
                     for i in i0..i1 {
                         let q = j * g.nx + i;
-                        let (dist, _) = segment_distance(g.node(q), a, b);
+                        let dist = segment_distance(g.node(q), a, b);
                         if (dist as f32) < d[q] {
                             d[q] = dist as f32;
                         }
@@ -548,10 +529,10 @@ impl<'a> Planner<'a> {
             let i = i as usize;
             best = best.min(q.distance_squared(self.pts[i]));
             if self.joined[i] {
-                best = best.min(segment_distance_squared(q, self.pts[i - 1], self.pts[i]).0);
+                best = best.min(segment_nearest(q, self.pts[i - 1], self.pts[i]).0);
             }
             if self.joined.get(i + 1) == Some(&true) {
-                best = best.min(segment_distance_squared(q, self.pts[i], self.pts[i + 1]).0);
+                best = best.min(segment_nearest(q, self.pts[i], self.pts[i + 1]).0);
             }
             if best < surely_within {
                 return Some(false);
@@ -1535,7 +1516,7 @@ mod tests {
             let q = p.grid.node(k);
             let d = segs
                 .iter()
-                .map(|&(a, b)| segment_distance(q, a, b).0)
+                .map(|&(a, b)| segment_distance(q, a, b))
                 .fold(f64::INFINITY, f64::min);
             if d <= reach - 1e-6 {
                 assert!(
