@@ -93,6 +93,18 @@ impl Ring {
             units,
         }
     }
+    /// The direction the ring is turned to for a sample travelling along `dir`, and how
+    /// many of its points count: the front half, or for a plunge (no travel) the whole
+    /// ring, turned to X.
+    #[inline]
+    fn facing(&self, dir: DVec2) -> (DVec2, usize) {
+        if dir == DVec2::ZERO {
+            (DVec2::X, self.cells.len())
+        } else {
+            (dir, self.cells.len() / 2)
+        }
+    }
+
     fn degrees_per_point(&self) -> f64 {
         360.0 / self.units.len() as f64
     }
@@ -398,11 +410,7 @@ impl Meter {
         boxes.clear();
         if let (Geo::Line { .. }, true) = (geo, k0 < k1) {
             let (_, dir, _) = place(&geo, k0, n);
-            let (dir, all) = if dir == DVec2::ZERO {
-                (DVec2::X, ring.cells.len())
-            } else {
-                (dir, ring.cells.len() / 2)
-            };
+            let (dir, all) = ring.facing(dir);
             turned.extend(ring.cells[..all].iter().map(|&w| dir.rotate(w)));
             let bulge = DVec2::splat(ring.bulge);
             boxes.extend(turned.chunks(CHUNK).map(|c| {
@@ -421,11 +429,7 @@ impl Meter {
             if !tb.meets(g, m) {
                 continue;
             }
-            let (dir, all) = if dir == DVec2::ZERO {
-                (DVec2::X, ring.cells.len())
-            } else {
-                (dir, ring.cells.len() / 2)
-            };
+            let (dir, all) = ring.facing(dir);
             let spot = Spot {
                 g,
                 dir,
