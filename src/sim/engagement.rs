@@ -27,9 +27,12 @@
 //! 8 cells, an upper bound on the top (removal only lowers tops, so a bound stays true
 //! however stale; the blocks where a sweep met material are worked out again after it
 //! cuts), and a whole sweep, or a run of 8 ring points, whose box lies outside the tile
-//! or over blocks at or below its cutting edge is skipped. A line's samples share one
-//! direction, so its ring offsets are turned once. The points read are those of the
-//! definition (the same offsets, placed by the same arithmetic). Every sampled point lies
+//! or over blocks at or below its cutting edge is skipped; so is a run whose box swept
+//! along a whole line does. A line's samples share one direction, so its ring offsets are
+//! turned once; an arc's are turned a run at a time, for the runs that may meet material.
+//! Points are placed in fixed point (a sample's centre plus an offset, each rounded to
+//! 2⁻²⁴ cell), so a read is integer arithmetic, and the points read are exactly those of
+//! the definition (the same offsets, placed by the same arithmetic). Every sampled point lies
 //! in one tile, so a sample's engaged angle is a sum over tiles of integer point counts:
 //! the result does not depend on the thread count or tile order. A sample on a flat arc
 //! that circles inside the cutter (radius below R) leaves out the points its own earlier
@@ -39,11 +42,30 @@ use super::dexel::{ceil_i, floor_i, Grid, Tile};
 use super::sweep::{Geo, Sweep, ToolModel};
 use super::{MoveRef, Simulation};
 use crate::geom::{DVec2, DVec3};
+use glam::I64Vec2;
 use serde::Serialize;
 use std::f64::consts::TAU;
 
 /// Material thinner than this above the cutting edge (mm) does not count as engaged.
 pub const ENGAGED_EPS: f64 = 1e-3;
+
+/// Ring points are placed in fixed point, in units of 2⁻²⁴ cell: a point is its sample's
+/// centre plus its offset, each rounded to that grid ([`fixed`]), and lies in the cell its
+/// integer part names. Integer sums are exact, so the walk and its reference place every
+/// point alike, and a read is a shift and a compare per axis.
+const FIX_BITS: u32 = 24;
+
+/// `v` (cells) in the walk's fixed point, rounded to the nearest (ties to even). Adding
+/// 1.5 · 2⁵² rounds a double below 2⁵¹ in magnitude to an integer in its low mantissa
+/// bits, without the range checks of a cast; cell coordinates lie far below 2²⁷, where
+/// the scaled value stays under 2⁵¹ (beyond it the point lands in no tile's cell).
+#[inline(always)]
+fn fixed(v: DVec2) -> I64Vec2 {
+    const SCALE: f64 = (1u64 << FIX_BITS) as f64;
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let int = |x: f64| ((x * SCALE + MAGIC).to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
+    I64Vec2::new(int(v.x), int(v.y))
+}
 
 /// Width of the report's histogram bins (degrees).
 pub const BIN_DEG: f64 = 10.0;
@@ -103,6 +125,24 @@ impl Ring {
         } else {
             (dir, self.cells.len() / 2)
         }
+    }
+
+    /// The first `all` offsets turned to `dir`, in fixed point ([`fixed`]), into `turned`,
+    /// and the box of each run of [`CHUNK`] of them into `boxes`.
+    fn turn(
+        &self,
+        dir: DVec2,
+        all: usize,
+        turned: &mut Vec<I64Vec2>,
+        boxes: &mut Vec<(I64Vec2, I64Vec2)>,
+    ) {
+        turned.clear();
+        turned.extend(self.cells[..all].iter().map(|&w| fixed(dir.rotate(w))));
+        boxes.clear();
+        boxes.extend(turned.chunks(CHUNK).map(|run| {
+            run.iter()
+                .fold((run[0], run[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)))
+        }));
     }
 
     fn degrees_per_point(&self) -> f64 {
@@ -360,6 +400,7 @@ impl Meter {
             tops,
             turned,
             boxes,
+            live,
         } = scratch;
         let (lo, hi) = (self.first[si], self.first[si + 1]);
         if lo == hi {
@@ -405,38 +446,67 @@ impl Meter {
             Geo::Arc { a0, .. } if own => DVec2::from_angle(a0),
             _ => DVec2::ZERO,
         };
-        // A line's samples all turn the ring the same way: its offsets turned once.
-        turned.clear();
-        boxes.clear();
-        if let (Geo::Line { .. }, true) = (geo, k0 < k1) {
+        let above = |tip: DVec3| tip.z + ring.edge + ENGAGED_EPS;
+        let mut hit = |k: usize, tip: DVec3, (count, top_max): (u32, f64)| {
+            if count > 0 {
+                hits.push(Hit {
+                    sample: lo + k as u32,
+                    points: count,
+                    depth: (top_max - tip.z).min(ring.flute).max(0.0) as f32,
+                });
+            }
+        };
+        if let Geo::Line { a, b } = geo {
+            // A line's samples all turn the ring the same way: its offsets turned once.
+            if k0 >= k1 {
+                return;
+            }
             let (_, dir, _) = place(&geo, k0, n);
             let (dir, all) = ring.facing(dir);
-            turned.extend(ring.cells[..all].iter().map(|&w| dir.rotate(w)));
-            let bulge = DVec2::splat(ring.bulge);
-            boxes.extend(turned.chunks(CHUNK).map(|c| {
-                let (a, b) = (c[0], c[c.len() - 1]);
-                (a.min(b) - bulge, a.max(b) + bulge)
-            }));
+            ring.turn(dir, all, turned, boxes);
+            // A run whose box, swept from the first sample to the last, meets no block
+            // above the lowest edge is passed over for all of them.
+            let centre =
+                |k: usize| fixed((a.lerp(b, sample_t(k, n)).truncate() - grid.origin) / res);
+            let (ga, gb) = (centre(k0), centre(k1 - 1));
+            let slack = I64Vec2::splat(1 << (FIX_BITS / 2));
+            let (glo, ghi) = (ga.min(gb) - slack, ga.max(gb) + slack);
+            live.clear();
+            live.extend(
+                boxes
+                    .iter()
+                    .map(|&(lo, hi)| tops.any_above_at(tile, glo + lo, ghi + hi, lowest)),
+            );
+            if !live.contains(&true) {
+                return;
+            }
+            for k in k0..k1 {
+                let tip = a.lerp(b, sample_t(k, n));
+                let g = (tip.truncate() - grid.origin) / res;
+                if above(tip) >= self.z_max || !tb.meets(g, m) {
+                    continue;
+                }
+                let spot = Spot {
+                    g: fixed(g),
+                    above: above(tip),
+                };
+                hit(k, tip, spot.count_line(tile, tops, turned, boxes, live));
+            }
+            return;
         }
         for k in k0..k1 {
             let (tip, dir, u) = place(&geo, k, n);
-            let bottom = tip.z + ring.edge;
-            if bottom + ENGAGED_EPS >= self.z_max {
-                continue;
-            }
             let c = tip.truncate();
             let g = (c - grid.origin) / res;
-            if !tb.meets(g, m) {
+            if above(tip) >= self.z_max || !tb.meets(g, m) {
                 continue;
             }
             let (dir, all) = ring.facing(dir);
             let spot = Spot {
-                g,
-                dir,
-                all,
-                above: bottom + ENGAGED_EPS,
+                g: fixed(g),
+                above: above(tip),
             };
-            let (count, top_max) = match geo {
+            let counted = match geo {
                 Geo::Arc {
                     c: centre,
                     r,
@@ -446,36 +516,13 @@ impl Meter {
                 } if own => {
                     let run = turn * sample_t(k, n);
                     let arc = OwnArc::from_units(centre, r, a0, run, u0, u);
-                    spot.count_beside(ring, tile, &tb, tops, c, &arc)
+                    spot.count_turning(tile, tops, ring, dir, all, |j| {
+                        !arc.covers(c + ring.radius * dir.rotate(ring.units[j]), ring.radius)
+                    })
                 }
-                Geo::Line { .. } => spot.count(
-                    tile,
-                    &tb,
-                    tops,
-                    |j| g + turned[j],
-                    |c, _| (g + boxes[c / CHUNK].0, g + boxes[c / CHUNK].1),
-                ),
-                Geo::Arc { .. } => {
-                    let bulge = DVec2::splat(ring.bulge);
-                    spot.count(
-                        tile,
-                        &tb,
-                        tops,
-                        |j| spot.at(ring, j),
-                        |c, e| {
-                            let (fa, fb) = (spot.at(ring, c), spot.at(ring, e - 1));
-                            (fa.min(fb) - bulge, fa.max(fb) + bulge)
-                        },
-                    )
-                }
+                _ => spot.count_turning(tile, tops, ring, dir, all, |_| true),
             };
-            if count > 0 {
-                hits.push(Hit {
-                    sample: lo + k as u32,
-                    points: count,
-                    depth: (top_max - tip.z).min(ring.flute).max(0.0) as f32,
-                });
-            }
+            hit(k, tip, counted);
         }
     }
 
@@ -525,9 +572,11 @@ impl Meter {
 #[derive(Debug, Clone)]
 pub struct Scratch {
     tops: Tops,
-    turned: Vec<DVec2>,
-    /// Per run of [`CHUNK`] turned offsets, a box holding them (offsets from the centre).
-    boxes: Vec<(DVec2, DVec2)>,
+    turned: Vec<I64Vec2>,
+    /// Per run of [`CHUNK`] turned offsets, the box holding them.
+    boxes: Vec<(I64Vec2, I64Vec2)>,
+    /// Per run, whether it may meet material anywhere along the line being walked.
+    live: Vec<bool>,
 }
 
 impl Scratch {
@@ -537,6 +586,7 @@ impl Scratch {
             tops: Tops::new(tile),
             turned: Vec::new(),
             boxes: Vec::new(),
+            live: Vec::new(),
         }
     }
 
@@ -549,7 +599,8 @@ impl Scratch {
 /// Side of the blocks whose highest top [`Tops`] keeps (cells).
 const BLOCK: usize = 8;
 
-/// Ring points the walk reads at a time, after testing the blocks under their box.
+/// Ring points the walk reads at a time, after the bounds of the blocks under their box
+/// say material may be there.
 const CHUNK: usize = 8;
 
 /// For one tile, per block of [`BLOCK`] × [`BLOCK`] cells, an upper bound on the stock's
@@ -600,17 +651,13 @@ impl Tops {
         self.met.clear();
     }
 
-    /// Notes the blocks of the box [lo, hi] (cells) as met by the sweep being walked.
-    fn meet(&mut self, tile: &Tile, lo: DVec2, hi: DVec2) {
-        let (bx, by) = self.blocks(tile, lo, hi);
-        for y in by.0..by.1 {
-            for x in bx.0..bx.1 {
-                let b = y * self.bw + x;
-                if !self.pending[b] {
-                    self.pending[b] = true;
-                    self.met.push(b as u32);
-                }
-            }
+    /// Notes the block of the tile's cell (i, j) (local) as met by the sweep being walked.
+    #[inline(always)]
+    fn meet_cell(&mut self, i: usize, j: usize) {
+        let b = (j / BLOCK) * self.bw + i / BLOCK;
+        if !self.pending[b] {
+            self.pending[b] = true;
+            self.met.push(b as u32);
         }
     }
 
@@ -639,6 +686,29 @@ impl Tops {
         false
     }
 
+    /// [`Tops::any_above`] for the box [lo, hi] in fixed point ([`fixed`]).
+    #[inline(always)]
+    fn any_above_at(&mut self, tile: &Tile, lo: I64Vec2, hi: I64Vec2, above: f64) -> bool {
+        let cells = |lo: i64, hi: i64, first: usize, len: usize| {
+            let a = ((lo >> FIX_BITS) - first as i64).max(0);
+            let b = ((hi >> FIX_BITS) - first as i64).min(len as i64 - 1);
+            (a as usize / BLOCK, b as usize / BLOCK, a <= b)
+        };
+        let (x0, x1, in_x) = cells(lo.x, hi.x, tile.i0, tile.w);
+        let (y0, y1, in_y) = cells(lo.y, hi.y, tile.j0, tile.h);
+        if !(in_x && in_y) {
+            return false;
+        }
+        for y in y0..y1 + 1 {
+            for x in x0..x1 + 1 {
+                if f64::from(self.block(tile, x, y)) > above {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// The bound of block (x, y), worked out if it is stale.
     #[inline(always)]
     fn block(&mut self, tile: &Tile, x: usize, y: usize) -> f32 {
@@ -650,7 +720,9 @@ impl Tops {
         self.max[b]
     }
 
-    /// The highest top in block (x, y) of `tile` (−∞ when it holds no material).
+    /// The highest top in block (x, y) of `tile` (−∞ when it holds no material); out of
+    /// line, so that the walk's loops keep their registers.
+    #[inline(never)]
     fn highest(tile: &Tile, x: usize, y: usize) -> f32 {
         let (i0, j0) = (x * BLOCK, y * BLOCK);
         let (i1, j1) = ((i0 + BLOCK).min(tile.w), (j0 + BLOCK).min(tile.h));
@@ -708,11 +780,6 @@ impl TileBox {
         g.x + m >= self.x0 && g.x - m < self.x1 && g.y + m >= self.y0 && g.y - m < self.y1
     }
 
-    #[inline(always)]
-    fn contains(&self, f: DVec2) -> bool {
-        f.x >= self.x0 && f.x < self.x1 && f.y >= self.y0 && f.y < self.y1
-    }
-
     /// The samples k in [k0, k1) of `n` spread evenly from `ga` to `gb` (cells) whose
     /// centres may lie within `m` of the tile: the parameter interval where the segment
     /// is within `m` on both axes, widened by a sample at each end (so rounding in where
@@ -744,105 +811,93 @@ impl TileBox {
     }
 }
 
-/// One sample ready to walk: its centre in cells, the direction its ring is turned to,
-/// how many ring points count (the front half, or all for a plunge), and the height the
+/// One sample ready to walk: its centre (fixed point, [`fixed`]) and the height the
 /// material must be above to meet the cutting edge.
 struct Spot {
-    g: DVec2,
-    dir: DVec2,
-    all: usize,
+    g: I64Vec2,
     above: f64,
 }
 
 impl Spot {
-    /// Ring point `j` (cells from the grid's origin).
+    /// Reads one run of ring points (index and fixed-point offset from the centre) whose
+    /// box may meet material, adding the engaged ones (where `keep(j)`, asked of points on
+    /// material alone) to `acc` (count, highest top) and noting their blocks as met.
     #[inline(always)]
-    fn at(&self, ring: &Ring, j: usize) -> DVec2 {
-        self.g + self.dir.rotate(ring.cells[j])
-    }
-
-    /// Top of the material under ring point `f`, if the point lies in the tile (known
-    /// when `inside`).
-    #[inline(always)]
-    fn top(tile: &Tile, tb: &TileBox, inside: bool, f: DVec2) -> f64 {
-        if !inside && !tb.contains(f) {
-            return f64::NEG_INFINITY;
-        }
-        // f ≥ 0 here, where truncating to i64 is the cell's index (and cheaper than to
-        // usize).
-        let (ci, cj) = (f.x as i64 as usize, f.y as i64 as usize);
-        let cell = (cj - tile.j0) * tile.w + (ci - tile.i0);
-        tile.top(cell).map_or(f64::NEG_INFINITY, f64::from)
-    }
-
-    /// The engaged points and the highest top among them, read [`CHUNK`] points at a
-    /// time (point `j` at `at(j)`, a box holding points [c, e) from `chunk(c, e)`): a
-    /// chunk whose box lies outside the tile, or over blocks with nothing above
-    /// the edge, is passed over. The blocks of chunks with engaged points are noted as
-    /// met.
-    #[inline(always)]
-    fn count(
+    fn read_run(
         &self,
         tile: &Tile,
-        tb: &TileBox,
         tops: &mut Tops,
-        at: impl Fn(usize) -> DVec2,
-        chunk: impl Fn(usize, usize) -> (DVec2, DVec2),
-    ) -> (u32, f64) {
-        let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
-        let mut c = 0;
-        while c < self.all {
-            let (start, e) = (c, (c + CHUNK).min(self.all));
-            c = e;
-            let (lo, hi) = chunk(start, e);
-            if !tops.any_above(tile, lo, hi, self.above) {
+        acc: &mut (u32, f64),
+        points: impl Iterator<Item = (usize, I64Vec2)>,
+        keep: &impl Fn(usize) -> bool,
+    ) {
+        let (i0, j0) = (tile.i0 as i64, tile.j0 as i64);
+        for (j, t) in points {
+            let f = self.g + t;
+            // The cell's place in the tile; one unsigned compare per axis.
+            let (ci, cj) = ((f.x >> FIX_BITS) - i0, (f.y >> FIX_BITS) - j0);
+            if ci as u64 >= tile.w as u64 || cj as u64 >= tile.h as u64 {
                 continue;
             }
-            let inside = tb.contains(lo) && tb.contains(hi);
-            let before = count;
-            for j in start..e {
-                let top = Spot::top(tile, tb, inside, at(j));
-                // Without branches on the material: an engaged arc starts and ends anywhere.
-                let hit = top > self.above;
-                count += u32::from(hit);
-                top_max = top_max.max(if hit { top } else { f64::NEG_INFINITY });
-            }
-            if count > before {
-                tops.meet(tile, lo, hi);
+            let (ci, cj) = (ci as usize, cj as usize);
+            let top = f64::from(tile.top_or_below(cj * tile.w + ci));
+            if top > self.above && keep(j) {
+                acc.0 += 1;
+                acc.1 = acc.1.max(top);
+                tops.meet_cell(ci, cj);
             }
         }
-        (count, top_max)
     }
 
-    /// [`Spot::count`] point by point, leaving out the points the sample's own earlier
-    /// arc (centre at `c`, mm) has already cut.
-    fn count_beside(
+    /// The engaged points and the highest top among them for a line's ring, turned once
+    /// ([`Ring::turn`]): a run of [`CHUNK`] whose box lies outside the tile or over blocks
+    /// with nothing above the edge is passed over; each other point is one read.
+    #[inline(always)]
+    fn count_line(
         &self,
+        tile: &Tile,
+        tops: &mut Tops,
+        turned: &[I64Vec2],
+        boxes: &[(I64Vec2, I64Vec2)],
+        live: &[bool],
+    ) -> (u32, f64) {
+        let mut acc = (0u32, f64::NEG_INFINITY);
+        for ((run, &(lo, hi)), _) in turned.chunks(CHUNK).zip(boxes).zip(live).filter(|r| *r.1) {
+            if tops.any_above_at(tile, self.g + lo, self.g + hi, self.above) {
+                let points = run.iter().map(|&t| (0, t));
+                self.read_run(tile, tops, &mut acc, points, &|_| true);
+            }
+        }
+        acc
+    }
+
+    /// [`Spot::count_line`] for a sample that turns the ring its own way (to `dir`, the
+    /// first `all` points): a run's points are turned only if the box of its first and
+    /// last, widened by the bulge between, may meet material.
+    #[inline(always)]
+    fn count_turning(
+        &self,
+        tile: &Tile,
+        tops: &mut Tops,
         ring: &Ring,
-        tile: &Tile,
-        tb: &TileBox,
-        tops: &mut Tops,
-        c: DVec2,
-        arc: &OwnArc,
+        dir: DVec2,
+        all: usize,
+        keep: impl Fn(usize) -> bool,
     ) -> (u32, f64) {
-        let (mut count, mut top_max) = (0u32, f64::NEG_INFINITY);
-        for j in 0..self.all {
-            let f = self.at(ring, j);
-            let top = Spot::top(tile, tb, false, f);
-            if top <= self.above {
-                continue;
+        let mut acc = (0u32, f64::NEG_INFINITY);
+        let bulge = DVec2::splat(ring.bulge);
+        for (r, run) in ring.cells[..all].chunks(CHUNK).enumerate() {
+            let (a, b) = (dir.rotate(run[0]), dir.rotate(run[run.len() - 1]));
+            let (lo, hi) = (fixed(a.min(b) - bulge), fixed(a.max(b) + bulge));
+            if tops.any_above_at(tile, self.g + lo, self.g + hi, self.above) {
+                let points = run
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &w)| (r * CHUNK + i, fixed(dir.rotate(w))));
+                self.read_run(tile, tops, &mut acc, points, &keep);
             }
-            if arc.covers(
-                c + ring.radius * self.dir.rotate(ring.units[j]),
-                ring.radius,
-            ) {
-                continue;
-            }
-            count += 1;
-            top_max = top_max.max(top);
-            tops.meet(tile, f, f);
         }
-        (count, top_max)
+        acc
     }
 }
 
@@ -959,17 +1014,15 @@ mod tests {
             } else {
                 (p.dir, ring.cells.len() / 2)
             };
-            let g = (c - grid.origin) / grid.resolution;
+            let g = fixed((c - grid.origin) / grid.resolution);
             let (mut count, mut top_max) = (0, f64::NEG_INFINITY);
             for j in 0..all {
-                let f = g + dir.rotate(ring.cells[j]);
-                if f.x < 0.0 || f.y < 0.0 {
-                    continue;
-                }
-                let (ci, cj) = (f.x as usize, f.y as usize);
-                let inside = (tile.i0..tile.i0 + tile.w).contains(&ci)
-                    && (tile.j0..tile.j0 + tile.h).contains(&cj);
-                let Some(top) = inside.then(|| tile.top(tile.local(ci, cj))).flatten() else {
+                let f = g + fixed(dir.rotate(ring.cells[j]));
+                let (ci, cj) = (f.x >> FIX_BITS, f.y >> FIX_BITS);
+                let inside = (tile.i0 as i64..(tile.i0 + tile.w) as i64).contains(&ci)
+                    && (tile.j0 as i64..(tile.j0 + tile.h) as i64).contains(&cj);
+                let cell = || tile.top(tile.local(ci as usize, cj as usize));
+                let Some(top) = inside.then(cell).flatten() else {
                     continue;
                 };
                 let top = top as f64;
