@@ -23,8 +23,8 @@
 //! of samples worked out from the tile's box; for an arc, a box test per sample) and reads
 //! the top of the cell under each point in the tile; [`super::sweep::apply`] then cuts,
 //! unaware of the meter. Most points behind an adaptive path land on stock already cut,
-//! and cheap bounds pass over them unread: a per-tile [`Scratch`] keeps, per block of 8 ×
-//! 8 cells, an upper bound on the top (removal only lowers tops, so a bound stays true
+//! and cheap bounds pass over them unread: a per-tile [`Scratch`] keeps, per block of 4 ×
+//! 4 cells, an upper bound on the top (removal only lowers tops, so a bound stays true
 //! however stale; the blocks where a sweep met material are worked out again after it
 //! cuts), and a whole sweep, or a run of 8 ring points, whose box lies outside the tile
 //! or over blocks at or below its cutting edge is skipped; so is a run whose box swept
@@ -597,7 +597,7 @@ impl Scratch {
 }
 
 /// Side of the blocks whose highest top [`Tops`] keeps (cells).
-const BLOCK: usize = 8;
+const BLOCK: usize = 4;
 
 /// Ring points the walk reads at a time, after the bounds of the blocks under their box
 /// say material may be there.
@@ -1196,7 +1196,7 @@ mod tests {
 
     /// The blocks' bounds stay at or above every top in their block while sweeps cut the
     /// stock (stale ones included), and many are brought down below the stock's top by
-    /// the blocks a sweep met: a flat cutter on tiles of 64 cells (8 × 8 blocks of 8),
+    /// the blocks a sweep met: a flat cutter on tiles of 64 cells (16 × 16 blocks of 4),
     /// sweep after sweep.
     #[test]
     fn block_bounds_stay_at_or_above_every_top_and_follow_the_cut() {
