@@ -14,52 +14,9 @@ use swarf::geom::{bvh::Bvh, validate, DVec3, Mesh};
 #[path = "support/counting_alloc.rs"]
 mod counting_alloc;
 use counting_alloc::{CURRENT, PEAK};
-
-/// Cells per side of the height field.
-const GRID: usize = 1000;
-
-/// The closed height-field solid as a triangle soup, corners rounded to `f32` as an STL
-/// holds them: the top on a regular 0.1 mm grid, four walls down to z = 0 and a bottom fan
-/// from the centre, all facing out.
-fn grid_solid(n: usize) -> Vec<[DVec3; 3]> {
-    let h = 0.1;
-    let round = |p: DVec3| p.as_vec3().as_dvec3();
-    let top = |i: usize, j: usize| {
-        let (x, y) = (i as f64 * h, j as f64 * h);
-        round(DVec3::new(
-            x,
-            y,
-            10.0 + 5.0 * (x * 0.07).sin() * (y * 0.05).cos() + 0.3 * (x * 1.3 + y * 0.7).sin(),
-        ))
-    };
-    let mut soup = Vec::with_capacity(2 * n * n + 12 * n);
-    for j in 0..n {
-        for i in 0..n {
-            let (a, b, c, d) = (top(i, j), top(i + 1, j), top(i + 1, j + 1), top(i, j + 1));
-            soup.push([a, b, c]);
-            soup.push([a, c, d]);
-        }
-    }
-    // The boundary counter-clockwise seen from above.
-    let ring: Vec<(usize, usize)> = (0..n)
-        .map(|i| (i, 0))
-        .chain((0..n).map(|j| (n, j)))
-        .chain((1..=n).rev().map(|i| (i, n)))
-        .chain((1..=n).rev().map(|j| (0, j)))
-        .collect();
-    let floor = |p: DVec3| DVec3::new(p.x, p.y, 0.0);
-    let centre = round(DVec3::new(n as f64 * h / 2.0, n as f64 * h / 2.0, 0.0));
-    for k in 0..ring.len() {
-        let (t0, t1) = (top(ring[k].0, ring[k].1), {
-            let (i, j) = ring[(k + 1) % ring.len()];
-            top(i, j)
-        });
-        soup.push([floor(t0), floor(t1), t1]);
-        soup.push([floor(t0), t1, t0]);
-        soup.push([centre, floor(t1), floor(t0)]);
-    }
-    soup
-}
+#[path = "support/grid_stl.rs"]
+mod grid_stl;
+use grid_stl::{grid_solid, stl_path, write_stl, GRID};
 
 /// A fixed-seed generator of numbers in [0, 1).
 fn random(seed: u64) -> impl FnMut() -> f64 {
@@ -90,27 +47,6 @@ fn soup_of(m: &Mesh) -> Vec<[DVec3; 3]> {
 fn sphere_soup() -> Vec<[DVec3; 3]> {
     // 1416 around, 708 rings: 2,001,408 triangles.
     soup_of(&swarf::geom::mesh::sphere_mesh(DVec3::ZERO, 50.0, 1416))
-}
-
-fn stl_path() -> std::path::PathBuf {
-    std::env::temp_dir().join("swarf-bench-grid-2m.stl")
-}
-
-fn write_stl(soup: &[[DVec3; 3]], path: &std::path::Path) -> usize {
-    let mut bytes = Vec::with_capacity(84 + 50 * soup.len());
-    bytes.extend_from_slice(&[b' '; 80]);
-    bytes.extend_from_slice(&(soup.len() as u32).to_le_bytes());
-    for t in soup {
-        bytes.extend_from_slice(&[0; 12]);
-        for p in t {
-            for a in 0..3 {
-                bytes.extend_from_slice(&(p[a] as f32).to_le_bytes());
-            }
-        }
-        bytes.extend_from_slice(&[0; 2]);
-    }
-    std::fs::write(path, &bytes).unwrap();
-    bytes.len()
 }
 
 fn main() {
