@@ -434,7 +434,7 @@ fn order_by_class_then_key(values: Vec<AtomicU64>, classes: Vec<u8>) -> Vec<u32>
         std::mem::swap(&mut a, &mut b);
     }
     drop(classes);
-    let mut order = Vec::with_capacity(a.len());
+    let mut order = super::bulk::with_capacity(a.len());
     let mut start = 0;
     for total in totals {
         let range = start..start + total;
@@ -504,6 +504,7 @@ fn sort_keys(
     let span = DVec2::new((all[2] - all[0]).max(1e-300), (all[3] - all[1]).max(1e-300));
     let scale = 65535.0;
     let limit = large_limit(n);
+    let (mut keyed, mut classes) = (super::bulk::with_capacity(n), super::bulk::with_capacity(n));
     (0..n)
         .into_par_iter()
         .map(|i| {
@@ -532,7 +533,8 @@ fn sort_keys(
             let code = (spread(qx) | (spread(qy) << 1)) as u64;
             (AtomicU64::new(code << 32 | i as u64), class)
         })
-        .unzip()
+        .unzip_into_vecs(&mut keyed, &mut classes);
+    (keyed, classes)
 }
 
 impl Bvh {
@@ -554,10 +556,8 @@ impl Bvh {
             (keyed, classes) = sort_keys(mesh, triangle_xy_box(mesh), None);
         }
         let order = order_by_class_then_key(keyed, classes);
-        let mut nodes: Vec<Node> = (0..node_count(n))
-            .into_par_iter()
-            .map(|_| Node::default())
-            .collect();
+        let mut nodes: Vec<Node> =
+            super::bulk::collect((0..node_count(n)).into_par_iter().map(|_| Node::default()));
         build_range(mesh, &SubtreeSizes::new(n), 0, &order, 0, &mut nodes, 0);
         Bvh { nodes, order }
     }

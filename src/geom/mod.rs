@@ -5,6 +5,7 @@
 
 pub mod aabb;
 pub mod arcfit;
+pub mod bulk;
 pub mod bvh;
 pub mod drawing;
 pub mod extrude;

@@ -18,9 +18,10 @@ fn load(a: &AtomicU64) -> u64 {
     a.load(Ordering::Relaxed)
 }
 
-/// `n` zeros, written in parallel.
+/// `n` zeros, written in parallel (into memory advised for huge pages: see
+/// [`super::bulk`]).
 pub fn zeros(n: usize) -> Vec<AtomicU64> {
-    (0..n).into_par_iter().map(|_| AtomicU64::new(0)).collect()
+    super::bulk::collect((0..n).into_par_iter().map(|_| AtomicU64::new(0)))
 }
 
 /// Copies `src` into `dst` (as long), in parallel.

@@ -93,8 +93,12 @@ pub fn read_binary(
     let n = declared as usize;
     let mut welder = ParallelWelder::new(weld_tolerance, n);
     // Two buffers: the next batch is read while the current one is welded.
-    let mut current = vec![0u8; n.min(BATCH) * RECORD];
-    let mut next = current.clone();
+    let buffer = || {
+        let mut b = super::bulk::with_capacity(n.min(BATCH) * RECORD);
+        b.resize(n.min(BATCH) * RECORD, 0u8);
+        b
+    };
+    let (mut current, mut next) = (buffer(), buffer());
     let mut count = n.min(BATCH);
     reader
         .read_exact(&mut current[..count * RECORD])

@@ -196,6 +196,7 @@ impl Grid {
         if self.nodes.len() < need {
             let grown = need.max(self.nodes.len() + self.nodes.len() / 2);
             self.nodes.reserve_exact(grown - self.nodes.len());
+            super::bulk::advise_spare(&mut self.nodes);
             // Filled in parallel: the pool is the weld's largest array.
             let more = grown - self.nodes.len();
             self.nodes
@@ -210,10 +211,8 @@ impl Grid {
 
     fn rehash(&mut self, len: usize) {
         let old = std::mem::take(&mut self.slots);
-        self.slots = (0..len)
-            .into_par_iter()
-            .map(|_| AtomicU64::new(EMPTY_SLOT))
-            .collect();
+        self.slots =
+            super::bulk::collect((0..len).into_par_iter().map(|_| AtomicU64::new(EMPTY_SLOT)));
         let mask = len - 1;
         for s in old.into_iter().map(AtomicU64::into_inner) {
             if s == EMPTY_SLOT {
@@ -537,7 +536,7 @@ impl ParallelWelder {
         ParallelWelder {
             grid,
             pending: Vec::new(),
-            triangles: Vec::with_capacity(triangles.min(MAX_TRIANGLES)),
+            triangles: super::bulk::with_capacity(triangles.min(MAX_TRIANGLES)),
             recent: RecentCaches::default(),
         }
     }
@@ -634,24 +633,22 @@ impl ParallelWelder {
         // `NONE`, above every corner, end up last and are cut off.
         let issued = grid.issued.load(Ordering::Relaxed) as u32;
         let occupancy = Occupancy::new(&grid, issued as usize);
-        let mut order: Vec<u64> = (0..issued)
-            .into_par_iter()
-            .map(|n| {
-                let first = grid.nodes[n as usize].first.load(Ordering::Relaxed);
-                if let (true, Some(o)) = (first != NONE, &occupancy) {
-                    o.note(&grid, n);
-                }
-                ((first as u64) << 32) | n as u64
-            })
-            .collect();
+        let mut order: Vec<u64> = super::bulk::collect((0..issued).into_par_iter().map(|n| {
+            let first = grid.nodes[n as usize].first.load(Ordering::Relaxed);
+            if let (true, Some(o)) = (first != NONE, &occupancy) {
+                o.note(&grid, n);
+            }
+            ((first as u64) << 32) | n as u64
+        }));
         order.par_sort_unstable();
         order.truncate(order.partition_point(|&o| (o >> 32) as u32 != NONE));
         let node_of = |r: usize| order[r] as u32;
         // Node → rank, and later node → vertex.
-        let map: Vec<AtomicU32> = (0..grid.nodes.len())
-            .into_par_iter()
-            .map(|_| AtomicU32::new(NONE))
-            .collect();
+        let map: Vec<AtomicU32> = super::bulk::collect(
+            (0..grid.nodes.len())
+                .into_par_iter()
+                .map(|_| AtomicU32::new(NONE)),
+        );
         order
             .par_iter()
             .enumerate()
@@ -679,7 +676,7 @@ impl ParallelWelder {
         let point_of = |r: usize| grid.nodes[node_of(r) as usize].point();
         let vertices: Vec<DVec3> = match joins {
             Some(mut joins) if crowded.iter().any(|&r| joins[r] != r as u32) => {
-                let mut vertices = Vec::new();
+                let mut vertices = super::bulk::with_capacity(order.len());
                 vertices.par_extend(
                     (0..order.len())
                         .into_par_iter()
@@ -695,7 +692,7 @@ impl ParallelWelder {
             }
             // Nothing joined (the common case: a mesh without near-duplicate points): the
             // ranks are the vertex numbers, and `map` already takes nodes to them.
-            _ => (0..order.len()).into_par_iter().map(point_of).collect(),
+            _ => super::bulk::collect((0..order.len()).into_par_iter().map(point_of)),
         };
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
