@@ -16,6 +16,7 @@
 
 use super::{radix, DVec2, DVec3, Mesh};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Most triangles in a leaf.
@@ -318,24 +319,24 @@ fn tri_box(c: [DVec3; 3]) -> TriBox {
 
 /// Builds the subtree over `order[..]` (whose global offset is `offset`) into `nodes`
 /// (exactly `node_count(order.len())` long, the subtree root at `nodes[0]`, whose global
-/// index is `base`). Returns the subtree's root; a leaf's box comes from its corners, an
-/// inner node's from its children's ([`Node::parent`]).
+/// index is `base`), writing every one of them. Returns the subtree's root; a leaf's box
+/// comes from its corners, an inner node's from its children's ([`Node::parent`]).
 fn build_range(
     mesh: &Mesh,
     sizes: &SubtreeSizes,
     depth: usize,
     order: &[u32],
     offset: usize,
-    nodes: &mut [Node],
+    nodes: &mut [MaybeUninit<Node>],
     base: usize,
 ) -> Node {
     let n = order.len();
+    debug_assert_eq!(nodes.len(), sizes.nodes(depth, n));
     if n <= LEAF_SIZE {
         let b = order.iter().fold(TriBox::EMPTY, |acc, &t| {
             acc.union(&tri_box(mesh.corners(t as usize)))
         });
-        nodes[0] = b.node(offset as u32, n as u32);
-        return nodes[0];
+        return *nodes[0].write(b.node(offset as u32, n as u32));
     }
     let half = n / 2;
     let left_count = sizes.nodes(depth + 1, half);
@@ -343,9 +344,10 @@ fn build_range(
     let (left_nodes, right_nodes) = rest.split_at_mut(left_count);
     let (lo, hi) = order.split_at(half);
     let right_index = base + 1 + left_count;
-    let left =
-        |nodes: &mut [Node]| build_range(mesh, sizes, depth + 1, lo, offset, nodes, base + 1);
-    let right = |nodes: &mut [Node]| {
+    let left = |nodes: &mut [MaybeUninit<Node>]| {
+        build_range(mesh, sizes, depth + 1, lo, offset, nodes, base + 1)
+    };
+    let right = |nodes: &mut [MaybeUninit<Node>]| {
         build_range(
             mesh,
             sizes,
@@ -361,8 +363,7 @@ fn build_range(
     } else {
         (left(left_nodes), right(right_nodes))
     };
-    root[0] = Node::parent(&l, &r, right_index as u32);
-    root[0]
+    *root[0].write(Node::parent(&l, &r, right_index as u32))
 }
 
 /// Classes of triangle size: 0 for the triangles that fit the mesh's leaves, then one class
@@ -556,9 +557,28 @@ impl Bvh {
             (keyed, classes) = sort_keys(mesh, triangle_xy_box(mesh), None);
         }
         let order = order_by_class_then_key(keyed, classes);
-        let mut nodes: Vec<Node> =
-            super::bulk::collect((0..node_count(n)).into_par_iter().map(|_| Node::default()));
-        build_range(mesh, &SubtreeSizes::new(n), 0, &order, 0, &mut nodes, 0);
+        // Built straight into the allocation: the 32 bytes a node of fresh memory would
+        // cost to fill first are written once, by the build.
+        let count = node_count(n);
+        let mut nodes: Vec<Node> = super::bulk::with_capacity(count);
+        let sizes = SubtreeSizes::new(n);
+        build_range(
+            mesh,
+            &sizes,
+            0,
+            &order,
+            0,
+            &mut nodes.spare_capacity_mut()[..count],
+            0,
+        );
+        // SAFETY: `build_range` wrote all `count` nodes. Each call writes its root at index
+        // 0 of its slice and gives the rest to its two subtrees, the left exactly its node
+        // count (`sizes`) and the right the remainder, which is exactly the right subtree's
+        // count because the slice was its own subtree's count (`node_count(n)` at the
+        // top, `sizes` below: they agree, as `node_count_by_levels_is_the_recursive_count`
+        // checks); a leaf's slice is its one node. The `debug_assert` at its entry checks
+        // every slice length in debug builds.
+        unsafe { nodes.set_len(count) };
         Bvh { nodes, order }
     }
 
