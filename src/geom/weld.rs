@@ -53,13 +53,30 @@ fn mix(mut x: u64) -> u64 {
     x ^ (x >> 33)
 }
 
-/// The hash of a cell key: the coordinates weighted by distinct odd constants (so no
-/// pattern of a regular grid cancels out), then mixed once.
+/// The odd constants that weight a cell key's coordinates (distinct, so no pattern of a
+/// regular grid cancels out).
+const WEIGHTS: [u64; 3] = [
+    0x9e37_79b9_7f4a_7c15,
+    0xc2b2_ae3d_27d4_eb4f,
+    0x1656_67b1_9e37_79f9,
+];
+
+/// Coordinate `k` of axis `a` of a cell key, weighted.
+#[inline]
+fn weighted(a: usize, k: i64) -> u64 {
+    (k as u64).wrapping_mul(WEIGHTS[a])
+}
+
+/// The weighted coordinates of a cell key, xored: what [`cell_hash`] mixes.
+#[inline]
+fn cell_word(k: [i64; 3]) -> u64 {
+    weighted(0, k[0]) ^ weighted(1, k[1]) ^ weighted(2, k[2])
+}
+
+/// The hash of a cell key: its [`cell_word`], mixed once.
 #[inline]
 fn cell_hash(k: [i64; 3]) -> u64 {
-    mix((k[0] as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        ^ (k[1] as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
-        ^ (k[2] as u64).wrapping_mul(0x1656_67b1_9e37_79f9))
+    mix(cell_word(k))
 }
 
 /// The cell geometry for one tolerance.
@@ -99,8 +116,9 @@ impl Cells {
     }
 
     /// Calls `f` with every cell other than `key` (the cell of `p`) that may hold a point
-    /// within tolerance of `p`.
-    fn for_each_neighbour(&self, p: DVec3, key: [i64; 3], mut f: impl FnMut([i64; 3])) {
+    /// within tolerance of `p`, and the cell's [`cell_word`] (made from coordinates
+    /// weighted once for all the cells).
+    fn for_each_neighbour(&self, p: DVec3, key: [i64; 3], mut f: impl FnMut([i64; 3], u64)) {
         if self.tolerance <= 0.0 {
             return;
         }
@@ -120,18 +138,25 @@ impl Cells {
                 axes |= 1 << a;
             }
         }
+        if axes == 0 {
+            return;
+        }
+        // Keys of huge coordinates saturate at the i64 range; stepping past it wraps to a
+        // cell no finite point of the mesh is in.
+        let stepped: [i64; 3] = std::array::from_fn(|a| key[a].wrapping_add(step[a]));
+        let here: [u64; 3] = std::array::from_fn(|a| weighted(a, key[a]));
+        let there: [u64; 3] = std::array::from_fn(|a| weighted(a, stepped[a]));
         // Every non-empty subset of those axes: a face, edge or corner neighbour.
         let mut mask = axes;
         while mask != 0 {
             let mut k = key;
+            let mut word = 0;
             for a in 0..3 {
-                if mask & (1 << a) != 0 {
-                    // Keys of huge coordinates saturate at the i64 range; stepping past it
-                    // wraps to a cell no finite point of the mesh is in.
-                    k[a] = k[a].wrapping_add(step[a]);
-                }
+                let moved = mask & (1 << a) != 0;
+                k[a] = if moved { stepped[a] } else { key[a] };
+                word ^= if moved { there[a] } else { here[a] };
             }
-            f(k);
+            f(k, word);
             mask = (mask - 1) & axes;
         }
     }
@@ -279,15 +304,15 @@ impl Grid {
     /// Calls `f` with every node within tolerance of `p`.
     fn for_each_near(&self, p: DVec3, mut f: impl FnMut(u32)) {
         let key = self.cells.key(p);
-        let mut visit = |k: [i64; 3]| {
-            let (_, s) = self.find(k, cell_hash(k));
+        let mut visit = |k: [i64; 3], word: u64| {
+            let (_, s) = self.find(k, mix(word));
             for n in self.chain(s) {
                 if self.cells.near(self.nodes[n as usize].point(), p) {
                     f(n);
                 }
             }
         };
-        visit(key);
+        visit(key, cell_word(key));
         self.cells.for_each_neighbour(p, key, visit);
     }
 
@@ -816,7 +841,7 @@ fn number_vertices(joins: &mut [u32], crowded: &[usize]) {
 /// What [`crowded_ranks`] needs to know of the cells, noted node by node in the pass that
 /// ranks the distinct points (so the nodes are read once for both): the nodes that share
 /// their cell with another (a node or the one before it in its cell's chain has a
-/// successor), and a filter of occupied cells, a bit per cell hash, 16 bits a point.
+/// successor), and a filter of occupied cells, a bit per cell word, 16 bits a point.
 struct Occupancy {
     shares_cell: Vec<AtomicBool>,
     filter: Vec<AtomicU64>,
@@ -853,19 +878,22 @@ impl Occupancy {
             self.shares_cell[n as usize].store(true, Ordering::Relaxed);
             self.shares_cell[next as usize].store(true, Ordering::Relaxed);
         }
-        let b = self.bit(cell_hash(grid.cells.key(node.point())));
+        let b = self.bit(cell_word(grid.cells.key(node.point())));
         self.filter[b / 64].fetch_or(1 << (b % 64), Ordering::Relaxed);
     }
 
+    /// The filter's bit for a cell of [`cell_word`] `word`: its top bits (a multiplicative
+    /// hash, which spreads the cells of a regular grid well enough for a filter, and costs
+    /// no mixing for the several neighbours a point looks at).
     #[inline]
-    fn bit(&self, h: u64) -> usize {
-        (h >> 32) as usize & (self.bits - 1)
+    fn bit(&self, word: u64) -> usize {
+        (word >> (64 - self.bits.trailing_zeros())) as usize
     }
 
-    /// False when no noted node lies in the cell of hash `h`.
+    /// False when no noted node lies in the cell of [`cell_word`] `word`.
     #[inline]
-    fn may_hold(&self, h: u64) -> bool {
-        let b = self.bit(h);
+    fn may_hold(&self, word: u64) -> bool {
+        let b = self.bit(word);
         self.filter[b / 64].load(Ordering::Relaxed) & (1 << (b % 64)) != 0
     }
 }
@@ -889,13 +917,13 @@ fn crowded_ranks(grid: &Grid, order: &[u64], occupancy: Option<&Occupancy>) -> V
                 grid.for_each_near(p, |m| other |= m != n);
                 return other;
             }
-            grid.cells.for_each_neighbour(p, grid.cells.key(p), |k| {
-                let h = cell_hash(k);
-                if !other && occupancy.may_hold(h) {
-                    let (_, s) = grid.find(k, h);
-                    other = grid.chain(s).any(|m| grid.cells.near(point(m), p));
-                }
-            });
+            grid.cells
+                .for_each_neighbour(p, grid.cells.key(p), |k, word| {
+                    if !other && occupancy.may_hold(word) {
+                        let (_, s) = grid.find(k, mix(word));
+                        other = grid.chain(s).any(|m| grid.cells.near(point(m), p));
+                    }
+                });
             other
         })
         .collect()
