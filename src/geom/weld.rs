@@ -53,13 +53,30 @@ fn mix(mut x: u64) -> u64 {
     x ^ (x >> 33)
 }
 
-/// The hash of a cell key: the coordinates weighted by distinct odd constants (so no
-/// pattern of a regular grid cancels out), then mixed once.
+/// The odd constants that weight a cell key's coordinates (distinct, so no pattern of a
+/// regular grid cancels out).
+const WEIGHTS: [u64; 3] = [
+    0x9e37_79b9_7f4a_7c15,
+    0xc2b2_ae3d_27d4_eb4f,
+    0x1656_67b1_9e37_79f9,
+];
+
+/// Coordinate `k` of axis `a` of a cell key, weighted.
+#[inline]
+fn weighted(a: usize, k: i64) -> u64 {
+    (k as u64).wrapping_mul(WEIGHTS[a])
+}
+
+/// The weighted coordinates of a cell key, xored: what [`cell_hash`] mixes.
+#[inline]
+fn cell_word(k: [i64; 3]) -> u64 {
+    weighted(0, k[0]) ^ weighted(1, k[1]) ^ weighted(2, k[2])
+}
+
+/// The hash of a cell key: its [`cell_word`], mixed once.
 #[inline]
 fn cell_hash(k: [i64; 3]) -> u64 {
-    mix((k[0] as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        ^ (k[1] as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
-        ^ (k[2] as u64).wrapping_mul(0x1656_67b1_9e37_79f9))
+    mix(cell_word(k))
 }
 
 /// The cell geometry for one tolerance.
@@ -99,8 +116,9 @@ impl Cells {
     }
 
     /// Calls `f` with every cell other than `key` (the cell of `p`) that may hold a point
-    /// within tolerance of `p`.
-    fn for_each_neighbour(&self, p: DVec3, key: [i64; 3], mut f: impl FnMut([i64; 3])) {
+    /// within tolerance of `p`, and the cell's [`cell_word`] (made from coordinates
+    /// weighted once for all the cells).
+    fn for_each_neighbour(&self, p: DVec3, key: [i64; 3], mut f: impl FnMut([i64; 3], u64)) {
         if self.tolerance <= 0.0 {
             return;
         }
@@ -120,18 +138,25 @@ impl Cells {
                 axes |= 1 << a;
             }
         }
+        if axes == 0 {
+            return;
+        }
+        // Keys of huge coordinates saturate at the i64 range; stepping past it wraps to a
+        // cell no finite point of the mesh is in.
+        let stepped: [i64; 3] = std::array::from_fn(|a| key[a].wrapping_add(step[a]));
+        let here: [u64; 3] = std::array::from_fn(|a| weighted(a, key[a]));
+        let there: [u64; 3] = std::array::from_fn(|a| weighted(a, stepped[a]));
         // Every non-empty subset of those axes: a face, edge or corner neighbour.
         let mut mask = axes;
         while mask != 0 {
             let mut k = key;
+            let mut word = 0;
             for a in 0..3 {
-                if mask & (1 << a) != 0 {
-                    // Keys of huge coordinates saturate at the i64 range; stepping past it
-                    // wraps to a cell no finite point of the mesh is in.
-                    k[a] = k[a].wrapping_add(step[a]);
-                }
+                let moved = mask & (1 << a) != 0;
+                k[a] = if moved { stepped[a] } else { key[a] };
+                word ^= if moved { there[a] } else { here[a] };
             }
-            f(k);
+            f(k, word);
             mask = (mask - 1) & axes;
         }
     }
@@ -196,6 +221,7 @@ impl Grid {
         if self.nodes.len() < need {
             let grown = need.max(self.nodes.len() + self.nodes.len() / 2);
             self.nodes.reserve_exact(grown - self.nodes.len());
+            super::bulk::advise_spare(&mut self.nodes);
             // Filled in parallel: the pool is the weld's largest array.
             let more = grown - self.nodes.len();
             self.nodes
@@ -210,10 +236,8 @@ impl Grid {
 
     fn rehash(&mut self, len: usize) {
         let old = std::mem::take(&mut self.slots);
-        self.slots = (0..len)
-            .into_par_iter()
-            .map(|_| AtomicU64::new(EMPTY_SLOT))
-            .collect();
+        self.slots =
+            super::bulk::collect((0..len).into_par_iter().map(|_| AtomicU64::new(EMPTY_SLOT)));
         let mask = len - 1;
         for s in old.into_iter().map(AtomicU64::into_inner) {
             if s == EMPTY_SLOT {
@@ -280,15 +304,15 @@ impl Grid {
     /// Calls `f` with every node within tolerance of `p`.
     fn for_each_near(&self, p: DVec3, mut f: impl FnMut(u32)) {
         let key = self.cells.key(p);
-        let mut visit = |k: [i64; 3]| {
-            let (_, s) = self.find(k, cell_hash(k));
+        let mut visit = |k: [i64; 3], word: u64| {
+            let (_, s) = self.find(k, mix(word));
             for n in self.chain(s) {
                 if self.cells.near(self.nodes[n as usize].point(), p) {
                     f(n);
                 }
             }
         };
-        visit(key);
+        visit(key, cell_word(key));
         self.cells.for_each_neighbour(p, key, visit);
     }
 
@@ -537,7 +561,7 @@ impl ParallelWelder {
         ParallelWelder {
             grid,
             pending: Vec::new(),
-            triangles: Vec::with_capacity(triangles.min(MAX_TRIANGLES)),
+            triangles: super::bulk::with_capacity(triangles.min(MAX_TRIANGLES)),
             recent: RecentCaches::default(),
         }
     }
@@ -634,24 +658,22 @@ impl ParallelWelder {
         // `NONE`, above every corner, end up last and are cut off.
         let issued = grid.issued.load(Ordering::Relaxed) as u32;
         let occupancy = Occupancy::new(&grid, issued as usize);
-        let mut order: Vec<u64> = (0..issued)
-            .into_par_iter()
-            .map(|n| {
-                let first = grid.nodes[n as usize].first.load(Ordering::Relaxed);
-                if let (true, Some(o)) = (first != NONE, &occupancy) {
-                    o.note(&grid, n);
-                }
-                ((first as u64) << 32) | n as u64
-            })
-            .collect();
+        let mut order: Vec<u64> = super::bulk::collect((0..issued).into_par_iter().map(|n| {
+            let first = grid.nodes[n as usize].first.load(Ordering::Relaxed);
+            if let (true, Some(o)) = (first != NONE, &occupancy) {
+                o.note(&grid, n);
+            }
+            ((first as u64) << 32) | n as u64
+        }));
         order.par_sort_unstable();
         order.truncate(order.partition_point(|&o| (o >> 32) as u32 != NONE));
         let node_of = |r: usize| order[r] as u32;
         // Node → rank, and later node → vertex.
-        let map: Vec<AtomicU32> = (0..grid.nodes.len())
-            .into_par_iter()
-            .map(|_| AtomicU32::new(NONE))
-            .collect();
+        let map: Vec<AtomicU32> = super::bulk::collect(
+            (0..grid.nodes.len())
+                .into_par_iter()
+                .map(|_| AtomicU32::new(NONE)),
+        );
         order
             .par_iter()
             .enumerate()
@@ -679,7 +701,7 @@ impl ParallelWelder {
         let point_of = |r: usize| grid.nodes[node_of(r) as usize].point();
         let vertices: Vec<DVec3> = match joins {
             Some(mut joins) if crowded.iter().any(|&r| joins[r] != r as u32) => {
-                let mut vertices = Vec::new();
+                let mut vertices = super::bulk::with_capacity(order.len());
                 vertices.par_extend(
                     (0..order.len())
                         .into_par_iter()
@@ -695,7 +717,7 @@ impl ParallelWelder {
             }
             // Nothing joined (the common case: a mesh without near-duplicate points): the
             // ranks are the vertex numbers, and `map` already takes nodes to them.
-            _ => (0..order.len()).into_par_iter().map(point_of).collect(),
+            _ => super::bulk::collect((0..order.len()).into_par_iter().map(point_of)),
         };
         drop(order);
         triangles.par_iter_mut().for_each(|t| {
@@ -819,7 +841,7 @@ fn number_vertices(joins: &mut [u32], crowded: &[usize]) {
 /// What [`crowded_ranks`] needs to know of the cells, noted node by node in the pass that
 /// ranks the distinct points (so the nodes are read once for both): the nodes that share
 /// their cell with another (a node or the one before it in its cell's chain has a
-/// successor), and a filter of occupied cells, a bit per cell hash, 16 bits a point.
+/// successor), and a filter of occupied cells, a bit per cell word, 16 bits a point.
 struct Occupancy {
     shares_cell: Vec<AtomicBool>,
     filter: Vec<AtomicU64>,
@@ -856,19 +878,22 @@ impl Occupancy {
             self.shares_cell[n as usize].store(true, Ordering::Relaxed);
             self.shares_cell[next as usize].store(true, Ordering::Relaxed);
         }
-        let b = self.bit(cell_hash(grid.cells.key(node.point())));
+        let b = self.bit(cell_word(grid.cells.key(node.point())));
         self.filter[b / 64].fetch_or(1 << (b % 64), Ordering::Relaxed);
     }
 
+    /// The filter's bit for a cell of [`cell_word`] `word`: its top bits (a multiplicative
+    /// hash, which spreads the cells of a regular grid well enough for a filter, and costs
+    /// no mixing for the several neighbours a point looks at).
     #[inline]
-    fn bit(&self, h: u64) -> usize {
-        (h >> 32) as usize & (self.bits - 1)
+    fn bit(&self, word: u64) -> usize {
+        (word >> (64 - self.bits.trailing_zeros())) as usize
     }
 
-    /// False when no noted node lies in the cell of hash `h`.
+    /// False when no noted node lies in the cell of [`cell_word`] `word`.
     #[inline]
-    fn may_hold(&self, h: u64) -> bool {
-        let b = self.bit(h);
+    fn may_hold(&self, word: u64) -> bool {
+        let b = self.bit(word);
         self.filter[b / 64].load(Ordering::Relaxed) & (1 << (b % 64)) != 0
     }
 }
@@ -892,13 +917,13 @@ fn crowded_ranks(grid: &Grid, order: &[u64], occupancy: Option<&Occupancy>) -> V
                 grid.for_each_near(p, |m| other |= m != n);
                 return other;
             }
-            grid.cells.for_each_neighbour(p, grid.cells.key(p), |k| {
-                let h = cell_hash(k);
-                if !other && occupancy.may_hold(h) {
-                    let (_, s) = grid.find(k, h);
-                    other = grid.chain(s).any(|m| grid.cells.near(point(m), p));
-                }
-            });
+            grid.cells
+                .for_each_neighbour(p, grid.cells.key(p), |k, word| {
+                    if !other && occupancy.may_hold(word) {
+                        let (_, s) = grid.find(k, mix(word));
+                        other = grid.chain(s).any(|m| grid.cells.near(point(m), p));
+                    }
+                });
             other
         })
         .collect()
