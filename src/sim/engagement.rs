@@ -426,7 +426,7 @@ impl Meter {
             (sweep.bounds.min - grid.origin) / res - DVec2::splat(1e-3),
             (sweep.bounds.max - grid.origin) / res + DVec2::splat(1e-3),
         );
-        if !tops.any_above(tile, blo, bhi, lowest) {
+        if !tops.any_above(tile, fixed(blo), fixed(bhi), lowest) {
             return;
         }
         // A ring point lies within `m` cells of its sample's centre (the offsets' length,
@@ -475,7 +475,7 @@ impl Meter {
             live.extend(
                 boxes
                     .iter()
-                    .map(|&(lo, hi)| tops.any_above_at(tile, glo + lo, ghi + hi, lowest)),
+                    .map(|&(lo, hi)| tops.any_above(tile, glo + lo, ghi + hi, lowest)),
             );
             if !live.contains(&true) {
                 return;
@@ -483,13 +483,13 @@ impl Meter {
             for k in k0..k1 {
                 let tip = a.lerp(b, sample_t(k, n));
                 let g = (tip.truncate() - grid.origin) / res;
-                if above(tip) >= self.z_max || !tb.meets(g, m) {
-                    continue;
-                }
                 let spot = Spot {
                     g: fixed(g),
                     above: above(tip),
                 };
+                if spot.above >= self.z_max || !tb.meets(g, m) {
+                    continue;
+                }
                 hit(k, tip, spot.count_line(tile, tops, turned, boxes, live));
             }
             return;
@@ -498,14 +498,14 @@ impl Meter {
             let (tip, dir, u) = place(&geo, k, n);
             let c = tip.truncate();
             let g = (c - grid.origin) / res;
-            if above(tip) >= self.z_max || !tb.meets(g, m) {
-                continue;
-            }
-            let (dir, all) = ring.facing(dir);
             let spot = Spot {
                 g: fixed(g),
                 above: above(tip),
             };
+            if spot.above >= self.z_max || !tb.meets(g, m) {
+                continue;
+            }
+            let (dir, all) = ring.facing(dir);
             let counted = match geo {
                 Geo::Arc {
                     c: centre,
@@ -613,9 +613,8 @@ const CHUNK: usize = 8;
 /// have gone back).
 #[derive(Debug, Clone)]
 struct Tops {
-    /// Blocks across and down.
+    /// Blocks across.
     bw: usize,
-    bh: usize,
     max: Vec<f32>,
     stale: Vec<bool>,
     /// The blocks where the sweep being walked met material, to be made stale once it
@@ -630,7 +629,6 @@ impl Tops {
         let (bw, bh) = (tile.w.div_ceil(BLOCK), tile.h.div_ceil(BLOCK));
         Tops {
             bw,
-            bh,
             max: vec![f32::INFINITY; bw * bh],
             stale: vec![true; bw * bh],
             met: Vec::new(),
@@ -661,34 +659,10 @@ impl Tops {
         }
     }
 
-    /// The blocks (x and y ranges) that hold the tile's cells in the box [lo, hi] (cells
-    /// from the grid's origin).
+    /// Whether some cell of the tile in the box [lo, hi] (fixed point, [`fixed`], from the
+    /// grid's origin) may hold material above `above`.
     #[inline(always)]
-    fn blocks(&self, tile: &Tile, lo: DVec2, hi: DVec2) -> ((usize, usize), (usize, usize)) {
-        (
-            block_range(lo.x, hi.x, tile.i0, tile.w, self.bw),
-            block_range(lo.y, hi.y, tile.j0, tile.h, self.bh),
-        )
-    }
-
-    /// Whether some cell of the tile in the box [lo, hi] (cells from the grid's origin) may
-    /// hold material above `above`.
-    #[inline(always)]
-    fn any_above(&mut self, tile: &Tile, lo: DVec2, hi: DVec2, above: f64) -> bool {
-        let (bx, by) = self.blocks(tile, lo, hi);
-        for y in by.0..by.1 {
-            for x in bx.0..bx.1 {
-                if self.block(tile, x, y) as f64 > above {
-                    return true;
-                }
-            }
-        }
-        false
-    }
-
-    /// [`Tops::any_above`] for the box [lo, hi] in fixed point ([`fixed`]).
-    #[inline(always)]
-    fn any_above_at(&mut self, tile: &Tile, lo: I64Vec2, hi: I64Vec2, above: f64) -> bool {
+    fn any_above(&mut self, tile: &Tile, lo: I64Vec2, hi: I64Vec2, above: f64) -> bool {
         let cells = |lo: i64, hi: i64, first: usize, len: usize| {
             let a = ((lo >> FIX_BITS) - first as i64).max(0);
             let b = ((hi >> FIX_BITS) - first as i64).min(len as i64 - 1);
@@ -735,22 +709,6 @@ impl Tops {
             }
         }
         top
-    }
-}
-
-/// The blocks [a, b) along one axis that hold the cells from ⌊lo⌋ to ⌊hi⌋ (cells from the
-/// grid's origin) of a tile whose first cell is `first`, `cells` long, in `blocks` blocks.
-#[inline(always)]
-fn block_range(lo: f64, hi: f64, first: usize, cells: usize, blocks: usize) -> (usize, usize) {
-    let a = (floor_i(lo) - first as i64).clamp(0, cells as i64);
-    let b = (floor_i(hi) - first as i64 + 1).clamp(0, cells as i64);
-    if a >= b {
-        (0, 0)
-    } else {
-        (
-            a as usize / BLOCK,
-            ((b as usize - 1) / BLOCK + 1).min(blocks),
-        )
     }
 }
 
@@ -840,7 +798,9 @@ impl Spot {
                 continue;
             }
             let (ci, cj) = (ci as usize, cj as usize);
-            let top = f64::from(tile.top_or_below(cj * tile.w + ci));
+            let top = tile
+                .top(cj * tile.w + ci)
+                .map_or(f64::NEG_INFINITY, f64::from);
             if top > self.above && keep(j) {
                 acc.0 += 1;
                 acc.1 = acc.1.max(top);
@@ -863,7 +823,7 @@ impl Spot {
     ) -> (u32, f64) {
         let mut acc = (0u32, f64::NEG_INFINITY);
         for ((run, &(lo, hi)), _) in turned.chunks(CHUNK).zip(boxes).zip(live).filter(|r| *r.1) {
-            if tops.any_above_at(tile, self.g + lo, self.g + hi, self.above) {
+            if tops.any_above(tile, self.g + lo, self.g + hi, self.above) {
                 let points = run.iter().map(|&t| (0, t));
                 self.read_run(tile, tops, &mut acc, points, &|_| true);
             }
@@ -889,7 +849,7 @@ impl Spot {
         for (r, run) in ring.cells[..all].chunks(CHUNK).enumerate() {
             let (a, b) = (dir.rotate(run[0]), dir.rotate(run[run.len() - 1]));
             let (lo, hi) = (fixed(a.min(b) - bulge), fixed(a.max(b) + bulge));
-            if tops.any_above_at(tile, self.g + lo, self.g + hi, self.above) {
+            if tops.any_above(tile, self.g + lo, self.g + hi, self.above) {
                 let points = run
                     .iter()
                     .enumerate()
@@ -1220,7 +1180,7 @@ mod tests {
                 let e = sweep::apply(tile, &grid, s, &models[s.tool as usize], 1.0);
                 w.swept(e != sweep::Effect::default());
                 let t = &w.tops;
-                for y in 0..t.bh {
+                for y in 0..t.max.len() / t.bw {
                     for x in 0..t.bw {
                         let (b, truth) = (y * t.bw + x, Tops::highest(tile, x, y));
                         assert!(t.max[b] >= truth, "sweep {si} block {x},{y}");
