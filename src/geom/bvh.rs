@@ -180,14 +180,11 @@ fn step_down(f: f32) -> f32 {
 }
 
 /// The `f32` one step above `f` (towards +∞) for `f` finite or −∞; anything for +∞ or
-/// NaN, which the callers never take.
+/// NaN, which the callers never take. Negation is exact (a sign flip), so this is
+/// [`step_down`] mirrored.
 #[inline]
 fn step_up(f: f32) -> f32 {
-    let bits = match f.to_bits() {
-        0x8000_0000 => 0,
-        b => b,
-    };
-    f32::from_bits(bits.wrapping_sub(((bits >> 31) << 1).wrapping_sub(1)))
+    -step_down(-f)
 }
 
 /// Largest `f32` not above `x` (NaN for NaN).
