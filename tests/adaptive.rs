@@ -261,13 +261,17 @@ fn adaptive_clearing_at_ten_percent_stepover_holds_36_87_degrees() {
     );
 }
 
-/// A 48 × 32 pocket, 1 mm deep, round a D10 island and an 8 × 10 one 9 mm apart: the
-/// simulated stock, checked against the part, is not cut into anywhere and is left only in
-/// the pocket's square corners. The planner's
+/// A 48 × 32 pocket, 1 mm deep, round a D10 island and an 8 × 10 one 9 mm apart: every
+/// move outside the helix holds the limit within the open sides' 3° (the simulator read
+/// 74.3° here, half way along a step whose ends the planner held: the tool left the wall's
+/// material while grazing a cusp ahead, and the planner now asks the poses along such
+/// steps); the simulated stock, checked against the part, is not cut into anywhere and is
+/// left only in the pocket's square corners. The planner's
 /// domain boundary was once sampled by chords 0.06 mm off the arcs that round the
 /// islands, and the chords cut into the island: the rectangle's corner lost 0.05 mm.
 #[test]
-fn adaptive_clearing_round_two_islands_never_cuts_into_them_and_leaves_only_the_corners() {
+fn adaptive_clearing_round_two_islands_holds_its_limit_never_cuts_into_them_and_leaves_only_the_corners(
+) {
     let stock = block(-2.0, -2.0, 50.0, 34.0);
     let params =
         "region = { rectangle = [0.0, 0.0, 48.0, 32.0], island_circles = [[14.0, 16.0, 5.0]], \
@@ -279,6 +283,7 @@ fn adaptive_clearing_round_two_islands_never_cuts_into_them_and_leaves_only_the_
         "two islands: {outside}° outside the entry, {} moves over 60°",
         cert.over_limit.len()
     );
+    assert!(outside <= 63.0, "{outside}° outside the entry: {cert:?}");
     let islands = Region::circle(DVec2::new(14.0, 16.0), 5.0).union(&Region::rectangle(
         DVec2::new(28.0, 11.0),
         DVec2::new(36.0, 21.0),

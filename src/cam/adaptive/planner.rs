@@ -22,7 +22,9 @@
 //! and both the pose at c heading the new way and the pose at the step end meet at most
 //! the target (bisection between a feasible and an infeasible turn); after a step of
 //! the same pass the pose at c is not measured again, since the step before held the
-//! target there and what the turn adds lies where that step cut. A pass ends when
+//! target there and what the turn adds lies where that step cut. Where the engagement
+//! can peak between the ends (the end meets a second run of material, or the turn is
+//! sharp), poses along the step are asked too ([`Planner::best_turn`]). A pass ends when
 //! no turn is feasible, or after 2 R of travel (R before it has cut) or half a turn
 //! meeting (almost) nothing.
 //! Stamping a step visits only the nodes it can bring nearer (ahead of its start,
@@ -106,12 +108,25 @@ impl Clear {
     }
 }
 
-/// The poses a step tries: where the step ends, and at its start heading the new way.
+/// The poses a step tries: where the step ends, at its start heading the new way, and
+/// along it (see [`Planner::best_turn`]).
 #[derive(Debug, Clone, Copy)]
 enum Pose {
     End = 0,
     Start = 1,
+    Along = 2,
 }
+
+/// Where along a step (fractions of it) its poses are asked when its end meets more
+/// than one run of material ([`Planner::best_turn`]).
+const ALONG: [f64; 4] = [0.125, 0.25, 0.5, 0.75];
+
+/// Where along a step its poses are asked when it turns by more than [`TURN_COS`] and
+/// its end meets one run ([`Planner::best_turn`]).
+const ALONG_TURNED: [f64; 2] = [0.25, 0.5];
+
+/// Cosine of the turn (30°) beyond which a step's poses [`ALONG_TURNED`] are asked.
+const TURN_COS: f64 = 0.866_025_403_784_438_6;
 
 /// Nodes of the grid: origin, spacing and size.
 #[derive(Debug, Clone, Copy)]
@@ -197,6 +212,70 @@ impl Grid {
             self.nx,
         )
     }
+}
+
+/// The most material-ward turn within ± `span` that `allowed` allows, with what it
+/// answered: a turn allowed with one not allowed at most `span` / 128 beyond it (or
+/// `span` itself). `guess` (the turn of the step before: the boundary moves little from step to
+/// step) is tried first and the bracket grown from it by doubling from 4/128 of the span;
+/// with none (the pass's first step), the bracket is found at fixed fractions of the span.
+fn search_turn<T: Copy>(
+    span: f64,
+    guess: Option<f64>,
+    allowed: impl Fn(f64) -> Option<T>,
+) -> Option<(f64, T)> {
+    let tol = span / 128.0;
+    let try_at = |a: f64| allowed(a).map(|t| (a, t));
+    let (mut lo, mut a_hi) = match guess {
+        Some(g) => {
+            let g = g.clamp(-span, span);
+            let mut delta = 4.0 * tol;
+            match try_at(g) {
+                Some(mut lo) => loop {
+                    if lo.0 >= span {
+                        return Some(lo);
+                    }
+                    let a = (lo.0 + delta).min(span);
+                    match try_at(a) {
+                        Some(t) => lo = t,
+                        None => break (lo, a),
+                    }
+                    delta *= 2.0;
+                },
+                None => {
+                    let mut hi = g;
+                    loop {
+                        if hi <= -span {
+                            return None;
+                        }
+                        let a = (hi - delta).max(-span);
+                        if let Some(t) = try_at(a) {
+                            break (t, hi);
+                        }
+                        hi = a;
+                        delta *= 2.0;
+                    }
+                }
+            }
+        }
+        None => {
+            let lo = [-1.0, -0.5, 0.0, 0.5]
+                .into_iter()
+                .find_map(|f| try_at(f * span))?;
+            if let Some(t) = try_at(span) {
+                return Some(t);
+            }
+            (lo, span)
+        }
+    };
+    while a_hi - lo.0 > tol {
+        let m = 0.5 * (lo.0 + a_hi);
+        match try_at(m) {
+            Some(t) => lo = t,
+            None => a_hi = m,
+        }
+    }
+    Some(lo)
 }
 
 /// The nodes ⌈lo⌉ to ⌊hi⌋ (in node steps from the first) of an axis of `n`, clamped to it.
@@ -328,7 +407,10 @@ pub struct Planner<'a> {
     /// Per kind of pose and ring sample, the last clear disc that covered the sample:
     /// the poses a step tries lie close together, and so do the steps, so a sample
     /// inside it needs no reading (speed only: every disc is clear for good).
-    clear: [RefCell<[Clear; RING]>; 2],
+    clear: [RefCell<[Clear; RING]>; 3],
+    /// Runs of material samples of the last pose [`Planner::within_target`] found within
+    /// the target.
+    runs: std::cell::Cell<u32>,
     target: f64,
 }
 
@@ -379,10 +461,8 @@ impl<'a> Planner<'a> {
             last_stamped: None,
             deep: vec![f64::NAN; grid.nx.div_ceil(4) * grid.ny.div_ceil(4)],
             ring,
-            clear: [
-                RefCell::new([Clear::NONE; RING]),
-                RefCell::new([Clear::NONE; RING]),
-            ],
+            clear: std::array::from_fn(|_| RefCell::new([Clear::NONE; RING])),
+            runs: std::cell::Cell::new(0),
             target: s.target_deg,
         };
         p.sdf = p.signed_distance();
@@ -681,13 +761,15 @@ impl<'a> Planner<'a> {
             lo += 180.0 - start(s).1;
             hi += 180.0 - start(s).0;
         }
-        if hi <= self.target - slack {
-            return true;
-        }
         if lo > self.target + slack {
             return false;
         }
-        self.refined(c, d, &flags) <= self.target
+        if hi > self.target - slack && self.refined(c, d, &flags) > self.target {
+            return false;
+        }
+        let starts = (0..RING).filter(|&j| flags[j] && (j == 0 || !flags[j - 1]));
+        self.runs.set(starts.count() as u32);
+        true
     }
 
     /// Records the cut segment `a`–`b` (`ib` is the index of `b` in `pts`); returns
@@ -805,7 +887,8 @@ impl<'a> Planner<'a> {
 
     /// The new heading for a turn of `alpha` radians towards the material side, when
     /// that step is allowed: its end pose holds the target, and so does its start (at `c`
-    /// heading the new way) unless `after_step`.
+    /// heading the new way) unless `after_step`; with it, how many runs of material the
+    /// end pose meets.
     ///
     /// After a step of the same pass (`after_step`: the pass reached `c` heading `d`, and
     /// that step's end pose held the target), the start holds it too: what the turn adds
@@ -814,78 +897,60 @@ impl<'a> Planner<'a> {
     /// segment, or nearer R than that of its start, the step being R / 8), and what is
     /// left of the front half is no more engaged than it was at the step's end, since the
     /// step itself only took material away.
-    fn try_turn(&self, c: DVec2, d: DVec2, alpha: f64, after_step: bool) -> Option<DVec2> {
+    fn try_turn(&self, c: DVec2, d: DVec2, alpha: f64, after_step: bool) -> Option<(DVec2, u32)> {
         let side = if self.s.climb { -1.0 } else { 1.0 };
         let dn = d.rotate(DVec2::from_angle(side * alpha));
         let p = c + self.step * dn;
         if !self.inside(p) || !self.within_target(p, dn, Pose::End) {
             return None;
         }
+        let runs = self.runs.get();
         // The sweep starts at c already heading the new way.
-        (after_step || self.within_target(c, dn, Pose::Start)).then_some(dn)
+        (after_step || self.within_target(c, dn, Pose::Start)).then_some((dn, runs))
+    }
+
+    /// Whether the poses at the fractions `poses` of the step from `c` heading `dn` hold
+    /// the target.
+    fn along_holds(&self, c: DVec2, dn: DVec2, poses: &[f64]) -> bool {
+        poses
+            .iter()
+            .all(|&t| self.within_target(c + t * self.step * dn, dn, Pose::Along))
     }
 
     /// The most material-ward allowed turn from `c` within ± `span` of `d`, and its
-    /// heading: a turn allowed with one not allowed at most `span` / 128 beyond it (or
-    /// `span` itself). `guess` (the turn of the step before: the boundary moves little
-    /// from step to step) is tried first and the bracket grown from it by doubling from
-    /// 4/128 of the span; with none (the pass's first step), the bracket is found at fixed
-    /// fractions of the span. A step after a step of the same pass, one given a `guess`,
-    /// does not test its start again ([`Planner::try_turn`]).
+    /// heading: the turn's step holds the target at its ends ([`Planner::try_turn`]) and,
+    /// where it must be asked, along it ([`Planner::along_holds`]).
+    ///
+    /// The engagement along a step need not be greatest at its ends. Leaving material on
+    /// one side while meeting other material ahead at a grazing angle (a cusp left between
+    /// two passes, a sliver beside an island), the arcs sum to most in between: beside two
+    /// islands 9 mm apart the planner's own measure read 75.7° five eighths of the way
+    /// along a step whose ends held 59°, and the simulator 74.3° on its move. A sharp turn
+    /// into the material does the same (54.8° three eighths along a step turned 43° whose
+    /// end read 34°, for 35.9°). So the ends are searched alone ([`search_turn`]), and of
+    /// the turn found the poses [`ALONG`] it are asked when its end meets more than one
+    /// run of material, or [`ALONG_TURNED`] when it turns by more than 30°; where they
+    /// fail, the search is run again with the same poses asked of every turn tried
+    /// (whatever its end meets: a smaller turn's end may have left the second run
+    /// behind). On the half-size bench pocket a quarter of the steps turn by more than
+    /// 10°, and asking four poses of each of those cost 14 % more planning; these few cost under 1 %. A step
+    /// after a step of the same pass, one given a `guess`, does not test its start again.
     fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
-        let tol = span / 128.0;
         let after_step = guess.is_some();
-        let try_at = |a: f64| self.try_turn(c, d, a, after_step).map(|t| (a, t));
-        let (mut lo, mut a_hi) = match guess {
-            Some(g) => {
-                let g = g.clamp(-span, span);
-                let mut delta = 4.0 * tol;
-                match try_at(g) {
-                    Some(mut lo) => loop {
-                        if lo.0 >= span {
-                            return Some(lo);
-                        }
-                        let a = (lo.0 + delta).min(span);
-                        match try_at(a) {
-                            Some(t) => lo = t,
-                            None => break (lo, a),
-                        }
-                        delta *= 2.0;
-                    },
-                    None => {
-                        let mut hi = g;
-                        loop {
-                            if hi <= -span {
-                                return None;
-                            }
-                            let a = (hi - delta).max(-span);
-                            if let Some(t) = try_at(a) {
-                                break (t, hi);
-                            }
-                            hi = a;
-                            delta *= 2.0;
-                        }
-                    }
-                }
-            }
-            None => {
-                let lo = [-1.0, -0.5, 0.0, 0.5]
-                    .into_iter()
-                    .find_map(|f| try_at(f * span))?;
-                if let Some(t) = try_at(span) {
-                    return Some(t);
-                }
-                (lo, span)
-            }
+        let ends = |a: f64| self.try_turn(c, d, a, after_step);
+        let (a, (dn, runs)) = search_turn(span, guess, ends)?;
+        let poses: &[f64] = if runs >= 2 {
+            &ALONG
+        } else if d.dot(dn) < TURN_COS {
+            &ALONG_TURNED
+        } else {
+            &[]
         };
-        while a_hi - lo.0 > tol {
-            let m = 0.5 * (lo.0 + a_hi);
-            match try_at(m) {
-                Some(t) => lo = t,
-                None => a_hi = m,
-            }
+        if self.along_holds(c, dn, poses) {
+            return Some((a, dn));
         }
-        Some(lo)
+        let whole = |a: f64| ends(a).filter(|&(dn, _)| self.along_holds(c, dn, poses));
+        search_turn(span, Some(a), whole).map(|(a, (dn, _))| (a, dn))
     }
 
     /// True when node `k` holds material still to cut that a centre in the domain
