@@ -415,9 +415,21 @@ impl Meter {
         };
         // Every sample's tip is at or above the sweep's lowest end (to rounding far below
         // the margin): all of them clear the stock.
-        let lowest = z_low + ring.edge + ENGAGED_EPS - 1e-9;
+        // A level sweep's samples all have the same edge height, exactly.
+        let level = match geo {
+            Geo::Line { a, b } => a.z == b.z,
+            Geo::Arc { za, zb, .. } => za == zb,
+        };
+        let lowest = if level {
+            z_low + ring.edge + ENGAGED_EPS
+        } else {
+            z_low + ring.edge + ENGAGED_EPS - 1e-9
+        };
         if lowest >= self.z_max {
             return;
+        }
+        if level && lowest != tops.level {
+            tops.set_level(lowest);
         }
         let res = grid.resolution;
         // Every ring point lies within the sweep's bounds (expanded by the reach, at least
@@ -603,14 +615,19 @@ const BLOCK: usize = 4;
 /// say material may be there.
 const CHUNK: usize = 8;
 
-/// For one tile, per block of [`BLOCK`] × [`BLOCK`] cells, an upper bound on the stock's
-/// top there: the walk skips a sample (or a whole sweep) whose ring's blocks all lie at or
-/// below its cutting edge, which is most of them behind an adaptive path. Removal only
-/// lowers tops, so a bound once worked out stays one whatever is marked stale: marking
-/// decides only how tight the bounds are, never what the walk counts. A sweep that removed
-/// material in the tile marks the blocks where its rings met material (where it cut) to be
-/// worked out again when next asked. Made afresh for each run of sweeps (the stock may
-/// have gone back).
+/// For one tile, what the walk knows of the stock's top, to skip a sample (or a whole
+/// sweep) whose ring meets nothing above its cutting edge, which is most of them behind an
+/// adaptive path: per block of [`BLOCK`] × [`BLOCK`] cells an upper bound on the top, and
+/// per cell a bit, clear where the top is known to be at or below the height a level is
+/// being cut at (`level`). Removal only lowers tops, so a bound once worked out stays one
+/// and a clear bit stays clear (also for any height above the level), whatever is marked
+/// stale: marking decides only how tight they are, never what the walk counts. A box test
+/// at or above the level ANDs a row word per row of cells; one below it visits the blocks.
+/// A sweep that removed material in the tile marks the blocks where its rings met
+/// material (where it cut) stale; a stale block is worked out again (bound and bits) when
+/// a test meets it: in a bit test, when one of its set bits is in the box. A level sweep
+/// at a new height sets every bit and marks every block stale. Made afresh for each run
+/// of sweeps (the stock may have gone back).
 #[derive(Debug, Clone)]
 struct Tops {
     /// Blocks across.
@@ -621,24 +638,43 @@ struct Tops {
     /// has cut them (listed, and flagged to list each once).
     met: Vec<u32>,
     pending: Vec<bool>,
+    /// The height the cell bits are for (+∞ until a level sweep sets it: no test is at or
+    /// above it).
+    level: f64,
+    /// Words of cell bits per row of cells.
+    words: usize,
+    /// Per row of cells, `words` words: bit i of word k is cell 64 k + i of the row, set
+    /// where its top may be above `level`.
+    maybe: Vec<u64>,
 }
 
 impl Tops {
     /// Bounds for `tile`, all to be worked out.
     fn new(tile: &Tile) -> Tops {
         let (bw, bh) = (tile.w.div_ceil(BLOCK), tile.h.div_ceil(BLOCK));
+        let words = tile.w.div_ceil(64);
         Tops {
             bw,
             max: vec![f32::INFINITY; bw * bh],
             stale: vec![true; bw * bh],
             met: Vec::new(),
             pending: vec![false; bw * bh],
+            level: f64::INFINITY,
+            words,
+            maybe: vec![0; words * tile.h],
         }
+    }
+
+    /// The cell bits to be for `level` from now on: all set, every block stale.
+    fn set_level(&mut self, level: f64) {
+        self.level = level;
+        self.maybe.fill(!0);
+        self.stale.fill(true);
     }
 
     /// After the sweep just walked was applied to the tile: if it `removed` material
     /// there, the blocks where its rings met material (where it cut) are worked out again
-    /// when next asked.
+    /// when next met.
     fn swept(&mut self, removed: bool) {
         for &b in &self.met {
             self.pending[b as usize] = false;
@@ -666,16 +702,23 @@ impl Tops {
         let cells = |lo: i64, hi: i64, first: usize, len: usize| {
             let a = ((lo >> FIX_BITS) - first as i64).max(0);
             let b = ((hi >> FIX_BITS) - first as i64).min(len as i64 - 1);
-            (a as usize / BLOCK, b as usize / BLOCK, a <= b)
+            (a as usize, b as usize, a <= b)
         };
         let (x0, x1, in_x) = cells(lo.x, hi.x, tile.i0, tile.w);
         let (y0, y1, in_y) = cells(lo.y, hi.y, tile.j0, tile.h);
         if !(in_x && in_y) {
             return false;
         }
-        for y in y0..y1 + 1 {
-            for x in x0..x1 + 1 {
-                if f64::from(self.block(tile, x, y)) > above {
+        if above >= self.level {
+            return self.bits_in(tile, x0, x1, y0, y1);
+        }
+        for y in y0 / BLOCK..y1 / BLOCK + 1 {
+            for x in x0 / BLOCK..x1 / BLOCK + 1 {
+                let b = y * self.bw + x;
+                if self.stale[b] {
+                    self.refresh(tile, b);
+                }
+                if f64::from(self.max[b]) > above {
                     return true;
                 }
             }
@@ -683,32 +726,52 @@ impl Tops {
         false
     }
 
-    /// The bound of block (x, y), worked out if it is stale.
+    /// Whether a cell in [x0, x1] × [y0, y1] (local, inclusive) has its bit set once the
+    /// stale blocks holding the set bits met are worked out again.
     #[inline(always)]
-    fn block(&mut self, tile: &Tile, x: usize, y: usize) -> f32 {
-        let b = y * self.bw + x;
-        if self.stale[b] {
-            self.max[b] = Tops::highest(tile, x, y);
-            self.stale[b] = false;
-        }
-        self.max[b]
-    }
-
-    /// The highest top in block (x, y) of `tile` (−∞ when it holds no material); out of
-    /// line, so that the walk's loops keep their registers.
-    #[inline(never)]
-    fn highest(tile: &Tile, x: usize, y: usize) -> f32 {
-        let (i0, j0) = (x * BLOCK, y * BLOCK);
-        let (i1, j1) = ((i0 + BLOCK).min(tile.w), (j0 + BLOCK).min(tile.h));
-        let mut top = f32::NEG_INFINITY;
-        for j in j0..j1 {
-            for i in i0..i1 {
-                if let Some(t) = tile.top(j * tile.w + i) {
-                    top = top.max(t);
+    fn bits_in(&mut self, tile: &Tile, x0: usize, x1: usize, y0: usize, y1: usize) -> bool {
+        for k in x0 / 64..x1 / 64 + 1 {
+            let from = if k == x0 / 64 { x0 % 64 } else { 0 };
+            let to = if k == x1 / 64 { x1 % 64 } else { 63 };
+            let mask = (!0u64 << from) & (!0u64 >> (63 - to));
+            for y in y0..y1 + 1 {
+                let w = y * self.words + k;
+                let mut set = self.maybe[w] & mask;
+                while set != 0 {
+                    let first = set.trailing_zeros() as usize;
+                    let b = (y / BLOCK) * self.bw + (64 * k + first) / BLOCK;
+                    if !self.stale[b] {
+                        return true;
+                    }
+                    self.refresh(tile, b);
+                    // The block's bits again (a set one is now fresh), and those after it.
+                    set = self.maybe[w] & mask & (!0u64 << (first - first % BLOCK));
                 }
             }
         }
-        top
+        false
+    }
+
+    /// Works block `b` out again from the tile's tops: its bound and its cells' bits.
+    #[inline(never)]
+    fn refresh(&mut self, tile: &Tile, b: usize) {
+        let (i0, j0) = ((b % self.bw) * BLOCK, (b / self.bw) * BLOCK);
+        let (i1, j1) = ((i0 + BLOCK).min(tile.w), (j0 + BLOCK).min(tile.h));
+        let mut top = f32::NEG_INFINITY;
+        for j in j0..j1 {
+            let mut bits = 0u64;
+            for i in i0..i1 {
+                if let Some(t) = tile.top(j * tile.w + i) {
+                    top = top.max(t);
+                    bits |= u64::from(f64::from(t) > self.level) << (i - i0);
+                }
+            }
+            // A block lies in one word (64 is a multiple of BLOCK).
+            let (word, shift) = (&mut self.maybe[j * self.words + i0 / 64], i0 % 64);
+            *word = (*word & !(((1u64 << BLOCK) - 1) << shift)) | (bits << shift);
+        }
+        self.max[b] = top;
+        self.stale[b] = false;
     }
 }
 
@@ -1102,6 +1165,41 @@ mod tests {
         }
     }
 
+    /// [`random_program`] cut in levels, as an adaptive path is: most moves stay at the
+    /// height of the one before (lines and arcs at one Z, full circles included), some
+    /// ramp or plunge to another of four levels.
+    fn levelled_program(seed: u64, moves: usize) -> Toolpath {
+        let mut tp = random_program(seed, moves);
+        let mut rng = Lcg(seed ^ 0x5eed);
+        let levels = [-0.5, -1.5, -2.5, -3.5];
+        let mut z = levels[0];
+        for mv in tp.sections[0].moves.iter_mut().skip(1) {
+            if rng.unit() < 0.15 {
+                z = levels[(rng.unit() * 4.0) as usize % 4];
+            }
+            match mv {
+                Move::Linear { to, .. } | Move::Arc { to, .. } => to.z = z,
+                _ => {}
+            }
+        }
+        tp
+    }
+
+    /// The highest top in block (x, y) of `tile` (−∞ when it holds no material).
+    fn highest(tile: &Tile, x: usize, y: usize) -> f32 {
+        let (i0, j0) = (x * BLOCK, y * BLOCK);
+        let (i1, j1) = ((i0 + BLOCK).min(tile.w), (j0 + BLOCK).min(tile.h));
+        let mut top = f32::NEG_INFINITY;
+        for j in j0..j1 {
+            for i in i0..i1 {
+                if let Some(t) = tile.top(j * tile.w + i) {
+                    top = top.max(t);
+                }
+            }
+        }
+        top
+    }
+
     /// The 20 × 16 × 5 block the walk tests cut.
     fn probe_stock() -> Stock {
         Stock::Box(Aabb3::new(
@@ -1125,33 +1223,90 @@ mod tests {
             (Cutter::flat(0.4), 0.25),
         ];
         let mut hits_seen = 0;
+        let programs = [random_program, levelled_program];
         for (seed, (cutter, res)) in cases.into_iter().enumerate() {
-            let cfg = SimConfig {
-                resolution: res,
-                tile: 8,
-                ..Default::default()
-            };
-            let tp = random_program(seed as u64 + 1, 120);
-            let (sweeps, _, models) = build_sweeps(&tp, &SimTools::one(cutter), &cfg).unwrap();
-            let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
-            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
-            let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
-            let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
-            for (si, s) in sweeps.iter().enumerate() {
-                let model = &models[s.tool as usize];
-                for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
-                    let want = walked(&meter, tile, &grid, si, s);
-                    let mut got = Vec::new();
-                    meter.walk(tile, &grid, si, s, w, &mut got);
-                    let at = (tile.i0, tile.j0);
-                    assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
-                    hits_seen += want.len();
-                    let e = sweep::apply(tile, &grid, s, model, 1.0);
-                    w.swept(e != sweep::Effect::default());
+            for program in programs {
+                let cfg = SimConfig {
+                    resolution: res,
+                    tile: 8,
+                    ..Default::default()
+                };
+                let tp = program(seed as u64 + 1, 120);
+                let (sweeps, _, models) =
+                    build_sweeps(&tp, &SimTools::one(cutter.clone()), &cfg).unwrap();
+                let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
+                let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+                let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+                let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
+                for (si, s) in sweeps.iter().enumerate() {
+                    let model = &models[s.tool as usize];
+                    for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
+                        let want = walked(&meter, tile, &grid, si, s);
+                        let mut got = Vec::new();
+                        meter.walk(tile, &grid, si, s, w, &mut got);
+                        let at = (tile.i0, tile.j0);
+                        assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
+                        hits_seen += want.len();
+                        let e = sweep::apply(tile, &grid, s, model, 1.0);
+                        w.swept(e != sweep::Effect::default());
+                    }
                 }
             }
         }
-        assert!(hits_seen > 1000, "{hits_seen}");
+        assert!(hits_seen > 2000, "{hits_seen}");
+    }
+
+    /// A clear cell bit is a top at or below the level while sweeps cut the stock and
+    /// levels change (bits of stale blocks included), and the bits follow the cut: most
+    /// cells cleared below the level end up clear. A flat cutter cutting in levels on
+    /// tiles of 64 cells and of 40 (a row of one word, not all of it used) and of 100 (two
+    /// words, the second in part).
+    #[test]
+    fn cell_bits_are_clear_only_at_or_below_the_level_and_follow_the_cut() {
+        let stock = probe_stock();
+        for tile_cells in [64, 40, 100] {
+            let cfg = SimConfig {
+                resolution: 0.25,
+                tile: tile_cells,
+                ..Default::default()
+            };
+            let tp = levelled_program(22, 80);
+            let (sweeps, _, models) =
+                build_sweeps(&tp, &SimTools::one(Cutter::flat(6.0)), &cfg).unwrap();
+            let grid = Grid::covering(&stock.bounds(), 0.25, cfg.tile);
+            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+            let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+            let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
+            let (mut below, mut clear) = (0, 0);
+            for (si, s) in sweeps.iter().enumerate() {
+                for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
+                    meter.walk(tile, &grid, si, s, w, &mut Vec::new());
+                    let e = sweep::apply(tile, &grid, s, &models[s.tool as usize], 1.0);
+                    w.swept(e != sweep::Effect::default());
+                    let t = &w.tops;
+                    if t.level == f64::INFINITY {
+                        continue;
+                    }
+                    for j in 0..tile.h {
+                        for i in 0..tile.w {
+                            let set = t.maybe[j * t.words + i / 64] >> (i % 64) & 1 == 1;
+                            let top = tile
+                                .top(j * tile.w + i)
+                                .map_or(f64::NEG_INFINITY, f64::from);
+                            assert!(set || top <= t.level, "sweep {si} cell {i},{j}");
+                            if top <= t.level && top > -5.0 {
+                                below += 1;
+                                clear += usize::from(!set);
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(
+                below > 100_000 && clear * 2 > below,
+                "tiles of {tile_cells}: {clear} of {below} clear"
+            );
+        }
     }
 
     /// The blocks' bounds stay at or above every top in their block while sweeps cut the
@@ -1182,7 +1337,7 @@ mod tests {
                 let t = &w.tops;
                 for y in 0..t.max.len() / t.bw {
                     for x in 0..t.bw {
-                        let (b, truth) = (y * t.bw + x, Tops::highest(tile, x, y));
+                        let (b, truth) = (y * t.bw + x, highest(tile, x, y));
                         assert!(t.max[b] >= truth, "sweep {si} block {x},{y}");
                         if !t.stale[b] {
                             fresh += 1;
