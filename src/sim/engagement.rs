@@ -730,24 +730,37 @@ impl Tops {
     /// stale blocks holding the set bits met are worked out again.
     #[inline(always)]
     fn bits_in(&mut self, tile: &Tile, x0: usize, x1: usize, y0: usize, y1: usize) -> bool {
+        let words = self.words;
         for k in x0 / 64..x1 / 64 + 1 {
             let from = if k == x0 / 64 { x0 % 64 } else { 0 };
             let to = if k == x1 / 64 { x1 % 64 } else { 63 };
             let mask = (!0u64 << from) & (!0u64 >> (63 - to));
-            for y in y0..y1 + 1 {
-                let w = y * self.words + k;
-                let mut set = self.maybe[w] & mask;
-                while set != 0 {
-                    let first = set.trailing_zeros() as usize;
-                    let b = (y / BLOCK) * self.bw + (64 * k + first) / BLOCK;
-                    if !self.stale[b] {
-                        return true;
-                    }
-                    self.refresh(tile, b);
-                    // The block's bits again (a set one is now fresh), and those after it.
-                    set = self.maybe[w] & mask & (!0u64 << (first - first % BLOCK));
+            let (mut w, last) = (y0 * words + k, y1 * words + k);
+            while w <= last {
+                if self.maybe[w] & mask != 0 && self.settle(tile, w, mask) {
+                    return true;
                 }
+                w += words;
             }
+        }
+        false
+    }
+
+    /// Whether word `w` of the bits has a bit of `mask` set once the stale blocks holding
+    /// its set bits are worked out again (first to last, until one is fresh).
+    #[inline(never)]
+    fn settle(&mut self, tile: &Tile, w: usize, mask: u64) -> bool {
+        let (y, k) = (w / self.words, w % self.words);
+        let mut set = self.maybe[w] & mask;
+        while set != 0 {
+            let first = set.trailing_zeros() as usize;
+            let b = (y / BLOCK) * self.bw + (64 * k + first) / BLOCK;
+            if !self.stale[b] {
+                return true;
+            }
+            self.refresh(tile, b);
+            // The block's bits again (a set one is now fresh), and those after it.
+            set = self.maybe[w] & mask & (!0u64 << (first - first % BLOCK));
         }
         false
     }
@@ -761,10 +774,12 @@ impl Tops {
         for j in j0..j1 {
             let mut bits = 0u64;
             for i in i0..i1 {
-                if let Some(t) = tile.top(j * tile.w + i) {
-                    top = top.max(t);
-                    bits |= u64::from(f64::from(t) > self.level) << (i - i0);
+                let t = tile.top(j * tile.w + i).unwrap_or(f32::NEG_INFINITY);
+                // Tops are never NaN: a plain compare is the max.
+                if t > top {
+                    top = t;
                 }
+                bits |= u64::from(f64::from(t) > self.level) << (i - i0);
             }
             // A block lies in one word (64 is a multiple of BLOCK).
             let (word, shift) = (&mut self.maybe[j * self.words + i0 / 64], i0 % 64);
