@@ -24,11 +24,13 @@
 //! the top of the cell under each point in the tile; [`super::sweep::apply`] then cuts,
 //! unaware of the meter. Most points behind an adaptive path land on stock already cut,
 //! and cheap bounds pass over them unread: a per-tile [`Scratch`] keeps, per block of 4 ×
-//! 4 cells, an upper bound on the top (removal only lowers tops, so a bound stays true
-//! however stale; the blocks where a sweep met material are worked out again after it
-//! cuts), and a whole sweep, or a run of 8 ring points, whose box lies outside the tile
-//! or over blocks at or below its cutting edge is skipped; so is a run whose box swept
-//! along a whole line does. A line's samples share one direction, so its ring offsets are
+//! 4 cells, an upper bound on the top, and per cell a bit, clear where the top is known to
+//! be at or below the edge height a level is being cut at (removal only lowers tops, so a
+//! bound or a clear bit stays true however stale; the blocks where a sweep met material
+//! are worked out again, bound and bits, when a test next meets them after it cuts). A
+//! whole sweep, or a run of 16 ring points, whose box lies outside the tile or holds no
+//! set bit (at or above the level; the blocks' bounds below it) is skipped; so is a run
+//! whose box swept along a whole line does. A line's samples share one direction, so its ring offsets are
 //! turned once; an arc's are turned a run at a time, for the runs that may meet material.
 //! Points are placed in fixed point (a sample's centre plus an offset, each rounded to
 //! 2⁻²⁴ cell), so a read is integer arithmetic, and the points read are exactly those of
@@ -613,7 +615,7 @@ const BLOCK: usize = 4;
 
 /// Ring points the walk reads at a time, after the bounds of the blocks under their box
 /// say material may be there.
-const CHUNK: usize = 8;
+const CHUNK: usize = 16;
 
 /// For one tile, what the walk knows of the stock's top, to skip a sample (or a whole
 /// sweep) whose ring meets nothing above its cutting edge, which is most of them behind an
