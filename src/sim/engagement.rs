@@ -613,8 +613,8 @@ impl Scratch {
 /// Side of the blocks whose highest top [`Tops`] keeps (cells).
 const BLOCK: usize = 4;
 
-/// Ring points the walk reads at a time, after the bounds of the blocks under their box
-/// say material may be there.
+/// Ring points the walk reads at a time, after the cell bits (or the blocks' bounds) under
+/// their box say material may be there.
 const CHUNK: usize = 16;
 
 /// For one tile, what the walk knows of the stock's top, to skip a sample (or a whole
