@@ -30,15 +30,15 @@
 //! are worked out again, bound and bits, when a test next meets them after it cuts). A
 //! whole sweep, or a run of 16 ring points, whose box lies outside the tile or holds no
 //! set bit (at or above the level; the blocks' bounds below it) is skipped; so is a run
-//! whose box swept along a whole line does. A line's samples share one direction, so its ring offsets are
-//! turned once; an arc's are turned a run at a time, for the runs that may meet material.
-//! Points are placed in fixed point (a sample's centre plus an offset, each rounded to
-//! 2⁻²⁴ cell), so a read is integer arithmetic, and the points read are exactly those of
-//! the definition (the same offsets, placed by the same arithmetic). Every sampled point lies
-//! in one tile, so a sample's engaged angle is a sum over tiles of integer point counts:
-//! the result does not depend on the thread count or tile order. A sample on a flat arc
-//! that circles inside the cutter (radius below R) leaves out the points its own earlier
-//! part of the arc has already cut.
+//! whose box swept along a whole line does. A line's samples share one direction, so its
+//! ring offsets are turned once; an arc's are turned a run at a time, for the runs that
+//! may meet material. Points are placed in fixed point (a sample's centre plus an offset,
+//! each rounded to 2⁻²⁴ cell), so a read is integer arithmetic, and the points read are
+//! exactly those of the definition (the same offsets, placed by the same arithmetic).
+//! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
+//! of integer point counts: the result does not depend on the thread count or tile
+//! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
+//! out the points its own earlier part of the arc has already cut.
 
 use super::dexel::{ceil_i, floor_i, Grid, Tile};
 use super::sweep::{Geo, Sweep, ToolModel};
