@@ -714,6 +714,7 @@ impl<'a> Planner<'a> {
         let slack = 1e-9;
         let (mut lo, mut hi) = (0.0, 0.0);
         let mut open: Option<usize> = None;
+        let mut runs = 0;
         let mut flags = [false; RING];
         // Samples inside a clear disc, this pose's last or the one that covered the
         // sample in a pose of this kind before, are cleared without a reading.
@@ -743,7 +744,10 @@ impl<'a> Planner<'a> {
             flags[j] = m;
             // The least the runs seen so far can measure grows only while one is open.
             match (m, open) {
-                (true, None) => open = Some(j),
+                (true, None) => {
+                    open = Some(j);
+                    runs += 1;
+                }
                 (false, Some(s)) => {
                     lo += end(j - 1).0 - start(s).1;
                     hi += end(j - 1).1 - start(s).0;
@@ -767,8 +771,7 @@ impl<'a> Planner<'a> {
         if hi > self.target - slack && self.refined(c, d, &flags) > self.target {
             return false;
         }
-        let starts = (0..RING).filter(|&j| flags[j] && (j == 0 || !flags[j - 1]));
-        self.runs.set(starts.count() as u32);
+        self.runs.set(runs);
         true
     }
 
