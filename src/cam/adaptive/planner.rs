@@ -408,9 +408,6 @@ pub struct Planner<'a> {
     /// the poses a step tries lie close together, and so do the steps, so a sample
     /// inside it needs no reading (speed only: every disc is clear for good).
     clear: [RefCell<[Clear; RING]>; 3],
-    /// Runs of material samples of the last pose [`Planner::within_target`] found within
-    /// the target.
-    runs: std::cell::Cell<u32>,
     target: f64,
 }
 
@@ -462,7 +459,6 @@ impl<'a> Planner<'a> {
             deep: vec![f64::NAN; grid.nx.div_ceil(4) * grid.ny.div_ceil(4)],
             ring,
             clear: std::array::from_fn(|_| RefCell::new([Clear::NONE; RING])),
-            runs: std::cell::Cell::new(0),
             target: s.target_deg,
         };
         p.sdf = p.signed_distance();
@@ -691,6 +687,12 @@ impl<'a> Planner<'a> {
     /// is cleared without a reading: the disc of this pose's last reading, or the one that
     /// covered the same sample when a pose of kind `pose` was asked before.
     fn within_target(&self, c: DVec2, d: DVec2, pose: Pose) -> bool {
+        self.runs_within_target(c, d, pose).is_some()
+    }
+
+    /// [`Planner::within_target`], and when the pose holds the target how many runs of
+    /// material samples it meets.
+    fn runs_within_target(&self, c: DVec2, d: DVec2, pose: Pose) -> Option<u32> {
         let r = self.s.r;
         let left = d.perp();
         let dth = 180.0 / RING as f64;
@@ -757,7 +759,7 @@ impl<'a> Planner<'a> {
             }
             if let Some(s) = open {
                 if lo + end(j).0 - start(s).1 > self.target + slack {
-                    return false;
+                    return None;
                 }
             }
         }
@@ -766,13 +768,12 @@ impl<'a> Planner<'a> {
             hi += 180.0 - start(s).0;
         }
         if lo > self.target + slack {
-            return false;
+            return None;
         }
         if hi > self.target - slack && self.refined(c, d, &flags) > self.target {
-            return false;
+            return None;
         }
-        self.runs.set(runs);
-        true
+        Some(runs)
     }
 
     /// Records the cut segment `a`–`b` (`ib` is the index of `b` in `pts`); returns
@@ -904,10 +905,10 @@ impl<'a> Planner<'a> {
         let side = if self.s.climb { -1.0 } else { 1.0 };
         let dn = d.rotate(DVec2::from_angle(side * alpha));
         let p = c + self.step * dn;
-        if !self.inside(p) || !self.within_target(p, dn, Pose::End) {
+        if !self.inside(p) {
             return None;
         }
-        let runs = self.runs.get();
+        let runs = self.runs_within_target(p, dn, Pose::End)?;
         // The sweep starts at c already heading the new way.
         (after_step || self.within_target(c, dn, Pose::Start)).then_some((dn, runs))
     }
