@@ -1217,6 +1217,42 @@ mod tests {
         top
     }
 
+    /// Cuts `tp` with `cutter` out of [`probe_stock`] on tiles of `tile` cells at `res`, as
+    /// the simulation does: per sweep, per tile, the meter walks, `walked(meter, grid, si,
+    /// sweep, tile, hits)` sees the tile as the walk read it, the sweep cuts, and
+    /// `cut(si, tile, scratch)` sees the tile and the walk's state after.
+    fn replay(
+        tp: &Toolpath,
+        cutter: Cutter,
+        res: f64,
+        tile: usize,
+        mut walked: impl FnMut(&Meter, &Grid, usize, &Sweep, &Tile, &[Hit]),
+        mut cut: impl FnMut(usize, &Tile, &Scratch),
+    ) {
+        let stock = probe_stock();
+        let cfg = SimConfig {
+            resolution: res,
+            tile,
+            ..Default::default()
+        };
+        let (sweeps, _, models) = build_sweeps(tp, &SimTools::one(cutter), &cfg).unwrap();
+        let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
+        let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
+        let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
+        let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
+        let mut hits = Vec::new();
+        for (si, s) in sweeps.iter().enumerate() {
+            for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
+                hits.clear();
+                meter.walk(tile, &grid, si, s, w, &mut hits);
+                walked(&meter, &grid, si, s, tile, &hits);
+                let e = sweep::apply(tile, &grid, s, &models[s.tool as usize], 1.0);
+                w.swept(e != sweep::Effect::default());
+                cut(si, tile, w);
+            }
+        }
+    }
+
     /// The 20 × 16 × 5 block the walk tests cut.
     fn probe_stock() -> Stock {
         Stock::Box(Aabb3::new(
@@ -1233,7 +1269,6 @@ mod tests {
     /// tiles.
     #[test]
     fn the_meters_walk_counts_what_walking_every_ring_counts() {
-        let stock = probe_stock();
         let cases = [
             (Cutter::flat(6.0), 0.25),
             (Cutter::ball(4.0), 0.2),
@@ -1243,31 +1278,15 @@ mod tests {
         let programs = [random_program, levelled_program];
         for (seed, (cutter, res)) in cases.into_iter().enumerate() {
             for program in programs {
-                let cfg = SimConfig {
-                    resolution: res,
-                    tile: 8,
-                    ..Default::default()
-                };
                 let tp = program(seed as u64 + 1, 120);
-                let (sweeps, _, models) =
-                    build_sweeps(&tp, &SimTools::one(cutter.clone()), &cfg).unwrap();
-                let grid = Grid::covering(&stock.bounds(), res, cfg.tile);
-                let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
-                let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
-                let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
-                for (si, s) in sweeps.iter().enumerate() {
-                    let model = &models[s.tool as usize];
-                    for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
-                        let want = walked(&meter, tile, &grid, si, s);
-                        let mut got = Vec::new();
-                        meter.walk(tile, &grid, si, s, w, &mut got);
+                let check =
+                    |meter: &Meter, grid: &Grid, si, s: &Sweep, tile: &Tile, got: &[Hit]| {
+                        let want = walked(meter, tile, grid, si, s);
                         let at = (tile.i0, tile.j0);
                         assert_eq!(got, want, "sweep {si} {:?} in the tile at {at:?}", s.geo);
                         hits_seen += want.len();
-                        let e = sweep::apply(tile, &grid, s, model, 1.0);
-                        w.swept(e != sweep::Effect::default());
-                    }
-                }
+                    };
+                replay(&tp, cutter.clone(), res, 8, check, |_, _, _| {});
             }
         }
         assert!(hits_seen > 2000, "{hits_seen}");
@@ -1280,45 +1299,36 @@ mod tests {
     /// words, the second in part).
     #[test]
     fn cell_bits_are_clear_only_at_or_below_the_level_and_follow_the_cut() {
-        let stock = probe_stock();
         for tile_cells in [64, 40, 100] {
-            let cfg = SimConfig {
-                resolution: 0.25,
-                tile: tile_cells,
-                ..Default::default()
-            };
             let tp = levelled_program(22, 80);
-            let (sweeps, _, models) =
-                build_sweeps(&tp, &SimTools::one(Cutter::flat(6.0)), &cfg).unwrap();
-            let grid = Grid::covering(&stock.bounds(), 0.25, cfg.tile);
-            let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
-            let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
-            let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
             let (mut below, mut clear) = (0, 0);
-            for (si, s) in sweeps.iter().enumerate() {
-                for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
-                    meter.walk(tile, &grid, si, s, w, &mut Vec::new());
-                    let e = sweep::apply(tile, &grid, s, &models[s.tool as usize], 1.0);
-                    w.swept(e != sweep::Effect::default());
-                    let t = &w.tops;
-                    if t.level == f64::INFINITY {
-                        continue;
-                    }
-                    for j in 0..tile.h {
-                        for i in 0..tile.w {
-                            let set = t.maybe[j * t.words + i / 64] >> (i % 64) & 1 == 1;
-                            let top = tile
-                                .top(j * tile.w + i)
-                                .map_or(f64::NEG_INFINITY, f64::from);
-                            assert!(set || top <= t.level, "sweep {si} cell {i},{j}");
-                            if top <= t.level && top > -5.0 {
-                                below += 1;
-                                clear += usize::from(!set);
-                            }
+            let check = |si, tile: &Tile, w: &Scratch| {
+                let t = &w.tops;
+                if t.level == f64::INFINITY {
+                    return;
+                }
+                for j in 0..tile.h {
+                    for i in 0..tile.w {
+                        let set = t.maybe[j * t.words + i / 64] >> (i % 64) & 1 == 1;
+                        let top = tile
+                            .top(j * tile.w + i)
+                            .map_or(f64::NEG_INFINITY, f64::from);
+                        assert!(set || top <= t.level, "sweep {si} cell {i},{j}");
+                        if top <= t.level && top > -5.0 {
+                            below += 1;
+                            clear += usize::from(!set);
                         }
                     }
                 }
-            }
+            };
+            replay(
+                &tp,
+                Cutter::flat(6.0),
+                0.25,
+                tile_cells,
+                |_, _, _, _, _, _| {},
+                check,
+            );
             assert!(
                 below > 100_000 && clear * 2 > below,
                 "tiles of {tile_cells}: {clear} of {below} clear"
@@ -1332,38 +1342,29 @@ mod tests {
     /// sweep after sweep.
     #[test]
     fn block_bounds_stay_at_or_above_every_top_and_follow_the_cut() {
-        let stock = probe_stock();
-        let cfg = SimConfig {
-            resolution: 0.25,
-            tile: 64,
-            ..Default::default()
-        };
         let tp = random_program(21, 80);
-        let (sweeps, _, models) =
-            build_sweeps(&tp, &SimTools::one(Cutter::flat(6.0)), &cfg).unwrap();
-        let grid = Grid::covering(&stock.bounds(), 0.25, cfg.tile);
-        let mut ds = DexelStock::from_stock(&stock, grid).unwrap();
-        let meter = Meter::new(&sweeps, &models, &grid, ds.z_max);
-        let mut scratch: Vec<Scratch> = ds.tiles.iter().map(Scratch::new).collect();
         let (mut fresh, mut lowered) = (0, 0);
-        for (si, s) in sweeps.iter().enumerate() {
-            for (tile, w) in ds.tiles.iter_mut().zip(&mut scratch) {
-                meter.walk(tile, &grid, si, s, w, &mut Vec::new());
-                let e = sweep::apply(tile, &grid, s, &models[s.tool as usize], 1.0);
-                w.swept(e != sweep::Effect::default());
-                let t = &w.tops;
-                for y in 0..t.max.len() / t.bw {
-                    for x in 0..t.bw {
-                        let (b, truth) = (y * t.bw + x, highest(tile, x, y));
-                        assert!(t.max[b] >= truth, "sweep {si} block {x},{y}");
-                        if !t.stale[b] {
-                            fresh += 1;
-                            lowered += usize::from(t.max[b] < 0.0);
-                        }
+        let check = |si, tile: &Tile, w: &Scratch| {
+            let t = &w.tops;
+            for y in 0..t.max.len() / t.bw {
+                for x in 0..t.bw {
+                    let (b, truth) = (y * t.bw + x, highest(tile, x, y));
+                    assert!(t.max[b] >= truth, "sweep {si} block {x},{y}");
+                    if !t.stale[b] {
+                        fresh += 1;
+                        lowered += usize::from(t.max[b] < 0.0);
                     }
                 }
             }
-        }
+        };
+        replay(
+            &tp,
+            Cutter::flat(6.0),
+            0.25,
+            64,
+            |_, _, _, _, _, _| {},
+            check,
+        );
         assert!(
             fresh > 1000 && lowered > 100,
             "{fresh} fresh, {lowered} lowered"
