@@ -416,17 +416,13 @@ impl Meter {
             Geo::Arc { za, zb, .. } => za.min(zb),
         };
         // Every sample's tip is at or above the sweep's lowest end (to rounding far below
-        // the margin): all of them clear the stock.
-        // A level sweep's samples all have the same edge height, exactly.
+        // the margin): all of them clear the stock. A level sweep's samples all have
+        // that edge height exactly.
         let level = match geo {
             Geo::Line { a, b } => a.z == b.z,
             Geo::Arc { za, zb, .. } => za == zb,
         };
-        let lowest = if level {
-            z_low + ring.edge + ENGAGED_EPS
-        } else {
-            z_low + ring.edge + ENGAGED_EPS - 1e-9
-        };
+        let lowest = z_low + ring.edge + ENGAGED_EPS - if level { 0.0 } else { 1e-9 };
         if lowest >= self.z_max {
             return;
         }

@@ -121,8 +121,8 @@ enum Pose {
 /// than one run of material ([`Planner::best_turn`]).
 const ALONG: [f64; 4] = [0.125, 0.25, 0.5, 0.75];
 
-/// Where along a step its poses are asked when it turns by more than [`TURN_COS`] and
-/// its end meets one run ([`Planner::best_turn`]).
+/// Where along a step its poses are asked when it turns by more than 30° ([`TURN_COS`])
+/// and its end meets one run ([`Planner::best_turn`]).
 const ALONG_TURNED: [f64; 2] = [0.25, 0.5];
 
 /// Cosine of the turn (30°) beyond which a step's poses [`ALONG_TURNED`] are asked.
@@ -216,9 +216,10 @@ impl Grid {
 
 /// The most material-ward turn within ± `span` that `allowed` allows, with what it
 /// answered: a turn allowed with one not allowed at most `span` / 128 beyond it (or
-/// `span` itself). `guess` (the turn of the step before: the boundary moves little from step to
-/// step) is tried first and the bracket grown from it by doubling from 4/128 of the span;
-/// with none (the pass's first step), the bracket is found at fixed fractions of the span.
+/// `span` itself). `guess` (the turn of the step before: the boundary moves little from
+/// step to step) is tried first and the bracket grown from it by doubling from 4/128 of
+/// the span; with none (the pass's first step), the bracket is found at fixed fractions
+/// of the span.
 fn search_turn<T: Copy>(
     span: f64,
     guess: Option<f64>,
