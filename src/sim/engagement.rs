@@ -30,9 +30,10 @@
 //! are worked out again, bound and bits, when a test next meets them after it cuts). A
 //! whole sweep, or a run of 16 ring points, whose box lies outside the tile or holds no
 //! set bit (at or above the level; the blocks' bounds below it) is skipped; so is a run
-//! whose box swept along a whole line does. A line's samples share one direction, so its
-//! ring offsets are turned once; an arc's are turned a run at a time, for the runs that
-//! may meet material. Points are placed in fixed point (a sample's centre plus an offset,
+//! whose box swept along a whole line does. A run's box is worked out from its first and
+//! last points alone (reaching out to the circle on each axis the run passes), so only
+//! runs that may meet material are turned: a line's once (its samples share one
+//! direction), an arc's sample by sample. Points are placed in fixed point (a sample's centre plus an offset,
 //! each rounded to 2⁻²⁴ cell), so a read is integer arithmetic, and the points read are
 //! exactly those of the definition (the same offsets, placed by the same arithmetic).
 //! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
@@ -91,9 +92,8 @@ struct Ring {
     units: Vec<DVec2>,
     /// The same offsets scaled to the radius in cells (radius / resolution).
     cells: Vec<DVec2>,
-    /// How far (cells) the points of a run of [`CHUNK`] may lie beyond the box of its
-    /// first and last: the sagitta of its arc, with room for rounding.
-    bulge: f64,
+    /// The radius in cells, with room for rounding: no offset is longer.
+    reach: f64,
 }
 
 impl Ring {
@@ -107,9 +107,8 @@ impl Ring {
             .collect();
         let in_cells = radius / resolution;
         let cells: Vec<DVec2> = units.iter().map(|&u| in_cells * u).collect();
-        let bulge = in_cells * (1.0 - (0.5 * (CHUNK - 1) as f64 * step).cos()) + 1e-6;
         Ring {
-            bulge,
+            reach: in_cells * (1.0 + 1e-9) + 1e-6,
             radius,
             edge: tool.cutter.height_at(radius).unwrap_or(0.0),
             flute: tool.cutter.flute_length,
@@ -129,22 +128,64 @@ impl Ring {
         }
     }
 
-    /// The first `all` offsets turned to `dir`, in fixed point ([`fixed`]), into `turned`,
-    /// and the box of each run of [`CHUNK`] of them into `boxes`.
-    fn turn(
+    /// The first `all` offsets turned to `dir` for a line: per run of [`CHUNK`], its box
+    /// ([`Ring::run_box`]) into `boxes` and whether `live(box)` into `lives`, and the
+    /// offsets of the live runs turned, in fixed point ([`fixed`]), into their places in
+    /// `turned` (those of the other runs are left as they were, never to be read).
+    fn turn_live(
         &self,
         dir: DVec2,
         all: usize,
-        turned: &mut Vec<I64Vec2>,
-        boxes: &mut Vec<(I64Vec2, I64Vec2)>,
+        scratch: (
+            &mut Vec<I64Vec2>,
+            &mut Vec<(I64Vec2, I64Vec2)>,
+            &mut Vec<bool>,
+        ),
+        mut live: impl FnMut((I64Vec2, I64Vec2)) -> bool,
     ) {
-        turned.clear();
-        turned.extend(self.cells[..all].iter().map(|&w| fixed(dir.rotate(w))));
+        let (turned, boxes, lives) = scratch;
+        turned.resize(all, I64Vec2::ZERO);
         boxes.clear();
-        boxes.extend(turned.chunks(CHUNK).map(|run| {
-            run.iter()
-                .fold((run[0], run[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)))
-        }));
+        lives.clear();
+        for (run, out) in self.cells[..all]
+            .chunks(CHUNK)
+            .zip(turned.chunks_mut(CHUNK))
+        {
+            let bx = self.run_box(dir, run);
+            let on = live(bx);
+            if on {
+                for (t, &w) in out.iter_mut().zip(run) {
+                    *t = fixed(dir.rotate(w));
+                }
+            }
+            boxes.push(bx);
+            lives.push(on);
+        }
+    }
+
+    /// A box (fixed point, [`fixed`], from the centre) holding the offsets of `run` (a run
+    /// of at most [`CHUNK`] consecutive ones, counter-clockwise, spanning less than a half
+    /// turn) turned to `dir`: the box of its first and last, reaching out to the circle
+    /// on each axis direction the run passes.
+    #[inline(always)]
+    fn run_box(&self, dir: DVec2, run: &[DVec2]) -> (I64Vec2, I64Vec2) {
+        let (a, b) = (dir.rotate(run[0]), dir.rotate(run[run.len() - 1]));
+        let (mut lo, mut hi) = (a.min(b), a.max(b));
+        let rc = self.reach;
+        if a.y <= 0.0 && b.y >= 0.0 {
+            hi.x = rc;
+        }
+        if a.x >= 0.0 && b.x <= 0.0 {
+            hi.y = rc;
+        }
+        if a.y >= 0.0 && b.y <= 0.0 {
+            lo.x = -rc;
+        }
+        if a.x <= 0.0 && b.x >= 0.0 {
+            lo.y = -rc;
+        }
+        let slack = DVec2::splat(1e-6);
+        (fixed(lo - slack), fixed(hi + slack))
     }
 
     fn degrees_per_point(&self) -> f64 {
@@ -473,20 +514,16 @@ impl Meter {
             }
             let (_, dir, _) = place(&geo, k0, n);
             let (dir, all) = ring.facing(dir);
-            ring.turn(dir, all, turned, boxes);
             // A run whose box, swept from the first sample to the last, meets no block
-            // above the lowest edge is passed over for all of them.
+            // above the lowest edge is passed over for all of them (and left unturned).
             let centre =
                 |k: usize| fixed((a.lerp(b, sample_t(k, n)).truncate() - grid.origin) / res);
             let (ga, gb) = (centre(k0), centre(k1 - 1));
             let slack = I64Vec2::splat(1 << (FIX_BITS / 2));
             let (glo, ghi) = (ga.min(gb) - slack, ga.max(gb) + slack);
-            live.clear();
-            live.extend(
-                boxes
-                    .iter()
-                    .map(|&(lo, hi)| tops.any_above(tile, glo + lo, ghi + hi, lowest)),
-            );
+            ring.turn_live(dir, all, (turned, boxes, live), |(lo, hi)| {
+                tops.any_above(tile, glo + lo, ghi + hi, lowest)
+            });
             if !live.contains(&true) {
                 return;
             }
@@ -714,7 +751,7 @@ impl Tops {
             for x in x0 / BLOCK..x1 / BLOCK + 1 {
                 let b = y * self.bw + x;
                 if self.stale[b] {
-                    self.refresh(tile, b);
+                    self.refresh(tile, x, y);
                 }
                 if f64::from(self.max[b]) > above {
                     return true;
@@ -733,9 +770,9 @@ impl Tops {
             let from = if k == x0 / 64 { x0 % 64 } else { 0 };
             let to = if k == x1 / 64 { x1 % 64 } else { 63 };
             let mask = (!0u64 << from) & (!0u64 >> (63 - to));
-            let (mut w, last) = (y0 * words + k, y1 * words + k);
-            while w <= last {
-                if self.maybe[w] & mask != 0 && self.settle(tile, w, mask) {
+            let mut w = y0 * words + k;
+            for y in y0..y1 + 1 {
+                if self.maybe[w] & mask != 0 && self.settle(tile, y, k, mask) {
                     return true;
                 }
                 w += words;
@@ -744,35 +781,37 @@ impl Tops {
         false
     }
 
-    /// Whether word `w` of the bits has a bit of `mask` set once the stale blocks holding
-    /// its set bits are worked out again (first to last, until one is fresh).
+    /// Whether word `k` of row `y` of the bits has a bit of `mask` set once the stale
+    /// blocks holding its set bits are worked out again (first to last, until one is
+    /// fresh).
     #[inline(never)]
-    fn settle(&mut self, tile: &Tile, w: usize, mask: u64) -> bool {
-        let (y, k) = (w / self.words, w % self.words);
+    fn settle(&mut self, tile: &Tile, y: usize, k: usize, mask: u64) -> bool {
+        let w = y * self.words + k;
         let mut set = self.maybe[w] & mask;
         while set != 0 {
             let first = set.trailing_zeros() as usize;
-            let b = (y / BLOCK) * self.bw + (64 * k + first) / BLOCK;
-            if !self.stale[b] {
+            let x = (64 * k + first) / BLOCK;
+            if !self.stale[(y / BLOCK) * self.bw + x] {
                 return true;
             }
-            self.refresh(tile, b);
+            self.refresh(tile, x, y / BLOCK);
             // The block's bits again (a set one is now fresh), and those after it.
             set = self.maybe[w] & mask & (!0u64 << (first - first % BLOCK));
         }
         false
     }
 
-    /// Works block `b` out again from the tile's tops: its bound and its cells' bits.
+    /// Works block (x, y) out again from the tile's tops: its bound and its cells' bits.
     #[inline(never)]
-    fn refresh(&mut self, tile: &Tile, b: usize) {
-        let (i0, j0) = ((b % self.bw) * BLOCK, (b / self.bw) * BLOCK);
+    fn refresh(&mut self, tile: &Tile, x: usize, y: usize) {
+        let b = y * self.bw + x;
+        let (i0, j0) = (x * BLOCK, y * BLOCK);
         let (i1, j1) = ((i0 + BLOCK).min(tile.w), (j0 + BLOCK).min(tile.h));
         let mut top = f32::NEG_INFINITY;
         for j in j0..j1 {
             let mut bits = 0u64;
             for i in i0..i1 {
-                let t = tile.top(j * tile.w + i).unwrap_or(f32::NEG_INFINITY);
+                let t = tile.top_or_none(j * tile.w + i);
                 // Tops are never NaN: a plain compare is the max.
                 if t > top {
                     top = t;
@@ -874,9 +913,7 @@ impl Spot {
                 continue;
             }
             let (ci, cj) = (ci as usize, cj as usize);
-            let top = tile
-                .top(cj * tile.w + ci)
-                .map_or(f64::NEG_INFINITY, f64::from);
+            let top = f64::from(tile.top_or_none(cj * tile.w + ci));
             if top > self.above && keep(j) {
                 acc.0 += 1;
                 acc.1 = acc.1.max(top);
@@ -886,7 +923,7 @@ impl Spot {
     }
 
     /// The engaged points and the highest top among them for a line's ring, turned once
-    /// ([`Ring::turn`]): a run of [`CHUNK`] whose box lies outside the tile or over blocks
+    /// ([`Ring::turn_live`]): a run of [`CHUNK`] whose box lies outside the tile or over blocks
     /// with nothing above the edge is passed over; each other point is one read.
     #[inline(always)]
     fn count_line(
@@ -908,8 +945,8 @@ impl Spot {
     }
 
     /// [`Spot::count_line`] for a sample that turns the ring its own way (to `dir`, the
-    /// first `all` points): a run's points are turned only if the box of its first and
-    /// last, widened by the bulge between, may meet material.
+    /// first `all` points): a run's points are turned only if its box ([`Ring::run_box`])
+    /// may meet material.
     #[inline(always)]
     fn count_turning(
         &self,
@@ -921,10 +958,8 @@ impl Spot {
         keep: impl Fn(usize) -> bool,
     ) -> (u32, f64) {
         let mut acc = (0u32, f64::NEG_INFINITY);
-        let bulge = DVec2::splat(ring.bulge);
         for (r, run) in ring.cells[..all].chunks(CHUNK).enumerate() {
-            let (a, b) = (dir.rotate(run[0]), dir.rotate(run[run.len() - 1]));
-            let (lo, hi) = (fixed(a.min(b) - bulge), fixed(a.max(b) + bulge));
+            let (lo, hi) = ring.run_box(dir, run);
             if tops.any_above(tile, self.g + lo, self.g + hi, self.above) {
                 let points = run
                     .iter()
@@ -1467,6 +1502,31 @@ mod tests {
         let cw = OwnArc::new(DVec2::ZERO, 1.0, 0.0, -1.0);
         assert!(cw.covers(DVec2::from_angle(-0.5) * 1.5, 1.0));
         assert!(!cw.covers(DVec2::from_angle(2.0) * 2.5, 1.0));
+    }
+
+    /// A run's box, worked out from its first and last points, holds every point of the
+    /// run turned to any direction (the walk skips a run on its box alone), on rings from
+    /// the smallest (72 points) to a fine one, and for the whole ring of a plunge.
+    #[test]
+    fn a_runs_box_holds_all_its_points_in_every_direction() {
+        for (d, res) in [(0.4, 0.25), (6.0, 0.25), (10.0, 0.05), (3.0, 0.1)] {
+            let ring = Ring::new(&ToolModel::new(&Cutter::flat(d)), res);
+            for step in 0..720 {
+                let dir = DVec2::from_angle(step as f64 * TAU / 720.0 + 1e-3);
+                for (dir, all) in [ring.facing(dir), ring.facing(DVec2::ZERO)] {
+                    for run in ring.cells[..all].chunks(CHUNK) {
+                        let (lo, hi) = ring.run_box(dir, run);
+                        for &w in run {
+                            let p = fixed(dir.rotate(w));
+                            assert!(
+                                p.cmpge(lo).all() && p.cmple(hi).all(),
+                                "D{d} at {res}: {p:?} outside {lo:?}..{hi:?} turned to {dir:?}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
