@@ -374,6 +374,47 @@ fn adaptive_clearing_through_a_neck_narrower_than_its_opening_leaves_only_cusps(
     assert_eq!((at_corners, in_neck), (4, 2), "{:?}", v.leftovers);
 }
 
+/// A slot 7 mm wide and 35 mm long off a 35 × 40 pocket: wider than the 6 mm tool but
+/// narrower than the 9 mm the domain's corner rounding needs, so the rounding takes its
+/// tool-centre strip out whole. The report names it, where it is and about how much
+/// material it holds (the slot's 245 mm² less what the tool reaches at its mouth), and
+/// the simulation finds it uncut from end to end; the pocket itself reports nothing else.
+#[test]
+fn adaptive_clearing_names_a_slot_too_narrow_for_its_corner_rounding_and_leaves_it_whole() {
+    let stock = block(0.0, 0.0, 80.0, 50.0);
+    let params = "region = { polygon = [[5.0, 5.0], [40.0, 5.0], [40.0, 21.5], [75.0, 21.5], \
+                  [75.0, 28.5], [40.0, 28.5], [40.0, 45.0], [5.0, 45.0]] }\n\
+                  depth = 2.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    let [named] = &out.report.uncut[..] else {
+        panic!("one area named: {:?}", out.report.uncut)
+    };
+    assert!(
+        named.contains("slot, neck or corner narrower than 9.0 mm"),
+        "{named}"
+    );
+    let after = |key: &str| &named[named.find(key).unwrap() + key.len()..];
+    let num = |s: &str| -> f64 { s[..s.find([',', ')', ' ']).unwrap()].parse().unwrap() };
+    let near = after("near (");
+    let (x, y) = (num(near), num(&near[near.find(", ").unwrap() + 2..]));
+    let area = num(after("about "));
+    assert!(
+        (45.0..70.0).contains(&x) && (y - 25.0).abs() < 0.5,
+        "{named}"
+    );
+    assert!((200.0..245.0).contains(&area), "{named}");
+    let sim = simulate(vec![out.section.clone()], &stock, 0.25, Vec::new());
+    let g = sim.grid();
+    let (i0, i1) = g.x_range(45.0, 74.5);
+    let (j0, j1) = g.y_range(22.0, 28.0);
+    for i in i0..i1 {
+        for j in j0..j1 {
+            let top = sim.stock().top(i, j).unwrap();
+            assert!(top > -1e-6, "cut at {:?}: top {top}", g.center(i, j));
+        }
+    }
+}
+
 /// The section carries the limit it was planned to, so a simulation given no limits of
 /// its own checks it: the report names the moves over 60° (the helix entry among them)
 /// and every one outside the entry is within the test's 2°.

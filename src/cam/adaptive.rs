@@ -42,9 +42,11 @@
 //! 1–3° more than its end, which the planner holds. Planning the 200 × 150 bench pocket
 //! takes about 1.9 s, within the issue's 2 s.
 //!
-//! What cannot be cut is said in the report: areas narrower than the tool, parts no
-//! helix fits in, material that no step reaches within the limit, a floor below the
-//! stock bottom.
+//! What cannot be cut is said in the report: areas narrower than the tool, slots and
+//! necks narrower than 1.5 times its diameter (the corner rounding takes their strip of
+//! the domain out whole: a straight step into a slot that narrow meets far more than any
+//! useful limit, and the stepper has no room to turn in it), parts no helix fits in,
+//! material that no step reaches within the limit, a floor below the stock bottom.
 
 mod frontier;
 mod planner;
@@ -437,6 +439,7 @@ fn plan_face(
     }
     if report_narrow {
         super::pocket::report_leftovers(face, &sharp, r, stock_to_leave, report);
+        report_rounded_away(&sharp, &domain, r, report);
     }
     if sharp.area() - domain.area() > 1e-6 * sharp.area().max(1.0) {
         report.warnings.push(format!(
@@ -467,6 +470,37 @@ fn plan_face(
         steps,
         swept,
     })
+}
+
+/// Says what the tool could reach from the sharp tool-centre domain `sharp` but not from
+/// `domain`, its corners rounded ([`CORNER_ROUND`]): slots and necks at least the tool's
+/// diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R, which the rounding takes
+/// out whole, and corners sharper than about 60°. The cusps it leaves between the corner
+/// fillets of R and (1 + [`CORNER_ROUND`]) R are not named (the warning about the
+/// fillets says so): at a 90° corner their inscribed radius is 0.1 R, at 60° 0.25 R,
+/// and what survives shrinking by 0.3 R is an area left uncut.
+fn report_rounded_away(sharp: &Region, domain: &Region, r: f64, report: &mut OperationReport) {
+    let lost = sharp.offset(r).difference(&domain.offset(r + 1e-3));
+    if lost.is_empty() {
+        return;
+    }
+    for area in lost.offset(-0.3 * r).faces() {
+        let area = area.to_region();
+        let b = area.bounds();
+        let at = 0.5 * (b.min + b.max);
+        let size = area.offset(0.3 * r + 1e-3).intersection(&lost).area();
+        report.uncut.push(format!(
+            "a slot, neck or corner narrower than {:.1} mm ({:.1} × the D{} tool) near \
+             ({:.3}, {:.3}) stays uncut (about {:.1} mm²): adaptive clearing holds its limit \
+             only where the tool has room to turn; clear it with a pocket or a smaller tool",
+            2.0 * (1.0 + CORNER_ROUND) * r,
+            1.0 + CORNER_ROUND,
+            2.0 * r,
+            at.x,
+            at.y,
+            size
+        ));
+    }
 }
 
 /// Plans with `planner`, fitting each finished piece to lines and arcs on the thread
