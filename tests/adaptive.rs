@@ -374,16 +374,47 @@ fn adaptive_clearing_through_a_neck_narrower_than_its_opening_leaves_only_cusps(
     assert_eq!((at_corners, in_neck), (4, 2), "{:?}", v.leftovers);
 }
 
+/// The simulated stock's top at every cell centre in the box `xs` × `ys`.
+fn tops_within(sim: &Simulation, xs: (f64, f64), ys: (f64, f64)) -> Vec<(DVec2, f64)> {
+    let g = sim.grid();
+    let ((i0, i1), (j0, j1)) = (g.x_range(xs.0, xs.1), g.y_range(ys.0, ys.1));
+    let cells = (i0..i1).flat_map(|i| (j0..j1).map(move |j| (i, j)));
+    cells
+        .map(|(i, j)| (g.center(i, j), sim.stock().top(i, j).unwrap()))
+        .collect()
+}
+
 /// A slot 7 mm wide and 35 mm long off a 35 × 40 pocket: wider than the 6 mm tool but
 /// narrower than the 9 mm the domain's corner rounding needs, so the rounding takes its
-/// tool-centre strip out whole. The report names it, where it is and about how much
-/// material it holds (the slot's 245 mm² less what the tool reaches at its mouth), and
-/// the simulation finds it uncut from end to end; the pocket itself reports nothing else.
+/// tool-centre strip out whole. It is straight, so loops as wide as the strip cut it from
+/// its mouth: the simulation finds its floor cut from end to end (but for the fillets of
+/// its far corners) within 2° of the limit at 0.05 mm, and nothing is reported uncut.
 #[test]
-fn adaptive_clearing_names_a_slot_too_narrow_for_its_corner_rounding_and_leaves_it_whole() {
+fn adaptive_clearing_cuts_a_straight_slot_too_narrow_to_turn_in_by_loops_within_its_limit() {
     let stock = block(0.0, 0.0, 80.0, 50.0);
     let params = "region = { polygon = [[5.0, 5.0], [40.0, 5.0], [40.0, 21.5], [75.0, 21.5], \
                   [75.0, 28.5], [40.0, 28.5], [40.0, 45.0], [5.0, 45.0]] }\n\
+                  depth = 2.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let sim = simulate(vec![out.section.clone()], &stock, 0.25, Vec::new());
+    for (at, top) in tops_within(&sim, (40.0, 72.0), (21.75, 28.25)) {
+        assert!((top + 2.0).abs() < 1e-6, "at {at:?}: top {top}");
+    }
+    let (_, worst) = certify(&out, &stock, 0.05, 60.0);
+    eprintln!("straight slot by loops: {worst:.2}° outside the helix at 0.05 mm");
+    assert!(worst <= 62.0, "{worst}");
+}
+
+/// The same slot bent through a right angle half way: no straight strip, so it is not
+/// looped; the report names it, where it starts and about how much material it holds,
+/// and the simulation finds its far leg whole.
+#[test]
+fn adaptive_clearing_names_a_bent_slot_too_narrow_to_turn_in_and_leaves_it() {
+    let stock = block(0.0, 0.0, 80.0, 50.0);
+    let params = "region = { polygon = [[5.0, 5.0], [40.0, 5.0], [40.0, 21.5], [63.5, 21.5], \
+                  [63.5, 5.0], [70.5, 5.0], [70.5, 28.5], [40.0, 28.5], [40.0, 45.0], \
+                  [5.0, 45.0]] }\n\
                   depth = 2.0\nmax_engagement_deg = 60.0";
     let out = run("adaptive", &stock, params);
     let [named] = &out.report.uncut[..] else {
@@ -399,19 +430,14 @@ fn adaptive_clearing_names_a_slot_too_narrow_for_its_corner_rounding_and_leaves_
     let (x, y) = (num(near), num(&near[near.find(", ").unwrap() + 2..]));
     let area = num(after("about "));
     assert!(
-        (45.0..70.0).contains(&x) && (y - 25.0).abs() < 0.5,
+        (45.0..71.0).contains(&x) && (5.0..29.0).contains(&y),
         "{named}"
     );
-    assert!((200.0..245.0).contains(&area), "{named}");
+    // The two legs hold 30.5 × 7 + 16.5 × 7 = 329 mm², less the mouth the tool reaches.
+    assert!((250.0..330.0).contains(&area), "{named}");
     let sim = simulate(vec![out.section.clone()], &stock, 0.25, Vec::new());
-    let g = sim.grid();
-    let (i0, i1) = g.x_range(45.0, 74.5);
-    let (j0, j1) = g.y_range(22.0, 28.0);
-    for i in i0..i1 {
-        for j in j0..j1 {
-            let top = sim.stock().top(i, j).unwrap();
-            assert!(top > -1e-6, "cut at {:?}: top {top}", g.center(i, j));
-        }
+    for (at, top) in tops_within(&sim, (64.0, 70.0), (6.0, 20.0)) {
+        assert!(top > -1e-6, "cut at {at:?}: top {top}");
     }
 }
 

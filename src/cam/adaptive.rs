@@ -42,14 +42,21 @@
 //! 1–3° more than its end, which the planner holds. Planning the 200 × 150 bench pocket
 //! takes about 1.9 s, within the 2 s.
 //!
-//! What cannot be cut is said in the report: areas narrower than the tool, slots and
-//! necks narrower than 1.5 times its diameter (the corner rounding takes their strip of
-//! the domain out whole: a straight step into a slot that narrow meets far more than any
-//! useful limit, and the stepper has no room to turn in it), parts no helix fits in,
-//! material that no step reaches within the limit, a floor below the stock bottom.
+//! **Narrow slots.** The corner rounding also takes out whole the strip of any slot or
+//! neck narrower than 1.5 times the tool's diameter: a straight step into a slot that
+//! narrow meets far more than any useful limit, and the stepper has no room to turn in
+//! it. A straight such strip with its mouth on the domain is cut by [`trochoid`] loops
+//! as wide as the strip, each a little further in (a 7 mm slot for a 6 mm tool at 60°:
+//! 0.22 mm a loop; the simulator reads 61.9° at 0.05 mm, but 71° at 0.25 mm, where the
+//! loops' crescents are thinner than a cell). Bent strips are named in the report.
+//!
+//! What cannot be cut is said in the report: areas narrower than the tool, bent slots
+//! and necks narrower than 1.5 times its diameter, parts no helix fits in, material that
+//! no step reaches within the limit, a floor below the stock bottom.
 
 mod frontier;
 mod planner;
+mod trochoid;
 
 use super::area::{fit_arcs, AreaSpec};
 use super::linking::{levels, Cleared, Entry, LinkParams, Linker, Pass};
@@ -439,7 +446,6 @@ fn plan_face(
     }
     if report_narrow {
         super::pocket::report_leftovers(face, &sharp, r, stock_to_leave, report);
-        report_rounded_away(&sharp, &domain, r, report);
     }
     if sharp.area() - domain.area() > 1e-6 * sharp.area().max(1.0) {
         report.warnings.push(format!(
@@ -456,8 +462,19 @@ fn plan_face(
         ));
         return None;
     };
-    let (planned, steps) = plan_and_fit(planner, arc_fit);
+    let (planned, mut steps) = plan_and_fit(planner, arc_fit);
     report.uncut.extend(planned.uncut);
+    // The straight slots the rounding took out are cut by loops from their mouths.
+    let mut reached = domain.clone();
+    for (slot, strip) in trochoid::slots(&sharp.difference(&domain), &domain, r) {
+        if let Some(pass) = trochoid::pass(&slot, s) {
+            steps.push(Step::Cut(pass));
+            reached = reached.union(&strip);
+        }
+    }
+    if report_narrow {
+        report_rounded_away(&sharp, &reached, r, report);
+    }
     let swept = planned.swept;
     let domain = domain
         .loops()
@@ -473,14 +490,15 @@ fn plan_face(
 }
 
 /// Says what the tool could reach from the sharp tool-centre domain `sharp` but not from
-/// `domain`, its corners rounded ([`CORNER_ROUND`]): slots and necks at least the tool's
-/// diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R, which the rounding takes
-/// out whole, and corners sharper than about 60°. The cusps it leaves between the corner
+/// `reached`, the centres the passes run over (the domain, its corners rounded
+/// ([`CORNER_ROUND`]), and the straight slots cut by loops): slots and necks at least the
+/// tool's diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R that the rounding
+/// takes out whole and that are not straight, and corners sharper than about 60°. The cusps it leaves between the corner
 /// fillets of R and (1 + [`CORNER_ROUND`]) R are not named (the warning about the
 /// fillets says so): at a 90° corner their inscribed radius is 0.1 R, at 60° 0.25 R,
 /// and what survives shrinking by 0.3 R is an area left uncut.
-fn report_rounded_away(sharp: &Region, domain: &Region, r: f64, report: &mut OperationReport) {
-    let lost = sharp.offset(r).difference(&domain.offset(r + 1e-3));
+fn report_rounded_away(sharp: &Region, reached: &Region, r: f64, report: &mut OperationReport) {
+    let lost = sharp.offset(r).difference(&reached.offset(r + 1e-3));
     if lost.is_empty() {
         return;
     }
