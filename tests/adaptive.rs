@@ -388,7 +388,8 @@ fn tops_within(sim: &Simulation, xs: (f64, f64), ys: (f64, f64)) -> Vec<(DVec2, 
 /// narrower than the 9 mm the domain's corner rounding needs, so the rounding takes its
 /// tool-centre strip out whole. It is straight, so loops as wide as the strip cut it from
 /// its mouth: the simulation finds its floor cut from end to end (but for the fillets of
-/// its far corners) within 2° of the limit at 0.05 mm, and nothing is reported uncut.
+/// its far corners) and its walls untouched, within 2° of the limit at 0.05 mm, and
+/// nothing is reported uncut.
 #[test]
 fn adaptive_clearing_cuts_a_straight_slot_too_narrow_to_turn_in_by_loops_within_its_limit() {
     let stock = block(0.0, 0.0, 80.0, 50.0);
@@ -400,6 +401,17 @@ fn adaptive_clearing_cuts_a_straight_slot_too_narrow_to_turn_in_by_loops_within_
     let sim = simulate(vec![out.section.clone()], &stock, 0.25, Vec::new());
     for (at, top) in tops_within(&sim, (40.0, 72.0), (21.75, 28.25)) {
         assert!((top + 2.0).abs() < 1e-6, "at {at:?}: top {top}");
+    }
+    // The walls and the far end stand: no cell beyond them is touched.
+    let beyond = [
+        ((41.0, 76.0), (20.0, 21.4)),
+        ((41.0, 76.0), (28.6, 30.0)),
+        ((75.1, 78.0), (20.0, 30.0)),
+    ];
+    for (xs, ys) in beyond {
+        for (at, top) in tops_within(&sim, xs, ys) {
+            assert!(top > -1e-9, "the wall is cut at {at:?}: top {top}");
+        }
     }
     let (_, worst) = certify(&out, &stock, 0.05, 60.0);
     eprintln!("straight slot by loops: {worst:.2}° outside the helix at 0.05 mm");
