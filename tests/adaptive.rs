@@ -418,6 +418,30 @@ fn adaptive_clearing_cuts_a_straight_slot_too_narrow_to_turn_in_by_loops_within_
     assert!(worst <= 62.0, "{worst}");
 }
 
+/// A keyway, 40 × 7 mm and nothing else: no domain at all once the corners are rounded,
+/// so the loops start from a helix at one end. The simulation removes the slot's volume
+/// but for the fillets of its four corners (40 × 7 × 2 − 4 (1 − π/4) R² × 2) within 2 %,
+/// within 2° of the limit at 0.05 mm outside the helix, and nothing is reported uncut.
+#[test]
+fn adaptive_clearing_cuts_a_keyway_from_a_helix_by_loops() {
+    let stock = block(0.0, 0.0, 60.0, 30.0);
+    let params =
+        "region = { rectangle = [10.0, 10.0, 50.0, 17.0] }\ndepth = 2.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    assert!(!helices(&out.section.moves).is_empty());
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let want = (40.0 * 7.0 - 4.0 * (1.0 - std::f64::consts::FRAC_PI_4) * R * R) * 2.0;
+    let got = sim.removed_volume();
+    assert!(
+        (got - want).abs() < 0.02 * want,
+        "removed {got} mm³, want {want}"
+    );
+    let (_, worst) = certify(&out, &stock, 0.05, 60.0);
+    eprintln!("keyway by loops: {worst:.2}° outside the helix at 0.05 mm, removed {got:.1} of {want:.1} mm³");
+    assert!(worst <= 62.0, "{worst}");
+}
+
 /// The same slot bent through a right angle half way: no straight strip, so it is not
 /// looped; the report names it, where it starts and about how much material it holds,
 /// and the simulation finds its far leg whole.

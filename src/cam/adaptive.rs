@@ -296,7 +296,11 @@ pub(super) fn emit(
 ) {
     let r = faces.first().map_or(0.0, |f| f.r);
     let entry_top = |c: DVec2, radius: f64| -> f64 {
-        let swept = |p: DVec2| above.iter().any(|f| f.swept.cleared(p));
+        let swept = |p: DVec2| {
+            above
+                .iter()
+                .any(|f| f.swept.as_ref().is_some_and(|s| s.cleared(p)))
+        };
         // Rings a quarter of R apart, points on each about as far apart.
         let reach = radius + r;
         let rings = (reach / (0.25 * r)).ceil() as usize;
@@ -336,8 +340,8 @@ pub(super) struct FacePlan {
     /// The tool-centre domain's loops with their boxes: links lifted above the floor
     /// stay over it.
     domain: Vec<(Aabb2, Contour)>,
-    /// Where the path swept the cutter.
-    swept: planner::Swept,
+    /// Where the path swept the cutter (none for a face cut by slot loops alone).
+    swept: Option<planner::Swept>,
     r: f64,
     steps: Vec<Step>,
 }
@@ -431,18 +435,26 @@ fn plan_face(
     let round = CORNER_ROUND * r;
     let domain = sharp.offset(-round).offset(round);
     if domain.is_empty() {
-        if !report_narrow {
-            // Rest machining says in one line what its tool cannot reach.
-            return None;
+        // A face that is all narrow slot: loops entered by a helix, if it is straight.
+        let (steps, reached) = slot_steps(&sharp, &domain, s);
+        if report_narrow && steps.is_empty() {
+            report.uncut.push(format!(
+                "the area near ({:.3}, {:.3}) ({:.1} mm²) is too small for the D{} tool",
+                at.x,
+                at.y,
+                face.area(),
+                2.0 * r
+            ));
+        } else if report_narrow {
+            report_rounded_away(&sharp, &reached, r, report);
         }
-        report.uncut.push(format!(
-            "the area near ({:.3}, {:.3}) ({:.1} mm²) is too small for the D{} tool",
-            at.x,
-            at.y,
-            face.area(),
-            2.0 * r
-        ));
-        return None;
+        // (Rest machining says in one line what its tool cannot reach.)
+        return (!steps.is_empty()).then(|| FacePlan {
+            domain: Vec::new(),
+            r,
+            steps,
+            swept: None,
+        });
     }
     if report_narrow {
         super::pocket::report_leftovers(face, &sharp, r, stock_to_leave, report);
@@ -464,18 +476,12 @@ fn plan_face(
     };
     let (planned, mut steps) = plan_and_fit(planner, arc_fit);
     report.uncut.extend(planned.uncut);
-    // The straight slots the rounding took out are cut by loops from their mouths.
-    let mut reached = domain.clone();
-    for (slot, strip) in trochoid::slots(&sharp.difference(&domain), &domain, r) {
-        if let Some(pass) = trochoid::pass(&slot, s) {
-            steps.push(Step::Cut(pass));
-            reached = reached.union(&strip);
-        }
-    }
+    let (loops, reached) = slot_steps(&sharp, &domain, s);
+    steps.extend(loops);
     if report_narrow {
         report_rounded_away(&sharp, &reached, r, report);
     }
-    let swept = planned.swept;
+    let swept = Some(planned.swept);
     let domain = domain
         .loops()
         .iter()
@@ -489,14 +495,32 @@ fn plan_face(
     })
 }
 
+/// The straight slots of `sharp` (the sharp tool-centre domain) that the corner rounding
+/// took out of `domain`, cut by loops: from their mouths, or from a helix at one end
+/// where no end meets the domain; with the centres the passes then run over (the domain
+/// and the slots' strips).
+fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Region) {
+    let mut steps = Vec::new();
+    let mut reached = domain.clone();
+    for (slot, strip) in trochoid::slots(&sharp.difference(domain), domain, s.r) {
+        if let Some((helix, pass)) = trochoid::pass(&slot, s) {
+            steps.extend(helix.map(|center| Step::Helix { center }));
+            steps.push(Step::Cut(pass));
+            reached = reached.union(&strip);
+        }
+    }
+    (steps, reached)
+}
+
 /// Says what the tool could reach from the sharp tool-centre domain `sharp` but not from
 /// `reached`, the centres the passes run over (the domain, its corners rounded
-/// ([`CORNER_ROUND`]), and the straight slots cut by loops): slots and necks at least the
-/// tool's diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R that the rounding
-/// takes out whole and that are not straight, and corners sharper than about 60°. The cusps it leaves between the corner
-/// fillets of R and (1 + [`CORNER_ROUND`]) R are not named (the warning about the
-/// fillets says so): at a 90° corner their inscribed radius is 0.1 R, at 60° 0.25 R,
-/// and what survives shrinking by 0.3 R is an area left uncut.
+/// ([`CORNER_ROUND`]), and the straight slots cut by loops): slots and necks at least
+/// the tool's diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R that the
+/// rounding takes out whole and that are not straight, and corners sharper than about
+/// 60°. The cusps it leaves between the corner fillets of R and (1 + [`CORNER_ROUND`]) R
+/// are not named (the warning about the fillets says so): at a 90° corner their
+/// inscribed radius is 0.1 R, at 60° 0.25 R, and what survives shrinking by 0.3 R is an
+/// area left uncut.
 fn report_rounded_away(sharp: &Region, reached: &Region, r: f64, report: &mut OperationReport) {
     let lost = sharp.offset(r).difference(&reached.offset(r + 1e-3));
     if lost.is_empty() {

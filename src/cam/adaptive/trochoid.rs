@@ -1,16 +1,17 @@
 //! Trochoidal passes along the straight slots the tool-centre domain's corner rounding
-//! takes out whole (a tool-centre strip narrower than the rounding, [`super::CORNER_ROUND`]):
-//! the tool circles on loops as wide as the strip, each loop a little further in, so
-//! that it meets only the crescent the last loop left.
+//! takes out whole (a tool-centre strip narrower than the rounding,
+//! [`super::CORNER_ROUND`]): the tool circles on loops as wide as the strip, each loop a
+//! little further in, so that it meets only the crescent the last loop left.
 //!
 //! A strip is taken when it is straight and long (at least 3 R along its principal axis,
-//! its area at least [`STRAIGHT`] of that length times its width away from its ends) and
-//! one end touches the domain (the mouth, cleared by the face's
-//! plan). The loops start a loop's width behind the mouth, in cleared material, and
-//! advance by the largest step whose engagement, in the certificate's own measure (the
-//! front half of the cutter's circle, less what the loop has already swept), stays at
-//! the target: worked out on the loop geometry against the crescent the loop before left
-//! and the slot's walls.
+//! its area at least [`STRAIGHT`] of that length times its width away from its ends).
+//! Where one end touches the domain (the mouth, cleared by the face's plan), the loops
+//! start a loop's width behind it, in cleared material; where none does (a keyway, a
+//! face that is all slot), from a helix a loop's radius inside one end. They advance by
+//! the largest step whose engagement, in the certificate's own measure (the front half
+//! of the cutter's circle, less what the loop has already swept), stays at the target
+//! less [`LOOP_MARGIN_DEG`]: worked out on the loop geometry against the crescent the
+//! loop before left and the slot's walls.
 
 use super::planner::Settings;
 use crate::cam::linking::Pass;
@@ -26,17 +27,20 @@ pub const STRAIGHT: f64 = 0.85;
 /// tell most.
 pub const LOOP_MARGIN_DEG: f64 = 1.0;
 
-/// One straight strip: its axis from the mouth `from` to the far end `to`, and the loop
-/// radius (half the strip's width, a little inside it).
+/// One straight strip: its axis from the mouth `from` to the far end `to`, the loop
+/// radius (half the strip's width, a hair inside it), and whether `from` is on the
+/// domain (`open`; else the loops start from a helix at `from`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Slot {
     pub from: DVec2,
     pub to: DVec2,
     pub radius: f64,
+    pub open: bool,
 }
 
 /// The straight strips among the components of `strips` (tool-centre areas the domain
-/// left out), each with its mouth on `domain`; the others are left to the report.
+/// left out), each from its mouth on `domain` where an end meets it; the others are left
+/// to the report.
 pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
     let mut out = Vec::new();
     for face in strips.faces() {
@@ -80,16 +84,23 @@ pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
         let mid = 0.5 * (b0 + b1);
         let end = |a: f64| c + a * u + mid * v;
         let near = |p: DVec2| domain.contains(p) || domain.boundary_distance(p) < width;
-        let (from, to) = match (near(end(a0)), near(end(a1))) {
-            (true, _) => (end(a0), end(a1)),
-            (false, true) => (end(a1), end(a0)),
-            (false, false) => continue,
+        let (from, to, open) = match (near(end(a0)), near(end(a1))) {
+            (false, true) => (end(a1), end(a0), true),
+            (open, _) => (end(a0), end(a1), open),
         };
         let radius = 0.5 * width - 1e-3;
         if radius <= 0.0 {
             continue;
         }
-        out.push((Slot { from, to, radius }, face));
+        out.push((
+            Slot {
+                from,
+                to,
+                radius,
+                open,
+            },
+            face,
+        ));
     }
     out
 }
@@ -166,9 +177,11 @@ pub fn loop_engagement(rho: f64, r: f64, p: f64) -> f64 {
 }
 
 /// The trochoidal pass along `slot` for the settings' tool and target: full loops
-/// (two half arcs each) about centres from a loop's radius behind the mouth to a loop's
-/// radius short of the far end, each entered from its back along the axis.
-pub fn pass(slot: &Slot, s: &Settings) -> Option<Pass> {
+/// (two half arcs each) about centres from a loop's radius behind the mouth (an open
+/// slot's) or a loop's radius inside its end (a closed one's, bored by a helix about that
+/// centre, returned with the pass) to a loop's radius short of the far end, each entered
+/// from its back along the axis.
+pub fn pass(slot: &Slot, s: &Settings) -> Option<(Option<DVec2>, Pass)> {
     let axis = slot.to - slot.from;
     let len = axis.length();
     if len < 1e-6 {
@@ -181,8 +194,8 @@ pub fn pass(slot: &Slot, s: &Settings) -> Option<Pass> {
         return None;
     }
     let dir = if s.climb { ArcDir::Ccw } else { ArcDir::Cw };
-    let first = -rho;
-    let last = len - rho;
+    let first = if slot.open { -rho } else { rho };
+    let last = (len - rho).max(first);
     let loops = ((last - first) / p).ceil().max(1.0) as usize;
     let at = |a: f64| slot.from + a * u;
     let mut pass = Pass::new((at(first) - rho * u).extend(0.0));
@@ -193,7 +206,7 @@ pub fn pass(slot: &Slot, s: &Settings) -> Option<Pass> {
         pass.arc_to(front.extend(0.0), c, dir);
         pass.arc_to(rear.extend(0.0), c, dir);
     }
-    Some(pass)
+    Some(((!slot.open).then(|| at(first)), pass))
 }
 
 #[cfg(test)]
@@ -227,6 +240,10 @@ mod tests {
         assert!(s.from.distance(DVec2::new(20.0, 10.0)) < 1e-6, "{s:?}");
         assert!(s.to.distance(DVec2::new(40.0, 10.0)) < 1e-6, "{s:?}");
         assert!((s.radius - 0.499).abs() < 1e-9, "{s:?}");
+        assert!(s.open, "{s:?}");
+        let far = Region::rectangle(DVec2::new(-40.0, 0.0), DVec2::new(-30.0, 20.0));
+        let closed = &slots(&strip, &far, 3.0)[0].0;
+        assert!(!closed.open, "{closed:?}");
         let bent = Region::from_polylines([vec![
             DVec2::new(20.0, 9.5),
             DVec2::new(35.0, 9.5),
