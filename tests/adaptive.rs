@@ -413,9 +413,14 @@ fn adaptive_clearing_cuts_a_straight_slot_too_narrow_to_turn_in_by_loops_within_
             assert!(top > -1e-9, "the wall is cut at {at:?}: top {top}");
         }
     }
-    let (_, worst) = certify(&out, &stock, 0.05, 60.0);
-    eprintln!("straight slot by loops: {worst:.2}° outside the helix at 0.05 mm");
-    assert!(worst <= 62.0, "{worst}");
+    loops_hold_60_degrees(&out, &stock, "straight slot by loops");
+}
+
+/// The certificate at 0.05 mm of a 60° path cut by loops: outside the helix within 2°.
+fn loops_hold_60_degrees(out: &OperationOutput, stock: &Stock, what: &str) {
+    let (_, worst) = certify(out, stock, 0.05, 60.0);
+    eprintln!("{what}: {worst:.2}° outside the helix at 0.05 mm");
+    assert!(worst <= 62.0, "{what}: {worst}");
 }
 
 /// A keyway, 40 × 7 mm and nothing else: no domain at all once the corners are rounded,
@@ -437,9 +442,8 @@ fn adaptive_clearing_cuts_a_keyway_from_a_helix_by_loops() {
         (got - want).abs() < 0.02 * want,
         "removed {got} mm³, want {want}"
     );
-    let (_, worst) = certify(&out, &stock, 0.05, 60.0);
-    eprintln!("keyway by loops: {worst:.2}° outside the helix at 0.05 mm, removed {got:.1} of {want:.1} mm³");
-    assert!(worst <= 62.0, "{worst}");
+    eprintln!("keyway by loops: removed {got:.1} of {want:.1} mm³");
+    loops_hold_60_degrees(&out, &stock, "keyway by loops");
 }
 
 /// The same slot bent through a right angle half way: no straight strip, so it is not
