@@ -446,6 +446,47 @@ fn adaptive_clearing_cuts_a_keyway_from_a_helix_by_loops() {
     loops_hold_60_degrees(&out, &stock, "keyway by loops");
 }
 
+/// An arc-shaped slot 7 mm wide, its middle 20 mm about (40, 10) from 30° to 150°, on its
+/// own (a clamp's adjusting slot): loops along the arc from a helix at one end. The
+/// simulation removes the slot's volume but for the fillets of its four corners (the
+/// sector's 120°/2 (23.5² − 16.5²) less 4 (1 − π/4) R², times the depth) within 2 %, within
+/// 2° of the limit at 0.05 mm outside the helix, and nothing is reported uncut.
+#[test]
+fn adaptive_clearing_cuts_an_arc_slot_by_loops_along_it() {
+    let stock = block(0.0, 0.0, 80.0, 40.0);
+    let (c, deg) = (DVec2::new(40.0, 10.0), |a: f64| a.to_radians());
+    let arc = |r: f64, rev: bool| -> Vec<String> {
+        let mut a: Vec<f64> = (0..=60).map(|k| deg(30.0 + 2.0 * k as f64)).collect();
+        if rev {
+            a.reverse();
+        }
+        a.iter()
+            .map(|&t| {
+                let p = c + r * DVec2::from_angle(t);
+                format!("[{:.6}, {:.6}]", p.x, p.y)
+            })
+            .collect()
+    };
+    let mut pts = arc(23.5, false);
+    pts.extend(arc(16.5, true));
+    let params = format!(
+        "region = {{ polygon = [{}] }}\ndepth = 2.0\nmax_engagement_deg = 60.0",
+        pts.join(", ")
+    );
+    let out = run("adaptive", &stock, &params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let sector = deg(120.0) / 2.0 * (23.5f64.powi(2) - 16.5f64.powi(2));
+    let want = (sector - 4.0 * (1.0 - std::f64::consts::FRAC_PI_4) * R * R) * 2.0;
+    let got = sim.removed_volume();
+    eprintln!("arc slot by loops: removed {got:.1} of {want:.1} mm³");
+    assert!(
+        (got - want).abs() < 0.02 * want,
+        "removed {got} mm³, want {want}"
+    );
+    loops_hold_60_degrees(&out, &stock, "arc slot by loops");
+}
+
 /// The same slot bent through a right angle half way: no straight strip, so it is not
 /// looped; the report names it, where it starts and about how much material it holds,
 /// and the simulation finds its far leg whole.

@@ -1,10 +1,13 @@
-//! Trochoidal passes along the straight slots the tool-centre domain's corner rounding
-//! takes out whole (a tool-centre strip narrower than the rounding,
+//! Trochoidal passes along the straight and arc-shaped slots the tool-centre domain's
+//! corner rounding takes out whole (a tool-centre strip narrower than the rounding,
 //! [`super::CORNER_ROUND`]): the tool circles on loops as wide as the strip, each loop a
 //! little further in, so that it meets only the crescent the last loop left.
 //!
-//! A strip is taken when it is straight and long (at least 3 R along its principal axis,
-//! its area at least [`STRAIGHT`] of that length times its width away from its ends).
+//! A strip is taken when it is long (at least 3 R) and runs along a straight line (its
+//! principal axis) or an arc (a least-squares circle, at least 2 R in radius), its area
+//! at least [`STRAIGHT`] of that length times its width away from its ends. Along an arc
+//! the advance shrinks by the ratio of the axis radius to that of the cutter's outer
+//! reach.
 //! Where one end touches the domain (the mouth, cleared by the face's plan), the loops
 //! start a loop's width behind it, in cleared material; where none does (a keyway, a
 //! face that is all slot), from a helix a loop's radius inside one end. They advance by
@@ -27,20 +30,75 @@ pub const STRAIGHT: f64 = 0.85;
 /// tell most.
 pub const LOOP_MARGIN_DEG: f64 = 1.0;
 
-/// One straight strip: its axis from the mouth `from` to the far end `to`, the loop
-/// radius (half the strip's width, a hair inside it), and whether `from` is on the
-/// domain (`open`; else the loops start from a helix at `from`).
+/// The middle line of a strip, from its mouth: straight, or an arc about `centre` of
+/// radius `radius` from angle `a0` through `sweep` (radians, counter-clockwise positive).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Axis {
+    Line {
+        from: DVec2,
+        to: DVec2,
+    },
+    Arc {
+        centre: DVec2,
+        radius: f64,
+        a0: f64,
+        sweep: f64,
+    },
+}
+
+impl Axis {
+    /// Length along the axis.
+    pub fn length(&self) -> f64 {
+        match *self {
+            Axis::Line { from, to } => from.distance(to),
+            Axis::Arc { radius, sweep, .. } => radius * sweep.abs(),
+        }
+    }
+
+    /// The point `s` along the axis (s may run past either end, along its tangent for a
+    /// line, round its circle for an arc) and the unit tangent there.
+    pub fn at(&self, s: f64) -> (DVec2, DVec2) {
+        match *self {
+            Axis::Line { from, to } => {
+                let u = (to - from).normalize();
+                (from + s * u, u)
+            }
+            Axis::Arc {
+                centre,
+                radius,
+                a0,
+                sweep,
+            } => {
+                let sign = sweep.signum();
+                let e = DVec2::from_angle(a0 + sign * s / radius);
+                (centre + radius * e, sign * e.perp())
+            }
+        }
+    }
+
+    /// How much a loop's advance along the axis must shrink so that no point of its
+    /// swept circle (`reach` from the axis) advances more: 1 on a line.
+    fn advance_scale(&self, reach: f64) -> f64 {
+        match *self {
+            Axis::Line { .. } => 1.0,
+            Axis::Arc { radius, .. } => radius / (radius + reach),
+        }
+    }
+}
+
+/// One strip to loop: its axis from the mouth, the loop radius (half the strip's width,
+/// a hair inside it), and whether the axis starts on the domain (`open`; else the loops
+/// start from a helix at its start).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Slot {
-    pub from: DVec2,
-    pub to: DVec2,
+    pub axis: Axis,
     pub radius: f64,
     pub open: bool,
 }
 
-/// The straight strips among the components of `strips` (tool-centre areas the domain
-/// left out), each from its mouth on `domain` where an end meets it; the others are left
-/// to the report.
+/// The straight or arc-shaped strips among the components of `strips` (tool-centre areas
+/// the domain left out), each from its mouth on `domain` where an end meets it; the
+/// others are left to the report.
 pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
     let mut out = Vec::new();
     for face in strips.faces() {
@@ -57,52 +115,159 @@ pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
         if pts.len() < 3 {
             continue;
         }
-        let c = pts.iter().copied().sum::<DVec2>() / pts.len() as f64;
-        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-        for p in &pts {
-            let d = *p - c;
-            sxx += d.x * d.x;
-            sxy += d.x * d.y;
-            syy += d.y * d.y;
-        }
-        let u = DVec2::from_angle(0.5 * (2.0 * sxy).atan2(sxx - syy));
-        let v = u.perp();
-        let along = |p: &DVec2| (*p - c).dot(u);
-        let across = |p: &DVec2| (*p - c).dot(v);
-        let (a0, a1) = extent(pts.iter().map(along));
-        let len = a1 - a0;
-        if len < 3.0 * r {
+        let Some((axis, width)) =
+            straight(&pts, face.area(), r).or_else(|| arc(&pts, face.area(), r))
+        else {
             continue;
-        }
-        // Across the strip away from its ends (a mouth flares where it meets the domain).
-        let inner = pts.iter().filter(|p| (a0 + r..a1 - r).contains(&along(p)));
-        let (b0, b1) = extent(inner.map(across));
-        let width = b1 - b0;
-        if !(width > 0.0 && face.area() >= STRAIGHT * len * width && width < r) {
-            continue;
-        }
-        let mid = 0.5 * (b0 + b1);
-        let end = |a: f64| c + a * u + mid * v;
-        let near = |p: DVec2| domain.contains(p) || domain.boundary_distance(p) < width;
-        let (from, to, open) = match (near(end(a0)), near(end(a1))) {
-            (false, true) => (end(a1), end(a0), true),
-            (open, _) => (end(a0), end(a1), open),
         };
         let radius = 0.5 * width - 1e-3;
-        if radius <= 0.0 {
-            continue;
+        let len = axis.length();
+        let near = |p: DVec2| domain.contains(p) || domain.boundary_distance(p) < width;
+        let (start, end) = (axis.at(0.0).0, axis.at(len).0);
+        let (axis, open) = match (near(start), near(end)) {
+            (false, true) => (reversed(axis), true),
+            (open, _) => (axis, open),
+        };
+        if radius > 0.0 {
+            out.push((Slot { axis, radius, open }, face));
         }
-        out.push((
-            Slot {
-                from,
-                to,
-                radius,
-                open,
-            },
-            face,
-        ));
     }
     out
+}
+
+/// The same axis run from its other end.
+fn reversed(axis: Axis) -> Axis {
+    match axis {
+        Axis::Line { from, to } => Axis::Line { from: to, to: from },
+        Axis::Arc {
+            centre,
+            radius,
+            a0,
+            sweep,
+        } => Axis::Arc {
+            centre,
+            radius,
+            a0: a0 + sweep,
+            sweep: -sweep,
+        },
+    }
+}
+
+/// A strip's axis and width when its boundary points `pts` lie along a straight band:
+/// at least 3 R long on the principal axis, its width (measured away from its ends, as
+/// a mouth flares where it meets the domain) under R, its `area` at least [`STRAIGHT`]
+/// of length times width.
+fn straight(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
+    let c = pts.iter().copied().sum::<DVec2>() / pts.len() as f64;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let d = *p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let u = DVec2::from_angle(0.5 * (2.0 * sxy).atan2(sxx - syy));
+    let v = u.perp();
+    let along = |p: &DVec2| (*p - c).dot(u);
+    let (a0, a1) = extent(pts.iter().map(along));
+    let len = a1 - a0;
+    let inner = pts.iter().filter(|p| (a0 + r..a1 - r).contains(&along(p)));
+    let (b0, b1) = extent(inner.map(|p| (*p - c).dot(v)));
+    let width = b1 - b0;
+    let mid = 0.5 * (b0 + b1);
+    let ok = len >= 3.0 * r && width > 0.0 && width < r && area >= STRAIGHT * len * width;
+    ok.then(|| {
+        let end = |a: f64| c + a * u + mid * v;
+        (
+            Axis::Line {
+                from: end(a0),
+                to: end(a1),
+            },
+            width,
+        )
+    })
+}
+
+/// A strip's axis and width when its boundary points `pts` lie along an arc-shaped band:
+/// its middle radius at least 2 R, at least 3 R long along it and less than a full turn,
+/// its width across (away from its ends) under R, its `area` at least [`STRAIGHT`] of
+/// length times width. The centre is fitted by least squares twice: one circle through
+/// all the points, then two concentric ones through the points of its two sides away
+/// from the ends (whose caps would pull a single circle off).
+fn arc(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
+    use std::f64::consts::PI;
+    // Coordinates about the points' centroid, for conditioning.
+    let c0 = pts.iter().copied().sum::<DVec2>() / pts.len() as f64;
+    // x² + y² + D x + E y + F = 0 through all of them.
+    let (mut m, mut b) = (glam::DMat3::ZERO, glam::DVec3::ZERO);
+    for p in pts {
+        let d = *p - c0;
+        let row = glam::DVec3::new(d.x, d.y, 1.0);
+        m += glam::DMat3::from_cols(row * d.x, row * d.y, row);
+        b -= row * d.length_squared();
+    }
+    if m.determinant().abs() < 1e-12 {
+        return None;
+    }
+    let s = m.inverse() * b;
+    let mut centre = c0 - 0.5 * DVec2::new(s.x, s.y);
+    // Angles about the centre, from the strip's middle (no wrap below a full turn).
+    let mid = (c0 - centre).to_angle();
+    let angle = |centre: DVec2, p: &DVec2| {
+        let a = (*p - centre).to_angle() - mid;
+        (a + PI).rem_euclid(2.0 * PI) - PI
+    };
+    let sides = |centre: DVec2| {
+        let (t0, t1) = extent(pts.iter().map(|p| angle(centre, p)));
+        let away = move |p: &&DVec2| {
+            let (a, d) = (angle(centre, p), p.distance(centre));
+            a > t0 + r / d.max(r) && a < t1 - r / d.max(r)
+        };
+        (t0, t1, pts.iter().filter(away))
+    };
+    // x² + y² + D x + E y + F₁ = 0 through the inner side, … + F₂ = 0 the outer.
+    let (_, _, away) = sides(centre);
+    let split = {
+        let d: Vec<f64> = away.clone().map(|p| p.distance(centre)).collect();
+        d.iter().sum::<f64>() / d.len().max(1) as f64
+    };
+    let (mut m, mut b) = (glam::DMat4::ZERO, glam::DVec4::ZERO);
+    for p in away {
+        let d = *p - c0;
+        let outer = p.distance(centre) > split;
+        let row = glam::DVec4::new(
+            d.x,
+            d.y,
+            f64::from(u8::from(!outer)),
+            f64::from(u8::from(outer)),
+        );
+        m += glam::DMat4::from_cols(row * d.x, row * d.y, row * row.z, row * row.w);
+        b -= row * d.length_squared();
+    }
+    if m.determinant().abs() < 1e-12 {
+        return None;
+    }
+    let s = m.inverse() * b;
+    centre = c0 - 0.5 * DVec2::new(s.x, s.y);
+    let (t0, t1, away) = sides(centre);
+    let (d0, d1) = extent(away.map(|p| p.distance(centre)));
+    let (width, radius) = (d1 - d0, 0.5 * (d0 + d1));
+    let len = radius * (t1 - t0);
+    let ok = width > 0.0
+        && width < r
+        && radius >= 2.0 * r
+        && t1 - t0 < 1.9 * PI
+        && len >= 3.0 * r
+        && area >= STRAIGHT * len * width;
+    ok.then_some((
+        Axis::Arc {
+            centre,
+            radius,
+            a0: mid + t0,
+            sweep: t1 - t0,
+        },
+        width,
+    ))
 }
 
 fn extent(v: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -182,14 +347,12 @@ pub fn loop_engagement(rho: f64, r: f64, p: f64) -> f64 {
 /// centre, returned with the pass) to a loop's radius short of the far end, each entered
 /// from its back along the axis.
 pub fn pass(slot: &Slot, s: &Settings) -> Option<(Option<DVec2>, Pass)> {
-    let axis = slot.to - slot.from;
-    let len = axis.length();
+    let len = slot.axis.length();
     if len < 1e-6 {
         return None;
     }
-    let u = axis / len;
     let rho = slot.radius;
-    let p = advance(rho, s.r, s.target_deg - LOOP_MARGIN_DEG);
+    let p = advance(rho, s.r, s.target_deg - LOOP_MARGIN_DEG) * slot.axis.advance_scale(rho + s.r);
     if p < 1e-3 {
         return None;
     }
@@ -197,16 +360,18 @@ pub fn pass(slot: &Slot, s: &Settings) -> Option<(Option<DVec2>, Pass)> {
     let first = if slot.open { -rho } else { rho };
     let last = (len - rho).max(first);
     let loops = ((last - first) / p).ceil().max(1.0) as usize;
-    let at = |a: f64| slot.from + a * u;
-    let mut pass = Pass::new((at(first) - rho * u).extend(0.0));
+    let loop_at = |a: f64| {
+        let (c, u) = slot.axis.at(a);
+        (c, c - rho * u, c + rho * u)
+    };
+    let mut pass = Pass::new(loop_at(first).1.extend(0.0));
     for k in 0..=loops {
-        let c = at(first + (last - first) * k as f64 / loops as f64);
-        let (rear, front) = (c - rho * u, c + rho * u);
+        let (c, rear, front) = loop_at(first + (last - first) * k as f64 / loops as f64);
         pass.line_to(rear.extend(0.0));
         pass.arc_to(front.extend(0.0), c, dir);
         pass.arc_to(rear.extend(0.0), c, dir);
     }
-    Some(((!slot.open).then(|| at(first)), pass))
+    Some(((!slot.open).then(|| loop_at(first).0), pass))
 }
 
 #[cfg(test)]
@@ -227,6 +392,37 @@ mod tests {
         assert!(loop_engagement(rho, r, p * 1.1) > 59.0);
     }
 
+    /// An annular sector's strip (middle radius 20 about (40, 10), 1 wide, 30° to 150°)
+    /// is an arc slot about its centre, from one end to the other, closed.
+    #[test]
+    fn an_arc_shaped_strip_is_an_arc_slot_about_its_centre() {
+        let c = DVec2::new(40.0, 10.0);
+        let side = |r: f64| {
+            (0..=60).map(move |k| c + r * DVec2::from_angle((30.0 + 2.0 * k as f64).to_radians()))
+        };
+        let mut pts: Vec<DVec2> = side(20.5).collect();
+        pts.extend(side(19.5).collect::<Vec<_>>().into_iter().rev());
+        let strip = Region::from_polylines([pts]);
+        let far = Region::rectangle(DVec2::new(-40.0, 0.0), DVec2::new(-30.0, 20.0));
+        let found = slots(&strip, &far, 3.0);
+        let [(slot, _)] = &found[..] else {
+            panic!("{found:?}")
+        };
+        let Axis::Arc {
+            centre,
+            radius,
+            sweep,
+            ..
+        } = slot.axis
+        else {
+            panic!("{slot:?}")
+        };
+        assert!(centre.distance(c) < 0.01, "{slot:?}");
+        assert!((radius - 20.0).abs() < 0.01, "{slot:?}");
+        assert!((sweep.abs().to_degrees() - 120.0).abs() < 0.5, "{slot:?}");
+        assert!((slot.radius - 0.499).abs() < 0.01 && !slot.open, "{slot:?}");
+    }
+
     /// A straight strip off a wide area is found with its mouth on the area and its far
     /// end at the strip's end; a bent strip is not.
     #[test]
@@ -237,8 +433,11 @@ mod tests {
         let found = slots(&strip, &domain, 3.0);
         assert_eq!(found.len(), 1);
         let s = &found[0].0;
-        assert!(s.from.distance(DVec2::new(20.0, 10.0)) < 1e-6, "{s:?}");
-        assert!(s.to.distance(DVec2::new(40.0, 10.0)) < 1e-6, "{s:?}");
+        let Axis::Line { from, to } = s.axis else {
+            panic!("{s:?}")
+        };
+        assert!(from.distance(DVec2::new(20.0, 10.0)) < 1e-6, "{s:?}");
+        assert!(to.distance(DVec2::new(40.0, 10.0)) < 1e-6, "{s:?}");
         assert!((s.radius - 0.499).abs() < 1e-9, "{s:?}");
         assert!(s.open, "{s:?}");
         let far = Region::rectangle(DVec2::new(-40.0, 0.0), DVec2::new(-30.0, 20.0));
