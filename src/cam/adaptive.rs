@@ -504,7 +504,7 @@ fn plan_face(
 fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Region) {
     let mut steps = Vec::new();
     let mut reached = domain.clone();
-    for (slot, strip) in trochoid::slots(&sharp.difference(domain), domain, s.r) {
+    for (slot, strip) in trochoid::slots(sharp, domain, s.r) {
         if let Some((helix, pass)) = trochoid::pass(&slot, s) {
             steps.extend(helix.map(|center| Step::Helix { center }));
             steps.push(Step::Cut(pass));

@@ -25,6 +25,9 @@ use crate::toolpath::ArcDir;
 /// Least share of its principal box a strip must fill to be cut as a straight slot.
 pub const STRAIGHT: f64 = 0.85;
 
+/// Least share of its width a strip may narrow to and still be looped.
+pub const EVEN: f64 = 0.9;
+
 /// Degrees the loops are planned below the planner's own target: a loop's crescent is a
 /// fifth of a millimetre thick, where the loop model's sampling and the simulator's grid
 /// tell most.
@@ -86,22 +89,27 @@ impl Axis {
     }
 }
 
-/// One strip to loop: its axis from the mouth, the loop radius (half the strip's width,
-/// a hair inside it), and whether the axis starts on the domain (`open`; else the loops
-/// start from a helix at its start).
+/// One strip to loop: its axis from the mouth, the loop radius (no more than the least
+/// distance from the loops' centres to the strip's edge, a hair inside it), the span of
+/// the axis the loops' centres run over (checked against that edge), and whether the axis
+/// starts on the domain (`open`; else the loops start from a helix at its start).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Slot {
     pub axis: Axis,
     pub radius: f64,
+    pub span: (f64, f64),
     pub open: bool,
 }
 
-/// The straight or arc-shaped strips among the components of `strips` (tool-centre areas
-/// the domain left out), each from its mouth on `domain` where an end meets it; the
-/// others are left to the report.
-pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
+/// The straight or arc-shaped strips among the parts of the sharp tool-centre domain
+/// `sharp` that `domain` left out, each from its mouth on `domain` where an end meets it;
+/// the others are left to the report. The loops' radius is the least distance from the
+/// axis to the edge of `sharp` (so no loop leaves it), less 1 µm; a strip narrower
+/// somewhere than [`EVEN`] of its width is left to the report too (loops that narrow
+/// would leave its wider parts' walls).
+pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
     let mut out = Vec::new();
-    for face in strips.faces() {
+    for face in sharp.difference(domain).faces() {
         let face = face.to_region();
         // The boundary at points no further apart than 0.1 R.
         let mut pts = Vec::new();
@@ -120,7 +128,6 @@ pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
         else {
             continue;
         };
-        let radius = 0.5 * width - 1e-3;
         let len = axis.length();
         let near = |p: DVec2| domain.contains(p) || domain.boundary_distance(p) < width;
         let (start, end) = (axis.at(0.0).0, axis.at(len).0);
@@ -128,9 +135,31 @@ pub fn slots(strips: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
             (false, true) => (reversed(axis), true),
             (open, _) => (axis, open),
         };
-        if radius > 0.0 {
-            out.push((Slot { axis, radius, open }, face));
+        // Over the loops' centres: from a loop behind the mouth, or one inside the start,
+        // to one short of the end.
+        let half = 0.5 * width;
+        let (s0, s1) = (if open { -half } else { half }, len - half);
+        let samples = ((s1 - s0) / (0.1 * r)).ceil().max(1.0) as usize;
+        let radius = (0..=samples)
+            .map(|k| axis.at(s0 + (s1 - s0) * k as f64 / samples as f64).0)
+            .map(|p| match sharp.contains(p) {
+                true => sharp.boundary_distance(p),
+                false => 0.0,
+            })
+            .fold(f64::INFINITY, f64::min)
+            - 1e-3;
+        if radius < EVEN * half {
+            continue;
         }
+        out.push((
+            Slot {
+                axis,
+                radius,
+                span: (s0, s1),
+                open,
+            },
+            face,
+        ));
     }
     out
 }
@@ -176,12 +205,17 @@ fn straight(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
     let width = b1 - b0;
     let mid = 0.5 * (b0 + b1);
     let ok = len >= 3.0 * r && width > 0.0 && width < r && area >= STRAIGHT * len * width;
-    ok.then(|| {
+    // The ends where the middle line crosses them (a slanted end's corners lie beyond).
+    let band = pts
+        .iter()
+        .filter(|p| ((*p - c).dot(v) - mid).abs() <= 0.25 * width);
+    let (e0, e1) = extent(band.map(along));
+    (ok && e0 < e1).then(|| {
         let end = |a: f64| c + a * u + mid * v;
         (
             Axis::Line {
-                from: end(a0),
-                to: end(a1),
+                from: end(e0),
+                to: end(e1),
             },
             width,
         )
@@ -253,7 +287,14 @@ fn arc(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
     let (d0, d1) = extent(away.map(|p| p.distance(centre)));
     let (width, radius) = (d1 - d0, 0.5 * (d0 + d1));
     let len = radius * (t1 - t0);
-    let ok = width > 0.0
+    // The ends where the middle circle crosses them (an end square to the strip's sides
+    // is not on a radius: its corners lie beyond).
+    let band = pts
+        .iter()
+        .filter(|p| (p.distance(centre) - radius).abs() <= 0.25 * width);
+    let (e0, e1) = extent(band.map(|p| angle(centre, p)));
+    let ok = e0 < e1
+        && width > 0.0
         && width < r
         && radius >= 2.0 * r
         && t1 - t0 < 1.9 * PI
@@ -263,8 +304,8 @@ fn arc(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
         Axis::Arc {
             centre,
             radius,
-            a0: mid + t0,
-            sweep: t1 - t0,
+            a0: mid + e0,
+            sweep: e1 - e0,
         },
         width,
     ))
@@ -342,10 +383,10 @@ pub fn loop_engagement(rho: f64, r: f64, p: f64) -> f64 {
 }
 
 /// The trochoidal pass along `slot` for the settings' tool and target: full loops
-/// (two half arcs each) about centres from a loop's radius behind the mouth (an open
-/// slot's) or a loop's radius inside its end (a closed one's, bored by a helix about that
-/// centre, returned with the pass) to a loop's radius short of the far end, each entered
-/// from its back along the axis.
+/// (two half arcs each) about centres over the slot's span, from half its width behind
+/// the mouth (an open slot's) or inside its start (a closed one's, bored by a helix about
+/// that centre, returned with the pass) to half its width short of the far end, each
+/// entered from its back along the axis.
 pub fn pass(slot: &Slot, s: &Settings) -> Option<(Option<DVec2>, Pass)> {
     let len = slot.axis.length();
     if len < 1e-6 {
@@ -357,8 +398,7 @@ pub fn pass(slot: &Slot, s: &Settings) -> Option<(Option<DVec2>, Pass)> {
         return None;
     }
     let dir = if s.climb { ArcDir::Ccw } else { ArcDir::Cw };
-    let first = if slot.open { -rho } else { rho };
-    let last = (len - rho).max(first);
+    let (first, last) = slot.span;
     let loops = ((last - first) / p).ceil().max(1.0) as usize;
     let loop_at = |a: f64| {
         let (c, u) = slot.axis.at(a);
@@ -423,14 +463,45 @@ mod tests {
         assert!((slot.radius - 0.499).abs() < 0.01 && !slot.open, "{slot:?}");
     }
 
+    /// A strip 1 wide whose one wall closes in over a fifth of its length to 0.3 of its
+    /// axis (0.6 of its half width) is not looped: loops that narrow would leave the other
+    /// walls, loops as wide as the rest would cut into the waist. One whose wall closes in
+    /// by 5 % is looped, no wider than the waist allows.
+    #[test]
+    fn a_strip_with_a_waist_is_looped_only_if_it_narrows_a_little() {
+        let domain = Region::rectangle(DVec2::new(0.0, 0.0), DVec2::new(20.0, 20.0));
+        let waisted = |w: f64| {
+            Region::from_polylines([vec![
+                DVec2::new(20.0, 9.5),
+                DVec2::new(28.0, 9.5),
+                DVec2::new(28.0, 10.0 - 0.5 * w),
+                DVec2::new(32.0, 10.0 - 0.5 * w),
+                DVec2::new(32.0, 9.5),
+                DVec2::new(40.0, 9.5),
+                DVec2::new(40.0, 10.5),
+                DVec2::new(20.0, 10.5),
+            ]])
+            .union(&domain)
+        };
+        assert!(slots(&waisted(0.6), &domain, 3.0).is_empty());
+        let found = slots(&waisted(0.95), &domain, 3.0);
+        let [(slot, _)] = &found[..] else {
+            panic!("{found:?}")
+        };
+        assert!((slot.radius - 0.474).abs() < 0.002, "{slot:?}");
+    }
+
     /// A straight strip off a wide area is found with its mouth on the area and its far
     /// end at the strip's end; a bent strip is not.
     #[test]
     fn a_straight_strip_is_a_slot_with_its_mouth_on_the_domain() {
         let domain = Region::rectangle(DVec2::new(0.0, 0.0), DVec2::new(20.0, 20.0));
         let strip = Region::rectangle(DVec2::new(20.0, 9.5), DVec2::new(40.0, 10.5));
-        assert!(slots(&strip, &domain, 7.0).is_empty(), "shorter than 3 R");
-        let found = slots(&strip, &domain, 3.0);
+        assert!(
+            slots(&strip.union(&domain), &domain, 7.0).is_empty(),
+            "shorter than 3 R"
+        );
+        let found = slots(&strip.union(&domain), &domain, 3.0);
         assert_eq!(found.len(), 1);
         let s = &found[0].0;
         let Axis::Line { from, to } = s.axis else {
@@ -451,6 +522,6 @@ mod tests {
             DVec2::new(36.0, 10.5),
             DVec2::new(20.0, 10.5),
         ]]);
-        assert!(slots(&bent, &domain, 3.0).is_empty());
+        assert!(slots(&bent.union(&domain), &domain, 3.0).is_empty());
     }
 }
