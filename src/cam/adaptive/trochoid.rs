@@ -90,7 +90,7 @@ impl Axis {
 }
 
 /// One strip to loop: its axis from the mouth, the loop radius (no more than the least
-/// distance from the loops' centres to the strip's edge, a hair inside it), the span of
+/// distance from the loops' centres to the strip's edge), the span of
 /// the axis the loops' centres run over (checked against that edge), and whether the axis
 /// starts on the domain (`open`; else the loops start from a helix at its start).
 #[derive(Debug, Clone, PartialEq)]
@@ -104,7 +104,8 @@ pub struct Slot {
 /// The straight or arc-shaped strips among the parts of the sharp tool-centre domain
 /// `sharp` that `domain` left out, each from its mouth on `domain` where an end meets it;
 /// the others are left to the report. The loops' radius is the least distance from the
-/// axis to the edge of `sharp` (so no loop leaves it), less 1 µm; a strip narrower
+/// axis to the edge of `sharp` (so no loop leaves it), sampled every 0.01 R, less half
+/// that and 1 µm; a strip narrower
 /// somewhere than [`EVEN`] of its width is left to the report too (loops that narrow
 /// would leave its wider parts' walls).
 pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
@@ -136,10 +137,12 @@ pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
             (open, _) => (axis, open),
         };
         // Over the loops' centres: from a loop behind the mouth, or one inside the start,
-        // to one short of the end.
+        // to one short of the end. The distance to the edge changes by no more than the
+        // distance moved, so half the samples' spacing is taken off as well.
         let half = 0.5 * width;
         let (s0, s1) = (if open { -half } else { half }, len - half);
-        let samples = ((s1 - s0) / (0.1 * r)).ceil().max(1.0) as usize;
+        let samples = ((s1 - s0) / (0.01 * r)).ceil().max(1.0) as usize;
+        let spacing = (s1 - s0) / samples as f64;
         let radius = (0..=samples)
             .map(|k| axis.at(s0 + (s1 - s0) * k as f64 / samples as f64).0)
             .map(|p| match sharp.contains(p) {
@@ -147,6 +150,7 @@ pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
                 false => 0.0,
             })
             .fold(f64::INFINITY, f64::min)
+            - 0.5 * spacing
             - 1e-3;
         if radius < EVEN * half {
             continue;
@@ -460,7 +464,7 @@ mod tests {
         assert!(centre.distance(c) < 0.01, "{slot:?}");
         assert!((radius - 20.0).abs() < 0.01, "{slot:?}");
         assert!((sweep.abs().to_degrees() - 120.0).abs() < 0.5, "{slot:?}");
-        assert!((slot.radius - 0.499).abs() < 0.01 && !slot.open, "{slot:?}");
+        assert!((slot.radius - 0.484).abs() < 0.01 && !slot.open, "{slot:?}");
     }
 
     /// A strip 1 wide whose one wall closes in over a fifth of its length to 0.3 of its
@@ -488,7 +492,7 @@ mod tests {
         let [(slot, _)] = &found[..] else {
             panic!("{found:?}")
         };
-        assert!((slot.radius - 0.474).abs() < 0.002, "{slot:?}");
+        assert!((slot.radius - 0.459).abs() < 0.002, "{slot:?}");
     }
 
     /// A straight strip off a wide area is found with its mouth on the area and its far
@@ -509,7 +513,8 @@ mod tests {
         };
         assert!(from.distance(DVec2::new(20.0, 10.0)) < 1e-6, "{s:?}");
         assert!(to.distance(DVec2::new(40.0, 10.0)) < 1e-6, "{s:?}");
-        assert!((s.radius - 0.499).abs() < 1e-9, "{s:?}");
+        // Half the width less half the samples' spacing (0.015) and 1 µm.
+        assert!((s.radius - 0.484).abs() < 1e-3, "{s:?}");
         assert!(s.open, "{s:?}");
         let far = Region::rectangle(DVec2::new(-40.0, 0.0), DVec2::new(-30.0, 20.0));
         let closed = &slots(&strip, &far, 3.0)[0].0;
