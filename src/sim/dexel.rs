@@ -180,19 +180,6 @@ impl Tile {
         }
     }
 
-    /// [`Tile::top`], −∞ where the cell holds no material.
-    #[inline(always)]
-    pub fn top_or_none(&self, k: usize) -> f32 {
-        let s = self.cells[k];
-        if s.lo <= s.hi {
-            s.hi
-        } else if s.is_multi() {
-            self.spans(k).last().map_or(f32::NEG_INFINITY, |s| s.hi)
-        } else {
-            f32::NEG_INFINITY
-        }
-    }
-
     /// Total solid length of local cell `k` (mm).
     pub fn thickness(&self, k: usize) -> f64 {
         self.spans(k).iter().map(Span::len).sum()

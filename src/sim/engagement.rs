@@ -811,7 +811,7 @@ impl Tops {
         for j in j0..j1 {
             let mut bits = 0u64;
             for i in i0..i1 {
-                let t = tile.top_or_none(j * tile.w + i);
+                let t = tile.top(j * tile.w + i).unwrap_or(f32::NEG_INFINITY);
                 // Tops are never NaN: a plain compare is the max.
                 if t > top {
                     top = t;
@@ -913,7 +913,9 @@ impl Spot {
                 continue;
             }
             let (ci, cj) = (ci as usize, cj as usize);
-            let top = f64::from(tile.top_or_none(cj * tile.w + ci));
+            let top = tile
+                .top(cj * tile.w + ci)
+                .map_or(f64::NEG_INFINITY, f64::from);
             if top > self.above && keep(j) {
                 acc.0 += 1;
                 acc.1 = acc.1.max(top);
