@@ -47,14 +47,14 @@
 //! narrow meets far more than any useful limit, and the stepper has no room to turn in
 //! it. A straight or arc-shaped such strip is cut by [`trochoid`] loops as wide as the
 //! strip, from its mouth on the domain (or from a helix at one end where it has none),
-//! each a little further in (a 7 mm slot for a 6 mm tool at 60°:
-//! 0.22 mm a loop; the simulator reads 61.9° at 0.05 mm, but 71° at 0.25 mm, where the
-//! loops' crescents are thinner than a cell). Strips of other shapes are named in the
-//! report.
+//! each a little further in (a 7 mm slot for a 6 mm tool at 60°: 0.22 mm a loop; the
+//! simulator reads 61.9° at 0.05 mm, but 71° at 0.25 mm, where the loops' crescents are
+//! thinner than a cell). Strips of other shapes are named in the report.
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, slots and
-//! necks narrower than 1.5 times its diameter that are neither straight nor arcs, parts no helix fits in, material that
-//! no step reaches within the limit, a floor below the stock bottom.
+//! necks narrower than 1.5 times its diameter that are neither straight nor arcs (or
+//! narrow somewhere), parts no helix fits in, material that no step reaches within the
+//! limit, a floor below the stock bottom.
 
 mod frontier;
 mod planner;
@@ -437,20 +437,22 @@ fn plan_face(
     let round = CORNER_ROUND * r;
     let domain = sharp.offset(-round).offset(round);
     if domain.is_empty() {
-        // A face that is all narrow slot: loops entered by a helix, if it is straight.
+        // A face that is all narrow slot: loops entered by a helix, if it is straight or
+        // an arc. (Rest machining says in one line what its tool cannot reach.)
         let (steps, reached) = slot_steps(&sharp, &domain, s);
-        if report_narrow && steps.is_empty() {
-            report.uncut.push(format!(
-                "the area near ({:.3}, {:.3}) ({:.1} mm²) is too small for the D{} tool",
-                at.x,
-                at.y,
-                face.area(),
-                2.0 * r
-            ));
-        } else if report_narrow {
-            report_rounded_away(&sharp, &reached, r, report);
+        if report_narrow {
+            if steps.is_empty() {
+                report.uncut.push(format!(
+                    "the area near ({:.3}, {:.3}) ({:.1} mm²) is too small for the D{} tool",
+                    at.x,
+                    at.y,
+                    face.area(),
+                    2.0 * r
+                ));
+            } else {
+                report_rounded_away(&sharp, &reached, r, report);
+            }
         }
-        // (Rest machining says in one line what its tool cannot reach.)
         return (!steps.is_empty()).then(|| FacePlan {
             domain: Vec::new(),
             r,
@@ -497,8 +499,8 @@ fn plan_face(
     })
 }
 
-/// The straight slots of `sharp` (the sharp tool-centre domain) that the corner rounding
-/// took out of `domain`, cut by loops: from their mouths, or from a helix at one end
+/// The straight and arc-shaped slots of `sharp` (the sharp tool-centre domain) that the
+/// corner rounding took out of `domain`, cut by loops: from their mouths, or from a helix at one end
 /// where no end meets the domain; with the centres the passes then run over (the domain
 /// and the slots' strips).
 fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Region) {
@@ -516,9 +518,9 @@ fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Regi
 
 /// Says what the tool could reach from the sharp tool-centre domain `sharp` but not from
 /// `reached`, the centres the passes run over (the domain, its corners rounded
-/// ([`CORNER_ROUND`]), and the straight slots cut by loops): slots and necks at least
-/// the tool's diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R that the
-/// rounding takes out whole and that are not straight, and corners sharper than about
+/// ([`CORNER_ROUND`]), and the slots cut by loops): slots and necks at least the tool's
+/// diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R that the rounding takes
+/// out whole and that are neither straight nor arcs, and corners sharper than about
 /// 60°. The cusps it leaves between the corner fillets of R and (1 + [`CORNER_ROUND`]) R
 /// are not named (the warning about the fillets says so): at a 90° corner their
 /// inscribed radius is 0.1 R, at 60° 0.25 R, and what survives shrinking by 0.3 R is an

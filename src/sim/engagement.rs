@@ -33,9 +33,10 @@
 //! whose box swept along a whole line does. A run's box is worked out from its first and
 //! last points alone (reaching out to the circle on each axis the run passes), so only
 //! runs that may meet material are turned: a line's once (its samples share one
-//! direction), an arc's sample by sample. Points are placed in fixed point (a sample's centre plus an offset,
-//! each rounded to 2⁻²⁴ cell), so a read is integer arithmetic, and the points read are
-//! exactly those of the definition (the same offsets, placed by the same arithmetic).
+//! direction), an arc's sample by sample. Points are placed in fixed point (a sample's
+//! centre plus an offset, each rounded to 2⁻²⁴ cell), so a read is integer arithmetic,
+//! and the points read are exactly those of the definition (the same offsets, placed by
+//! the same arithmetic).
 //! Every sampled point lies in one tile, so a sample's engaged angle is a sum over tiles
 //! of integer point counts: the result does not depend on the thread count or tile
 //! order. A sample on a flat arc that circles inside the cutter (radius below R) leaves
@@ -925,8 +926,8 @@ impl Spot {
     }
 
     /// The engaged points and the highest top among them for a line's ring, turned once
-    /// ([`Ring::turn_live`]): a run of [`CHUNK`] whose box lies outside the tile or over blocks
-    /// with nothing above the edge is passed over; each other point is one read.
+    /// ([`Ring::turn_live`]): a run of [`CHUNK`] whose box lies outside the tile or over
+    /// blocks with nothing above the edge is passed over; each other point is one read.
     #[inline(always)]
     fn count_line(
         &self,

@@ -8,6 +8,7 @@
 //! at least [`STRAIGHT`] of that length times its width away from its ends. Along an arc
 //! the advance shrinks by the ratio of the axis radius to that of the cutter's outer
 //! reach.
+//!
 //! Where one end touches the domain (the mouth, cleared by the face's plan), the loops
 //! start a loop's width behind it, in cleared material; where none does (a keyway, a
 //! face that is all slot), from a helix a loop's radius inside one end. They advance by
@@ -22,7 +23,7 @@ use crate::geom::region::Region;
 use crate::geom::DVec2;
 use crate::toolpath::ArcDir;
 
-/// Least share of its principal box a strip must fill to be cut as a straight slot.
+/// Least share of its length times its width a strip must fill to be looped.
 pub const STRAIGHT: f64 = 0.85;
 
 /// Least share of its width a strip may narrow to and still be looped.
@@ -265,10 +266,10 @@ fn arc(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
     };
     // x² + y² + D x + E y + F₁ = 0 through the inner side, … + F₂ = 0 the outer.
     let (_, _, away) = sides(centre);
-    let split = {
-        let d: Vec<f64> = away.clone().map(|p| p.distance(centre)).collect();
-        d.iter().sum::<f64>() / d.len().max(1) as f64
-    };
+    let (sum, n) = away
+        .clone()
+        .fold((0.0, 0), |(sum, n), p| (sum + p.distance(centre), n + 1));
+    let split = sum / f64::from(n.max(1));
     let (mut m, mut b) = (glam::DMat4::ZERO, glam::DVec4::ZERO);
     for p in away {
         let d = *p - c0;
