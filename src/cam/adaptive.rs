@@ -500,9 +500,9 @@ fn plan_face(
 }
 
 /// The straight and arc-shaped slots of `sharp` (the sharp tool-centre domain) that the
-/// corner rounding took out of `domain`, cut by loops: from their mouths, or from a helix at one end
-/// where no end meets the domain; with the centres the passes then run over (the domain
-/// and the slots' strips).
+/// corner rounding took out of `domain`, cut by loops: from their mouths, or from a helix
+/// at one end where no end meets the domain; with the centres the passes then run over
+/// (the domain and the slots' strips).
 fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Region) {
     let mut steps = Vec::new();
     let mut reached = domain.clone();

@@ -938,8 +938,9 @@ impl<'a> Planner<'a> {
     /// fail, the search is run again with the same poses asked of every turn tried
     /// (whatever its end meets: a smaller turn's end may have left the second run
     /// behind). On the half-size bench pocket a quarter of the steps turn by more than
-    /// 10°, and asking four poses of each of those cost 14 % more planning; these few cost under 1 %. A step
-    /// after a step of the same pass, one given a `guess`, does not test its start again.
+    /// 10°, and asking four poses of each of those cost 14 % more planning; these few cost
+    /// under 1 %. A step after a step of the same pass, one given a `guess`, does not test
+    /// its start again.
     fn best_turn(&self, c: DVec2, d: DVec2, span: f64, guess: Option<f64>) -> Option<(f64, DVec2)> {
         let after_step = guess.is_some();
         let ends = |a: f64| self.try_turn(c, d, a, after_step);
