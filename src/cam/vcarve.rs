@@ -394,44 +394,6 @@ impl Graph {
     }
 }
 
-/// Douglas–Peucker on the path's 3D points within `tol`.
-fn simplified(pts: &[DVec3], tol: f64) -> Vec<DVec3> {
-    if pts.len() <= 2 {
-        return pts.to_vec();
-    }
-    let mut keep = vec![false; pts.len()];
-    keep[0] = true;
-    keep[pts.len() - 1] = true;
-    let mut stack = vec![(0, pts.len() - 1)];
-    while let Some((a, b)) = stack.pop() {
-        let (pa, pb) = (pts[a], pts[b]);
-        let d = pb - pa;
-        let l2 = d.length_squared();
-        let (mut far, mut at) = (0.0, a);
-        for (i, &q) in pts.iter().enumerate().take(b).skip(a + 1) {
-            let t = if l2 > 0.0 {
-                ((q - pa).dot(d) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let e = (pa + d * t - q).length();
-            if e > far {
-                (far, at) = (e, i);
-            }
-        }
-        if far > tol {
-            keep[at] = true;
-            stack.push((a, at));
-            stack.push((at, b));
-        }
-    }
-    pts.iter()
-        .zip(&keep)
-        .filter(|(_, &k)| k)
-        .map(|(&p, _)| p)
-        .collect()
-}
-
 /// The `vcarve` strategy.
 pub fn vcarve(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> {
     let p: VcarveParams = params(table)?;
@@ -500,7 +462,7 @@ pub fn vcarve(ctx: &CamContext, table: &toml::Table) -> Result<OperationOutput> 
             }
             pts.push(a.p.extend(top - want.clamp(0.0, deepest)));
         }
-        let pts = simplified(&pts, tol);
+        let pts = crate::geom::polyline::simplified(&pts, tol);
         if pts.len() >= 2 && pts.iter().any(|q| q.z < top - tol) {
             paths.push(pts);
         }

@@ -12,6 +12,7 @@ pub mod extrude;
 pub mod generate;
 pub mod mesh;
 pub mod obj;
+pub mod polyline;
 pub mod radix;
 pub mod region;
 pub mod scanline;
