@@ -487,15 +487,111 @@ fn adaptive_clearing_cuts_an_arc_slot_by_loops_along_it() {
     loops_hold_60_degrees(&out, &stock, "arc slot by loops");
 }
 
-/// The same slot bent through a right angle half way: no straight strip, so it is not
-/// looped; the report names it, where it starts and about how much material it holds,
-/// and the simulation finds its far leg whole.
+/// The same slot bent through a right angle half way (an L: 23.5 mm along X from the
+/// pocket, then 23.5 mm down): loops along its middle line, its corner rounded about the
+/// strip's inner corner. The simulation finds its floor cut along both legs and its walls
+/// untouched, within 2° of the limit at 0.05 mm, and nothing is reported uncut (the cusp
+/// in the bend's outer corner is one of the corner cusps the report leaves unnamed).
 #[test]
-fn adaptive_clearing_names_a_bent_slot_too_narrow_to_turn_in_and_leaves_it() {
+fn adaptive_clearing_cuts_a_slot_bent_through_a_right_angle_by_loops_along_its_middle() {
     let stock = block(0.0, 0.0, 80.0, 50.0);
     let params = "region = { polygon = [[5.0, 5.0], [40.0, 5.0], [40.0, 21.5], [63.5, 21.5], \
                   [63.5, 5.0], [70.5, 5.0], [70.5, 28.5], [40.0, 28.5], [40.0, 45.0], \
                   [5.0, 45.0]] }\n\
+                  depth = 2.0\nmax_engagement_deg = 60.0";
+    let out = run("adaptive", &stock, params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let sim = simulate(vec![out.section.clone()], &stock, 0.25, Vec::new());
+    // (The bend's outer corner keeps a cusp: the loops round the corner's rounded middle
+    // line reach 0.4 mm less far into it than a cutter in the corner would.)
+    let legs = [
+        ((40.0, 66.5), (21.75, 28.25)),
+        ((63.75, 70.25), (8.5, 24.5)),
+    ];
+    for (xs, ys) in legs {
+        for (at, top) in tops_within(&sim, xs, ys) {
+            assert!((top + 2.0).abs() < 1e-6, "at {at:?}: top {top}");
+        }
+    }
+    let beyond = [
+        ((41.0, 63.4), (19.0, 21.4)),
+        ((41.0, 72.0), (28.6, 30.0)),
+        ((70.6, 72.0), (5.0, 28.4)),
+        ((63.6, 70.4), (3.0, 4.9)),
+    ];
+    for (xs, ys) in beyond {
+        for (at, top) in tops_within(&sim, xs, ys) {
+            assert!(top > -1e-9, "the wall is cut at {at:?}: top {top}");
+        }
+    }
+    loops_hold_60_degrees(&out, &stock, "bent slot by loops");
+}
+
+/// A slot 7 mm wide off the pocket, 15 mm along X and then 20 mm on at 45° down: loops
+/// along its middle line cut it within 2° of the limit at 0.05 mm, nothing is reported
+/// uncut, and the simulation removes the pocket and the slot but for their corners' fillets
+/// and cusps (within 2 % of their volume).
+#[test]
+fn adaptive_clearing_cuts_a_slot_bent_through_45_degrees_by_loops_along_its_middle() {
+    let stock = block(0.0, 0.0, 80.0, 50.0);
+    let (d, n) = (
+        DVec2::new(1.0, -1.0).normalize(),
+        DVec2::new(1.0, 1.0).normalize(),
+    );
+    let (v, h) = (DVec2::new(55.0, 25.0), 3.5);
+    // The sides' corners: where each side of the first leg meets the same side of the
+    // second (y = 25 ± h against the line through v ± h n along d).
+    let meet = |side: f64| {
+        let p = v + side * h * n;
+        p + d * ((25.0 + side * h - p.y) / d.y)
+    };
+    let end = v + 20.0 * d;
+    let slot = [
+        DVec2::new(40.0, 21.5),
+        meet(-1.0),
+        end - h * n,
+        end + h * n,
+        meet(1.0),
+        DVec2::new(40.0, 28.5),
+    ];
+    let mut poly = vec![DVec2::new(5.0, 5.0), DVec2::new(40.0, 5.0)];
+    poly.extend(slot);
+    poly.extend([DVec2::new(40.0, 45.0), DVec2::new(5.0, 45.0)]);
+    let list: Vec<String> = poly
+        .iter()
+        .map(|p| format!("[{:.6}, {:.6}]", p.x, p.y))
+        .collect();
+    let params = format!(
+        "region = {{ polygon = [{}] }}\ndepth = 2.0\nmax_engagement_deg = 60.0",
+        list.join(", ")
+    );
+    let out = run("adaptive", &stock, &params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let area = Region::from_polylines([poly]).area();
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let got = sim.removed_volume();
+    eprintln!(
+        "45° bent slot by loops: removed {got:.1} of {:.1} mm³",
+        2.0 * area
+    );
+    assert!(
+        got > 0.98 * 2.0 * area && got < 2.0 * area,
+        "removed {got} of {}",
+        2.0 * area
+    );
+    loops_hold_60_degrees(&out, &stock, "45° bent slot by loops");
+}
+
+/// A slot off the pocket with a branch (a T: 35 mm along X, a 7 mm branch up from its
+/// middle): no single middle line runs along it, so it is not looped; the report names
+/// it, where it is and about how much material it holds, and the simulation finds the
+/// branch whole.
+#[test]
+fn adaptive_clearing_names_a_branching_slot_too_narrow_to_turn_in_and_leaves_it() {
+    let stock = block(0.0, 0.0, 80.0, 50.0);
+    let params = "region = { polygon = [[5.0, 5.0], [40.0, 5.0], [40.0, 21.5], [75.0, 21.5], \
+                  [75.0, 28.5], [62.5, 28.5], [62.5, 45.0], [55.5, 45.0], [55.5, 28.5], \
+                  [40.0, 28.5], [40.0, 45.0], [5.0, 45.0]] }\n\
                   depth = 2.0\nmax_engagement_deg = 60.0";
     let out = run("adaptive", &stock, params);
     let [named] = &out.report.uncut[..] else {
@@ -511,13 +607,14 @@ fn adaptive_clearing_names_a_bent_slot_too_narrow_to_turn_in_and_leaves_it() {
     let (x, y) = (num(near), num(&near[near.find(", ").unwrap() + 2..]));
     let area = num(after("about "));
     assert!(
-        (45.0..71.0).contains(&x) && (5.0..29.0).contains(&y),
+        (45.0..72.0).contains(&x) && (20.0..45.0).contains(&y),
         "{named}"
     );
-    // The two legs hold 30.5 × 7 + 16.5 × 7 = 329 mm², less the mouth the tool reaches.
-    assert!((250.0..330.0).contains(&area), "{named}");
+    // The slot and its branch hold 35 × 7 + 16.5 × 7 = 360.5 mm², less the mouth the
+    // tool reaches.
+    assert!((280.0..361.0).contains(&area), "{named}");
     let sim = simulate(vec![out.section.clone()], &stock, 0.25, Vec::new());
-    for (at, top) in tops_within(&sim, (64.0, 70.0), (6.0, 20.0)) {
+    for (at, top) in tops_within(&sim, (56.0, 62.0), (32.0, 44.0)) {
         assert!(top > -1e-6, "cut at {at:?}: top {top}");
     }
 }

@@ -45,15 +45,16 @@
 //! **Narrow slots.** The corner rounding also takes out whole the strip of any slot or
 //! neck narrower than 1.5 times the tool's diameter: a straight step into a slot that
 //! narrow meets far more than any useful limit, and the stepper has no room to turn in
-//! it. A straight or arc-shaped such strip is cut by [`trochoid`] loops as wide as the
-//! strip, from its mouth on the domain (or from a helix at one end where it has none),
-//! each a little further in (a 7 mm slot for a 6 mm tool at 60°: 0.22 mm a loop; the
-//! simulator reads 61.9° at 0.05 mm, but 71° at 0.25 mm, where the loops' crescents are
-//! thinner than a cell). Strips of other shapes are named in the report.
+//! it. A straight, arc-shaped or bent (L, S) such strip is cut by [`trochoid`] loops as
+//! wide as the strip along its middle line, from its mouth on the domain (or from a helix
+//! at one end where it has none), each a little further in (a 7 mm slot for a 6 mm tool
+//! at 60°: 0.22 mm a loop; the simulator reads 61.9° at 0.05 mm, but 71° at 0.25 mm,
+//! where the loops' crescents are thinner than a cell). Strips that branch are named in
+//! the report.
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, slots and
-//! necks narrower than 1.5 times its diameter that are neither straight nor arcs (or
-//! narrow somewhere), parts no helix fits in, material that no step reaches within the
+//! necks narrower than 1.5 times its diameter that branch (or narrow somewhere), parts
+//! no helix fits in, material that no step reaches within the
 //! limit, a floor below the stock bottom.
 
 mod frontier;
@@ -437,8 +438,8 @@ fn plan_face(
     let round = CORNER_ROUND * r;
     let domain = sharp.offset(-round).offset(round);
     if domain.is_empty() {
-        // A face that is all narrow slot: loops entered by a helix, if it is straight or
-        // an arc. (Rest machining says in one line what its tool cannot reach.)
+        // A face that is all narrow slot: loops entered by a helix, if it is straight, an
+        // arc or bent. (Rest machining says in one line what its tool cannot reach.)
         let (steps, reached) = slot_steps(&sharp, &domain, s);
         if report_narrow {
             if steps.is_empty() {
@@ -499,10 +500,10 @@ fn plan_face(
     })
 }
 
-/// The straight and arc-shaped slots of `sharp` (the sharp tool-centre domain) that the
-/// corner rounding took out of `domain`, cut by loops: from their mouths, or from a helix
-/// at one end where no end meets the domain; with the centres the passes then run over
-/// (the domain and the slots' strips).
+/// The straight, arc-shaped and bent slots of `sharp` (the sharp tool-centre domain) that
+/// the corner rounding took out of `domain`, cut by loops: from their mouths, or from a
+/// helix at one end where no end meets the domain; with the centres the passes then run
+/// over (the domain and the slots' strips).
 fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Region) {
     let mut steps = Vec::new();
     let mut reached = domain.clone();
@@ -520,7 +521,7 @@ fn slot_steps(sharp: &Region, domain: &Region, s: &Settings) -> (Vec<Step>, Regi
 /// `reached`, the centres the passes run over (the domain, its corners rounded
 /// ([`CORNER_ROUND`]), and the slots cut by loops): slots and necks at least the tool's
 /// diameter wide but narrower than (2 + 2 [`CORNER_ROUND`]) R that the rounding takes
-/// out whole and that are neither straight nor arcs, and corners sharper than about
+/// out whole and that branch or narrow, and corners sharper than about
 /// 60°. The cusps it leaves between the corner fillets of R and (1 + [`CORNER_ROUND`]) R
 /// are not named (the warning about the fillets says so): at a 90° corner their
 /// inscribed radius is 0.1 R, at 60° 0.25 R, and what survives shrinking by 0.3 R is an

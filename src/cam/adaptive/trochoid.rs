@@ -1,13 +1,16 @@
-//! Trochoidal passes along the straight and arc-shaped slots the tool-centre domain's
-//! corner rounding takes out whole (a tool-centre strip narrower than the rounding,
-//! [`super::CORNER_ROUND`]): the tool circles on loops as wide as the strip, each loop a
-//! little further in, so that it meets only the crescent the last loop left.
+//! Trochoidal passes along the slots the tool-centre domain's corner rounding takes out
+//! whole (a tool-centre strip narrower than the rounding, [`super::CORNER_ROUND`]):
+//! the tool circles on loops as wide as the strip, each loop a little further in, so
+//! that it meets only the crescent the last loop left.
 //!
 //! A strip is taken when it is long (at least 3 R) and runs along a straight line (its
-//! principal axis) or an arc (a least-squares circle, at least 2 R in radius), its area
-//! at least [`STRAIGHT`] of that length times its width away from its ends. Along an arc
-//! the advance shrinks by the ratio of the axis radius to that of the cutter's outer
-//! reach.
+//! principal axis), an arc (a least-squares circle, at least 2 R in radius), or a path
+//! of straight legs bent at corners (an L or an S: its middle line found between the two
+//! sides of its core, the legs' lines met at the corners and each corner rounded about
+//! the strip's inner corner), its area at least [`STRAIGHT`] of that length times its
+//! width away from its ends. A strip that branches (a T) has no one middle line and is
+//! left to the report. Along an arc, and round a path's corners, the advance shrinks by
+//! the ratio of the axis radius to that of the cutter's outer reach.
 //!
 //! Where one end touches the domain (the mouth, cleared by the face's plan), the loops
 //! start a loop's width behind it, in cleared material; where none does (a keyway, a
@@ -34,9 +37,11 @@ pub const EVEN: f64 = 0.9;
 /// tell most.
 pub const LOOP_MARGIN_DEG: f64 = 1.0;
 
-/// The middle line of a strip, from its mouth: straight, or an arc about `centre` of
-/// radius `radius` from angle `a0` through `sweep` (radians, counter-clockwise positive).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The middle line of a strip, from its mouth: straight, an arc about `centre` of
+/// radius `radius` from angle `a0` through `sweep` (radians, counter-clockwise positive),
+/// or a path of lines and arcs, each running on from the last in its direction (a slot
+/// bent at corners: its middle line's corners rounded).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Axis {
     Line {
         from: DVec2,
@@ -48,19 +53,21 @@ pub enum Axis {
         a0: f64,
         sweep: f64,
     },
+    Path(Vec<Axis>),
 }
 
 impl Axis {
     /// Length along the axis.
     pub fn length(&self) -> f64 {
-        match *self {
-            Axis::Line { from, to } => from.distance(to),
+        match self {
+            Axis::Line { from, to } => from.distance(*to),
             Axis::Arc { radius, sweep, .. } => radius * sweep.abs(),
+            Axis::Path(pieces) => pieces.iter().map(Axis::length).sum(),
         }
     }
 
     /// The point `s` along the axis (s may run past either end, along its tangent for a
-    /// line, round its circle for an arc) and the unit tangent there.
+    /// line or a path, round its circle for an arc) and the unit tangent there.
     pub fn at(&self, s: f64) -> (DVec2, DVec2) {
         match *self {
             Axis::Line { from, to } => {
@@ -77,15 +84,64 @@ impl Axis {
                 let e = DVec2::from_angle(a0 + sign * s / radius);
                 (centre + radius * e, sign * e.perp())
             }
+            Axis::Path(ref pieces) => {
+                let (piece, along) = self.piece_at(s);
+                let Some(piece) = pieces.get(piece) else {
+                    return (DVec2::ZERO, DVec2::X);
+                };
+                let len = piece.length();
+                // Past either end: straight on along the end's tangent.
+                let (p, u) = piece.at(along.clamp(0.0, len));
+                (p + (along - along.clamp(0.0, len)) * u, u)
+            }
         }
     }
 
-    /// How much a loop's advance along the axis must shrink so that no point of its
-    /// swept circle (`reach` from the axis) advances more: 1 on a line.
-    fn advance_scale(&self, reach: f64) -> f64 {
-        match *self {
+    /// For a path, the piece `s` lies on (the first or the last beyond the ends) and how
+    /// far along it; (0, s) for a line or an arc.
+    fn piece_at(&self, s: f64) -> (usize, f64) {
+        let Axis::Path(pieces) = self else {
+            return (0, s);
+        };
+        let mut start = 0.0;
+        for (i, piece) in pieces.iter().enumerate() {
+            let len = piece.length();
+            if s < start + len || i + 1 == pieces.len() {
+                return (i, s - start);
+            }
+            start += len;
+        }
+        (0, s)
+    }
+
+    /// How much a loop's advance along the axis at `s` must shrink so that no point of
+    /// its swept circle (`reach` from the axis) advances more: 1 on a line.
+    fn advance_scale(&self, s: f64, reach: f64) -> f64 {
+        match self {
             Axis::Line { .. } => 1.0,
             Axis::Arc { radius, .. } => radius / (radius + reach),
+            Axis::Path(pieces) => pieces
+                .get(self.piece_at(s).0)
+                .map_or(1.0, |piece| piece.advance_scale(0.0, reach)),
+        }
+    }
+
+    /// The same axis run from its other end.
+    fn reversed(&self) -> Axis {
+        match *self {
+            Axis::Line { from, to } => Axis::Line { from: to, to: from },
+            Axis::Arc {
+                centre,
+                radius,
+                a0,
+                sweep,
+            } => Axis::Arc {
+                centre,
+                radius,
+                a0: a0 + sweep,
+                sweep: -sweep,
+            },
+            Axis::Path(ref pieces) => Axis::Path(pieces.iter().rev().map(Axis::reversed).collect()),
         }
     }
 }
@@ -102,7 +158,7 @@ pub struct Slot {
     pub open: bool,
 }
 
-/// The straight or arc-shaped strips among the parts of the sharp tool-centre domain
+/// The straight, arc-shaped and bent strips among the parts of the sharp tool-centre domain
 /// `sharp` that `domain` left out, each from its mouth on `domain` where an end meets it;
 /// the others are left to the report. The loops' radius is the least distance from the
 /// axis to the edge of `sharp` (so no loop leaves it), sampled every 0.01 R, less half
@@ -114,19 +170,15 @@ pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
     for face in sharp.difference(domain).faces() {
         let face = face.to_region();
         // The boundary at points no further apart than 0.1 R.
-        let mut pts = Vec::new();
-        for pl in face.to_polylines(0.01 * r) {
-            for (i, &a) in pl.iter().enumerate() {
-                let b = pl[(i + 1) % pl.len()];
-                let n = (a.distance(b) / (0.1 * r)).ceil().max(1.0) as usize;
-                pts.extend((0..n).map(|k| a.lerp(b, k as f64 / n as f64)));
-            }
-        }
+        let pts: Vec<DVec2> = (face.to_polylines(0.01 * r).iter())
+            .flat_map(|pl| resampled(pl, 0.1 * r))
+            .collect();
         if pts.len() < 3 {
             continue;
         }
-        let Some((axis, width)) =
-            straight(&pts, face.area(), r).or_else(|| arc(&pts, face.area(), r))
+        let Some((axis, width)) = straight(&pts, face.area(), r)
+            .or_else(|| arc(&pts, face.area(), r))
+            .or_else(|| bent(&face, r))
         else {
             continue;
         };
@@ -134,7 +186,7 @@ pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
         let near = |p: DVec2| domain.contains(p) || domain.boundary_distance(p) < width;
         let (start, end) = (axis.at(0.0).0, axis.at(len).0);
         let (axis, open) = match (near(start), near(end)) {
-            (false, true) => (reversed(axis), true),
+            (false, true) => (axis.reversed(), true),
             (open, _) => (axis, open),
         };
         // Over the loops' centres: from a loop behind the mouth, or one inside the start,
@@ -169,38 +221,12 @@ pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
     out
 }
 
-/// The same axis run from its other end.
-fn reversed(axis: Axis) -> Axis {
-    match axis {
-        Axis::Line { from, to } => Axis::Line { from: to, to: from },
-        Axis::Arc {
-            centre,
-            radius,
-            a0,
-            sweep,
-        } => Axis::Arc {
-            centre,
-            radius,
-            a0: a0 + sweep,
-            sweep: -sweep,
-        },
-    }
-}
-
 /// A strip's axis and width when its boundary points `pts` lie along a straight band:
 /// at least 3 R long on the principal axis, its width (measured away from its ends, as
 /// a mouth flares where it meets the domain) under R, its `area` at least [`STRAIGHT`]
 /// of length times width.
 fn straight(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
-    let c = pts.iter().copied().sum::<DVec2>() / pts.len() as f64;
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in pts {
-        let d = *p - c;
-        sxx += d.x * d.x;
-        sxy += d.x * d.y;
-        syy += d.y * d.y;
-    }
-    let u = DVec2::from_angle(0.5 * (2.0 * sxy).atan2(sxx - syy));
+    let (c, u) = principal(pts);
     let v = u.perp();
     let along = |p: &DVec2| (*p - c).dot(u);
     let (a0, a1) = extent(pts.iter().map(along));
@@ -225,6 +251,32 @@ fn straight(pts: &[DVec2], area: f64, r: f64) -> Option<(Axis, f64)> {
             width,
         )
     })
+}
+
+/// The centroid of `pts` and the unit direction of their principal axis (the line through
+/// the centroid they lie nearest to in least squares).
+fn principal(pts: &[DVec2]) -> (DVec2, DVec2) {
+    let c = pts.iter().copied().sum::<DVec2>() / pts.len().max(1) as f64;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let d = *p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    (c, DVec2::from_angle(0.5 * (2.0 * sxy).atan2(sxx - syy)))
+}
+
+/// The closed polyline `pl` at points no further apart than `step`, from its first
+/// vertex round to just before it again.
+fn resampled(pl: &[DVec2], step: f64) -> Vec<DVec2> {
+    let mut pts = Vec::new();
+    for (i, &a) in pl.iter().enumerate() {
+        let b = pl[(i + 1) % pl.len()];
+        let n = (a.distance(b) / step).ceil().max(1.0) as usize;
+        pts.extend((0..n).map(|k| a.lerp(b, k as f64 / n as f64)));
+    }
+    pts
 }
 
 /// A strip's axis and width when its boundary points `pts` lie along an arc-shaped band:
@@ -398,25 +450,271 @@ pub fn pass(slot: &Slot, s: &Settings) -> Option<(Option<DVec2>, Pass)> {
         return None;
     }
     let rho = slot.radius;
-    let p = advance(rho, s.r, s.target_deg - LOOP_MARGIN_DEG) * slot.axis.advance_scale(rho + s.r);
-    if p < 1e-3 {
+    let reach = rho + s.r;
+    let p = advance(rho, s.r, s.target_deg - LOOP_MARGIN_DEG);
+    if p * slot.axis.advance_scale(slot.span.0, reach) < 1e-3 {
         return None;
     }
     let dir = if s.climb { ArcDir::Ccw } else { ArcDir::Cw };
-    let (first, last) = slot.span;
-    let loops = ((last - first) / p).ceil().max(1.0) as usize;
     let loop_at = |a: f64| {
         let (c, u) = slot.axis.at(a);
         (c, c - rho * u, c + rho * u)
     };
-    let mut pass = Pass::new(loop_at(first).1.extend(0.0));
-    for k in 0..=loops {
-        let (c, rear, front) = loop_at(first + (last - first) * k as f64 / loops as f64);
+    let stations = stations(&slot.axis, slot.span, p, reach);
+    let mut pass = Pass::new(loop_at(stations[0]).1.extend(0.0));
+    for a in stations.iter().copied() {
+        let (c, rear, front) = loop_at(a);
         pass.line_to(rear.extend(0.0));
         pass.arc_to(front.extend(0.0), c, dir);
         pass.arc_to(rear.extend(0.0), c, dir);
     }
-    Some(((!slot.open).then(|| loop_at(first).0), pass))
+    Some(((!slot.open).then(|| loop_at(stations[0]).0), pass))
+}
+
+/// Where along `axis` the loops' centres go over `span`, advancing at most `p` (shrunk
+/// where the axis bends, [`Axis::advance_scale`] for the loops' `reach`): evenly along a
+/// line or an arc, piece by piece along a path, the smaller scale of a step's two ends
+/// taken (a step never runs onto a tighter bend at the larger advance), and the last at
+/// the span's end.
+fn stations(axis: &Axis, (first, last): (f64, f64), p: f64, reach: f64) -> Vec<f64> {
+    if !matches!(axis, Axis::Path(_)) {
+        let p = p * axis.advance_scale(first, reach);
+        let loops = ((last - first) / p).ceil().max(1.0) as usize;
+        return (0..=loops)
+            .map(|k| first + (last - first) * k as f64 / loops as f64)
+            .collect();
+    }
+    let scale = |a: f64| axis.advance_scale(a, reach);
+    let mut out = vec![first];
+    let mut a = first;
+    while a < last {
+        let step = p * scale(a).min(scale(a + p * scale(a)));
+        a = (a + step).min(last);
+        out.push(a);
+    }
+    out
+}
+
+/// A strip's middle line and width when it runs along a path of straight stretches and
+/// bends (an L- or S-shaped slot): its width `w` from its area and perimeter (a band of
+/// length L and width w has area L w and perimeter 2 L + 2 w), under R; its core (the
+/// strip shrunk by 0.4 w, a thin band about the middle line) one loop with exactly two
+/// ends, where it turns back on itself (a branching strip has more); the middle line
+/// halfway between the core's two sides, its corners rounded by w / 2 (the middle of the
+/// strip round an inner corner is the arc of that radius about it), run on to the
+/// strip's ends; at least 3 R long, the strip's area at least [`STRAIGHT`] of its
+/// length times its width.
+fn bent(face: &Region, r: f64) -> Option<(Axis, f64)> {
+    use std::f64::consts::PI;
+    let (area, perimeter) = (face.area(), face.perimeter());
+    let mut w = 0.0;
+    for _ in 0..20 {
+        w = area / (0.5 * perimeter - w).max(1e-9);
+    }
+    // Too thin to loop in, too short, or not a band.
+    if !(w > 0.1 * r && w < r && 0.5 * perimeter - w >= 3.0 * r && face.loops().len() == 1) {
+        return None;
+    }
+    let shrink = 0.4 * w;
+    let core = face.offset(-shrink);
+    let [ring] = &core.to_polylines(0.01 * w)[..] else {
+        return None;
+    };
+    // The core's loop at points 0.05 w apart.
+    let step = 0.05 * w;
+    let pts = resampled(ring, step);
+    let n = pts.len();
+    if n < 16 {
+        return None;
+    }
+    // The turn at each point, and over a window of w about it: the core's two ends
+    // turn it back through 180°, a bend turns it no more than the bend does.
+    let turn = |i: usize| {
+        let (a, b, c) = (pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]);
+        (b - a).angle_to(c - b).abs()
+    };
+    let turns: Vec<f64> = (0..n).map(turn).collect();
+    let half = ((0.5 * w / step).round() as usize).max(1);
+    let window = |i: usize| {
+        (0..=2 * half)
+            .map(|k| turns[(i + n - half + k) % n])
+            .sum::<f64>()
+    };
+    let windows: Vec<f64> = (0..n).map(window).collect();
+    let tip = 0.8 * PI;
+    // Runs of points turning as an end does: there must be two, the ends.
+    let mut ends = Vec::new();
+    let start = (0..n).find(|&i| windows[i] < tip)?;
+    let mut best: Option<usize> = None;
+    for i in (0..n).map(|k| (start + k) % n) {
+        if windows[i] >= tip {
+            best = Some(best.map_or(i, |b| if windows[i] > windows[b] { i } else { b }));
+        } else if let Some(b) = best.take() {
+            ends.push(b);
+        }
+    }
+    ends.extend(best);
+    let [e0, e1] = ends[..] else {
+        return None;
+    };
+    // The middle line: each point of one side moved halfway to the nearest point of the
+    // other. Both sides run from the first end to the second, so that nearest point
+    // moves on along the other side: it is looked for within 4 w of the last one.
+    let side = |from: usize, to: usize| -> Vec<DVec2> {
+        let len = (to + n - from) % n;
+        (0..=len).map(|k| pts[(from + k) % n]).collect()
+    };
+    let one = side(e0, e1);
+    let mut other = side(e1, e0);
+    other.reverse();
+    let reach = ((4.0 * w / step).ceil() as usize).max(2);
+    // Near the ends the other side is the end itself: those points are left out, and
+    // the line is run on to the strip's ends below.
+    let (t0, t1) = (pts[e0], pts[e1]);
+    let mut j = 0usize;
+    let mut middle = Vec::new();
+    for &q in one.iter() {
+        if q.distance(t0).min(q.distance(t1)) <= 0.3 * w {
+            continue;
+        }
+        let lo = j.saturating_sub(reach);
+        let hi = (j + reach).min(other.len() - 1);
+        let mut best = (f64::INFINITY, q, j);
+        for k in lo..hi {
+            let (d2, t) = crate::geom::region::segment_nearest(q, other[k], other[k + 1]);
+            if d2 < best.0 {
+                best = (d2, other[k].lerp(other[k + 1], t), k);
+            }
+        }
+        j = best.2;
+        middle.push(0.5 * (q + best.1));
+    }
+    let mut line = corners(&middle, w)?;
+    // Run on along each end's direction to where it leaves the strip.
+    let k = line.len();
+    let run_on = |p: DVec2, u: DVec2| {
+        let steps = (0..=400).map(|i| i as f64 * 0.01 * w);
+        let inside = steps.take_while(|&d| face.contains(p + d * u)).last();
+        p + inside.unwrap_or(0.0) * u
+    };
+    line[0] = run_on(line[0], (line[0] - line[1]).normalize_or_zero());
+    line[k - 1] = run_on(line[k - 1], (line[k - 1] - line[k - 2]).normalize_or_zero());
+    let axis = rounded(&line, 0.5 * w)?;
+    let len = axis.length();
+    (len >= 3.0 * r && area >= STRAIGHT * len * w).then_some((axis, w))
+}
+
+/// The corners of a strip's middle line through the points `middle` (in order along it,
+/// `w` the strip's width): its straight legs (the stretches Douglas–Peucker keeps within
+/// 0.02 w that are at least 1.5 w long, each a least-squares line through its points
+/// away from its ends) met where their lines cross. The wiggle a bend leaves between two
+/// legs (at most 8 w long, the corner within 4 w of the first's end) is dropped, and
+/// legs within 5° of each other are one. From the first leg's first point to the last
+/// leg's last; `None` without a leg or where two legs' lines cross far from where they
+/// meet.
+fn corners(middle: &[DVec2], w: f64) -> Option<Vec<DVec2>> {
+    let pts3: Vec<_> = middle.iter().map(|p| p.extend(0.0)).collect();
+    let kept = crate::geom::polyline::kept(&pts3, 0.02 * w);
+    // Each leg: a point on its line, its direction, and its first and last points.
+    let mut legs: Vec<(DVec2, DVec2, usize, usize)> = Vec::new();
+    for s in kept.windows(2) {
+        let (a, b) = (s[0], s[1]);
+        if middle[a].distance(middle[b]) < 1.5 * w {
+            continue;
+        }
+        let away = (a..=b).filter(|&i| {
+            middle[i]
+                .distance(middle[a])
+                .min(middle[i].distance(middle[b]))
+                >= 0.5 * w
+        });
+        let fit: Vec<DVec2> = away.map(|i| middle[i]).collect();
+        if fit.len() < 2 {
+            continue;
+        }
+        let (c, mut u) = principal(&fit);
+        if u.dot(middle[b] - middle[a]) < 0.0 {
+            u = -u;
+        }
+        match legs.last_mut() {
+            // Within 5° of the leg before: the same leg, on to here.
+            Some(last) if last.1.angle_to(u).abs() < 5f64.to_radians() => last.3 = b,
+            _ => legs.push((c, u, a, b)),
+        }
+    }
+    let (first, last) = (legs.first()?, legs.last()?);
+    let on = |(c, u, _, _): &(DVec2, DVec2, usize, usize), p: DVec2| *c + (p - *c).dot(*u) * *u;
+    let mut line = vec![on(first, middle[first.2])];
+    for pair in legs.windows(2) {
+        let ((c0, u0, _, b0), (c1, u1, a1, _)) = (pair[0], pair[1]);
+        // Between them at most a bend's wiggle.
+        let gap: f64 = middle[b0..=a1]
+            .windows(2)
+            .map(|s| s[0].distance(s[1]))
+            .sum();
+        let cross = u0.perp_dot(u1);
+        if gap > 8.0 * w || cross.abs() < 1e-9 {
+            return None;
+        }
+        let t = (c1 - c0).perp_dot(u1) / cross;
+        let corner = c0 + t * u0;
+        if corner.distance(middle[b0]) > 4.0 * w {
+            return None;
+        }
+        line.push(corner);
+    }
+    line.push(on(last, middle[last.3]));
+    Some(line)
+}
+
+/// The polyline `line` as lines and arcs, each corner rounded by an arc of radius `f`
+/// (less where the corner's two sides are too short for it, sharing each side between
+/// its two ends' corners); `None` when a side has no length.
+fn rounded(line: &[DVec2], f: f64) -> Option<Axis> {
+    let k = line.len();
+    let dirs: Vec<DVec2> = line
+        .windows(2)
+        .map(|s| (s[1] - s[0]).normalize_or_zero())
+        .collect();
+    if dirs.contains(&DVec2::ZERO) {
+        return None;
+    }
+    let lens: Vec<f64> = line.windows(2).map(|s| s[0].distance(s[1])).collect();
+    // At each inner corner: the turn, and the radius and cut back along each side.
+    let corners: Vec<(f64, f64, f64)> = (1..k - 1)
+        .map(|i| {
+            let turn = dirs[i - 1].angle_to(dirs[i]);
+            let t = (0.5 * turn.abs()).tan();
+            let room = 0.5 * lens[i - 1].min(lens[i]);
+            let radius = if t > 1e-9 { f.min(room / t) } else { 0.0 };
+            (turn, radius, radius * t)
+        })
+        .collect();
+    let mut pieces = Vec::new();
+    let mut from = line[0];
+    for i in 1..k {
+        let back = if i < k - 1 { corners[i - 1].2 } else { 0.0 };
+        let to = line[i] - back * dirs[i - 1];
+        if from.distance(to) > 1e-9 {
+            pieces.push(Axis::Line { from, to });
+        }
+        from = to;
+        if i < k - 1 {
+            let (turn, radius, cut) = corners[i - 1];
+            if radius > 1e-9 {
+                let left = if turn > 0.0 { 1.0 } else { -1.0 };
+                let centre = to + left * radius * dirs[i - 1].perp();
+                pieces.push(Axis::Arc {
+                    centre,
+                    radius,
+                    a0: (to - centre).to_angle(),
+                    sweep: turn,
+                });
+                from = line[i] + cut * dirs[i];
+            }
+        }
+    }
+    (!pieces.is_empty()).then_some(Axis::Path(pieces))
 }
 
 #[cfg(test)]
@@ -497,7 +795,7 @@ mod tests {
     }
 
     /// A straight strip off a wide area is found with its mouth on the area and its far
-    /// end at the strip's end; a bent strip is not.
+    /// end at the strip's end.
     #[test]
     fn a_straight_strip_is_a_slot_with_its_mouth_on_the_domain() {
         let domain = Region::rectangle(DVec2::new(0.0, 0.0), DVec2::new(20.0, 20.0));
@@ -520,14 +818,97 @@ mod tests {
         let far = Region::rectangle(DVec2::new(-40.0, 0.0), DVec2::new(-30.0, 20.0));
         let closed = &slots(&strip, &far, 3.0)[0].0;
         assert!(!closed.open, "{closed:?}");
-        let bent = Region::from_polylines([vec![
-            DVec2::new(20.0, 9.5),
-            DVec2::new(35.0, 9.5),
-            DVec2::new(35.0, 0.0),
-            DVec2::new(36.0, 0.0),
-            DVec2::new(36.0, 10.5),
-            DVec2::new(20.0, 10.5),
-        ]]);
-        assert!(slots(&bent.union(&domain), &domain, 3.0).is_empty());
+    }
+
+    /// A strip bent through a right angle (15 mm along X off the area, then 10 mm down,
+    /// 1 wide) is a path: a line along its middle to 0.5 short of the corner, a quarter
+    /// circle of 0.5 about the strip's inner corner, a line down to its end; 15 + π/4 +
+    /// 9.5 long. One bent twice (an S) is a path with two rounded corners; one with a branch
+    /// (a T) is none.
+    #[test]
+    fn a_bent_strip_is_a_path_along_its_middle_with_its_corners_rounded() {
+        let domain = Region::rectangle(DVec2::new(0.0, 0.0), DVec2::new(20.0, 20.0));
+        let strip = |pts: &[(f64, f64)]| {
+            let pts = pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+            Region::from_polylines([pts]).union(&domain)
+        };
+        let found = slots(
+            &strip(&[
+                (20.0, 9.5),
+                (35.0, 9.5),
+                (35.0, 0.0),
+                (36.0, 0.0),
+                (36.0, 10.5),
+                (20.0, 10.5),
+            ]),
+            &domain,
+            3.0,
+        );
+        let [(slot, _)] = &found[..] else {
+            panic!("{found:?}")
+        };
+        let Axis::Path(pieces) = &slot.axis else {
+            panic!("{slot:?}")
+        };
+        let [Axis::Line { from, to }, Axis::Arc {
+            centre,
+            radius,
+            sweep,
+            ..
+        }, Axis::Line { from: f2, to: t2 }] = pieces[..]
+        else {
+            panic!("{pieces:?}")
+        };
+        let near = |p: DVec2, x: f64, y: f64| p.distance(DVec2::new(x, y)) < 0.02;
+        assert!(near(from, 20.0, 10.0) && near(to, 35.0, 10.0), "{pieces:?}");
+        assert!(
+            near(centre, 35.0, 9.5) && (radius - 0.5).abs() < 0.02,
+            "{pieces:?}"
+        );
+        assert!(
+            (sweep + std::f64::consts::FRAC_PI_2).abs() < 0.01,
+            "{pieces:?}"
+        );
+        assert!(near(f2, 35.5, 9.5) && near(t2, 35.5, 0.0), "{pieces:?}");
+        let length = 15.0 + 9.5 + std::f64::consts::FRAC_PI_4;
+        assert!(
+            (slot.axis.length() - length).abs() < 0.05,
+            "{}",
+            slot.axis.length()
+        );
+        assert!(slot.open && (slot.radius - 0.484).abs() < 0.01, "{slot:?}");
+        let s_shaped = strip(&[
+            (20.0, 9.5),
+            (30.0, 9.5),
+            (30.0, 0.5),
+            (40.0, 0.5),
+            (40.0, 1.5),
+            (31.0, 1.5),
+            (31.0, 10.5),
+            (20.0, 10.5),
+        ]);
+        let found = slots(&s_shaped, &domain, 3.0);
+        let [(slot, _)] = &found[..] else {
+            panic!("{found:?}")
+        };
+        let Axis::Path(pieces) = &slot.axis else {
+            panic!("{slot:?}")
+        };
+        let arcs = pieces
+            .iter()
+            .filter(|p| matches!(p, Axis::Arc { .. }))
+            .count();
+        assert_eq!((pieces.len(), arcs), (5, 2), "{pieces:?}");
+        let tee = strip(&[
+            (20.0, 9.5),
+            (40.0, 9.5),
+            (40.0, 10.5),
+            (30.5, 10.5),
+            (30.5, 20.0),
+            (29.5, 20.0),
+            (29.5, 10.5),
+            (20.0, 10.5),
+        ]);
+        assert!(slots(&tee, &domain, 3.0).is_empty());
     }
 }
