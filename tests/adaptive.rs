@@ -185,6 +185,18 @@ fn helices(moves: &[Move]) -> Vec<(DVec2, f64)> {
 /// The certificate of an operation's section, with the moves of its helix entries (both
 /// ends on a helix circle) set apart.
 fn certify(out: &OperationOutput, stock: &Stock, res: f64, limit: f64) -> (Certificate, f64) {
+    certify_where(out, stock, res, limit, |_| true)
+}
+
+/// [`certify`], the largest engagement taken over the moves outside the helix entries
+/// that start and end where `keep` says.
+fn certify_where(
+    out: &OperationOutput,
+    stock: &Stock,
+    res: f64,
+    limit: f64,
+    keep: impl Fn(DVec3) -> bool,
+) -> (Certificate, f64) {
     let sim = simulate(vec![out.section.clone()], stock, res, vec![Some(limit)]);
     let cert = certificates(&sim, &[Some(limit)]).remove(0);
     let entries = helices(&out.section.moves);
@@ -198,7 +210,7 @@ fn certify(out: &OperationOutput, stock: &Stock, res: f64, limit: f64) -> (Certi
     for (k, m) in out.section.moves.iter().enumerate() {
         let from = DVec3::from_array(sim.moves()[k].from);
         let to = m.target().unwrap_or(from);
-        if !(on_entry(from) && on_entry(to)) {
+        if !(on_entry(from) && on_entry(to)) && keep(from) && keep(to) {
             outside_entry = outside_entry.max(per[k].engagement_deg);
         }
     }
@@ -580,6 +592,56 @@ fn adaptive_clearing_cuts_a_slot_bent_through_45_degrees_by_loops_along_its_midd
         2.0 * area
     );
     loops_hold_60_degrees(&out, &stock, "45° bent slot by loops");
+}
+
+/// A slot 7 mm wide off the pocket whose middle winds as 25 + 5 sin(2π (x − 40) / 34)
+/// (a cam track, curved down to a 5.9 mm radius): loops along its middle line cut it,
+/// nothing is reported uncut, the simulation removes the pocket and the slot but for
+/// their corners' fillets and cusps (within 2 % of their volume), and the loops in the
+/// slot hold the limit within 2° at 0.05 mm.
+#[test]
+fn adaptive_clearing_cuts_a_curved_slot_by_loops_along_its_middle() {
+    let stock = block(0.0, 0.0, 80.0, 50.0);
+    let (a, k) = (5.0, std::f64::consts::TAU / 34.0);
+    let side = |s: f64| -> Vec<DVec2> {
+        (0..=340)
+            .map(|i| {
+                let x = 40.0 + 0.1 * i as f64;
+                let n = DVec2::new(-a * k * (k * (x - 40.0)).cos(), 1.0).normalize();
+                DVec2::new(x, 25.0 + a * (k * (x - 40.0)).sin()) + s * 3.5 * n
+            })
+            .filter(|p| p.x >= 40.0)
+            .collect()
+    };
+    let mut poly = vec![DVec2::new(5.0, 5.0), DVec2::new(40.0, 5.0)];
+    poly.extend(side(-1.0));
+    poly.extend(side(1.0).into_iter().rev());
+    poly.extend([DVec2::new(40.0, 45.0), DVec2::new(5.0, 45.0)]);
+    let list: Vec<String> = poly
+        .iter()
+        .map(|p| format!("[{:.6}, {:.6}]", p.x, p.y))
+        .collect();
+    let params = format!(
+        "region = {{ polygon = [{}] }}\ndepth = 2.0\nmax_engagement_deg = 60.0",
+        list.join(", ")
+    );
+    let out = run("adaptive", &stock, &params);
+    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
+    let area = Region::from_polylines([poly]).area();
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let got = sim.removed_volume();
+    eprintln!(
+        "curved slot by loops: removed {got:.1} of {:.1} mm³",
+        2.0 * area
+    );
+    assert!(
+        got > 0.98 * 2.0 * area && got < 2.0 * area,
+        "removed {got} of {}",
+        2.0 * area
+    );
+    let (_, worst) = certify_where(&out, &stock, 0.05, 60.0, |p| p.x > 40.5);
+    eprintln!("curved slot by loops: {worst:.2}° in the slot at 0.05 mm");
+    assert!(worst <= 62.0, "{worst}");
 }
 
 /// A slot off the pocket with a branch (a T: 35 mm along X, a 7 mm branch up from its

@@ -5,12 +5,13 @@
 //!
 //! A strip is taken when it is long (at least 3 R) and runs along a straight line (its
 //! principal axis), an arc (a least-squares circle, at least 2 R in radius), or a path
-//! of straight legs bent at corners (an L or an S: its middle line found between the two
-//! sides of its core, the legs' lines met at the corners and each corner rounded about
-//! the strip's inner corner), its area at least [`STRAIGHT`] of that length times its
-//! width away from its ends. A strip that branches (a T) has no one middle line and is
-//! left to the report. Along an arc, and round a path's corners, the advance shrinks by
-//! the ratio of the axis radius to that of the cutter's outer reach.
+//! of straight legs bent at corners (an L or an S) or a smooth curve (a cam track): its
+//! middle line found between the two sides of its core, the legs' lines met at the
+//! corners and each corner rounded about the strip's inner corner. Its area must be at
+//! least [`STRAIGHT`] of that length times its width away from its ends. A strip that
+//! branches (a T) has no one middle line and is left to the report. Along an arc, and
+//! round a path's corners, the advance shrinks by the ratio of the axis radius to that
+//! of the cutter's outer reach.
 //!
 //! Where one end touches the domain (the mouth, cleared by the face's plan), the loops
 //! start a loop's width behind it, in cleared material; where none does (a keyway, a
@@ -496,14 +497,15 @@ fn stations(axis: &Axis, (first, last): (f64, f64), p: f64, reach: f64) -> Vec<f
 }
 
 /// A strip's middle line and width when it runs along a path of straight stretches and
-/// bends (an L- or S-shaped slot): its width `w` from its area and perimeter (a band of
-/// length L and width w has area L w and perimeter 2 L + 2 w), under R; its core (the
-/// strip shrunk by 0.4 w, a thin band about the middle line) one loop with exactly two
-/// ends, where it turns back on itself (a branching strip has more); the middle line
-/// halfway between the core's two sides, its corners rounded by w / 2 (the middle of the
-/// strip round an inner corner is the arc of that radius about it), run on to the
-/// strip's ends; at least 3 R long, the strip's area at least [`STRAIGHT`] of its
-/// length times its width.
+/// bends (an L- or S-shaped slot) or along a smooth curve (a cam track): its width `w`
+/// from its area and perimeter (a band of length L and width w has area L w and
+/// perimeter 2 L + 2 w), under R; its core (the strip shrunk by 0.4 w, a thin band about
+/// the middle line) one loop with exactly two ends, where it turns back on itself (a
+/// branching strip has more); the middle line halfway between the core's two sides (its
+/// legs met at corners, [`corners`], else the line itself within 0.02 w), its corners
+/// rounded by w / 2 (the middle of the strip round an inner corner is the arc of that
+/// radius about it), run on to the strip's ends; at least 3 R long, the strip's area at
+/// least [`STRAIGHT`] of its length times its width.
 fn bent(face: &Region, r: f64) -> Option<(Axis, f64)> {
     use std::f64::consts::PI;
     let (area, perimeter) = (face.area(), face.perimeter());
@@ -568,13 +570,14 @@ fn bent(face: &Region, r: f64) -> Option<(Axis, f64)> {
     let mut other = side(e1, e0);
     other.reverse();
     let reach = ((4.0 * w / step).ceil() as usize).max(2);
-    // Near the ends the other side is the end itself: those points are left out, and
-    // the line is run on to the strip's ends below.
+    // Within a width of the ends the other side is the end itself (or a mouth slanted
+    // or flared where the strip meets the domain): those points are left out, and the
+    // line is run on to the strip's ends below.
     let (t0, t1) = (pts[e0], pts[e1]);
     let mut j = 0usize;
     let mut middle = Vec::new();
     for &q in one.iter() {
-        if q.distance(t0).min(q.distance(t1)) <= 0.3 * w {
+        if q.distance(t0).min(q.distance(t1)) <= w {
             continue;
         }
         let lo = j.saturating_sub(reach);
@@ -589,32 +592,49 @@ fn bent(face: &Region, r: f64) -> Option<(Axis, f64)> {
         j = best.2;
         middle.push(0.5 * (q + best.1));
     }
-    let mut line = corners(&middle, w)?;
+    let pts3: Vec<_> = middle.iter().map(|p| p.extend(0.0)).collect();
+    let kept = crate::geom::polyline::kept(&pts3, 0.02 * w);
+    // Straight legs met at corners, run on along the end legs; else (a smooth curve, a
+    // cam track) the middle line itself within 0.02 w, run on along its last 0.5 w
+    // (its last chord may be a millimetre long and turn on a curve).
+    let (mut line, u0, u1) = match corners(&middle, &kept, w) {
+        Some(line) => {
+            let k = line.len();
+            let (u0, u1) = (line[0] - line[1], line[k - 1] - line[k - 2]);
+            (line, u0, u1)
+        }
+        None if kept.len() >= 2 && middle.len() >= 2 => {
+            let m = ((0.5 * w / step).round() as usize).clamp(1, middle.len() - 1);
+            let k = middle.len();
+            let (u0, u1) = (middle[0] - middle[m], middle[k - 1] - middle[k - 1 - m]);
+            (kept.iter().map(|&i| middle[i]).collect::<Vec<_>>(), u0, u1)
+        }
+        None => return None,
+    };
     // Run on along each end's direction to where it leaves the strip.
     let k = line.len();
     let run_on = |p: DVec2, u: DVec2| {
+        let u = u.normalize_or_zero();
         let steps = (0..=400).map(|i| i as f64 * 0.01 * w);
         let inside = steps.take_while(|&d| face.contains(p + d * u)).last();
         p + inside.unwrap_or(0.0) * u
     };
-    line[0] = run_on(line[0], (line[0] - line[1]).normalize_or_zero());
-    line[k - 1] = run_on(line[k - 1], (line[k - 1] - line[k - 2]).normalize_or_zero());
+    line[0] = run_on(line[0], u0);
+    line[k - 1] = run_on(line[k - 1], u1);
     let axis = rounded(&line, 0.5 * w)?;
     let len = axis.length();
     (len >= 3.0 * r && area >= STRAIGHT * len * w).then_some((axis, w))
 }
 
 /// The corners of a strip's middle line through the points `middle` (in order along it,
-/// `w` the strip's width): its straight legs (the stretches Douglas–Peucker keeps within
-/// 0.02 w that are at least 1.5 w long, each a least-squares line through its points
+/// `w` the strip's width): its straight legs (the stretches between the points `kept`
+/// by Douglas–Peucker within 0.02 w that are at least 1.5 w long, each a least-squares line through its points
 /// away from its ends) met where their lines cross. The wiggle a bend leaves between two
 /// legs (at most 8 w long, the corner within 4 w of the first's end) is dropped, and
 /// legs within 5° of each other are one. From the first leg's first point to the last
 /// leg's last; `None` without a leg or where two legs' lines cross far from where they
 /// meet.
-fn corners(middle: &[DVec2], w: f64) -> Option<Vec<DVec2>> {
-    let pts3: Vec<_> = middle.iter().map(|p| p.extend(0.0)).collect();
-    let kept = crate::geom::polyline::kept(&pts3, 0.02 * w);
+fn corners(middle: &[DVec2], kept: &[usize], w: f64) -> Option<Vec<DVec2>> {
     // Each leg: a point on its line, its direction, and its first and last points.
     let mut legs: Vec<(DVec2, DVec2, usize, usize)> = Vec::new();
     for s in kept.windows(2) {
