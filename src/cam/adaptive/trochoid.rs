@@ -840,6 +840,63 @@ mod tests {
         assert!(!closed.open, "{closed:?}");
     }
 
+    /// The sides of a strip `w` wide whose middle runs from `a` along `d1` for `l1`, then
+    /// along `d2` for `l2` (the sides' corners where each side of one leg meets the same
+    /// side of the other), as one closed polyline.
+    fn bent_strip(a: DVec2, d1: DVec2, l1: f64, d2: DVec2, l2: f64, w: f64) -> Vec<DVec2> {
+        let (n1, n2) = (d1.perp(), d2.perp());
+        let v = a + l1 * d1;
+        let meet = |side: f64| {
+            let (p, q) = (a + side * 0.5 * w * n1, v + side * 0.5 * w * n2);
+            p + d1 * ((q - p).perp_dot(d2) / d1.perp_dot(d2))
+        };
+        let end = v + l2 * d2;
+        vec![
+            a - 0.5 * w * n1,
+            meet(-1.0),
+            end - 0.5 * w * n2,
+            end + 0.5 * w * n2,
+            meet(1.0),
+            a + 0.5 * w * n1,
+        ]
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        /// A strip off a wide area, bent once through any angle from 20° to 100° either
+        /// way, of any width from 0.3 R to 0.95 R and legs of 5 to 15 widths and more than
+        /// 3 R in all, is a slot along a path as long as its middle line (less what
+        /// rounding its corner by w / 2 takes: (2 tan(θ/2) − θ) w / 2), open at the
+        /// area, its loops no narrower than the strip lets them be.
+        #[test]
+        fn every_strip_bent_once_is_a_slot_along_its_middle(
+            turn in 20.0f64..100.0,
+            left in proptest::prelude::any::<bool>(),
+            w in 0.3f64..0.95,
+            l1 in 5.0f64..15.0,
+            l2 in 5.0f64..15.0,
+        ) {
+            let r = 1.0;
+            let domain = Region::rectangle(DVec2::new(0.0, 0.0), DVec2::new(20.0, 20.0));
+            let theta = turn.to_radians() * if left { 1.0 } else { -1.0 };
+            let (d1, d2) = (DVec2::X, DVec2::from_angle(theta));
+            let (l1, l2) = (l1 * w + 0.5, l2 * w);
+            proptest::prop_assume!(l1 + l2 > 3.5 * r);
+            let strip = bent_strip(DVec2::new(19.5, 10.0), d1, l1, d2, l2, w);
+            let found = slots(&Region::from_polylines([strip]).union(&domain), &domain, r);
+            let [(slot, _)] = &found[..] else {
+                return Err(proptest::test_runner::TestCaseError::fail(format!("{found:?}")));
+            };
+            proptest::prop_assert!(matches!(slot.axis, Axis::Path(_)), "{slot:?}");
+            proptest::prop_assert!(slot.open, "{slot:?}");
+            let t = theta.abs();
+            let want = (l1 - 0.5) + l2 - (2.0 * (0.5 * t).tan() - t) * 0.5 * w;
+            let got = slot.axis.length();
+            proptest::prop_assert!((got - want).abs() < 0.05 * w + 0.01, "{got} {want}");
+            proptest::prop_assert!(slot.radius >= EVEN * 0.5 * w, "{slot:?}");
+        }
+    }
+
     /// A strip bent through a right angle (15 mm along X off the area, then 10 mm down,
     /// 1 wide) is a path: a line along its middle to 0.5 short of the corner, a quarter
     /// circle of 0.5 about the strip's inner corner, a line down to its end; 15 + π/4 +
