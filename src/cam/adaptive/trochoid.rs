@@ -897,6 +897,50 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(32))]
+        /// Whatever the slot off a square (one to three legs at random turns and lengths,
+        /// its bends rounded, 2.05 R to 2.95 R wide, crossing itself or not), finding the
+        /// slots and planning their loops never panics, and every loop's centre stays in
+        /// the sharp tool-centre domain by the loop's radius.
+        #[test]
+        fn any_slot_gives_loops_that_stay_in_the_domain(
+            legs in proptest::collection::vec((-100.0f64..100.0, 5.0f64..15.0), 1..4),
+            width in 2.05f64..2.95,
+            r in 1.0f64..2.0,
+        ) {
+            let width = width * r;
+            let mut face = Region::rectangle(DVec2::ZERO, DVec2::splat(20.0));
+            let (mut at, mut heading) = (DVec2::new(19.0, 10.0), 0.0f64);
+            for (turn, len) in legs {
+                heading += turn.to_radians();
+                let d = DVec2::from_angle(heading);
+                let (n, to) = (0.5 * width * d.perp(), at + len * d);
+                let leg = Region::from_polylines([vec![at - n, to - n, to + n, at + n]]);
+                face = face.union(&leg).union(&Region::circle(to, 0.5 * width));
+                at = to;
+            }
+            let sharp = face.offset(-r);
+            let domain = sharp.offset(-0.5 * r).offset(0.5 * r);
+            let settings = Settings { r, target_deg: 59.0, helix_radius: 0.8 * r, climb: true };
+            let found = slots(&sharp, &domain, r);
+            for (slot, _) in found {
+                let Some((_, pass)) = pass(&slot, &settings) else {
+                    continue;
+                };
+                for seg in &pass.segs {
+                    if let crate::cam::linking::Seg::Arc { center: c, .. } = *seg {
+                        let room = sharp.contains(c).then(|| sharp.boundary_distance(c));
+                        proptest::prop_assert!(
+                            room.is_some_and(|d| d >= slot.radius),
+                            "{c:?} {room:?} {slot:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     /// A strip bent through a right angle (15 mm along X off the area, then 10 mm down,
     /// 1 wide) is a path: a line along its middle to 0.5 short of the corner, a quarter
     /// circle of 0.5 about the strip's inner corner, a line down to its end; 15 + π/4 +
