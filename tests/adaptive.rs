@@ -539,13 +539,47 @@ fn adaptive_clearing_cuts_a_slot_bent_through_a_right_angle_by_loops_along_its_m
     loops_hold_60_degrees(&out, &stock, "bent slot by loops");
 }
 
+/// Adaptive clearing at 60° of the 35 × 40 pocket (on an 80 × 50 block) with the slot
+/// whose sides run `slot` (from the pocket's right side, x = 40, out and back to it) off
+/// that side, 2 mm deep: nothing is reported uncut, and the simulation at 0.1 mm
+/// removes the pocket and the slot but for their corners' fillets and cusps, within 2 %
+/// of their volume.
+fn cut_slot_off_the_pocket(slot: &[DVec2], what: &str) -> OperationOutput {
+    let stock = block(0.0, 0.0, 80.0, 50.0);
+    let mut poly = vec![DVec2::new(5.0, 5.0), DVec2::new(40.0, 5.0)];
+    poly.extend(slot);
+    poly.extend([DVec2::new(40.0, 45.0), DVec2::new(5.0, 45.0)]);
+    let list: Vec<String> = poly
+        .iter()
+        .map(|p| format!("[{:.6}, {:.6}]", p.x, p.y))
+        .collect();
+    let params = format!(
+        "region = {{ polygon = [{}] }}\ndepth = 2.0\nmax_engagement_deg = 60.0",
+        list.join(", ")
+    );
+    let out = run("adaptive", &stock, &params);
+    assert!(
+        out.report.uncut.is_empty(),
+        "{what}: {:?}",
+        out.report.uncut
+    );
+    let want = 2.0 * Region::from_polylines([poly]).area();
+    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
+    let got = sim.removed_volume();
+    eprintln!("{what}: removed {got:.1} of {want:.1} mm³");
+    assert!(
+        got > 0.98 * want && got < want,
+        "{what}: removed {got} of {want}"
+    );
+    out
+}
+
 /// A slot 7 mm wide off the pocket, 15 mm along X and then 20 mm on at 45° down: loops
 /// along its middle line cut it within 2° of the limit at 0.05 mm, nothing is reported
 /// uncut, and the simulation removes the pocket and the slot but for their corners' fillets
 /// and cusps (within 2 % of their volume).
 #[test]
 fn adaptive_clearing_cuts_a_slot_bent_through_45_degrees_by_loops_along_its_middle() {
-    let stock = block(0.0, 0.0, 80.0, 50.0);
     let (d, n) = (
         DVec2::new(1.0, -1.0).normalize(),
         DVec2::new(1.0, 1.0).normalize(),
@@ -566,32 +600,8 @@ fn adaptive_clearing_cuts_a_slot_bent_through_45_degrees_by_loops_along_its_midd
         meet(1.0),
         DVec2::new(40.0, 28.5),
     ];
-    let mut poly = vec![DVec2::new(5.0, 5.0), DVec2::new(40.0, 5.0)];
-    poly.extend(slot);
-    poly.extend([DVec2::new(40.0, 45.0), DVec2::new(5.0, 45.0)]);
-    let list: Vec<String> = poly
-        .iter()
-        .map(|p| format!("[{:.6}, {:.6}]", p.x, p.y))
-        .collect();
-    let params = format!(
-        "region = {{ polygon = [{}] }}\ndepth = 2.0\nmax_engagement_deg = 60.0",
-        list.join(", ")
-    );
-    let out = run("adaptive", &stock, &params);
-    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
-    let area = Region::from_polylines([poly]).area();
-    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
-    let got = sim.removed_volume();
-    eprintln!(
-        "45° bent slot by loops: removed {got:.1} of {:.1} mm³",
-        2.0 * area
-    );
-    assert!(
-        got > 0.98 * 2.0 * area && got < 2.0 * area,
-        "removed {got} of {}",
-        2.0 * area
-    );
-    loops_hold_60_degrees(&out, &stock, "45° bent slot by loops");
+    let out = cut_slot_off_the_pocket(&slot, "45° bent slot by loops");
+    loops_hold_60_degrees(&out, &block(0.0, 0.0, 80.0, 50.0), "45° bent slot by loops");
 }
 
 /// A slot 7 mm wide off the pocket whose middle winds as 25 + 5 sin(2π (x − 40) / 34)
@@ -601,7 +611,6 @@ fn adaptive_clearing_cuts_a_slot_bent_through_45_degrees_by_loops_along_its_midd
 /// slot hold the limit within 2° at 0.05 mm.
 #[test]
 fn adaptive_clearing_cuts_a_curved_slot_by_loops_along_its_middle() {
-    let stock = block(0.0, 0.0, 80.0, 50.0);
     let (a, k) = (5.0, std::f64::consts::TAU / 34.0);
     let side = |s: f64| -> Vec<DVec2> {
         (0..=340)
@@ -613,32 +622,10 @@ fn adaptive_clearing_cuts_a_curved_slot_by_loops_along_its_middle() {
             .filter(|p| p.x >= 40.0)
             .collect()
     };
-    let mut poly = vec![DVec2::new(5.0, 5.0), DVec2::new(40.0, 5.0)];
-    poly.extend(side(-1.0));
-    poly.extend(side(1.0).into_iter().rev());
-    poly.extend([DVec2::new(40.0, 45.0), DVec2::new(5.0, 45.0)]);
-    let list: Vec<String> = poly
-        .iter()
-        .map(|p| format!("[{:.6}, {:.6}]", p.x, p.y))
-        .collect();
-    let params = format!(
-        "region = {{ polygon = [{}] }}\ndepth = 2.0\nmax_engagement_deg = 60.0",
-        list.join(", ")
-    );
-    let out = run("adaptive", &stock, &params);
-    assert!(out.report.uncut.is_empty(), "{:?}", out.report.uncut);
-    let area = Region::from_polylines([poly]).area();
-    let sim = simulate(vec![out.section.clone()], &stock, 0.1, Vec::new());
-    let got = sim.removed_volume();
-    eprintln!(
-        "curved slot by loops: removed {got:.1} of {:.1} mm³",
-        2.0 * area
-    );
-    assert!(
-        got > 0.98 * 2.0 * area && got < 2.0 * area,
-        "removed {got} of {}",
-        2.0 * area
-    );
+    let mut slot = side(-1.0);
+    slot.extend(side(1.0).into_iter().rev());
+    let out = cut_slot_off_the_pocket(&slot, "curved slot by loops");
+    let stock = block(0.0, 0.0, 80.0, 50.0);
     let (_, worst) = certify_where(&out, &stock, 0.05, 60.0, |p| p.x > 40.5);
     eprintln!("curved slot by loops: {worst:.2}° in the slot at 0.05 mm");
     assert!(worst <= 62.0, "{worst}");
