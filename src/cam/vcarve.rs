@@ -74,7 +74,7 @@ pub fn medial_axis(region: &Region, sample: f64, tolerance: f64) -> Result<Vec<V
     let loops: Vec<Vec<DVec2>> = region
         .to_polylines(tolerance.min(sample))
         .into_iter()
-        .map(|l| resampled(&l, sample))
+        .map(|l| crate::geom::polyline::resampled(&l, sample))
         .collect();
     let tri = triangulate_loops(&loops)?;
     let dist = BoundaryDistance::new(&loops, sample);
@@ -136,17 +136,6 @@ pub fn medial_axis(region: &Region, sample: f64, tolerance: f64) -> Result<Vec<V
     // known to twice that.
     graph.prune(2.0 * tolerance + 1e-9);
     Ok(graph.chains())
-}
-
-/// `l` (a closed loop) with extra points so no edge is longer than `h`.
-fn resampled(l: &[DVec2], h: f64) -> Vec<DVec2> {
-    let mut out = Vec::with_capacity(l.len());
-    for (i, &a) in l.iter().enumerate() {
-        let b = l[(i + 1) % l.len()];
-        let k = ((b - a).length() / h).ceil().max(1.0) as usize;
-        out.extend((0..k).map(|j| a.lerp(b, j as f64 / k as f64)));
-    }
-    out
 }
 
 /// True when `q` lies in triangle `t` or is reached from it by stepping into the

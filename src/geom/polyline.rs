@@ -1,6 +1,18 @@
-//! Polylines: simplification.
+//! Polylines: resampling and simplification.
 
-use glam::DVec3;
+use glam::{DVec2, DVec3};
+
+/// The closed polyline `pl` at points no further apart than `step`: each side split
+/// evenly, from the first vertex round to just before it again.
+pub fn resampled(pl: &[DVec2], step: f64) -> Vec<DVec2> {
+    let mut out = Vec::with_capacity(pl.len());
+    for (i, &a) in pl.iter().enumerate() {
+        let b = pl[(i + 1) % pl.len()];
+        let n = (a.distance(b) / step).ceil().max(1.0) as usize;
+        out.extend((0..n).map(|k| a.lerp(b, k as f64 / n as f64)));
+    }
+    out
+}
 
 /// The points of the path `pts` that Douglas–Peucker keeps within `tol`: the ends, and
 /// every point farther than `tol` from the chord of the stretch it lies in.

@@ -1238,12 +1238,7 @@ impl<'a> Planner<'a> {
     fn finish_walls(&mut self, pieces: &mut Vec<Piece>) {
         let r = self.s.r;
         for pl in self.domain.to_polylines(CHORD * r) {
-            let mut pts = Vec::new();
-            for k in 0..pl.len() {
-                let (a, b) = (pl[k], pl[(k + 1) % pl.len()]);
-                let n = (a.distance(b) / self.step).ceil().max(1.0) as usize;
-                pts.extend((0..n).map(|i| a.lerp(b, i as f64 / n as f64)));
-            }
+            let mut pts = crate::geom::polyline::resampled(&pl, self.step);
             if !self.s.climb {
                 pts.reverse();
             }

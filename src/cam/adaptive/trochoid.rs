@@ -23,6 +23,7 @@
 
 use super::planner::Settings;
 use crate::cam::linking::Pass;
+use crate::geom::polyline::resampled;
 use crate::geom::region::Region;
 use crate::geom::DVec2;
 use crate::toolpath::ArcDir;
@@ -266,18 +267,6 @@ fn principal(pts: &[DVec2]) -> (DVec2, DVec2) {
         syy += d.y * d.y;
     }
     (c, DVec2::from_angle(0.5 * (2.0 * sxy).atan2(sxx - syy)))
-}
-
-/// The closed polyline `pl` at points no further apart than `step`, from its first
-/// vertex round to just before it again.
-fn resampled(pl: &[DVec2], step: f64) -> Vec<DVec2> {
-    let mut pts = Vec::new();
-    for (i, &a) in pl.iter().enumerate() {
-        let b = pl[(i + 1) % pl.len()];
-        let n = (a.distance(b) / step).ceil().max(1.0) as usize;
-        pts.extend((0..n).map(|k| a.lerp(b, k as f64 / n as f64)));
-    }
-    pts
 }
 
 /// A strip's axis and width when its boundary points `pts` lie along an arc-shaped band:
