@@ -46,16 +46,16 @@
 //! neck narrower than 1.5 times the tool's diameter: a straight step into a slot that
 //! narrow meets far more than any useful limit, and the stepper has no room to turn in
 //! it. A straight, arc-shaped, bent (L, S) or curved (a cam track) such strip is cut by
-//! [`trochoid`] loops as wide as the strip along its middle line, from its mouth on the domain (or from a helix
-//! at one end where it has none), each a little further in (a 7 mm slot for a 6 mm tool
-//! at 60°: 0.22 mm a loop; the simulator reads 61.9° at 0.05 mm, but 71° at 0.25 mm,
-//! where the loops' crescents are thinner than a cell). Strips that branch are named in
-//! the report.
+//! [`trochoid`] loops as wide as the strip along its middle line, from its mouth on the
+//! domain (or from a helix at one end where it has none), each a little further in (a
+//! 7 mm slot for a 6 mm tool at 60°: 0.22 mm a loop; the simulator reads 61.9° at
+//! 0.05 mm, but 71° at 0.25 mm, where the loops' crescents are thinner than a cell).
+//! Strips that branch are named in the report.
 //!
 //! What cannot be cut is said in the report: areas narrower than the tool, slots and
 //! necks narrower than 1.5 times its diameter that branch (or narrow somewhere), parts
-//! no helix fits in, material that no step reaches within the
-//! limit, a floor below the stock bottom.
+//! no helix fits in, material that no step reaches within the limit, a floor below the
+//! stock bottom.
 
 mod frontier;
 mod planner;

@@ -42,7 +42,7 @@ pub const LOOP_MARGIN_DEG: f64 = 1.0;
 /// The middle line of a strip, from its mouth: straight, an arc about `centre` of
 /// radius `radius` from angle `a0` through `sweep` (radians, counter-clockwise positive),
 /// or a path of lines and arcs, each running on from the last in its direction (a slot
-/// bent at corners: its middle line's corners rounded).
+/// bent at corners, its middle line's corners rounded, or curved).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Axis {
     Line {
@@ -91,10 +91,10 @@ impl Axis {
                 let Some(piece) = pieces.get(piece) else {
                     return (DVec2::ZERO, DVec2::X);
                 };
-                let len = piece.length();
                 // Past either end: straight on along the end's tangent.
-                let (p, u) = piece.at(along.clamp(0.0, len));
-                (p + (along - along.clamp(0.0, len)) * u, u)
+                let on = along.clamp(0.0, piece.length());
+                let (p, u) = piece.at(on);
+                (p + (along - on) * u, u)
             }
         }
     }
@@ -160,13 +160,13 @@ pub struct Slot {
     pub open: bool,
 }
 
-/// The straight, arc-shaped and bent strips among the parts of the sharp tool-centre domain
-/// `sharp` that `domain` left out, each from its mouth on `domain` where an end meets it;
-/// the others are left to the report. The loops' radius is the least distance from the
-/// axis to the edge of `sharp` (so no loop leaves it), sampled every 0.01 R, less half
-/// that and 1 µm; a strip narrower
-/// somewhere than [`EVEN`] of its width is left to the report too (loops that narrow
-/// would leave its wider parts' walls).
+/// The straight, arc-shaped, bent and curved strips among the parts of the sharp
+/// tool-centre domain `sharp` that `domain` left out, each from its mouth on `domain`
+/// where an end meets it; the others are left to the report. The loops' radius is the
+/// least distance from the axis to the edge of `sharp` (so no loop leaves it), sampled
+/// every 0.01 R, less half that and 1 µm; a strip narrower somewhere than [`EVEN`] of its
+/// width is left to the report too (loops that narrow would leave its wider parts'
+/// walls).
 pub fn slots(sharp: &Region, domain: &Region, r: f64) -> Vec<(Slot, Region)> {
     let mut out = Vec::new();
     for face in sharp.difference(domain).faces() {
@@ -498,16 +498,15 @@ fn stations(axis: &Axis, (first, last): (f64, f64), p: f64, reach: f64) -> Vec<f
 fn bent(face: &Region, r: f64) -> Option<(Axis, f64)> {
     use std::f64::consts::PI;
     let (area, perimeter) = (face.area(), face.perimeter());
-    let mut w = 0.0;
-    for _ in 0..20 {
-        w = area / (0.5 * perimeter - w).max(1e-9);
-    }
+    // The smaller root of w² − (P / 2) w + A = 0 (none: fatter than any band).
+    let disc = 0.25 * perimeter * perimeter - 4.0 * area;
+    let root = (disc >= 0.0).then(|| disc.sqrt())?;
+    let w = 2.0 * area / (0.5 * perimeter + root);
     // Too thin to loop in, too short, or not a band.
     if !(w > 0.1 * r && w < r && 0.5 * perimeter - w >= 3.0 * r && face.loops().len() == 1) {
         return None;
     }
-    let shrink = 0.4 * w;
-    let core = face.offset(-shrink);
+    let core = face.offset(-0.4 * w);
     let [ring] = &core.to_polylines(0.01 * w)[..] else {
         return None;
     };
@@ -617,12 +616,12 @@ fn bent(face: &Region, r: f64) -> Option<(Axis, f64)> {
 
 /// The corners of a strip's middle line through the points `middle` (in order along it,
 /// `w` the strip's width): its straight legs (the stretches between the points `kept`
-/// by Douglas–Peucker within 0.02 w that are at least 1.5 w long, each a least-squares line through its points
-/// away from its ends) met where their lines cross. The wiggle a bend leaves between two
-/// legs (at most 8 w long, the corner within 4 w of the first's end) is dropped, and
-/// legs within 5° of each other are one. From the first leg's first point to the last
-/// leg's last; `None` without a leg or where two legs' lines cross far from where they
-/// meet.
+/// by Douglas–Peucker within 0.02 w that are at least 1.5 w long, each a least-squares
+/// line through its points away from its ends) met where their lines cross. The wiggle
+/// a bend leaves between two legs (at most 8 w long, the corner within 4 w of the
+/// first's end) is dropped, and legs within 5° of each other are one. From the first
+/// leg's first point to the last leg's last; `None` without a leg or where two legs'
+/// lines cross far from where they meet.
 fn corners(middle: &[DVec2], kept: &[usize], w: f64) -> Option<Vec<DVec2>> {
     // Each leg: a point on its line, its direction, and its first and last points.
     let mut legs: Vec<(DVec2, DVec2, usize, usize)> = Vec::new();
@@ -933,8 +932,8 @@ mod tests {
     /// A strip bent through a right angle (15 mm along X off the area, then 10 mm down,
     /// 1 wide) is a path: a line along its middle to 0.5 short of the corner, a quarter
     /// circle of 0.5 about the strip's inner corner, a line down to its end; 15 + π/4 +
-    /// 9.5 long. One bent twice (an S) is a path with two rounded corners; one with a branch
-    /// (a T) is none.
+    /// 9.5 long. One bent twice (an S) is a path with two rounded corners; one with a
+    /// branch (a T) is none.
     #[test]
     fn a_bent_strip_is_a_path_along_its_middle_with_its_corners_rounded() {
         let domain = Region::rectangle(DVec2::new(0.0, 0.0), DVec2::new(20.0, 20.0));
